@@ -1,0 +1,83 @@
+"""Start and stop the suite's executables as real processes, and find free resources.
+
+Used by the runners in rov_teleop_bringup (the main job, the chain regression) and by
+the tests: a child process whose output goes to a file, stopped like Ctrl-C; an unused
+loopback port; an executable resolved the way `ros2 run` resolves it.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+import os
+from pathlib import Path
+import signal
+import socket
+import subprocess
+
+
+def executable(package: str, name: str) -> str:
+    """Resolve an installed executable as `ros2 run` does: <prefix>/lib/<package>/<name>."""
+    from ament_index_python.packages import get_package_prefix
+    return os.path.join(get_package_prefix(package), 'lib', package, name)
+
+
+def free_port(kind: str = 'tcp', host: str = '127.0.0.1') -> int:
+    """Return a port nothing listens on now, for 'tcp' or 'udp'."""
+    sock_type = socket.SOCK_DGRAM if kind == 'udp' else socket.SOCK_STREAM
+    with socket.socket(socket.AF_INET, sock_type) as sock:
+        sock.bind((host, 0))
+        return sock.getsockname()[1]
+
+
+class Process:
+    """A child process whose output goes to a log file; stopped with SIGINT like Ctrl-C."""
+
+    def __init__(self, name: str, argv: Sequence[str], log_path: Path,
+                 env: dict[str, str] | None = None) -> None:
+        self.name = name
+        self.argv = list(argv)
+        self.log_path = Path(log_path)
+        self._log = open(self.log_path, 'wb')
+        self.proc = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL,
+                                     env={**os.environ, **(env or {})},
+                                     start_new_session=True)
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def wait(self, timeout: float) -> int | None:
+        """Wait for the process to end; return its exit code, or None if still running."""
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def kill(self) -> None:
+        """SIGKILL the whole process group, as a crash would end it."""
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait()
+
+    def stop(self, timeout: float = 10.0) -> int:
+        """SIGINT, then SIGKILL if it does not end in time; returns the exit code."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.kill()
+        if not self._log.closed:
+            self._log.close()
+        return self.proc.returncode
+
+    def output(self) -> str:
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text(errors='replace')
+
+    def tail(self, chars: int = 3000) -> str:
+        return self.output()[-chars:]
