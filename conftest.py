@@ -33,7 +33,7 @@ def shared_data() -> Path:
 @pytest.fixture
 def free_port() -> Callable[[str], int]:
     """Give a function returning an unused loopback port for 'udp' or 'tcp'."""
-    from rov_sim.chain import free_port as find_free_port
+    from rov_common.processes import free_port as find_free_port
     return find_free_port
 
 
@@ -41,11 +41,11 @@ def start_process(package: str, executable: str, args: list[str], log_path: Path
                   env: dict[str, str] | None = None):
     """Start one executable of the workspace as a real process, its output in a file.
 
-    The process class is the one the chain runner uses (rov_sim.chain.Process): alive(),
+    The process class is the one the chain runner uses (rov_teleop_bringup.chain.Process): alive(),
     stop() (SIGINT, then SIGKILL), output(), and the Popen as .proc.
     """
-    from rov_sim.chain import executable as resolve
-    from rov_sim.chain import Process
+    from rov_common.processes import executable as resolve
+    from rov_common.processes import Process
     return Process(f'{package}/{executable}', [resolve(package, executable), *args],
                    log_path, env)
 

@@ -86,7 +86,7 @@ def main() -> None:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import qos_profile_sensor_data
-    from rov_sim.chain import (
+    from rov_teleop_bringup.chain import (
         BRIDGE,
         ChainConfig,
         ChainRun,
@@ -107,7 +107,8 @@ def main() -> None:
     ros = ['--ros-args', '--params-file', str(run.write_params(params))]
     if opts.composed:
         run.processes.append(Process(
-            'teleop_composed', [executable('rov_sim', 'teleop_composed'), '--landmarks', *ros],
+            'teleop_composed',
+            [executable('rov_teleop_bringup', 'teleop_composed'), '--landmarks', *ros],
             run.log_dir / 'teleop_composed.log'))
     for node in [] if opts.composed else [SIM, BRIDGE, 'mapping_node', 'gesture_node',
                                           'landmark_node']:

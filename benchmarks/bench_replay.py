@@ -21,7 +21,7 @@ class Counter:
 
     def __init__(self, node, topics: dict[str, str]) -> None:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from rov_sim.bagio import import_message_type
+        from rov_bag_tools.bagio import import_message_type
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.count = 0
         self.first = self.last = 0.0
@@ -56,7 +56,7 @@ def bench_process(bag: Path, rate: float, topics: dict[str, str], total: int,
                   bag_seconds: float) -> None:
     from ament_index_python.packages import get_package_prefix
     import rclpy
-    exe = Path(get_package_prefix('rov_sim')) / 'lib' / 'rov_sim' / 'bag_play'
+    exe = Path(get_package_prefix('rov_bag_tools')) / 'lib' / 'rov_bag_tools' / 'bag_play'
     node = rclpy.create_node('bench_replay_counter')
     counter = Counter(node, topics)
     stop, thread = spin_in_thread(node)
@@ -83,8 +83,8 @@ def bench_process(bag: Path, rate: float, topics: dict[str, str], total: int,
 
 def bench_in_process(bag: Path, rate: float, topics: dict[str, str], total: int) -> None:
     import rclpy
-    from rov_sim.bag_play import BagPlayer, PlayOptions
-    from rov_sim.bagio import BagReader
+    from rov_bag_tools.bag_play import BagPlayer, PlayOptions
+    from rov_bag_tools.bagio import BagReader
     node = rclpy.create_node('bench_replay_counter_in')
     counter = Counter(node, topics)
     stop, thread = spin_in_thread(node)
@@ -103,7 +103,7 @@ def bench_in_process(bag: Path, rate: float, topics: dict[str, str], total: int)
 
 
 def bench_read(bag: Path) -> None:
-    from rov_sim.bagio import BagReader
+    from rov_bag_tools.bagio import BagReader
     start = time.perf_counter()
     with BagReader(bag) as reader:
         count = sum(1 for _ in reader.messages())
@@ -122,7 +122,7 @@ def main() -> None:
     args = parser.parse_args()
 
     import rclpy
-    from rov_sim.bagio import BagReader
+    from rov_bag_tools.bagio import BagReader
     with BagReader(args.bag) as reader:
         topics = {name: info.msgtype for name, info in reader.topics.items()}
         total = reader.message_count

@@ -17,7 +17,8 @@ import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
-PACKAGES = ['rov_teleop_perception', 'rov_teleop_mapping', 'rov_mavlink_bridge', 'rov_sim']
+PACKAGES = ['rov_teleop_perception', 'rov_teleop_mapping', 'rov_mavlink_bridge', 'rov_sim',
+            'rov_common', 'rov_bag_tools', 'rov_teleop_bringup']
 SUBST = re.compile(r'\$\(find-pkg-share ([A-Za-z0-9_]+)\)')
 VAR = re.compile(r'\$\(var ([A-Za-z0-9_]+)\)')
 
@@ -106,7 +107,8 @@ def test_launch_files_name_existing_executables_and_parameter_files():
                 f'{launch_file.name}: missing included file {include.get("file")}'
 
 
-@pytest.mark.parametrize('package', PACKAGES)
+@pytest.mark.parametrize('package', [p for p in PACKAGES
+                                     if (REPO / 'src' / p / 'config').is_dir()])
 def test_parameter_files_are_ros_parameter_yaml(package):
     checked = 0
     for config in (Path(get_package_share_directory(package)) / 'config').glob('*.yaml'):

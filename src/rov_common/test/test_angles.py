@@ -1,7 +1,6 @@
 import math
 
 import pytest
-
 from rov_common.angles import (
     euler_from_quaternion,
     quaternion_from_euler,

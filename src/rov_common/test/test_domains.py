@@ -1,7 +1,6 @@
 import socket
 
 import pytest
-
 from rov_common.domains import DOMAIN_GAIN, domain_in_use, lease_free_domain, PORT_BASE
 
 pytestmark = [pytest.mark.unit, pytest.mark.timeout(20)]

@@ -6,7 +6,6 @@ import sys
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-
 from rov_common.params import matrix_rule, NodeParameters, Param, ParameterError
 
 pytestmark = [pytest.mark.node, pytest.mark.timeout(30)]

@@ -16,7 +16,8 @@ import sys
 import threading
 import time
 
-from rov_sim.chain import free_port
+from rov_common.processes import free_port
+
 from rov_sim.config import load_yaml, make_config, SPECS
 from rov_sim.gcs import Gcs, mavutil
 from rov_sim.sim_server import SimServer

@@ -2,7 +2,7 @@
 import json
 import subprocess
 
-from rov_sim.chain import executable
+from rov_common.processes import executable
 
 
 def test_sim_demo_delivers_the_object_and_writes_plot_and_summary(tmp_path):

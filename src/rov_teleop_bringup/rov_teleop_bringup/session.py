@@ -19,8 +19,7 @@ import shutil
 import sys
 
 import numpy as np
-
-from rov_sim.bagio import BagError, BagWriter, jazzy_typestore, SENSOR_QOS
+from rov_bag_tools.bagio import BagError, BagWriter, jazzy_typestore, SENSOR_QOS
 
 # 2026-01-01T12:00:00Z: a fixed epoch keeps the bag byte for byte reproducible.
 EPOCH_NS = 1_767_268_800 * 10**9
@@ -420,7 +419,7 @@ def main(args: list[str] | None = None) -> int:
                            joy_rate=cli.joy_rate)
     try:
         if cli.from_video:
-            from rov_sim.video_session import write_video_session
+            from rov_teleop_bringup.video_session import write_video_session
             counts = write_video_session(cli.from_video, cli.out, quality=cli.jpeg_quality,
                                          max_side=cli.max_side, config=config,
                                          force=cli.force)

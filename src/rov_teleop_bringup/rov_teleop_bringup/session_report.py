@@ -13,7 +13,7 @@ from typing import Any
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 
-from rov_sim.golden import EXTRACTORS, load_series, Series
+from rov_teleop_bringup.golden import EXTRACTORS, load_series, Series
 
 
 @dataclass

@@ -6,7 +6,7 @@ Both ways of running are covered: every node in its own process (through the Cha
 API the regression command uses), and all nodes composed in one process (through the
 main job's own executable, as README's first command runs it).
 Re-bless after an intended change (see bags/README.md):
-    tools/ros2run rov_sim chain_regress --golden bags/operator_session_golden --bless
+    tools/ros2run rov_teleop_bringup chain_regress --golden bags/operator_session_golden --bless
 """
 import json
 from pathlib import Path
@@ -14,12 +14,14 @@ import subprocess
 
 from ament_index_python.packages import get_package_share_directory
 import pytest
-from rov_sim.chain import ChainConfig, ChainRun, executable
-from rov_sim.golden import compare, load_series, report
-from rov_sim.session_report import summarise, World
+from rov_common.processes import executable
+from rov_teleop_bringup.chain import ChainConfig, ChainRun
+from rov_teleop_bringup.golden import compare, load_series, report
+from rov_teleop_bringup.session_report import summarise, World
 
 REPO = Path(__file__).resolve().parents[3]
 SESSION = REPO / 'bags' / 'operator_session'
+DEMO = executable('rov_teleop_bringup', 'teleop_demo')
 GOLDEN = REPO / 'bags' / 'operator_session_golden'
 
 
@@ -44,7 +46,7 @@ def test_session_through_separate_processes_matches_golden(tmp_path):
 
 def test_main_job_composed_in_one_process_matches_golden(tmp_path):
     out = tmp_path / 'demo'
-    proc = subprocess.run([executable('rov_sim', 'teleop_demo'), '--composed',
+    proc = subprocess.run([executable('rov_teleop_bringup', 'teleop_demo'), '--composed',
                            '--session', str(SESSION), '--out', str(out)],
                           capture_output=True, text=True, timeout=400)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -70,14 +72,14 @@ def test_main_job_against_a_vehicle_it_does_not_start(tmp_path, free_port):
     # here sim_server without ROS, as ArduSub SITL would be; positions then come from
     # the vehicle's own telemetry through the bridge.
     port = free_port('tcp')
-    world = Path(get_package_share_directory('rov_sim')) / 'config' / \
+    world = Path(get_package_share_directory('rov_teleop_bringup')) / 'config' / \
         'operator_session_world.yaml'
     vehicle = subprocess.Popen([executable('rov_sim', 'sim_server'), '--tcp-port', str(port),
                                 '--config', str(world)], stdout=subprocess.PIPE, text=True)
     try:
         assert 'sim ready' in vehicle.stdout.readline()
         out = tmp_path / 'demo'
-        proc = subprocess.run([executable('rov_sim', 'teleop_demo'), '--session', str(SESSION),
+        proc = subprocess.run([DEMO, '--session', str(SESSION),
                                '--connection', f'tcp:127.0.0.1:{port}', '--out', str(out)],
                               capture_output=True, text=True, timeout=400)
     finally:
@@ -95,7 +97,7 @@ def test_main_job_on_the_real_video(tmp_path, shared_data):
     # the bundled session.
     video = shared_data / 'hand_videos' / 'coderenko007_hand.mp4'
     out = tmp_path / 'video'
-    proc = subprocess.run([executable('rov_sim', 'teleop_demo'), '--session', str(SESSION),
+    proc = subprocess.run([DEMO, '--session', str(SESSION),
                            '--video', str(video), '--out', str(out)],
                           capture_output=True, text=True, timeout=400)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -119,13 +121,13 @@ def test_main_job_on_an_image_session_bag_matches_the_perception_core(tmp_path, 
     # on the same video, frame by frame.
     video = shared_data / 'hand_videos' / 'coderenko007_hand.mp4'
     session = tmp_path / 'image_session'
-    made = subprocess.run([executable('rov_sim', 'session_generate'), '--from-video',
+    made = subprocess.run([executable('rov_teleop_bringup', 'session_generate'), '--from-video',
                            str(video), '--out', str(session)],
                           capture_output=True, text=True, timeout=120)
     assert made.returncode == 0, made.stderr
     assert '/image_raw/compressed 493' in made.stdout
     out = tmp_path / 'demo'
-    proc = subprocess.run([executable('rov_sim', 'teleop_demo'), '--session', str(session),
+    proc = subprocess.run([DEMO, '--session', str(session),
                            '--out', str(out)], capture_output=True, text=True, timeout=400)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert (out / 'logs' / 'landmark_node.log').is_file(), 'the landmark node did not run'

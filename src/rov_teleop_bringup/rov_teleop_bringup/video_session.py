@@ -16,9 +16,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from rov_bag_tools.bagio import BagError, BagWriter, SENSOR_QOS
 
-from rov_sim.bagio import BagError, BagWriter, SENSOR_QOS
-from rov_sim.session import (
+from rov_teleop_bringup.session import (
     clear_output,
     EPOCH_NS,
     pulse,

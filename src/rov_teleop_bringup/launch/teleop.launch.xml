@@ -1,6 +1,6 @@
 <launch>
   <!-- The whole teleoperation chain. Against the simulator by default; for a vehicle:
-       ros2 launch rov_sim teleop.launch.xml use_sim:=false connection:=udpin:0.0.0.0:14550 -->
+       ros2 launch rov_teleop_bringup teleop.launch.xml use_sim:=false connection:=udpin:0.0.0.0:14550 -->
   <arg name="use_sim" default="true" description="start rov_sim as the vehicle"/>
   <arg name="connection" default="tcp:127.0.0.1:5760"
        description="MAVLink URL of the vehicle (pymavlink or mavros style)"/>
@@ -10,7 +10,11 @@
   <node pkg="rov_sim" exec="sim_node" name="sim_node" if="$(var use_sim)">
     <param from="$(find-pkg-share rov_sim)/config/sim.yaml"/>
   </node>
-  <node pkg="rov_mavlink_bridge" exec="bridge_node" name="mavlink_bridge">
+  <!-- The bridge is the one node that must never stay down: a respawned bridge takes the
+       vehicle's mode and arming from its heartbeat, and ArduSub's pilot-input failsafe holds
+       the vehicle neutral meanwhile. -->
+  <node pkg="rov_mavlink_bridge" exec="bridge_node" name="mavlink_bridge" respawn="true"
+        respawn_delay="1.0">
     <param from="$(find-pkg-share rov_mavlink_bridge)/config/bridge.yaml"/>
     <param name="connection" value="$(var connection)"/>
   </node>

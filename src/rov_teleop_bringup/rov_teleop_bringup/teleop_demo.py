@@ -10,15 +10,21 @@ import json
 from pathlib import Path
 import sys
 
-from rov_sim.chain import ChainConfig, ChainError, ChainRun, default_session, stderr_progress
-from rov_sim.session_report import plot, summarise, World
+from rov_teleop_bringup.chain import (
+    ChainConfig,
+    ChainError,
+    ChainRun,
+    default_session,
+    stderr_progress,
+)
+from rov_teleop_bringup.session_report import plot, summarise, World
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog='teleop_demo',
         description='Drive the ROV through the whole chain from a recorded operator session '
-                    '(default: the session bundled with rov_sim), then print a summary and '
+                    '(default: the bundled session), then print a summary and '
                     'write plots.')
     parser.add_argument('--session', type=Path, default=None,
                         help='operator session bag (default: the bundled operator_session)')

@@ -23,7 +23,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-from rov_sim.bagio import (
+from rov_bag_tools.bagio import (
     BagError,
     BagWriter,
     import_message_type,

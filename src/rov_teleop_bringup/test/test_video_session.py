@@ -4,8 +4,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from rov_sim.bagio import BagError, BagReader, jazzy_typestore
-from rov_sim.video_session import IMAGE_TOPIC, write_video_session
+from rov_bag_tools.bagio import BagError, BagReader, jazzy_typestore
+from rov_teleop_bringup.video_session import IMAGE_TOPIC, write_video_session
 
 
 def make_video(path: Path, frames: int = 45, fps: float = 15.0, size=(320, 800)) -> Path:

@@ -20,7 +20,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
-from rov_sim.bagio import (
+from rov_bag_tools.bagio import (
     BagError,
     BagReader,
     import_message_type,

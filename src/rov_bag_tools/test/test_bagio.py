@@ -3,7 +3,7 @@ from pathlib import Path
 import shutil
 
 import pytest
-from rov_sim.bagio import (
+from rov_bag_tools.bagio import (
     BagError,
     BagReader,
     BagWriter,

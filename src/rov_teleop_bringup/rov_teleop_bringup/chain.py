@@ -9,16 +9,14 @@ comparison and the run summary read.
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 import functools
-import os
 from pathlib import Path
 import shutil
-import signal
-import socket
 import subprocess
 import sys
 import time
 
-from ament_index_python.packages import get_package_prefix, get_package_share_directory
+from ament_index_python.packages import get_package_share_directory
+from rov_common.processes import executable, free_port, Process
 import yaml
 
 # What a run records: the session's inputs (to align on), every command, what the
@@ -50,14 +48,9 @@ NODE_START_TIMEOUT = 60.0
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 
 
-def executable(package: str, name: str) -> str:
-    """Resolve an installed executable as `ros2 run` resolves it."""
-    return os.path.join(get_package_prefix(package), 'lib', package, name)
-
-
 def default_session() -> Path:
-    """Return the session bundled with rov_sim (installed from the repository bags/)."""
-    return Path(get_package_share_directory('rov_sim')) / 'bags' / 'operator_session'
+    """Return the bundled session (installed from the repository bags/ with the bringup)."""
+    return Path(get_package_share_directory('rov_teleop_bringup')) / 'bags' / 'operator_session'
 
 
 def config_file(node: str) -> Path:
@@ -68,13 +61,14 @@ def config_file(node: str) -> Path:
 
 def world_for(session: Path) -> Path | None:
     """Return the simulator world a session was scripted in (config/<session>_world.yaml)."""
-    path = Path(get_package_share_directory('rov_sim')) / 'config' / f'{session.name}_world.yaml'
+    path = Path(get_package_share_directory('rov_teleop_bringup')) / 'config' / \
+        f'{session.name}_world.yaml'
     return path if path.is_file() else None
 
 
 def played_topics(session: Path, topics: Sequence[str] | None = None) -> dict[str, str]:
     """Return {topic: message type} of what is played from a session bag."""
-    from rov_sim.bagio import BagError, BagReader
+    from rov_bag_tools.bagio import BagError, BagReader
     try:
         with BagReader(session) as reader:
             found = {name: info.msgtype for name, info in reader.topics.items()}
@@ -94,13 +88,6 @@ def subscribers_to_wait_for(topic: str) -> int:
     """
     return 1 + (topic in RECORDED_TOPICS)
 
-
-def free_port(kind: str = 'tcp') -> int:
-    """Return a loopback port nothing listens on now, for 'tcp' or 'udp'."""
-    sock_type = socket.SOCK_DGRAM if kind == 'udp' else socket.SOCK_STREAM
-    with socket.socket(socket.AF_INET, sock_type) as sock:
-        sock.bind(('127.0.0.1', 0))
-        return sock.getsockname()[1]
 
 
 @dataclass
@@ -125,42 +112,6 @@ class ChainConfig:
     play_topics: list[str] | None = None
     extra_params: dict[str, dict[str, object]] = field(default_factory=dict)
     quiet: bool = True
-
-
-class Process:
-    """A child process whose output goes to a log file; stopped with SIGINT like Ctrl-C."""
-
-    def __init__(self, name: str, argv: Sequence[str], log_path: Path,
-                 env: dict[str, str] | None = None) -> None:
-        self.name = name
-        self.log_path = log_path
-        self._log = open(log_path, 'wb')
-        self.proc = subprocess.Popen(list(argv), stdout=self._log, stderr=subprocess.STDOUT,
-                                     env={**os.environ, **(env or {})},
-                                     start_new_session=True)
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def stop(self, timeout: float = 10.0) -> int:
-        """SIGINT, then SIGKILL if it does not end in time; returns the exit code."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait()
-        self._log.close()
-        return self.proc.returncode
-
-    def output(self) -> str:
-        if not self._log.closed:
-            self._log.flush()
-        return self.log_path.read_text(errors='replace')
-
-    def tail(self, chars: int = 3000) -> str:
-        return self.output()[-chars:]
 
 
 class ChainError(RuntimeError):
@@ -237,7 +188,7 @@ class ChainRun:
         for path in files:
             ros += ['--params-file', str(path)]
         if self.config.composed:
-            argv = [executable('rov_sim', 'teleop_composed')]
+            argv = [executable('rov_teleop_bringup', 'teleop_composed')]
             if SIM not in params:
                 argv.append('--no-sim')
             if 'landmark_node' in params:
@@ -260,7 +211,7 @@ class ChainRun:
     # -- vehicle ----------------------------------------------------------------------
     def prepare_vehicle(self) -> None:
         """Wait for the bridge to see the vehicle, then arm it and set the mode."""
-        from rov_sim.chain_client import VehicleClient
+        from rov_teleop_bringup.chain_client import VehicleClient
         with VehicleClient(BRIDGE) as client:
             deadline = time.monotonic() + NODE_START_TIMEOUT
             while not client.connected():
@@ -291,13 +242,14 @@ class ChainRun:
             self.progress('starting nodes' + (' (composed)' if cfg.composed else ''))
             self.start_nodes()
             recorder = Process('bag_record', [
-                executable('rov_sim', 'bag_record'), '--out', str(self.bag_path),
+                executable('rov_bag_tools', 'bag_record'), '--out', str(self.bag_path),
                 '--topics', *RECORDED_TOPICS], self.log_dir / 'bag_record.log')
             self.processes.append(recorder)
             self.prepare_vehicle()
             self.progress(f'playing {cfg.session.name} at rate {cfg.rate}')
             player = subprocess.run(
-                [executable('rov_sim', 'bag_play'), str(cfg.session), '--rate', str(cfg.rate),
+                [executable('rov_bag_tools', 'bag_play'), str(cfg.session),
+                 '--rate', str(cfg.rate),
                  '--restamp', '--wait-timeout', str(NODE_START_TIMEOUT),
                  *(['--wait-for', *(f'{t}={subscribers_to_wait_for(t)}' for t in self.played)]
                    if self.played else []),

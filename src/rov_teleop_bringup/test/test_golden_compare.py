@@ -1,7 +1,7 @@
 """The golden comparison core: what counts as the same behaviour, and how it reports."""
 import copy
 
-from rov_sim.golden import compare, report, Series, Tolerances
+from rov_teleop_bringup.golden import compare, report, Series, Tolerances
 
 
 def stamped(values, dt=0.033):

@@ -6,8 +6,9 @@ import subprocess
 
 import numpy as np
 import pytest
-from rov_sim.bagio import BagReader, jazzy_typestore
-from rov_sim.session import (
+from rov_bag_tools.bagio import BagReader, jazzy_typestore
+from rov_common.processes import executable
+from rov_teleop_bringup.session import (
     hand_model,
     mapping_defaults,
     quaternion,
@@ -165,8 +166,7 @@ def test_joy_indices_follow_the_mapping_config(tmp_path):
 
 
 def test_session_generate_executable(tmp_path):
-    from ament_index_python.packages import get_package_prefix
-    exe = Path(get_package_prefix('rov_sim')) / 'lib' / 'rov_sim' / 'session_generate'
+    exe = executable('rov_teleop_bringup', 'session_generate')
     out = tmp_path / 'operator_session'
     done = subprocess.run([str(exe), '--out', str(out)], capture_output=True, text=True,
                           timeout=120)

@@ -7,8 +7,14 @@ import argparse
 from pathlib import Path
 import sys
 
-from rov_sim.chain import ChainConfig, ChainError, ChainRun, default_session, stderr_progress
-from rov_sim.golden import compare, load_series, report, write_golden
+from rov_teleop_bringup.chain import (
+    ChainConfig,
+    ChainError,
+    ChainRun,
+    default_session,
+    stderr_progress,
+)
+from rov_teleop_bringup.golden import compare, load_series, report, write_golden
 
 
 def main(args: list[str] | None = None) -> None:

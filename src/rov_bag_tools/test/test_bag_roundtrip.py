@@ -9,7 +9,7 @@ import rclpy
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
-from rov_sim.bagio import BagReader, BagWriter, RELIABLE_QOS
+from rov_bag_tools.bagio import BagReader, BagWriter, RELIABLE_QOS
 from sensor_msgs.msg import Joy
 from std_msgs.msg import String
 
@@ -69,7 +69,7 @@ def record_session(node, ros_process, out: Path, storage: str, chat: str, joy: s
     """Publish `count` messages on two topics while bag_record records them."""
     chat_pub = node.create_publisher(String, chat, RELIABLE)
     joy_pub = node.create_publisher(Joy, joy, qos_profile_sensor_data)
-    rec = ros_process('rov_sim', 'bag_record', chat, joy, '-o', str(out), '-s', storage,
+    rec = ros_process('rov_bag_tools', 'bag_record', chat, joy, '-o', str(out), '-s', storage,
                       '--discovery-period', '0.2')
     assert wait_for(lambda: chat_pub.get_subscription_count() >= 1
                     and joy_pub.get_subscription_count() >= 1, 30.0, node), log(rec)
@@ -116,7 +116,7 @@ def test_record_then_replay_at_rate_1_and_10(rclpy_init, ros_process, tmp_path, 
     spans = {}
     for rate in (1.0, 10.0):
         collector.got.clear()
-        play = ros_process('rov_sim', 'bag_play', str(out), '--rate', str(rate),
+        play = ros_process('rov_bag_tools', 'bag_play', str(out), '--rate', str(rate),
                            '--wait-subscribers', '1', '--no-progress')
         assert wait_for(lambda p=play: not p.alive(), 60.0, node), log(play)
         # Take what is still queued in this process's executor.
@@ -151,7 +151,8 @@ def test_remap_topics_filter_and_start_offset(rclpy_init, ros_process, feature_b
     node = rclpy.create_node('features')
     collector = Collector(node, {'/feat/moved': (String, RELIABLE),
                                  '/feat/b': (String, RELIABLE)})
-    play = ros_process('rov_sim', 'bag_play', str(feature_bag), '--remap', 'feat/a:=/feat/moved',
+    play = ros_process('rov_bag_tools', 'bag_play', str(feature_bag),
+                       '--remap', 'feat/a:=/feat/moved',
                        '--topics', '/feat/a', '--start-offset', '1.0', '--rate', '4',
                        '--wait-subscribers', '1', '--no-progress')
     assert wait_for(lambda: not play.alive(), 60.0, node), log(play)
@@ -168,7 +169,7 @@ def test_loop_and_clock(rclpy_init, ros_process, feature_bag):
     clocks = []
     node.create_subscription(Clock, '/clock', lambda m: clocks.append(
         m.clock.sec * 10**9 + m.clock.nanosec), 10)
-    play = ros_process('rov_sim', 'bag_play', str(feature_bag), '--loop', '--rate', '5',
+    play = ros_process('rov_bag_tools', 'bag_play', str(feature_bag), '--loop', '--rate', '5',
                        '--clock', '50', '--topics', '/feat/a', '--wait-subscribers', '1',
                        '--no-progress')
     assert wait_for(lambda: len(collector.of('/feat/a')) >= 45, 60.0, node), log(play)
@@ -200,7 +201,7 @@ def test_killed_recorder_leaves_readable_data(rclpy_init, ros_process, tmp_path,
                 for m in reader.messages([chat])] == sent[chat]
     if sig == signal.SIGKILL:
         collector = Collector(node, {chat: (String, RELIABLE)})
-        play = ros_process('rov_sim', 'bag_play', str(out), '--topics', chat, '--rate', '20',
+        play = ros_process('rov_bag_tools', 'bag_play', str(out), '--topics', chat, '--rate', '20',
                            '--wait-subscribers', '1', '--no-progress')
         assert wait_for(lambda: not play.alive(), 60.0, node), log(play)
         wait_for(lambda: len(collector.got) >= len(sent[chat]), 5.0, node)
@@ -225,7 +226,8 @@ def test_restamp_makes_a_recorded_session_look_live(rclpy_init, ros_process, tmp
     node = rclpy.create_node('restamp')
     collector = Collector(node, {'/head/pose': (PoseStamped, RELIABLE)})
     before = node.get_clock().now().nanoseconds
-    play = ros_process('rov_sim', 'bag_play', str(bag), '--restamp', '--wait-subscribers', '1',
+    play = ros_process('rov_bag_tools', 'bag_play', str(bag), '--restamp',
+                       '--wait-subscribers', '1',
                        '--no-progress')
     assert wait_for(lambda: len(collector.of('/head/pose')) == 10, 30.0, node), log(play)
     assert play.stop() == 0, log(play)

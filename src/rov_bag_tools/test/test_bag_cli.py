@@ -6,12 +6,12 @@ from ament_index_python.packages import get_package_prefix
 import pytest
 from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import StoragePlugin
-from rov_sim.bagio import BagWriter, jazzy_typestore, RELIABLE_QOS, to_rosbags_qos
+from rov_bag_tools.bagio import BagWriter, jazzy_typestore, RELIABLE_QOS, to_rosbags_qos
 import yaml
 
 
 def run(executable: str, *args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
-    exe = Path(get_package_prefix('rov_sim')) / 'lib' / 'rov_sim' / executable
+    exe = Path(get_package_prefix('rov_bag_tools')) / 'lib' / 'rov_bag_tools' / executable
     return subprocess.run([str(exe), *args], capture_output=True, text=True, timeout=timeout)
 
 
@@ -26,7 +26,7 @@ def good_bag(path: Path, count: int = 50) -> Path:
     return path
 
 
-@pytest.mark.parametrize('executable', ['bag_record', 'bag_play', 'session_generate'])
+@pytest.mark.parametrize('executable', ['bag_record', 'bag_play'])
 def test_help_answers_quickly(executable):
     done = run(executable, '--help', timeout=60.0)
     assert done.returncode == 0, done.stderr

@@ -412,7 +412,7 @@ def write_golden(run_bag: Path, golden: Path, reference_topic: str = 'head/pose'
     """
     import shutil
 
-    from rov_sim.bagio import BagReader, BagWriter
+    from rov_bag_tools.bagio import BagReader, BagWriter
     if golden.exists():
         shutil.rmtree(golden)
     written = 0

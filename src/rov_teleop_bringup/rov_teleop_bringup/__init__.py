@@ -1,0 +1,1 @@
+"""Bring-up of the teleoperation chain: runner, main job, sessions, golden regression."""
