@@ -39,24 +39,31 @@ def intuitive_gain(a_min: Sequence[float], a_max: Sequence[float],
     return np.diag(u_half / a_half)
 
 
-def check_box(lo: Sequence[float], hi: Sequence[float], name: str) -> str | None:
-    """Return why (lo, hi) is not a valid 5-D box, or None when it is."""
+def check_box(lo: Sequence[float], hi: Sequence[float], lo_name: str = 'min',
+              hi_name: str = 'max') -> str | None:
+    """Return why (lo, hi) is not a valid 5-D box, or None when it is.
+
+    The names are those the caller knows the bounds by (the node's parameter names), so
+    that the reason points at what to fix.
+    """
     if len(lo) != DIM or len(hi) != DIM:
-        return f'{name}: need {DIM} min and {DIM} max values, got {len(lo)} and {len(hi)}'
+        return (f'{lo_name} and {hi_name} need {DIM} values each, got {len(lo)} and '
+                f'{len(hi)}')
     for i, (low, high) in enumerate(zip(lo, hi, strict=True)):
         if not (math.isfinite(low) and math.isfinite(high)):
-            return f'{name}[{i}]: bounds must be finite, got [{low}, {high}]'
+            return f'{lo_name}[{i}] and {hi_name}[{i}] must be finite, got {low}, {high}'
         if not low < high:
-            return f'{name}[{i}]: min must be below max, got [{low}, {high}]'
+            return f'{lo_name}[{i}] = {low:g} must be below {hi_name}[{i}] = {high:g}'
     return None
 
 
 def check_gain(values: Sequence[float]) -> str | None:
     """Return why a row-major G is not acceptable (25 finite doubles), or None."""
     if len(values) != DIM * DIM:
-        return f'G needs {DIM * DIM} values (row-major 5x5), got {len(values)}'
+        return (f'gain (G) must hold {DIM}x{DIM} = {DIM * DIM} numbers (row-major), '
+                f'not {len(values)}')
     if not all(math.isfinite(v) for v in values):
-        return 'G must be finite'
+        return 'gain (G) must hold finite numbers only'
     return None
 
 
@@ -68,8 +75,9 @@ class LinearMap:
                  u_min: Sequence[float] = DEFAULT_U_MIN,
                  u_max: Sequence[float] = DEFAULT_U_MAX) -> None:
         g = np.asarray(gain, dtype=float).reshape(-1)
-        for reason in (check_gain(list(g)), check_box(list(a_min), list(a_max), 'A'),
-                       check_box(list(u_min), list(u_max), 'U')):
+        for reason in (check_gain(list(g)),
+                       check_box(list(a_min), list(a_max), 'a_min', 'a_max'),
+                       check_box(list(u_min), list(u_max), 'u_min', 'u_max')):
             if reason:
                 raise ValueError(reason)
         self.gain = g.reshape(DIM, DIM)
@@ -148,36 +156,3 @@ class ChannelFilter:
         max_step = self.rate_limit * dt
         self.value += min(max(self._smoothed - self.value, -max_step), max_step)
         return self.value
-
-
-def quaternion_to_pitch_yaw(x: float, y: float, z: float, w: float) -> tuple[float, float]:
-    """Return (pitch, yaw) in rad, ZYX (yaw-pitch-roll) convention, REP 103."""
-    sinp = 2.0 * (w * y - z * x)
-    pitch = math.asin(max(-1.0, min(1.0, sinp)))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return pitch, yaw
-
-
-def quaternion_multiply(q1: Sequence[float], q2: Sequence[float]) -> tuple[float, ...]:
-    """Hamilton product q1 * q2, quaternions as (x, y, z, w)."""
-    x1, y1, z1, w1 = q1
-    x2, y2, z2, w2 = q2
-    return (w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2)
-
-
-def valid_unit_quaternion(q: Sequence[float], tol: float = 0.1) -> tuple[float, ...] | None:
-    """Return q normalised, or None for a non-finite or non-unit one ("no face")."""
-    if not all(math.isfinite(c) for c in q):
-        return None
-    norm = math.sqrt(sum(c * c for c in q))
-    if abs(norm - 1.0) > tol:
-        return None
-    return tuple(c / norm for c in q)
-
-
-def wrap_angle(angle: float) -> float:
-    """Wrap to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi

@@ -10,6 +10,12 @@ from dataclasses import dataclass, field
 import math
 
 import numpy as np
+from rov_common.angles import (
+    euler_from_quaternion,
+    quaternion_multiply,
+    unit_quaternion,
+    wrap_angle,
+)
 
 from rov_teleop_mapping.action_map import (
     ChannelFilter,
@@ -26,11 +32,7 @@ from rov_teleop_mapping.action_map import (
     GRIPPER,
     intuitive_gain,
     LinearMap,
-    quaternion_multiply,
-    quaternion_to_pitch_yaw,
     TILT,
-    valid_unit_quaternion,
-    wrap_angle,
     YAW,
 )
 
@@ -83,8 +85,8 @@ class MappingConfig:
 
     def validate(self) -> str | None:
         """Return why this configuration is unusable, or None."""
-        for reason in (check_gain(self.gain), check_box(self.a_min, self.a_max, 'A'),
-                       check_box(self.u_min, self.u_max, 'U')):
+        for reason in (check_gain(self.gain), check_box(self.a_min, self.a_max, 'a_min', 'a_max'),
+                       check_box(self.u_min, self.u_max, 'u_min', 'u_max')):
             if reason:
                 return reason
         for name in ('dead_band', 'tau', 'rate_limit'):
@@ -95,7 +97,8 @@ class MappingConfig:
             return 'dead_band values must be >= 0'
         for i, width in enumerate(self.dead_band):
             if width >= min(self.a_max[i], -self.a_min[i]) and self.a_min[i] < 0 < self.a_max[i]:
-                return f'dead_band[{i}] = {width} swallows the whole operator range'
+                return (f'dead_band[{i}] = {width:g} swallows the whole operator range '
+                        f'[a_min[{i}], a_max[{i}]] = [{self.a_min[i]:g}, {self.a_max[i]:g}]')
         if any(v <= 0.0 for v in self.tau):
             return 'tau (time constants) must be > 0 s'
         if any(v <= 0.0 for v in self.rate_limit):
@@ -108,7 +111,8 @@ class MappingConfig:
                 return f'{name} must be finite and > 0, got {value}'
         if not (math.isfinite(self.initial_depth) and 0.0 <= self.initial_depth
                 <= self.max_depth):
-            return 'initial_depth must lie in [0, max_depth]'
+            return (f'initial_depth = {self.initial_depth:g} must lie in [0, max_depth] = '
+                    f'[0, {self.max_depth:g}]')
         if self.yaw_mode not in YAW_MODES:
             return f'yaw_mode must be one of {YAW_MODES}, got {self.yaw_mode!r}'
         if self.axis_forward < 0 or self.axis_depth < 0:
@@ -209,7 +213,7 @@ class MappingCore:
 
     def set_head(self, q: Sequence[float], stamp_ns: int, now: float) -> bool:
         """Head orientation (x, y, z, w). A non-unit or non-finite one means "no face"."""
-        unit = valid_unit_quaternion(q, self.config.quaternion_tolerance)
+        unit = unit_quaternion(q, self.config.quaternion_tolerance)
         if unit is None:
             self._sources[HEAD].clear()
             self._head_q = None
@@ -284,7 +288,7 @@ class MappingCore:
         x, y, z, w = self._head_q
         self._neutral_inv = (-x, -y, -z, w)
         self._heading_ref = None
-        pitch, yaw = quaternion_to_pitch_yaw(*self._head_q)
+        _, pitch, yaw = euler_from_quaternion(*self._head_q)
         return True, f'neutral head pose: pitch {pitch:.3f} rad, yaw {yaw:.3f} rad'
 
     def toggle_yaw_mode(self) -> str:
@@ -298,12 +302,28 @@ class MappingCore:
         """Head (pitch, yaw) relative to neutral, REP 103, or None with no face."""
         if self._head_q is None:
             return None
-        return quaternion_to_pitch_yaw(*quaternion_multiply(self._neutral_inv, self._head_q))
+        _, pitch, yaw = euler_from_quaternion(*quaternion_multiply(self._neutral_inv,
+                                                                   self._head_q))
+        return pitch, yaw
 
     def fresh(self, now: float) -> dict[str, bool]:
         c = self.config
         timeouts = {HEAD: c.head_timeout, JOY: c.joy_timeout, HAND: c.hand_timeout}
         return {name: src.fresh(now, timeouts[name]) for name, src in self._sources.items()}
+
+    def next_expiry(self, now: float) -> float | None:
+        """Return when (s) the first input that is fresh at `now` goes stale, or None.
+
+        The node wakes up then, so that a lost input turns its outputs neutral at that
+        moment, not at whatever step comes next.
+        """
+        c = self.config
+        deadlines = [src.received + timeout for src, timeout in (
+            (self._sources[HEAD], c.head_timeout), (self._sources[JOY], c.joy_timeout),
+            (self._sources[HAND], c.hand_timeout),
+            (self._odom, c.odom_timeout if self.yaw_mode == 'heading' else None))
+            if timeout is not None and src.fresh(now, timeout)]
+        return min(deadlines, default=None)
 
     def step(self, now: float) -> Command:
         """Advance filters to time now (s) and return the command."""

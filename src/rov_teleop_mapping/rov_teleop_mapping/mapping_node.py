@@ -1,94 +1,147 @@
-"""ROS 2 node around MappingCore: head pose, hand state and joy in; vehicle commands out."""
+"""ROS 2 node around MappingCore: head pose, hand state and joy in; vehicle commands out.
+
+The command stream runs at `rate`. A new head pose goes out at once (the camera frame
+behind it should reach the vehicle without waiting for a tick), but never sooner than
+`min_interval` after the previous command; hand state and joy are taken in at every
+message and go out with the next command. A command that turns an output neutral (the
+dead-man released, an input lost or stale) goes out at once, whatever the schedule.
+"""
 from __future__ import annotations
 
 import argparse
-from dataclasses import fields, replace
+from dataclasses import fields
 import math
 import sys
+from typing import Any
 
 from geometry_msgs.msg import PointStamped, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
-    SetParametersResult,
-)
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
+from rov_common.angles import yaw_from_quaternion
+from rov_common.params import NodeParameters, Param, run_node
+from rov_common.qos import COMMANDS, LATCHED, SENSOR
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from rov_teleop_mapping.action_map import quaternion_to_pitch_yaw
-from rov_teleop_mapping.mapping_core import Command, MappingConfig, MappingCore
+from rov_teleop_mapping.action_map import DIM
+from rov_teleop_mapping.mapping_core import Command, MappingConfig, MappingCore, YAW_MODES
 
-_D = ParameterType
-# name: (type, description, range or None). Defaults come from MappingConfig.
-_CORE_PARAMS: dict[str, tuple[int, str, tuple | None]] = {
-    'gain': (_D.PARAMETER_DOUBLE_ARRAY, 'G, 25 doubles row-major: rows u (tilt, yaw, v_r, '
-             'u_z, gripper), columns a (pitch, yaw, v_o, a_z, hand); units of u per unit of a',
-             None),
-    'a_min': (_D.PARAMETER_DOUBLE_ARRAY, 'operator box minimum: head pitch rad (+ up), head '
-              'yaw rad (+ left), forward stick, depth stick, hand openness - 0.5', None),
-    'a_max': (_D.PARAMETER_DOUBLE_ARRAY, 'operator box maximum (units as a_min)', None),
-    'u_min': (_D.PARAMETER_DOUBLE_ARRAY, 'robot box minimum: camera tilt rad (+ up), yaw '
-              'rate rad/s (+ left), forward m/s, vertical rate m/s (+ up), gripper -1..1', None),
-    'u_max': (_D.PARAMETER_DOUBLE_ARRAY, 'robot box maximum (units as u_min)', None),
-    'dead_band': (_D.PARAMETER_DOUBLE_ARRAY, 'dead band per operator action, its units', None),
-    'tau': (_D.PARAMETER_DOUBLE_ARRAY, 'low-pass time constant per robot action, s (> 0)',
-            None),
-    'rate_limit': (_D.PARAMETER_DOUBLE_ARRAY, 'rate limit per robot action, units of u per s',
-                   None),
-    'head_timeout': (_D.PARAMETER_DOUBLE, 'head pose older than this (s) counts as no face',
-                     (0.01, 10.0)),
-    'hand_timeout': (_D.PARAMETER_DOUBLE, 'hand state older than this (s): gripper stops',
-                     (0.01, 10.0)),
-    'joy_timeout': (_D.PARAMETER_DOUBLE, 'joy older than this (s): disengaged', (0.01, 10.0)),
-    'odom_timeout': (_D.PARAMETER_DOUBLE, 'odom older than this (s): no heading control',
-                     (0.01, 10.0)),
-    'depth_timeout': (_D.PARAMETER_DOUBLE, 'measured depth older than this (s) is ignored',
-                      (0.01, 10.0)),
-    'axis_forward': (_D.PARAMETER_INTEGER, 'joy axis index for forward velocity', (0, 63)),
-    'axis_depth': (_D.PARAMETER_INTEGER, 'joy axis index for vertical rate (+ rises)', (0, 63)),
-    'scale_forward': (_D.PARAMETER_DOUBLE, 'forward axis scale and sign', (-10.0, 10.0)),
-    'scale_depth': (_D.PARAMETER_DOUBLE, 'depth axis scale and sign', (-10.0, 10.0)),
-    'enable_button': (_D.PARAMETER_INTEGER, 'deadman button index: commands flow while held',
-                      (0, 63)),
-    'recalibrate_button': (_D.PARAMETER_INTEGER, 'button taking the head pose as neutral '
-                           '(-1: none)', (-1, 63)),
-    'mode_button': (_D.PARAMETER_INTEGER, 'button toggling yaw_mode rate/heading (-1: none)',
-                    (-1, 63)),
-    'yaw_mode': (_D.PARAMETER_STRING, "'rate': head yaw drives yaw rate; 'heading': head yaw "
-                 'offsets a heading setpoint held by a P-controller on odom', None),
-    'heading_kp': (_D.PARAMETER_DOUBLE, 'heading P gain, 1/s', (0.01, 20.0)),
-    'heading_scale': (_D.PARAMETER_DOUBLE, 'heading offset (rad) per unit of u_yaw, s',
-                      (0.01, 20.0)),
-    'max_depth': (_D.PARAMETER_DOUBLE, 'depth setpoint upper clamp, m', (0.1, 1000.0)),
-    'initial_depth': (_D.PARAMETER_DOUBLE, 'depth setpoint before any depth measurement, m',
-                      (0.0, 1000.0)),
-    'wait_for_depth': (_D.PARAMETER_BOOL, 'publish cmd_depth only once a depth measurement '
-                       'has been seen (false: start the setpoint at initial_depth)', None),
-    'quaternion_tolerance': (_D.PARAMETER_DOUBLE, 'a head quaternion whose norm is off 1 by '
-                             'more than this is "no face"', (0.001, 0.5)),
-    'max_dt': (_D.PARAMETER_DOUBLE, 'longest filter step, s', (0.001, 1.0)),
-}
+_DEFAULTS = MappingConfig()
+_ORDER = '(tilt, yaw, forward, vertical, gripper)'
 
 
-def _descriptor(kind: int, description: str, span: tuple | None,
-                read_only: bool = False) -> ParameterDescriptor:
-    desc = ParameterDescriptor(type=kind, description=description, read_only=read_only)
-    if span is not None and kind == _D.PARAMETER_DOUBLE:
-        desc.floating_point_range = [FloatingPointRange(from_value=float(span[0]),
-                                                        to_value=float(span[1]))]
-    elif span is not None and kind == _D.PARAMETER_INTEGER:
-        desc.integer_range = [IntegerRange(from_value=int(span[0]), to_value=int(span[1]),
-                                           step=1)]
-    return desc
+def _vector(count: int, sign: str = '') -> Any:
+    """Rule: a list of `count` finite numbers, each > 0 (sign '>0') or >= 0 ('>=0')."""
+    def rule(value: Any) -> str | None:
+        if len(value) != count:
+            return f'must hold {count} numbers, not {len(value)}'
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                   and math.isfinite(v) for v in value):
+            return 'must hold finite numbers only'
+        if sign == '>0' and any(v <= 0.0 for v in value):
+            return 'must hold numbers > 0 only'
+        if sign == '>=0' and any(v < 0.0 for v in value):
+            return 'must hold numbers >= 0 only'
+        return None
+    return rule
+
+
+def _param(name: str, description: str, unit: str = '', **kw: Any) -> Param:
+    """Declare a field of MappingConfig as a parameter, its default taken from there."""
+    value = getattr(_DEFAULTS, name)
+    return Param(name, list(value) if isinstance(value, list) else value, description, unit,
+                 **kw)
+
+
+_TIMEOUT = {'low': 0.01, 'high': 10.0}
+# Every field of MappingConfig, and the node's own; units as in docs/mapping.md.
+PARAMS: tuple[Param, ...] = (
+    _param('gain', 'G, row-major: rows u (tilt, yaw, v_r, u_z, gripper), columns a '
+           '(pitch, yaw, v_o, a_z, hand)', 'u per a', rule=_vector(DIM * DIM),
+           rule_text=f'{DIM}x{DIM} = {DIM * DIM} finite numbers'),
+    _param('a_min', 'operator box minimum: head pitch (+ up), head yaw (+ left), forward '
+           'stick, depth stick, hand openness - 0.5', 'rad, rad, -, -, -', rule=_vector(DIM),
+           rule_text=f'{DIM} finite numbers, each below a_max'),
+    _param('a_max', 'operator box maximum', 'rad, rad, -, -, -', rule=_vector(DIM),
+           rule_text=f'{DIM} finite numbers, each above a_min'),
+    _param('u_min', 'robot box minimum: camera tilt (+ up), yaw rate (+ left), forward, '
+           'vertical rate (+ up), gripper', 'rad, rad/s, m/s, m/s, -', rule=_vector(DIM),
+           rule_text=f'{DIM} finite numbers, each below u_max'),
+    _param('u_max', 'robot box maximum', 'rad, rad/s, m/s, m/s, -', rule=_vector(DIM),
+           rule_text=f'{DIM} finite numbers, each above u_min'),
+    _param('dead_band', 'dead band per operator action', 'units of a',
+           rule=_vector(DIM, '>=0'), rule_text=f'{DIM} numbers >= 0, inside the box'),
+    _param('tau', f'low-pass time constant per robot action {_ORDER}', 's',
+           rule=_vector(DIM, '>0'), rule_text=f'{DIM} numbers > 0'),
+    _param('rate_limit', f'rate limit per robot action {_ORDER}', 'u per s',
+           rule=_vector(DIM, '>0'), rule_text=f'{DIM} numbers > 0'),
+    _param('head_timeout', 'head pose older than this counts as no face', 's', **_TIMEOUT),
+    _param('hand_timeout', 'hand state older than this: the gripper stops', 's', **_TIMEOUT),
+    _param('joy_timeout', 'joy older than this: disengaged', 's', **_TIMEOUT),
+    _param('odom_timeout', 'odom older than this: no heading control', 's', **_TIMEOUT),
+    _param('depth_timeout', 'measured depth older than this is ignored', 's', **_TIMEOUT),
+    _param('axis_forward', 'joy axis index for forward velocity', 'index', low=0, high=63),
+    _param('axis_depth', 'joy axis index for vertical rate (+ rises)', 'index', low=0,
+           high=63),
+    _param('scale_forward', 'forward axis scale and sign', low=-10.0, high=10.0),
+    _param('scale_depth', 'depth axis scale and sign', low=-10.0, high=10.0),
+    _param('enable_button', 'dead-man button index: commands flow while it is held',
+           'index', low=0, high=63),
+    _param('recalibrate_button', 'button taking the head pose as neutral (-1: none)',
+           'index', low=-1, high=63),
+    _param('mode_button', 'button toggling yaw_mode rate/heading (-1: none)', 'index',
+           low=-1, high=63),
+    _param('yaw_mode', "'rate': head yaw drives the yaw rate; 'heading': head yaw offsets "
+           'a heading setpoint held by a P-controller on odom', choices=YAW_MODES),
+    _param('heading_kp', 'heading P gain', '1/s', low=0.01, high=20.0),
+    _param('heading_scale', 'heading offset (rad) per unit of u_yaw (rad/s)', 's',
+           low=0.01, high=20.0),
+    _param('max_depth', 'depth setpoint upper clamp', 'm', low=0.1, high=1000.0),
+    _param('initial_depth', 'depth setpoint before any depth measurement', 'm', low=0.0,
+           high=1000.0, rule_text='at most max_depth'),
+    _param('wait_for_depth', 'publish cmd_depth only once a depth measurement has been '
+           'seen (false: start the setpoint at initial_depth)'),
+    _param('quaternion_tolerance', 'a head quaternion whose norm is off 1 by more than '
+           'this is "no face"', low=0.001, high=0.5),
+    _param('max_dt', 'longest filter step', 's', low=0.001, high=1.0),
+    Param('rate', 25.0, 'steady command rate', 'Hz', low=1.0, high=200.0, read_only=True),
+    Param('min_interval', 0.04, 'shortest time between two commands; a head pose inside it '
+          'waits for the next command (a neutral command never waits)', 's', low=0.0,
+          high=1.0),
+    Param('twist_stamped', True, 'cmd_vel as TwistStamped (true) or Twist (false)',
+          read_only=True),
+    Param('base_frame', 'base_link', 'frame_id of cmd_vel', read_only=True,
+          rule=lambda v: None if v else 'must not be empty'),
+    Param('depth_frame', 'odom', 'frame_id of cmd_depth', read_only=True,
+          rule=lambda v: None if v else 'must not be empty'),
+)
+_CONFIG_FIELDS = tuple(f.name for f in fields(MappingConfig))
+_FLOAT_LISTS = tuple(p.name for p in PARAMS if isinstance(p.default, list))
+
+
+def config_of(values: dict[str, Any]) -> MappingConfig:
+    """Return the core's configuration for the node's parameter values."""
+    return MappingConfig(**{name: list(values[name]) if name in _FLOAT_LISTS
+                            else values[name] for name in _CONFIG_FIELDS})
+
+
+def config_problem(values: dict[str, Any]) -> str | None:
+    """Cross-parameter rule: what MappingConfig.validate() refuses, naming the parameters."""
+    return config_of(values).validate()
+
+
+def _float_arrays(overrides: dict[str, Parameter]) -> None:
+    # `-p a_min:=[-1, -1, -1, -1, -1]` is an integer array to rclpy, a list of numbers to a
+    # person: given for a list-of-doubles parameter, it is taken as doubles.
+    for name in _FLOAT_LISTS:
+        given = overrides.get(name)
+        if given is not None and given.type_ == Parameter.Type.INTEGER_ARRAY:
+            overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY,
+                                             [float(v) for v in given.value])
 
 
 class MappingNode(Node):
@@ -96,82 +149,63 @@ class MappingNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('mapping_node', **kwargs)
-        defaults = MappingConfig()
-        for name, (kind, description, span) in _CORE_PARAMS.items():
-            value = getattr(defaults, name)
-            self.declare_parameter(name, list(value) if isinstance(value, list) else value,
-                                   _descriptor(kind, description, span))
-        self.declare_parameter('rate', 25.0, _descriptor(
-            _D.PARAMETER_DOUBLE, 'steady publishing rate, Hz (also on each head pose)',
-            (1.0, 200.0), read_only=True))
-        self.declare_parameter('twist_stamped', True, _descriptor(
-            _D.PARAMETER_BOOL, 'cmd_vel as TwistStamped (true) or Twist (false)', None,
-            read_only=True))
-        self.declare_parameter('base_frame', 'base_link', _descriptor(
-            _D.PARAMETER_STRING, 'frame_id of cmd_vel', None, read_only=True))
-        self.declare_parameter('depth_frame', 'odom', _descriptor(
-            _D.PARAMETER_STRING, 'frame_id of cmd_depth', None, read_only=True))
-
-        config = self._config_from({})
-        reason = config.validate()
-        if reason:
-            self.get_logger().error(f'bad initial parameters ({reason}); using the defaults')
-            config = MappingConfig()
-        self.core = MappingCore(config)
+        _float_arrays(self._parameter_overrides)
+        self.params = NodeParameters(self, PARAMS, check=config_problem,
+                                     on_change=self._apply_parameters)
+        p = self.params
+        self.core = MappingCore(config_of(p.values))
         self._warn_unreachable()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self._base_frame = self.get_parameter('base_frame').value
-        self._depth_frame = self.get_parameter('depth_frame').value
-        self._stamped = bool(self.get_parameter('twist_stamped').value)
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self._base_frame = p['base_frame']
+        self._depth_frame = p['depth_frame']
+        self._stamped = bool(p['twist_stamped'])
         self._pub_vel = self.create_publisher(TwistStamped if self._stamped else Twist,
-                                              'cmd_vel', reliable)
-        self._pub_depth = self.create_publisher(PointStamped, 'cmd_depth', reliable)
-        self._pub_tilt = self.create_publisher(JointState, 'cmd_camera_tilt', reliable)
-        self._pub_grip = self.create_publisher(JointState, 'cmd_gripper', reliable)
-        self._pub_engaged = self.create_publisher(Bool, 'engaged', reliable)
-        self.create_subscription(PoseStamped, 'head/pose', self._on_head,
-                                 qos_profile_sensor_data)
-        self.create_subscription(JointState, 'hand/state', self._on_hand,
-                                 qos_profile_sensor_data)
-        self.create_subscription(Joy, 'joy', self._on_joy, qos_profile_sensor_data)
-        self.create_subscription(Odometry, 'odom', self._on_odom, qos_profile_sensor_data)
-        self.create_subscription(PointStamped, 'depth', self._on_depth, qos_profile_sensor_data)
+                                              'cmd_vel', COMMANDS)
+        self._pub_depth = self.create_publisher(PointStamped, 'cmd_depth', COMMANDS)
+        self._pub_tilt = self.create_publisher(JointState, 'cmd_camera_tilt', COMMANDS)
+        self._pub_grip = self.create_publisher(JointState, 'cmd_gripper', COMMANDS)
+        # Published on change only: a late subscriber gets the current value from the latch.
+        self._pub_engaged = self.create_publisher(Bool, 'engaged', LATCHED)
+        self.create_subscription(PoseStamped, 'head/pose', self._on_head, SENSOR)
+        self.create_subscription(JointState, 'hand/state', self._on_hand, SENSOR)
+        self.create_subscription(Joy, 'joy', self._on_joy, SENSOR)
+        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR)
+        self.create_subscription(PointStamped, 'depth', self._on_depth, SENSOR)
         self.create_service(Trigger, '~/recalibrate', self._on_recalibrate)
-        self._timer = self.create_timer(1.0 / float(self.get_parameter('rate').value),
-                                        self._publish)
+        # Restarted at every publish, so it fires only when nothing went out for a period:
+        # the stream never pauses longer than 1 / rate, and never runs faster than the
+        # head poses or the rate, whichever is faster (at most 1 / min_interval).
+        self._timer = self.create_timer(1.0 / p['rate'], self._on_timer)
+        # Armed for the moment the first fresh input goes stale, when that comes before the
+        # next tick: a lost input turns neutral then, not up to a period later.
+        self._watchdog = self.create_timer(1.0, self._on_watchdog)
+        self._watchdog.cancel()
         self._last_engaged: bool | None = None
         self._last_face: bool | None = None
+        self._last_head: tuple[float, ...] | None = None
+        self._last_valid: tuple[bool, ...] = (False,) * DIM
+        self._last_publish_ns: int | None = None
         self.last_command: Command | None = None
-        self.get_logger().info(f'mapping ready: yaw_mode {self.core.yaw_mode}, deadman button '
-                               f'{config.enable_button}')
+        self.published = 0
+        self.get_logger().info(
+            f'mapping ready: yaw_mode {self.core.yaw_mode}, dead-man button '
+            f'{p["enable_button"]}, commands at {p["rate"]:g} Hz, a new head pose at once '
+            f'(at most every {p["min_interval"] * 1e3:.0f} ms)')
 
     # Parameters ---------------------------------------------------------------------
 
-    def _config_from(self, changes: dict) -> MappingConfig:
-        values = {}
-        for f in fields(MappingConfig):
-            value = changes[f.name] if f.name in changes else self.get_parameter(f.name).value
-            values[f.name] = list(value) if f.type.startswith('list') else value
-        return replace(MappingConfig(), **values)
-
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        changes = {p.name: p.value for p in params if p.name in _CORE_PARAMS}
-        if not changes:
-            return SetParametersResult(successful=True)
-        try:
-            config = self._config_from(changes)
-        except (TypeError, ValueError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
+    def _apply_parameters(self, changed: dict[str, Any]) -> None:
+        """Post-set: the change was validated and accepted; adopt it."""
+        if not set(changed) & set(_CONFIG_FIELDS):
+            return
+        config = config_of(self.params.values)
         reason = self.core.reconfigure(config)
-        if reason:
-            self.get_logger().warn(f'parameters refused: {reason}')
-            return SetParametersResult(successful=False, reason=reason)
-        if 'yaw_mode' in changes:
+        if reason:   # validated before, so this would be a bug: say so, keep the old one
+            self.get_logger().error(f'accepted parameters not adopted: {reason}')
+            return
+        if 'yaw_mode' in changed:
             self.core.yaw_mode = config.yaw_mode
         self._warn_unreachable()
-        return SetParametersResult(successful=True)
 
     def _warn_unreachable(self) -> None:
         corner = self.core.map.unreachable_corner()
@@ -198,14 +232,17 @@ class MappingNode(Node):
         if face != self._last_face:
             self.get_logger().info('face found' if face else 'no face: yaw stops, tilt holds')
             self._last_face = face
-        self._publish()   # a new head pose goes out at once to keep latency low
+        # A still head (the same pose again) has nothing new for the vehicle.
+        changed = q != self._last_head
+        self._last_head = q
+        self._update(head_changed=changed)
 
     def _on_hand(self, msg: JointState) -> None:
         error = self.core.set_hand(list(msg.name), list(msg.position), self._ns(msg.header),
                                    self._now())
         if error:
             self.get_logger().error(f'{error}: gripper stops', throttle_duration_sec=2.0)
-        self._publish()   # the gripper follows the hand without waiting for the timer
+        self._update()
 
     def _on_joy(self, msg: Joy) -> None:
         error, events = self.core.set_joy(list(msg.axes), list(msg.buttons),
@@ -218,12 +255,12 @@ class MappingNode(Node):
                 (self.get_logger().info if ok else self.get_logger().warn)(text)
             elif event == 'mode':
                 self.get_logger().info(f'yaw mode: {self.core.toggle_yaw_mode()}')
-        self._publish()   # sticks and the dead-man button act at once too
+        self._update()
 
     def _on_odom(self, msg: Odometry) -> None:
         o = msg.pose.pose.orientation
         q = (o.x, o.y, o.z, o.w)
-        yaw = quaternion_to_pitch_yaw(*q)[1] if all(map(math.isfinite, q)) else math.nan
+        yaw = yaw_from_quaternion(*q) if all(map(math.isfinite, q)) else math.nan
         self.core.set_odom_yaw(yaw, self._ns(msg.header), self._now())
 
     def _on_depth(self, msg: PointStamped) -> None:
@@ -235,18 +272,56 @@ class MappingNode(Node):
 
     # Output -------------------------------------------------------------------------
 
-    def _publish(self) -> None:
-        now_msg = self.get_clock().now()
-        cmd = self.core.step(now_msg.nanoseconds * 1e-9)
+    def _on_timer(self) -> None:
+        self._update(tick=True)
+
+    def _on_watchdog(self) -> None:
+        self._watchdog.cancel()
+        self._update()
+
+    def _update(self, head_changed: bool = False, tick: bool = False) -> None:
+        """Step the core at every input (its filters see every sample); publish per schedule.
+
+        Stepping at every message keeps the filters' history independent of the publish
+        schedule, so the commands are those of a node that published every step.
+        """
+        now = self.get_clock().now()
+        cmd = self.core.step(now.nanoseconds * 1e-9)
         self.last_command = cmd
-        if cmd.engaged != self._last_engaged:
+        # An output that was live and is neutral now (dead-man released, input lost or
+        # stale) must reach the vehicle at once: a safety change never waits.
+        went_neutral = (self._last_engaged is not False and not cmd.engaged) or any(
+            was and not now_valid for was, now_valid in zip(self._last_valid, cmd.valid))
+        self._last_valid = cmd.valid
+        since = (math.inf if self._last_publish_ns is None
+                 else (now.nanoseconds - self._last_publish_ns) * 1e-9)
+        if tick or went_neutral or (head_changed and since >= self.params['min_interval']):
+            self._publish(cmd, now)
+        self._arm_watchdog(now.nanoseconds * 1e-9)
+
+    def _arm_watchdog(self, now: float) -> None:
+        expiry = self.core.next_expiry(now)
+        next_tick = self._timer.time_until_next_call()
+        # 1 ms past the deadline: at the deadline itself the input still counts as fresh.
+        delay_ns = None if expiry is None else int((expiry - now) * 1e9) + 1_000_000
+        if delay_ns is None or (next_tick is not None and delay_ns >= next_tick):
+            self._watchdog.cancel()
+            return
+        self._watchdog.timer_period_ns = max(delay_ns, 1)
+        self._watchdog.reset()
+
+    def _publish(self, cmd: Command, now) -> None:
+        self._last_publish_ns = now.nanoseconds
+        self._timer.reset()
+        self.published += 1
+        engaged_changed = cmd.engaged != self._last_engaged
+        if engaged_changed:
             self.get_logger().info('engaged' if cmd.engaged else 'disengaged: neutral')
-            self._last_engaged = cmd.engaged
 
         def stamp(topic: str):
             ns = cmd.stamps[topic]
             if ns is None:
-                return now_msg.to_msg()
+                return now.to_msg()
             return rclpy.time.Time(nanoseconds=ns).to_msg()
 
         twist = Twist()
@@ -274,24 +349,24 @@ class MappingNode(Node):
         grip = JointState(name=['gripper'], velocity=[cmd.gripper])
         grip.header.stamp = stamp('cmd_gripper')
         self._pub_grip.publish(grip)
-        self._pub_engaged.publish(Bool(data=cmd.engaged))
+        if engaged_changed:
+            self._pub_engaged.publish(Bool(data=cmd.engaged))
+            self._last_engaged = cmd.engaged
 
 
 def main(args=None) -> None:
     parser = argparse.ArgumentParser(
         description='Mapping node: head pose, hand state and joy to cmd_vel, cmd_depth, '
         'cmd_camera_tilt, cmd_gripper and engaged by u = G a (see docs/mapping.md). '
-        'Parameters go after --ros-args -p name:=value.')
-    parser.parse_args(remove_ros_args(sys.argv if args is None else args)[1:])
-    rclpy.init(args=args)
-    node = MappingNode()
+        'Parameters go after --ros-args -p name:=value; an invalid one stops the node '
+        'with one line naming it.')
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        own = remove_ros_args(sys.argv if args is None else args)[1:]
+    except Exception:  # noqa: BLE001 - rcl's parser; run_node reports it in one line
+        own = None
+    if own is not None:
+        parser.parse_args(own)
+    run_node(MappingNode, args)
 
 
 if __name__ == '__main__':

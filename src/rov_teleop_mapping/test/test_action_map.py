@@ -5,6 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
+from rov_common.angles import quaternion_from_euler, quaternion_multiply
 from rov_teleop_mapping.action_map import (
     ChannelFilter,
     dead_band,
@@ -14,10 +15,10 @@ from rov_teleop_mapping.action_map import (
     DEFAULT_U_MIN,
     intuitive_gain,
     LinearMap,
-    quaternion_to_pitch_yaw,
-    valid_unit_quaternion,
 )
 from rov_teleop_mapping.mapping_core import MappingConfig, MappingCore
+
+pytestmark = [pytest.mark.unit, pytest.mark.timeout(120)]
 
 A_MIN, A_MAX = np.array(DEFAULT_A_MIN), np.array(DEFAULT_A_MAX)
 U_MIN, U_MAX = np.array(DEFAULT_U_MIN), np.array(DEFAULT_U_MAX)
@@ -111,11 +112,7 @@ def _drive(core: MappingCore, history):
     out = []
     for k, (pitch, yaw, fwd, depth, openness) in enumerate(history):
         t = 0.04 * k
-        q = (0.0, math.sin(pitch / 2.0), 0.0, math.cos(pitch / 2.0))
-        qz = (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
-        # yaw then pitch (ZYX): q = qz * qy
-        from rov_teleop_mapping.action_map import quaternion_multiply
-        core.set_head(quaternion_multiply(qz, q), k + 1, t)
+        core.set_head(quaternion_from_euler(0.0, pitch, yaw), k + 1, t)
         core.set_joy([0.0, fwd, 0.0, 0.0, depth], [0, 0, 0, 0, 1], k + 1, t)
         core.set_hand(['hand_openness'], [openness], k + 1, t)
         cmd = core.step(t)
@@ -150,12 +147,22 @@ def test_continuity_through_the_whole_chain(history, eps):
     assert np.all(steps <= np.array(cfg.rate_limit) * 0.04 + 1e-9)
 
 
-def test_quaternion_helpers():
-    pitch, yaw = quaternion_to_pitch_yaw(0.0, math.sin(0.1), 0.0, math.cos(0.1))
-    assert pitch == pytest.approx(0.2) and yaw == pytest.approx(0.0)
-    assert valid_unit_quaternion((0.0, 0.0, 0.0, 0.0)) is None
-    assert valid_unit_quaternion((math.nan, 0.0, 0.0, 1.0)) is None
-    assert valid_unit_quaternion((0.0, 0.0, 0.0, 1.02)) == pytest.approx((0, 0, 0, 1))
+def test_head_angles_relative_to_neutral():
+    # The angles come from rov_common.angles (ZYX, REP 103); the core takes them relative
+    # to the neutral pose, and refuses a head quaternion that is no rotation.
+    core = MappingCore()
+    neutral = (0.0, math.sin(0.1), 0.0, math.cos(0.1))
+    assert core.set_head(neutral, 1, 0.0)
+    assert core.head_angles() == pytest.approx((0.2, 0.0))
+    assert core.recalibrate()[0]
+    relative = quaternion_from_euler(0.0, 0.3, -0.4)
+    assert core.set_head(quaternion_multiply(neutral, relative), 2, 0.1)
+    assert core.head_angles() == pytest.approx((0.3, -0.4), abs=1e-12)
+    assert not core.set_head((0.0, 0.0, 0.0, 0.0), 3, 0.2)          # the "no face" message
+    assert core.head_angles() is None
+    assert not core.set_head((math.nan, 0.0, 0.0, 1.0), 4, 0.3)
+    assert core.set_head((0.0, 0.0, 0.0, 1.02), 5, 0.4)             # inside the tolerance
+    assert not core.set_head((0.0, 0.0, 0.0, 1.2), 6, 0.5)
 
 
 def test_bad_gain_refused():
@@ -163,5 +170,5 @@ def test_bad_gain_refused():
         LinearMap([1.0] * 24)
     with pytest.raises(ValueError, match='finite'):
         LinearMap([math.nan] + [0.0] * 24)
-    with pytest.raises(ValueError, match='min must be below max'):
+    with pytest.raises(ValueError, match=r'a_min\[0\] = 0.5 must be below a_max\[0\] = -0.5'):
         LinearMap(np.eye(5), a_min=A_MAX, a_max=A_MIN)

@@ -5,6 +5,8 @@ import math
 import pytest
 from rov_teleop_mapping.mapping_core import MappingConfig, MappingCore
 
+pytestmark = [pytest.mark.unit, pytest.mark.timeout(60)]
+
 ENABLE = [0, 0, 0, 0, 1]
 
 
@@ -183,7 +185,9 @@ def test_heading_mode_p_controller_on_odom():
 @pytest.mark.parametrize('change, reason', [
     ({'gain': [1.0] * 24}, '25'),
     ({'gain': [math.inf] + [0.0] * 24}, 'finite'),
-    ({'u_min': [1.0] * 5, 'u_max': [0.0] * 5}, 'min must be below max'),
+    ({'u_min': [1.0] * 5, 'u_max': [0.0] * 5}, 'u_min[0] = 1 must be below u_max[0] = 0'),
+    ({'dead_band': [0.6, 0.0, 0.0, 0.0, 0.0]}, 'dead_band[0] = 0.6 swallows'),
+    ({'initial_depth': 5.0, 'max_depth': 2.0}, 'initial_depth = 5 must lie in'),
     ({'tau': [0.1, 0.1, 0.0, 0.1, 0.1]}, 'time constants'),
     ({'yaw_mode': 'absolute'}, 'yaw_mode'),
     ({'head_timeout': -1.0}, 'head_timeout'),

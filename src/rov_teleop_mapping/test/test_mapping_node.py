@@ -10,10 +10,13 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
+from rov_common.qos import LATCHED
 from rov_teleop_mapping.mapping_node import MappingNode
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
+
+pytestmark = [pytest.mark.node, pytest.mark.timeout(120)]
 
 
 class Operator:
@@ -32,7 +35,8 @@ class Operator:
         node.create_subscription(JointState, 'cmd_camera_tilt',
                                  self.got['cmd_camera_tilt'].append, 10)
         node.create_subscription(JointState, 'cmd_gripper', self.got['cmd_gripper'].append, 10)
-        node.create_subscription(Bool, 'engaged', self.got['engaged'].append, 10)
+        # engaged is latched and published on change: a late subscriber still gets it.
+        node.create_subscription(Bool, 'engaged', self.got['engaged'].append, LATCHED)
 
     def send(self, stamp_sec, pitch=0.0, yaw=0.0, fwd=0.0, enable=1, openness=0.5,
              face=True, recal=0):
@@ -59,17 +63,29 @@ class Operator:
 
 
 @pytest.fixture
-def rig(rclpy_init):
+def make_rig(rclpy_init):
     import rclpy
-    mapping = MappingNode()
-    test = rclpy.create_node('operator_script')
-    executor = SingleThreadedExecutor()
-    executor.add_node(mapping)
-    executor.add_node(test)
-    yield mapping, Operator(test), executor
-    executor.shutdown()
-    mapping.destroy_node()
-    test.destroy_node()
+    made = []
+
+    def make(**params):
+        mapping = MappingNode(parameter_overrides=[Parameter(k, value=v)
+                                                   for k, v in params.items()])
+        test = rclpy.create_node('operator_script')
+        executor = SingleThreadedExecutor()
+        executor.add_node(mapping)
+        executor.add_node(test)
+        made.append((mapping, test, executor))
+        return mapping, Operator(test), executor
+    yield make
+    for mapping, test, executor in made:
+        executor.shutdown()
+        mapping.destroy_node()
+        test.destroy_node()
+
+
+@pytest.fixture
+def rig(make_rig):
+    return make_rig()
 
 
 def drive(executor, operator, seconds, **inputs):
@@ -196,6 +212,7 @@ def test_parameters_refused_with_reason_old_kept(rig):
     assert mapping.core.map.gain[2, 2] == 1.0
 
 
+@pytest.mark.e2e
 def test_executable_as_process_twist_option(ros_process, rclpy_init):
     from ament_index_python.packages import get_package_prefix
     import rclpy
@@ -219,3 +236,125 @@ def test_executable_as_process_twist_option(ros_process, rclpy_init):
         node.destroy_node()
     assert proc.alive()
     assert proc.stop() == 0
+
+
+# The command stream: at the rate, a head pose at once, neutral at once. -------------
+
+def head_pose(stamp_ns, yaw=0.0, face=True):
+    msg = PoseStamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    # The all-zero quaternion is the "no face" message (a default one is the identity).
+    msg.pose.orientation.z = math.sin(yaw / 2) if face else 0.0
+    msg.pose.orientation.w = math.cos(yaw / 2) if face else 0.0
+    return msg
+
+
+def joy(enable, stamp_ns=1):
+    msg = Joy(axes=[0.0, 0.5, 0.0, 0.0, 0.0], buttons=[0, 0, 0, 0, enable])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    return msg
+
+
+def publishes_during(executor, mapping, predicate, timeout=10.0):
+    """Spin one callback at a time until predicate(); return what the last one published.
+
+    One spin_once runs one callback, so the count says whether the very callback that
+    took the input in published, rather than a timer tick some time later.
+    """
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        before = mapping.published
+        executor.spin_once(timeout_sec=0.05)
+        if predicate():
+            return mapping.published - before
+    raise AssertionError('the input never reached the node')
+
+
+def took(mapping, stamp_ns):
+    """The node has stepped with a head pose stamped stamp_ns (head stamps are the newest)."""
+    cmd = mapping.last_command
+    return cmd is not None and cmd.stamps['cmd_camera_tilt'] == stamp_ns
+
+
+def test_stream_at_the_rate_not_once_per_input(make_rig):
+    mapping, op, ex = make_rig()
+    rate = mapping.params['rate']
+    times = []
+    publish = mapping._publish
+    mapping._publish = lambda cmd, now: (times.append(now.nanoseconds * 1e-9),
+                                        publish(cmd, now))
+    # A still head: head, hand and joy at 25 Hz each (75 messages a second) once drove
+    # 100 commands a second; now only the rate's ticks publish.
+    drive(ex, op, 3.0, pitch=-0.1, fwd=0.5)
+    steady = [t for t in times if t >= times[-1] - 2.0]
+    assert len(steady) <= 2.0 * rate * 1.1 + 2, len(steady)
+    assert len(steady) >= 2.0 * rate * 0.3, len(steady)      # a loaded machine ticks late
+    # A moving head: each new pose goes out at once, but never two within min_interval.
+    times.clear()
+    end = time.monotonic() + 2.0
+    stamp = 2000
+    while time.monotonic() < end:
+        stamp += 1
+        op.joy.publish(joy(1, stamp_ns=1))
+        op.hand.publish(JointState(name=['hand_openness'], position=[0.5]))
+        op.head.publish(head_pose(stamp * 1_000_000, yaw=0.3 * math.sin(stamp / 10)))
+        wait(ex, lambda: False, timeout=0.02)   # a 50 Hz camera
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    assert len(times) <= 2.0 / mapping.params['min_interval'] + 3, len(times)
+    assert min(gaps) >= mapping.params['min_interval'] - 1e-3, min(gaps)
+    assert max(gaps) <= 1.0 / rate + 0.25                     # never a pause
+
+
+def test_head_pose_at_once_still_or_too_soon_waits(make_rig):
+    mapping, op, ex = make_rig(rate=1.0, min_interval=0.4, head_timeout=2.0)
+    op.head.publish(head_pose(100_000_000, yaw=0.1))
+    publishes_during(ex, mapping, lambda: took(mapping, 100_000_000))
+    # Quiet for longer than min_interval (the next tick is a second after a publish).
+    last = mapping._last_publish_ns
+    deadline = time.monotonic() + 0.5
+    while time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.02)
+    assert mapping._last_publish_ns == last, 'nothing to publish yet'
+    op.head.publish(head_pose(101_000_000, yaw=0.2))
+    assert publishes_during(ex, mapping, lambda: took(mapping, 101_000_000)) == 1   # at once
+    op.head.publish(head_pose(102_000_000, yaw=0.2))
+    assert publishes_during(ex, mapping, lambda: took(mapping, 102_000_000)) == 0   # still
+    op.head.publish(head_pose(103_000_000, yaw=0.3))
+    assert publishes_during(ex, mapping, lambda: took(mapping, 103_000_000)) == 0   # too soon
+    # The newer pose goes out with the next tick, a period after the last publish.
+    assert wait(ex, lambda: op.got['cmd_camera_tilt'] and
+                op.last('cmd_camera_tilt').header.stamp.nanosec == 103_000_000, timeout=3.0)
+
+
+def test_released_deadman_and_lost_face_go_out_at_once(make_rig):
+    mapping, op, ex = make_rig(rate=1.0)
+    # Engaged with a still head: nothing but the 1 Hz ticks publish.
+    end = time.monotonic() + 1.5
+    while time.monotonic() < end:
+        op.joy.publish(joy(1))
+        op.head.publish(head_pose(5_000_000, yaw=0.4))
+        wait(ex, lambda: False, timeout=0.05)
+    assert mapping.last_command.engaged and mapping.published <= 4
+    # No face (the message, not silence): yaw and tilt stop in that callback.
+    op.head.publish(head_pose(6_000_000, face=False))
+    assert publishes_during(ex, mapping, lambda: not mapping.last_command.valid[0]) == 1
+    assert mapping.last_command.yaw_rate == 0.0 and mapping.last_command.engaged
+    # The dead-man released: neutral in the joy's own callback.
+    op.joy.publish(joy(0))
+    assert publishes_during(ex, mapping, lambda: not mapping.last_command.engaged) == 1
+    assert wait(ex, lambda: not op.last('engaged').data, timeout=2.0)
+    assert op.last('cmd_vel').twist.linear.x == 0.0
+
+
+def test_stale_joy_goes_neutral_when_it_expires_not_at_the_tick(make_rig):
+    mapping, op, ex = make_rig(rate=1.0, joy_timeout=0.3)
+    end = time.monotonic() + 1.2
+    while time.monotonic() < end:
+        op.joy.publish(joy(1))
+        wait(ex, lambda: False, timeout=0.05)
+    assert wait(ex, lambda: op.got['engaged'] and op.last('engaged').data, timeout=3.0)
+    silent_at = time.monotonic()
+    assert wait(ex, lambda: not op.last('engaged').data, timeout=3.0)
+    # joy_timeout, plus slack for a loaded machine; the next tick could be a second away.
+    assert time.monotonic() - silent_at < 0.3 + 0.35
+    assert op.last('cmd_vel').twist.linear.x == 0.0

@@ -18,6 +18,7 @@ from rov_teleop_mapping.map_solver import (
 from rov_teleop_mapping.optimal_map import default_task_file, load_tasks, parse_task
 import torch
 
+pytestmark = [pytest.mark.unit, pytest.mark.timeout(240)]
 torch.set_num_threads(1)
 SMALL = [Task((0.0, 0.0, 0.0, 0.0), (2.0, 1.0, 0.8, 0.5), 8.0),
          Task((0.0, 0.0, 0.0, 1.0), (1.5, -1.0, -0.6, 0.5), 8.0)]
@@ -92,6 +93,7 @@ def test_task_parsing_and_default_file():
     assert len(load_tasks(default_task_file())) >= 3
 
 
+@pytest.mark.e2e
 def test_executable_prints_terms_and_writes_the_plot(tmp_path):
     from ament_index_python.packages import get_package_prefix
     exe = Path(get_package_prefix('rov_teleop_mapping')) / 'lib' / 'rov_teleop_mapping'
