@@ -7,6 +7,7 @@
   <maintainer email="rov-teleop@example.com">ROV Teleop Team</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>rov_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
@@ -18,7 +19,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- torch has no rosdep key in the base rules: it comes from requirements.txt (pip). -->
+  <!-- torch (map_solver, optimal_map) has no rosdep key: it comes from
+       requirements-ros.txt (pip install -r requirements-ros.txt, torch==2.13.0 CPU). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

@@ -1,7 +1,11 @@
 # Parameters of mapping_node (docs/mapping.md explains each one and its units).
 mapping_node:
   ros__parameters:
+    # Commands go out at rate; a new head pose at once, but never two commands closer
+    # than min_interval (a neutral one never waits). min_interval = 1 / rate keeps the
+    # stream at the rate; 0.02 lets a 30 Hz camera's poses all go out at once.
     rate: 25.0
+    min_interval: 0.04
     twist_stamped: true
     base_frame: base_link
     depth_frame: odom

@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-pytestmark = [pytest.mark.node, pytest.mark.timeout(120)]
+pytestmark = pytest.mark.timeout(120)
 
 
 class Operator:
@@ -105,6 +105,7 @@ def wait(executor, predicate, timeout=10.0):
     return predicate()
 
 
+@pytest.mark.node
 def test_engaged_commands_disengage_and_stale(rig):
     mapping, op, ex = rig
     drive(ex, op, 2.5, pitch=-0.3, yaw=0.4, fwd=0.6, openness=1.0)
@@ -140,6 +141,7 @@ def test_engaged_commands_disengage_and_stale(rig):
     assert op.last('cmd_vel').twist.linear.x == 0.0
 
 
+@pytest.mark.node
 def test_depth_setpoint_waits_for_a_measurement(rig):
     mapping, op, ex = rig
     drive(ex, op, 1.0, enable=0)
@@ -158,6 +160,7 @@ def test_depth_setpoint_waits_for_a_measurement(rig):
     assert op.last('cmd_depth').point.z < -1.7                # deeper, z up
 
 
+@pytest.mark.node
 def test_nan_and_no_face_stop_yaw(rig):
     mapping, op, ex = rig
     drive(ex, op, 2.0, yaw=0.5, fwd=0.3)
@@ -172,6 +175,7 @@ def test_nan_and_no_face_stop_yaw(rig):
     assert wait(ex, lambda: mapping.last_command.yaw_rate == 0.0, timeout=3.0)
 
 
+@pytest.mark.node
 def test_recalibrate_service_and_button(rig):
     mapping, op, ex = rig
     client = op.node.create_client(Trigger, 'mapping_node/recalibrate')
@@ -191,6 +195,7 @@ def test_recalibrate_service_and_button(rig):
     assert abs(op.last('cmd_vel').twist.angular.z) < 0.01
 
 
+@pytest.mark.node
 def test_parameters_refused_with_reason_old_kept(rig):
     mapping, op, ex = rig
     old_gain = list(mapping.get_parameter('gain').value)
@@ -271,11 +276,12 @@ def publishes_during(executor, mapping, predicate, timeout=10.0):
 
 
 def took(mapping, stamp_ns):
-    """The node has stepped with a head pose stamped stamp_ns (head stamps are the newest)."""
+    """Tell whether the node stepped with the head pose stamped stamp_ns (the newest)."""
     cmd = mapping.last_command
     return cmd is not None and cmd.stamps['cmd_camera_tilt'] == stamp_ns
 
 
+@pytest.mark.node
 def test_stream_at_the_rate_not_once_per_input(make_rig):
     mapping, op, ex = make_rig()
     rate = mapping.params['rate']
@@ -305,6 +311,7 @@ def test_stream_at_the_rate_not_once_per_input(make_rig):
     assert max(gaps) <= 1.0 / rate + 0.25                     # never a pause
 
 
+@pytest.mark.node
 def test_head_pose_at_once_still_or_too_soon_waits(make_rig):
     mapping, op, ex = make_rig(rate=1.0, min_interval=0.4, head_timeout=2.0)
     op.head.publish(head_pose(100_000_000, yaw=0.1))
@@ -326,6 +333,7 @@ def test_head_pose_at_once_still_or_too_soon_waits(make_rig):
                 op.last('cmd_camera_tilt').header.stamp.nanosec == 103_000_000, timeout=3.0)
 
 
+@pytest.mark.node
 def test_released_deadman_and_lost_face_go_out_at_once(make_rig):
     mapping, op, ex = make_rig(rate=1.0)
     # Engaged with a still head: nothing but the 1 Hz ticks publish.
@@ -346,6 +354,7 @@ def test_released_deadman_and_lost_face_go_out_at_once(make_rig):
     assert op.last('cmd_vel').twist.linear.x == 0.0
 
 
+@pytest.mark.node
 def test_stale_joy_goes_neutral_when_it_expires_not_at_the_tick(make_rig):
     mapping, op, ex = make_rig(rate=1.0, joy_timeout=0.3)
     end = time.monotonic() + 1.2

@@ -6,7 +6,7 @@ from rclpy.parameter import Parameter
 from rov_common.params import ParameterError
 from rov_teleop_mapping.mapping_node import MappingNode, PARAMS
 
-pytestmark = [pytest.mark.node, pytest.mark.timeout(60)]
+pytestmark = pytest.mark.timeout(60)
 
 A_MIN_ABOVE_A_MAX = '[0.6, -0.6, -1.0, -1.0, -0.5]'   # a_max[0] is 0.5
 
@@ -50,6 +50,7 @@ def node(rclpy_init):
         n.destroy_node()
 
 
+@pytest.mark.node
 def test_every_parameter_has_a_descriptor(node):
     mapping = node()
     for param in PARAMS:
@@ -62,6 +63,7 @@ def test_every_parameter_has_a_descriptor(node):
     assert '[s]' in timeout.description and timeout.floating_point_range[0].to_value == 10.0
 
 
+@pytest.mark.node
 def test_same_refusals_in_process(node):
     with pytest.raises(ParameterError, match=r'a_min\[0\] = 0.6 must be below a_max\[0\]'):
         node(a_min=[0.6, -0.6, -1.0, -1.0, -0.5])
@@ -71,12 +73,14 @@ def test_same_refusals_in_process(node):
         node(gain=[math.nan] * 25)
 
 
+@pytest.mark.node
 def test_integers_for_a_list_of_doubles_are_doubles(node):
     mapping = node(a_min=[-1, -1, -1, -1, -1], head_timeout=1)
     assert mapping.core.config.a_min == [-1.0] * 5
     assert mapping.core.config.head_timeout == 1.0
 
 
+@pytest.mark.node
 def test_live_change_refused_leaves_everything_as_it_was(node):
     mapping = node()
     config = mapping.core.config
@@ -95,6 +99,7 @@ def test_live_change_refused_leaves_everything_as_it_was(node):
     assert mapping.get_parameter('rate').value == 25.0
 
 
+@pytest.mark.node
 def test_live_change_applied_after_it_is_accepted(node):
     mapping = node()
     tau = [0.1, 0.1, 0.2, 0.2, 0.2]

@@ -18,12 +18,13 @@ from rov_teleop_mapping.map_solver import (
 from rov_teleop_mapping.optimal_map import default_task_file, load_tasks, parse_task
 import torch
 
-pytestmark = [pytest.mark.unit, pytest.mark.timeout(240)]
+pytestmark = pytest.mark.timeout(240)
 torch.set_num_threads(1)
 SMALL = [Task((0.0, 0.0, 0.0, 0.0), (2.0, 1.0, 0.8, 0.5), 8.0),
          Task((0.0, 0.0, 0.0, 1.0), (1.5, -1.0, -0.6, 0.5), 8.0)]
 
 
+@pytest.mark.unit
 def test_dist_to_orthogonal_matches_polar_decomposition():
     rng = np.random.default_rng(3)
     g = rng.standard_normal((2, 2))
@@ -34,6 +35,7 @@ def test_dist_to_orthogonal_matches_polar_decomposition():
     assert float(dist_to_orthogonal(rot)) == pytest.approx(0.0, abs=1e-5)
 
 
+@pytest.mark.unit
 def test_straight_line_matches_closed_form():
     task = Task((0.0, 0.0, 0.0, 0.0), (3.0, 0.0, 0.0, 0.0), 10.0)
     weights = Weights(alpha=2.0, beta=1.0, gamma=0.5, delta=1.0)
@@ -46,6 +48,7 @@ def test_straight_line_matches_closed_form():
     assert result.converged
 
 
+@pytest.mark.unit
 def test_intuitive_map_optimal_exactly_above_the_critical_delta():
     weights = Weights(delta=1.0)
     probe = solve(SMALL, weights, candidates=[Candidate('intuitive', np.eye(3))],
@@ -62,6 +65,7 @@ def test_intuitive_map_optimal_exactly_above_the_critical_delta():
     assert opt_b.total < below.by_name('intuitive').total * 0.99
 
 
+@pytest.mark.unit
 def test_permuted_ties_and_perturbed_loses_with_isotropic_m():
     result = solve(SMALL, Weights(delta=30.0), steps=20, iterations=600)
     intuitive = result.by_name('intuitive').total
@@ -71,6 +75,7 @@ def test_permuted_ties_and_perturbed_loses_with_isotropic_m():
     assert result.by_name('scaled 0.5').total > intuitive * 1.2
 
 
+@pytest.mark.unit
 def test_anisotropic_m_breaks_the_rotation_tie():
     weights = Weights(delta=30.0, m=np.diag([4.0, 1.0, 1.0]))
     probe = solve(SMALL, weights, candidates=[Candidate('intuitive', np.eye(3))],
@@ -79,6 +84,7 @@ def test_anisotropic_m_breaks_the_rotation_tie():
     assert check.rotation_gradient > 1e-3
 
 
+@pytest.mark.unit
 def test_physical_gain_of_identity_is_the_node_default():
     from rov_teleop_mapping.mapping_core import MappingConfig
     a_half = np.array([0.5, 0.6, 1.0, 1.0, 0.5])
@@ -87,6 +93,7 @@ def test_physical_gain_of_identity_is_the_node_default():
     assert np.allclose(g.reshape(-1), MappingConfig().gain)
 
 
+@pytest.mark.unit
 def test_task_parsing_and_default_file():
     task = parse_task('0,0,0:1,2,0.5:4')
     assert task.goal == (1.0, 2.0, 0.5, 0.0) and task.duration == 4.0
