@@ -351,7 +351,8 @@ def test_released_deadman_and_lost_face_go_out_at_once(make_rig):
     op.joy.publish(joy(0))
     assert publishes_during(ex, mapping, lambda: not mapping.last_command.engaged) == 1
     assert wait(ex, lambda: not op.last('engaged').data, timeout=2.0)
-    assert op.last('cmd_vel').twist.linear.x == 0.0
+    # Another topic: it may arrive just before or after engaged does.
+    assert wait(ex, lambda: op.last('cmd_vel').twist.linear.x == 0.0, timeout=2.0)
 
 
 @pytest.mark.node
@@ -366,4 +367,4 @@ def test_stale_joy_goes_neutral_when_it_expires_not_at_the_tick(make_rig):
     assert wait(ex, lambda: not op.last('engaged').data, timeout=3.0)
     # joy_timeout, plus slack for a loaded machine; the next tick could be a second away.
     assert time.monotonic() - silent_at < 0.3 + 0.35
-    assert op.last('cmd_vel').twist.linear.x == 0.0
+    assert wait(ex, lambda: op.last('cmd_vel').twist.linear.x == 0.0, timeout=2.0)
