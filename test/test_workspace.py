@@ -143,3 +143,68 @@ def test_colcon_test_runs_the_package_tests_with_pytest(tmp_path):
     log = (tmp_path / 'log' / 'latest_test' / 'logger_all.log').read_text()
     assert "'python_testing' from package metadata with 'pytest'" in log, \
         'colcon.meta was not applied'
+
+
+# Import name -> the rosdep key a package.xml declares for it.
+ROSDEP_KEYS = {
+    'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'cv2': 'python3-opencv',
+    'matplotlib': 'python3-matplotlib', 'pymavlink': 'python3-pymavlink',
+    'serial': 'python3-serial', 'tqdm': 'python3-tqdm', 'torch': 'python3-torch',
+    'catkin_pkg': 'python3-catkin-pkg', 'pytest': 'python3-pytest',
+    'hypothesis': 'python3-hypothesis', 'aiohttp': 'python3-aiohttp',
+    'selenium': 'python3-selenium', 'zstandard': 'python3-zstandard',
+}
+
+
+def _imports(folder: Path) -> set[str]:
+    """Return the top-level modules that the Python files below folder import."""
+    import ast
+    names: set[str] = set()
+    for path in folder.rglob('*.py'):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names.update(alias.name.split('.')[0] for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module.split('.')[0])
+    return names
+
+
+def _pip_only(manifest) -> set[str]:
+    """Return the distributions a package.xml declares as pip-only (no rosdep key)."""
+    return {e.content.strip() for e in manifest.exports if e.tagname == 'pip_depend'}
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize('package', PACKAGES)
+def test_package_xml_declares_every_import(package):
+    """Every import resolves to the package itself, the stdlib or a declared dependency.
+
+    A dependency with a rosdep key is an exec_depend (test_depend for the tests); one
+    without (mediapipe, rosbags, ...) is an <export><pip_depend> and pinned in
+    requirements-ros.txt, which a user on a regular ROS install pip-installs.
+    """
+    import sys
+    root = REPO / 'src' / package
+    manifest = parse_package(str(root / 'package.xml'))
+    run = {d.name for d in manifest.exec_depends}
+    test = run | {d.name for d in manifest.test_depends}
+    pip_only = _pip_only(manifest)
+    pinned = {re.split(r'[=<>\[]', line)[0].strip().lower().replace('_', '-')
+              for line in (REPO / 'requirements-ros.txt').read_text().splitlines()
+              if line.strip() and not line.startswith('#')}
+    assert {p.lower() for p in pip_only} <= pinned, 'pip_depend not in requirements-ros.txt'
+    pip_modules = {'mediapipe': 'mediapipe', 'rosbags': 'rosbags', 'mcap': 'mcap',
+                   'torch': 'torch', 'ai_edge_litert': 'ai-edge-litert'}
+    missing = []
+    for scope, folder, declared in (('exec', root / package, run),
+                                    ('test', root / 'test', test)):
+        for name in sorted(_imports(folder) if folder.is_dir() else ()):
+            if name in sys.stdlib_module_names or name == package or name in (
+                    'conftest', 'landmark_harness', 'netns'):
+                continue
+            if name in declared or ROSDEP_KEYS.get(name) in declared:
+                continue
+            if pip_modules.get(name) in pip_only:
+                continue
+            missing.append(f'{scope}: import {name}')
+    assert not missing, f'{package}/package.xml does not declare: {missing}'

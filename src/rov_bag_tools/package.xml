@@ -12,7 +12,6 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- rosbags and mcap have no rosdep key: they come from requirements-ros.txt. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>std_msgs</test_depend>
@@ -21,5 +20,7 @@
 
   <export>
     <build_type>ament_python</build_type>
+    <!-- No rosdep key: pip-installed from requirements-ros.txt (a test checks both). -->
+    <pip_depend>rosbags</pip_depend>
   </export>
 </package>

@@ -25,11 +25,12 @@
   <exec_depend>rov_mavlink_bridge</exec_depend>
   <exec_depend>rov_teleop_mapping</exec_depend>
   <exec_depend>rov_teleop_perception</exec_depend>
-  <!-- rosbags has no rosdep key: it comes from requirements-ros.txt. -->
 
   <test_depend>python3-pytest</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
+    <!-- No rosdep key: pip-installed from requirements-ros.txt (a test checks both). -->
+    <pip_depend>rosbags</pip_depend>
   </export>
 </package>
