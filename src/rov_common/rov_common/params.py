@@ -142,6 +142,11 @@ class NodeParameters:
                 overrides[param.name] = Parameter(param.name, Parameter.Type.DOUBLE,
                                                   float(given.value))
                 given = overrides[param.name]
+            elif (param.kind is list and param.default and isinstance(param.default[0], float)
+                  and given is not None and given.type_ == Parameter.Type.INTEGER_ARRAY):
+                overrides[param.name] = Parameter(param.name, Parameter.Type.DOUBLE_ARRAY,
+                                                  [float(v) for v in given.value])
+                given = overrides[param.name]
             try:
                 value = node.declare_parameter(param.name, param.default,
                                                param.descriptor()).value

@@ -42,8 +42,9 @@ def test_invalid_start_values_raise_one_line(rclpy_init, overrides, words):
 
 
 def test_integer_for_a_float_is_taken_as_float(rclpy_init):
-    node, params = make({'rate': 5})
+    node, params = make({'rate': 5, 'gain': [1, 0, 0, 2]})
     assert params['rate'] == 5.0 and isinstance(params['rate'], float)
+    assert params['gain'] == [1.0, 0.0, 0.0, 2.0]
     node.destroy_node()
 
 
