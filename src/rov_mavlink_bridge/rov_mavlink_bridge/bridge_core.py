@@ -25,7 +25,8 @@ from rov_mavlink_bridge.commands import (
     tilt_command,
     twist_to_manual_control,
 )
-from rov_mavlink_bridge.link_stats import LatencyStats
+from rov_mavlink_bridge.link_stats import LatencyStats, Samples
+from rov_mavlink_bridge.param_sync import ParamSync
 from rov_mavlink_bridge.telemetry import pressure_to_depth
 from rov_mavlink_bridge.vehicle_link import VehicleLink
 
@@ -39,7 +40,10 @@ class CoreConfig:
     scaling: Scaling = field(default_factory=Scaling)
     gripper: GripperConfig = field(default_factory=GripperConfig)
     control_rate: float = 25.0  # Hz, MANUAL_CONTROL
-    send_immediately: bool = True  # a new command goes out at once, not a period later
+    # A new command goes out at once when the last send of its kind left at least one
+    # control period ago, else with the next steady send: the link never carries more
+    # than control_rate of each kind, however fast commands arrive.
+    send_immediately: bool = True
     suppress_unchanged: bool = False  # thin links: skip periodic sends of an unchanged command
     keepalive_period: float = 1.0  # s, with suppress_unchanged: re-send at least this often
     stale_timeout: float = 0.5  # s without a command -> neutral
@@ -57,6 +61,9 @@ class CoreConfig:
     gripper_refresh: float = 1.0  # s, servo PWM re-sent this often while it moves (0: never)
     stream_rates: dict[str, float] = field(default_factory=dict)  # message name -> Hz
     stop_other_streams: bool = False
+    pilot_timeout: float = 1.0  # s, FS_PILOT_TIMEOUT set on the vehicle on every connect
+    param_attempts: int = 5  # PARAM_SET sends before the setting counts as failed
+    param_retry_period: float = 1.0  # s between PARAM_SET re-sends
 
 
 @dataclass
@@ -86,7 +93,11 @@ class BridgeCore:
         self.depth: float | None = None  # m, + down, from the configured source
         self.depth_reached = False
         self.manual_sent = 0
-        self.period_errors: list[float] = []  # s, actual minus planned send time
+        self.period_errors = Samples(2000)  # s, actual minus planned send time
+        self.pilot_timeout = ParamSync(link, 'FS_PILOT_TIMEOUT', config.pilot_timeout,
+                                       attempts=config.param_attempts,
+                                       retry_period=config.param_retry_period,
+                                       on_event=self.on_event)
         self._lock = threading.RLock()
         self._vel = _Command(NEUTRAL)
         self._depth = _Command()
@@ -100,6 +111,9 @@ class BridgeCore:
         self._last_pwm: int | None = None
         self._last_grip_send = 0.0
         self._grip_dir = 0
+        # time.monotonic() of the last send per kind, for the immediate-send rate limit.
+        self._last_sent: dict[str, float] = {}
+        self._immediate_mc = False  # a MANUAL_CONTROL went out at once since the last tick
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         link.on_connect = self.on_vehicle_connect
@@ -140,10 +154,12 @@ class BridgeCore:
                 self._send_manual(NEUTRAL)  # fail safe: stop now, not a period later
             raise
         with self._lock:
-            self._vel = _Command(mc, stamp_ns, time.monotonic(), sent=False)
+            now = time.monotonic()
+            self._vel = _Command(mc, stamp_ns, now, sent=False)
             self._stale_reported = False
-            if self.config.send_immediately:
-                self._send_manual(mc)
+            if self._may_send_now('manual', now) and mc != self._last_mc:
+                if self._send_manual(mc):
+                    self._immediate_mc = True
 
     def set_depth(self, depth_z: float, stamp_ns: int) -> None:
         fields = depth_target_fields(depth_z, self.config.max_depth)
@@ -153,14 +169,15 @@ class BridgeCore:
                                    self._depth.sent)
             if new:
                 self.depth_reached = False
-                if self.config.send_immediately:
-                    self._send_depth(time.monotonic())
+                now = time.monotonic()
+                if self._may_send_now('depth', now):
+                    self._send_depth(now)
 
     def set_tilt(self, angle: float, stamp_ns: int) -> None:
         command = tilt_command(angle, self.config.tilt_method, self.config.max_tilt)
         with self._lock:
             self._tilt = _Command((angle, command), stamp_ns, time.monotonic(), sent=False)
-            if self.config.send_immediately:
+            if self._may_send_now('tilt', time.monotonic()):
                 self._send_tilt()
 
     def set_gripper(self, velocity: float, stamp_ns: int) -> None:
@@ -168,8 +185,14 @@ class BridgeCore:
         with self._lock:
             self._grip = _Command(max(-1.0, min(1.0, velocity)), stamp_ns, time.monotonic(),
                                   sent=False)
-            if self.config.send_immediately:
+            if self._may_send_now('gripper', time.monotonic()):
                 self._send_gripper(self._grip.value)
+
+    def _may_send_now(self, kind: str, now: float) -> bool:
+        """Whether a new command of this kind may leave at once (rate limit of immediates)."""
+        if not self.config.send_immediately:
+            return False
+        return now - self._last_sent.get(kind, -1e9) >= 1.0 / self.config.control_rate
 
     # ----- telemetry in ----------------------------------------------------------------
     def on_message(self, msg) -> None:
@@ -201,6 +224,8 @@ class BridgeCore:
         with self._lock:
             self._last_tilt_sent = None
             self._last_pwm = None
+        # Its pilot-input failsafe is what stops it when we cannot: make sure of it.
+        self.pilot_timeout.restart(cfg.pilot_timeout)
 
     # ----- sending ---------------------------------------------------------------------
     def _record(self, kind: str, command: _Command) -> None:
@@ -220,7 +245,7 @@ class BridgeCore:
         if link.target_system == 0 or link.send(msg) is None:
             return False
         self._last_mc = mc
-        self._last_mc_time = time.monotonic()
+        self._last_mc_time = self._last_sent['manual'] = time.monotonic()
         self.manual_sent += 1
         if mc is self._vel.value:
             self._record('velocity', self._vel)
@@ -236,7 +261,7 @@ class BridgeCore:
             fields['type_mask'], fields['lat_int'], fields['lon_int'], fields['alt'],
             0, 0, 0, 0, 0, 0, 0, 0)
         if link.send(msg) is not None:
-            self._last_depth_send = now
+            self._last_depth_send = self._last_sent['depth'] = now
             self._record('depth', self._depth)
 
     def _send_tilt(self) -> None:
@@ -249,6 +274,7 @@ class BridgeCore:
             return
         if self.link.command_long(command) is not None:
             self._last_tilt_sent = angle
+            self._last_sent['tilt'] = time.monotonic()
             self._record('tilt', self._tilt)
 
     def _send_gripper(self, velocity: float, force: bool = False) -> None:
@@ -265,6 +291,7 @@ class BridgeCore:
                 return
             if link.command_long(command) is not None:
                 self._grip_dir = direction
+                self._last_sent['gripper'] = now
                 self._record('gripper', self._grip)
             return
         command: CommandLong = gripper_servo_command(velocity, self.config.gripper_channel,
@@ -278,7 +305,7 @@ class BridgeCore:
             return
         if link.command_long(command) is not None:
             self._last_pwm = pwm
-            self._last_grip_send = now
+            self._last_grip_send = self._last_sent['gripper'] = now
             self._record('gripper', self._grip)
 
     # ----- the steady loop -------------------------------------------------------------
@@ -290,9 +317,7 @@ class BridgeCore:
             if now < next_time:
                 self._stop.wait(next_time - now)
                 continue
-            self.period_errors.append(now - next_time)
-            if len(self.period_errors) > 2000:
-                del self.period_errors[:1000]
+            self.period_errors.add(now - next_time)
             try:
                 self._tick(now)
             except Exception as err:  # noqa: BLE001 - the loop must survive anything
@@ -311,13 +336,19 @@ class BridgeCore:
                 self._stale_reported = True
                 self.on_event('warn', f'no cmd_vel for {cfg.stale_timeout:g} s: neutral')
             unchanged = mc == self._last_mc
-            if not (cfg.suppress_unchanged and unchanged and
-                    now - self._last_mc_time < cfg.keepalive_period):
+            period = 1.0 / cfg.control_rate
+            # An immediate send since the last tick took this tick's place: sends stay at
+            # least 0.9 periods apart (the slack keeps a late tick from skipping the next).
+            just_sent = self._immediate_mc and now - self._last_mc_time < 0.9 * period
+            self._immediate_mc = False
+            if not just_sent and not (cfg.suppress_unchanged and unchanged and
+                                      now - self._last_mc_time < cfg.keepalive_period):
                 self._send_manual(mc)
             grip_fresh = now - self._grip.received <= cfg.stale_timeout
             self._send_gripper(self._grip.value if grip_fresh else 0.0)
             self._send_tilt()
             self._pursue_depth(now)
+        self.pilot_timeout.tick(now)
 
     def _pursue_depth(self, now: float) -> None:
         cfg = self.config

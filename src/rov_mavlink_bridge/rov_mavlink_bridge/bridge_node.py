@@ -1,6 +1,5 @@
 """ROS 2 node around BridgeCore: command topics in, vehicle state and telemetry out."""
 import argparse
-import dataclasses
 import functools
 import math
 import sys
@@ -10,20 +9,13 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
+from rov_common.params import NodeParameters, Param, run_node
+from rov_common.qos import COMMANDS, EVENTS, LATCHED, SENSOR
 from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
@@ -39,6 +31,7 @@ from rov_mavlink_bridge.commands import (
 )
 from rov_mavlink_bridge.connection import DEFAULT_URL, parse_connection
 from rov_mavlink_bridge.link_stats import percentile
+from rov_mavlink_bridge.param_sync import FAILED
 from rov_mavlink_bridge.telemetry import (
     camtilt_to_angle,
     frd_to_flu,
@@ -48,6 +41,7 @@ from rov_mavlink_bridge.telemetry import (
     ned_frd_to_enu_flu,
     ned_to_enu,
     pressure_to_depth,
+    result_name,
     rotate_inverse,
 )
 from rov_mavlink_bridge.vehicle_link import VehicleLink
@@ -58,112 +52,6 @@ TILT_METHODS = ('mount_control', 'gimbal_manager')
 GRIPPER_MODES = ('servo', 'gripper')
 LATENCY_KINDS = ('velocity', 'depth', 'tilt', 'gripper')
 CAMTILT_ENCODINGS = ('normalized', 'degrees', 'radians')
-MAV_RESULT = {0: 'ACCEPTED', 1: 'TEMPORARILY_REJECTED', 2: 'DENIED', 3: 'UNSUPPORTED',
-              4: 'FAILED', 5: 'IN_PROGRESS', 6: 'CANCELLED'}
-
-
-def _float(description: str, low: float, high: float, read_only: bool = False
-           ) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=read_only,
-                               floating_point_range=[FloatingPointRange(from_value=low,
-                                                                        to_value=high)])
-
-
-def _int(description: str, low: int, high: int, read_only: bool = False
-         ) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=read_only,
-                               integer_range=[IntegerRange(from_value=low, to_value=high)])
-
-
-def _any(description: str, read_only: bool = False) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=read_only)
-
-
-# name -> (default, descriptor); read_only ones are fixed at start-up.
-PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
-    'connection': (DEFAULT_URL, _any(
-        'vehicle link: tcp:host:port, udpin:host:port, udpout:host:port, /dev/ttyX[:baud], '
-        'or mavros URLs tcp://, udp://bind@remote, serial:///dev/ttyX:baud', True)),
-    'baud': (115200, _int('serial baud rate (bit/s) when the connection names none',
-                          1200, 4000000, True)),
-    'system_id': (255, _int('our MAVLink system id (ArduSub accepts sticks from its '
-                            'SYSID_MYGCS, default 255)', 1, 255, True)),
-    'component_id': (190, _int('our MAVLink component id (190: MAV_COMP_ID_MISSIONPLANNER)',
-                               1, 255, True)),
-    'target_system': (0, _int('vehicle system id; 0 learns it from the first vehicle '
-                              'heartbeat (and again after a disconnect)', 0, 255, True)),
-    'heartbeat_rate': (1.0, _float('GCS HEARTBEAT rate (Hz)', 0.2, 10.0, True)),
-    'heartbeat_timeout': (3.0, _float('vehicle heartbeat age (s) after which it counts as '
-                                      'disconnected', 0.5, 60.0)),
-    'reconnect_period': (1.0, _float('seconds between attempts to reopen a lost link',
-                                     0.1, 30.0, True)),
-    'signing_key': ('', _any('MAVLink 2 signing secret, 64 hex digits (32 bytes); empty: '
-                             'no signing', True)),
-    'signing_link_id': (1, _int('MAVLink 2 signing link id', 0, 255, True)),
-    'signing_accept_unsigned': (False, _any('with a signing key, still accept unsigned '
-                                            'telemetry from the vehicle', True)),
-    'cmd_vel_stamped': (True, _any('cmd_vel is geometry_msgs/TwistStamped (true) or Twist '
-                                   '(false, as teleop_twist_joy publishes_stamped false)',
-                                   True)),
-    'control_rate': (25.0, _float('MANUAL_CONTROL steady rate (Hz)', 1.0, 100.0)),
-    'send_immediately': (True, _any('send a new command at once as well as at the steady '
-                                    'rate')),
-    'suppress_unchanged': (False, _any('skip steady-rate sends of an unchanged '
-                                       'MANUAL_CONTROL (thin links)')),
-    'keepalive_period': (1.0, _float('with suppress_unchanged: re-send an unchanged '
-                                     'command at least every this many seconds', 0.1, 2.5)),
-    'stale_timeout': (0.5, _float('seconds without a command before the bridge sends '
-                                  'neutral (sticks centred, gripper stopped)', 0.05, 2.5)),
-    'max_forward_speed': (0.95, _float('forward speed (m/s) that gives full stick x=1000',
-                                      0.01, 10.0)),
-    'max_lateral_speed': (0.7, _float('lateral speed (m/s) that gives full stick |y|=1000',
-                                      0.01, 10.0)),
-    'max_vertical_speed': (0.67, _float('vertical speed (m/s) that gives z=1000 (up) or 0',
-                                       0.01, 10.0)),
-    'max_yaw_rate': (1.41, _float('yaw rate (rad/s) that gives full stick |r|=1000',
-                                 0.01, 10.0)),
-    'depth_rate': (2.0, _float('re-send rate (Hz) of the depth target until reached; 0 '
-                               'sends it once', 0.0, 20.0)),
-    'depth_tolerance': (0.1, _float('depth error (m) at which the target counts as '
-                                    'reached', 0.01, 5.0)),
-    'max_depth': (100.0, _float('deepest depth target accepted (m); deeper is clamped',
-                                0.1, 1000.0)),
-    'depth_source': ('vfr_hud', _any('telemetry for the depth topic and depth pursuit: '
-                                     + ', '.join(DEPTH_SOURCES))),
-    'water_density': (1000.0, _float('water density (kg/m^3) for scaled_pressure2 depth',
-                                     900.0, 1100.0)),
-    'surface_pressure': (1013.25, _float('absolute pressure at the surface (hPa) for '
-                                         'scaled_pressure2 depth', 800.0, 1200.0)),
-    'tilt_method': ('mount_control', _any('camera tilt command: mount_control '
-                                          '(MAV_CMD_DO_MOUNT_CONTROL) or gimbal_manager '
-                                          '(MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW)')),
-    'max_tilt': (math.radians(45.0), _float('camera tilt limit (rad) either way',
-                                            0.01, math.pi / 2)),
-    'camtilt_encoding': ('normalized', _any('NAMED_VALUE_FLOAT CamTilt unit: normalized '
-                                            '(ArduSub, 0 up .. 0.5 level .. 1 down), '
-                                            'degrees or radians')),
-    'gripper_mode': ('servo', _any('servo (MAV_CMD_DO_SET_SERVO, proportional) or gripper '
-                                   '(MAV_CMD_DO_GRIPPER, open/close only)')),
-    'gripper_channel': (11, _int('servo output of the gripper (BlueROV2: AUX 3 = SERVO11)',
-                                 1, 16)),
-    'gripper_neutral_pwm': (1500, _int('PWM (us) that stops the gripper motor', 1000, 2000)),
-    'gripper_span_pwm': (400, _int('PWM offset (us) from neutral at full gripper speed',
-                                   50, 500)),
-    'gripper_dead_band_pwm': (25, _int('PWM offset (us) the motor ignores; non-zero speeds '
-                                       'start beyond it', 0, 200)),
-    'gripper_open_sign': (-1, _int('-1: PWM below neutral opens (ArduPilot GRIP_RELEASE 1100, '
-                                   'GRIP_GRAB 1900); +1: above neutral opens', -1, 1)),
-    'gripper_refresh': (1.0, _float('re-send a moving gripper PWM every this many seconds '
-                                     '(0: on change only)', 0.0, 10.0)),
-    'stream_rates': ([], _any('telemetry to request on connect, "MESSAGE:Hz" (e.g. '
-                                'ATTITUDE:10) via SET_MESSAGE_INTERVAL; Hz 0 stops it', True)),
-    'stop_other_streams': (False, _any('on connect, stop all vehicle streams first '
-                                       '(REQUEST_DATA_STREAM all, 0) so only stream_rates '
-                                       'flow', True)),
-    'state_rate': (1.0, _float('vehicle/state and /diagnostics rate (Hz)', 0.1, 10.0, True)),
-    'ack_timeout': (3.0, _float('seconds a service waits for COMMAND_ACK / HEARTBEAT',
-                                0.2, 30.0)),
-}
 
 
 def parse_stream_rates(entries: list[str]) -> dict[str, float]:
@@ -179,9 +67,9 @@ def parse_stream_rates(entries: list[str]) -> dict[str, float]:
         except ValueError:
             value = math.nan
         if not sep or not math.isfinite(value) or value < 0:
-            raise ValueError(f'stream_rates entry {entry!r}: expected MESSAGE:Hz, Hz >= 0')
+            raise ValueError(f'entry {entry!r}: expected MESSAGE:Hz, Hz >= 0')
         if message_id(name) is None:
-            raise ValueError(f'stream_rates entry {entry!r}: unknown MAVLink message')
+            raise ValueError(f'entry {entry!r}: unknown MAVLink message')
         rates[name] = value
     return rates
 
@@ -193,10 +81,159 @@ def parse_signing_key(text: str) -> bytes | None:
     try:
         key = bytes.fromhex(text)
     except ValueError as err:
-        raise ValueError('signing_key must be hexadecimal') from err
+        raise ValueError('must be hexadecimal') from err
     if len(key) != 32:
-        raise ValueError(f'signing_key must be 64 hex digits (32 bytes), got {len(text)}')
+        raise ValueError(f'must be 64 hex digits (32 bytes), not {len(text)}')
     return key
+
+
+def _raises(parse):
+    """Rule from a parser: its ValueError message is what is wrong."""
+    def rule(value) -> str | None:
+        try:
+            parse(value)
+        except ValueError as err:
+            return str(err)
+        return None
+    return rule
+
+
+def _ro(name, default, description, unit='', low=None, high=None, **kw) -> Param:
+    return Param(name, default, description, unit, low, high, read_only=True, **kw)
+
+
+PARAMS: tuple[Param, ...] = (
+    _ro('connection', DEFAULT_URL,
+        'vehicle link: tcp:host:port, udpin:host:port, udpout:host:port, /dev/ttyX[:baud], '
+        'or mavros URLs tcp://, udp://bind@remote, serial:///dev/ttyX:baud',
+        rule=_raises(parse_connection), rule_text='a connection string'),
+    _ro('baud', 115200, 'serial baud rate when the connection names none', 'bit/s',
+        1200, 4000000),
+    _ro('system_id', 255, 'our MAVLink system id (ArduSub accepts sticks from its '
+        'SYSID_MYGCS, default 255)', '', 1, 255),
+    _ro('component_id', 190, 'our MAVLink component id (190: MAV_COMP_ID_MISSIONPLANNER)',
+        '', 1, 255),
+    _ro('target_system', 0, 'vehicle system id; 0 learns it from the first vehicle '
+        'heartbeat (and again after a disconnect)', '', 0, 255),
+    _ro('heartbeat_rate', 1.0, 'GCS HEARTBEAT rate', 'Hz', 0.2, 10.0),
+    Param('heartbeat_timeout', 3.0, 'vehicle heartbeat age after which the link counts '
+          'as lost (vehicle/state link=lost, connected=false)', 's', 0.5, 60.0),
+    _ro('reconnect_period', 1.0, 'time between attempts to reopen a lost link', 's',
+        0.1, 30.0),
+    _ro('signing_key', '', 'MAVLink 2 signing secret, 64 hex digits (32 bytes); empty: '
+        'no signing', rule=_raises(parse_signing_key), rule_text='64 hex digits or empty'),
+    _ro('signing_link_id', 1, 'MAVLink 2 signing link id', '', 0, 255),
+    _ro('signing_accept_unsigned', False, 'with a signing key, still accept unsigned '
+        'telemetry from the vehicle'),
+    _ro('cmd_vel_stamped', True, 'cmd_vel is geometry_msgs/TwistStamped (true) or Twist '
+        '(false, as teleop_twist_joy publishes_stamped false)'),
+    Param('control_rate', 25.0, 'MANUAL_CONTROL rate on the link (immediate sends '
+          'included)', 'Hz', 1.0, 100.0),
+    Param('send_immediately', True, 'send a new command at once when the last send of '
+          'its kind left at least 1/control_rate ago (else with the next steady send)'),
+    Param('suppress_unchanged', False, 'skip steady-rate sends of an unchanged '
+          'MANUAL_CONTROL (thin links)'),
+    Param('keepalive_period', 1.0, 'with suppress_unchanged: re-send an unchanged '
+          'command at least this often; must stay below pilot_timeout', 's', 0.1, 2.5),
+    Param('stale_timeout', 0.5, 'time without a command before the bridge sends neutral '
+          '(sticks centred, gripper stopped)', 's', 0.05, 2.5),
+    Param('pilot_timeout', 1.0, "FS_PILOT_TIMEOUT set on the vehicle on every connect: "
+          "the vehicle's own failsafe goes neutral when MANUAL_CONTROL stops this long",
+          's', 0.1, 3.0),
+    Param('param_attempts', 5, 'PARAM_SET sends before an unconfirmed vehicle parameter '
+          'is reported failed', '', 1, 20),
+    Param('param_retry_period', 1.0, 'time between PARAM_SET re-sends while the vehicle '
+          'has not confirmed the value', 's', 0.1, 10.0),
+    Param('max_forward_speed', 0.95, 'forward speed that gives full stick x=1000', 'm/s',
+          0.01, 10.0),
+    Param('max_lateral_speed', 0.7, 'lateral speed that gives full stick |y|=1000', 'm/s',
+          0.01, 10.0),
+    Param('max_vertical_speed', 0.67, 'vertical speed that gives z=1000 (up) or 0', 'm/s',
+          0.01, 10.0),
+    Param('max_yaw_rate', 1.41, 'yaw rate that gives full stick |r|=1000', 'rad/s',
+          0.01, 10.0),
+    Param('depth_rate', 2.0, 're-send rate of the depth target until reached; 0 sends '
+          'it once', 'Hz', 0.0, 20.0),
+    Param('depth_tolerance', 0.1, 'depth error at which the target counts as reached',
+          'm', 0.01, 5.0),
+    Param('max_depth', 100.0, 'deepest depth target accepted; deeper is clamped', 'm',
+          0.1, 1000.0),
+    Param('depth_source', 'vfr_hud', 'telemetry for the depth topic and depth pursuit',
+          choices=DEPTH_SOURCES),
+    Param('water_density', 1000.0, 'water density for scaled_pressure2 depth', 'kg/m^3',
+          900.0, 1100.0),
+    Param('surface_pressure', 1013.25, 'absolute pressure at the surface for '
+          'scaled_pressure2 depth', 'hPa', 800.0, 1200.0),
+    Param('tilt_method', 'mount_control', 'camera tilt command: mount_control '
+          '(MAV_CMD_DO_MOUNT_CONTROL) or gimbal_manager (MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW)',
+          choices=TILT_METHODS),
+    Param('max_tilt', math.radians(45.0), 'camera tilt limit either way', 'rad', 0.01,
+          math.pi / 2),
+    Param('camtilt_encoding', 'normalized', 'NAMED_VALUE_FLOAT CamTilt unit: normalized '
+          '(ArduSub, 0 up .. 0.5 level .. 1 down), degrees or radians',
+          choices=CAMTILT_ENCODINGS),
+    Param('gripper_mode', 'servo', 'servo (MAV_CMD_DO_SET_SERVO, proportional) or gripper '
+          '(MAV_CMD_DO_GRIPPER, open/close only)', choices=GRIPPER_MODES),
+    Param('gripper_channel', 11, 'servo output of the gripper (BlueROV2: AUX 3 = SERVO11)',
+          '', 1, 16),
+    Param('gripper_neutral_pwm', 1500, 'PWM that stops the gripper motor', 'us', 1000,
+          2000),
+    Param('gripper_span_pwm', 400, 'PWM offset from neutral at full gripper speed', 'us',
+          50, 500),
+    Param('gripper_dead_band_pwm', 25, 'PWM offset the motor ignores; non-zero speeds '
+          'start beyond it', 'us', 0, 200),
+    Param('gripper_open_sign', -1, '-1: PWM below neutral opens (ArduPilot GRIP_RELEASE '
+          '1100, GRIP_GRAB 1900); +1: above neutral opens', '', -1, 1,
+          rule=lambda v: None if v in (-1, 1) else 'must be -1 or +1',
+          rule_text='-1 or +1'),
+    Param('gripper_refresh', 1.0, 're-send a moving gripper PWM this often (0: on change '
+          'only)', 's', 0.0, 10.0),
+    _ro('stream_rates', [''], 'telemetry to request on connect, "MESSAGE:Hz" (e.g. '
+        'ATTITUDE:10) via SET_MESSAGE_INTERVAL; Hz 0 stops it; empty entries are ignored',
+        rule=_raises(parse_stream_rates), rule_text='MESSAGE:Hz entries'),
+    _ro('stop_other_streams', False, 'on connect, stop all vehicle streams first '
+        '(REQUEST_DATA_STREAM all, 0) so only stream_rates flow'),
+    _ro('state_rate', 1.0, '/diagnostics publishing rate (vehicle/state is latched and '
+        'published on change)', 'Hz', 0.1, 10.0),
+    Param('ack_timeout', 3.0, 'time an arm or mode request waits for its COMMAND_ACK, '
+          'and again for the HEARTBEAT that confirms it', 's', 0.2, 30.0),
+    Param('command_retry_period', 0.5, 'an unacknowledged arm or mode COMMAND_LONG is '
+          're-sent this often until ack_timeout', 's', 0.05, 5.0),
+)
+
+
+def check_parameters(p) -> str | None:
+    """Rules across parameters (also applied to every live change)."""
+    if not 0 <= p['gripper_dead_band_pwm'] < p['gripper_span_pwm']:
+        return (f'gripper_dead_band_pwm={p["gripper_dead_band_pwm"]} must be below '
+                f'gripper_span_pwm={p["gripper_span_pwm"]}')
+    # The vehicle's failsafe must not fire while the bridge is working normally.
+    gap = p['keepalive_period'] if p['suppress_unchanged'] else 1.0 / p['control_rate']
+    if gap >= p['pilot_timeout']:
+        what = 'keepalive_period' if p['suppress_unchanged'] else '1/control_rate'
+        return (f'pilot_timeout={p["pilot_timeout"]:g} s must exceed {what}={gap:g} s, '
+                'the longest gap between MANUAL_CONTROL sends')
+    return None
+
+
+def make_config(p) -> CoreConfig:
+    """CoreConfig from validated parameter values."""
+    return CoreConfig(
+        scaling=Scaling(p['max_forward_speed'], p['max_lateral_speed'],
+                        p['max_vertical_speed'], p['max_yaw_rate']),
+        gripper=GripperConfig(p['gripper_neutral_pwm'], p['gripper_span_pwm'],
+                              p['gripper_dead_band_pwm'], p['gripper_open_sign']),
+        control_rate=p['control_rate'], send_immediately=p['send_immediately'],
+        suppress_unchanged=p['suppress_unchanged'], keepalive_period=p['keepalive_period'],
+        stale_timeout=p['stale_timeout'], depth_rate=p['depth_rate'],
+        depth_tolerance=p['depth_tolerance'], max_depth=p['max_depth'],
+        depth_source=p['depth_source'], water_density=p['water_density'],
+        surface_pressure=p['surface_pressure'], tilt_method=p['tilt_method'],
+        max_tilt=p['max_tilt'], gripper_mode=p['gripper_mode'],
+        gripper_channel=p['gripper_channel'], gripper_refresh=p['gripper_refresh'],
+        stream_rates=parse_stream_rates(p['stream_rates']),
+        stop_other_streams=p['stop_other_streams'], pilot_timeout=p['pilot_timeout'],
+        param_attempts=p['param_attempts'], param_retry_period=p['param_retry_period'])
 
 
 class BridgeNode(Node):
@@ -204,22 +241,14 @@ class BridgeNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('mavlink_bridge', **kwargs)
-        for name, (default, descriptor) in PARAMETERS.items():
-            if isinstance(default, list):
-                self.declare_parameter(name, Parameter.Type.STRING_ARRAY, descriptor)
-            else:
-                self.declare_parameter(name, default, descriptor)
-        p = {}
-        for name in PARAMETERS:
-            try:
-                p[name] = self.get_parameter(name).value
-            except ParameterUninitializedException:
-                p[name] = []  # a string array left unset
+        self.params = NodeParameters(self, PARAMS, check=check_parameters,
+                                     on_change=self._on_params_changed)
+        p = self.params
         spec = parse_connection(p['connection'], p['baud'])
         key = parse_signing_key(p['signing_key'])
-        config = self._make_config(p)
-        self._params = p
+        config = make_config(p.values)
         self._reject_log: dict[str, float] = {}
+        self._reject_lock = threading.Lock()
         self._tilt_angle: float | None = None
         self._gripper_pos: float | None = None
         self._attitude: tuple = ((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0))
@@ -238,34 +267,35 @@ class BridgeNode(Node):
                                clock_ns=lambda: self.get_clock().now().nanoseconds,
                                on_latency=self._on_latency, on_event=self._on_event)
 
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        sensor = qos_profile_sensor_data
-        self.pub_state = self.create_publisher(DiagnosticStatus, 'vehicle/state', reliable)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', reliable)
-        self.pub_imu = self.create_publisher(Imu, 'imu/data', sensor)
-        self.pub_depth = self.create_publisher(PointStamped, 'depth', sensor)
-        self.pub_odom = self.create_publisher(Odometry, 'odom', sensor)
-        self.pub_battery = self.create_publisher(BatteryState, 'battery', sensor)
-        self.pub_joints = self.create_publisher(JointState, 'joint_states', sensor)
-        self.pub_latency = self.create_publisher(Float64, '~/command_latency', reliable)
+        # vehicle/state is state a late subscriber needs: latched, published on change.
+        self.pub_state = self.create_publisher(DiagnosticStatus, 'vehicle/state', LATCHED)
+        # /diagnostics: reliable (diagnostic_aggregator subscribes reliable), periodic.
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
+        self.pub_imu = self.create_publisher(Imu, 'imu/data', SENSOR)
+        self.pub_depth = self.create_publisher(PointStamped, 'depth', SENSOR)
+        self.pub_odom = self.create_publisher(Odometry, 'odom', SENSOR)
+        self.pub_battery = self.create_publisher(BatteryState, 'battery', SENSOR)
+        self.pub_joints = self.create_publisher(JointState, 'joint_states', SENSOR)
+        # Each latency sample is a record for the statistics: reliable, room for a burst.
+        self.pub_latency = self.create_publisher(Float64, '~/command_latency', EVENTS)
         # Per kind too: velocity, tilt and gripper commands carry the camera frame's stamp,
         # a depth setpoint the stamp of the depth telemetry it follows.
         self.pub_latency_kind = {
-            kind: self.create_publisher(Float64, f'~/command_latency/{kind}', reliable)
+            kind: self.create_publisher(Float64, f'~/command_latency/{kind}', EVENTS)
             for kind in LATENCY_KINDS}
 
         commands = MutuallyExclusiveCallbackGroup()
         if p['cmd_vel_stamped']:
             self.create_subscription(TwistStamped, 'cmd_vel', self._on_twist_stamped,
-                                     reliable, callback_group=commands)
+                                     COMMANDS, callback_group=commands)
         else:
-            self.create_subscription(Twist, 'cmd_vel', self._on_twist, reliable,
+            self.create_subscription(Twist, 'cmd_vel', self._on_twist, COMMANDS,
                                      callback_group=commands)
-        self.create_subscription(PointStamped, 'cmd_depth', self._on_depth, reliable,
+        self.create_subscription(PointStamped, 'cmd_depth', self._on_depth, COMMANDS,
                                  callback_group=commands)
-        self.create_subscription(JointState, 'cmd_camera_tilt', self._on_tilt, reliable,
+        self.create_subscription(JointState, 'cmd_camera_tilt', self._on_tilt, COMMANDS,
                                  callback_group=commands)
-        self.create_subscription(JointState, 'cmd_gripper', self._on_gripper, reliable,
+        self.create_subscription(JointState, 'cmd_gripper', self._on_gripper, COMMANDS,
                                  callback_group=commands)
         # Services wait for the vehicle's answer in a worker thread and await it (async
         # callbacks in a reentrant group): commands keep flowing meanwhile, whatever the
@@ -276,53 +306,28 @@ class BridgeNode(Node):
             self.create_service(Trigger, f'~/set_mode/{mode}',
                                 functools.partial(self._on_set_mode, mode),
                                 callback_group=services)
-        self.create_timer(1.0 / p['state_rate'], self._publish_state)
+        self.create_timer(1.0 / p['state_rate'], self._publish_diagnostics)
         self.create_timer(0.1, self._publish_state_on_change)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._publish_state()
         self.core.start()
         self.get_logger().info(
             f'bridge: {spec.describe()}, system {p["system_id"]}, '
-            f'{"signed" if key else "unsigned"}, MANUAL_CONTROL {p["control_rate"]:g} Hz')
+            f'{"signed" if key else "unsigned"}, MANUAL_CONTROL {p["control_rate"]:g} Hz, '
+            f'FS_PILOT_TIMEOUT {p["pilot_timeout"]:g} s')
 
     # ----- parameters ------------------------------------------------------------------
-    @staticmethod
-    def _make_config(p: dict) -> CoreConfig:
-        for name, allowed in (('depth_source', DEPTH_SOURCES), ('tilt_method', TILT_METHODS),
-                              ('gripper_mode', GRIPPER_MODES),
-                              ('camtilt_encoding', CAMTILT_ENCODINGS)):
-            if p[name] not in allowed:
-                raise ValueError(f'{name} {p[name]!r} is not one of {", ".join(allowed)}')
-        if p['gripper_open_sign'] not in (-1, 1):
-            raise ValueError('gripper_open_sign must be -1 or +1')
-        return CoreConfig(
-            scaling=Scaling(p['max_forward_speed'], p['max_lateral_speed'],
-                            p['max_vertical_speed'], p['max_yaw_rate']),
-            gripper=GripperConfig(p['gripper_neutral_pwm'], p['gripper_span_pwm'],
-                                  p['gripper_dead_band_pwm'], p['gripper_open_sign']),
-            control_rate=p['control_rate'], send_immediately=p['send_immediately'],
-            suppress_unchanged=p['suppress_unchanged'], keepalive_period=p['keepalive_period'],
-            stale_timeout=p['stale_timeout'], depth_rate=p['depth_rate'],
-            depth_tolerance=p['depth_tolerance'], max_depth=p['max_depth'],
-            depth_source=p['depth_source'], water_density=p['water_density'],
-            surface_pressure=p['surface_pressure'], tilt_method=p['tilt_method'],
-            max_tilt=p['max_tilt'], gripper_mode=p['gripper_mode'],
-            gripper_channel=p['gripper_channel'], gripper_refresh=p['gripper_refresh'],
-            stream_rates=parse_stream_rates(p['stream_rates'] or []),
-            stop_other_streams=p['stop_other_streams'])
-
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        candidate = dict(self._params)
-        for param in params:
-            if param.name in candidate:
-                candidate[param.name] = param.value
-        try:
-            config = self._make_config(candidate)
-        except (ValueError, TypeError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
-        self._params = candidate
-        self.core.config = dataclasses.replace(config)
-        self.link.heartbeat_timeout = candidate['heartbeat_timeout']
-        return SetParametersResult(successful=True)
+    def _on_params_changed(self, changed: dict) -> None:
+        """Apply a live change rclpy has accepted (validated in NodeParameters)."""
+        self.core.config = make_config(self.params.values)
+        self.link.heartbeat_timeout = self.params['heartbeat_timeout']
+        if changed.keys() & {'pilot_timeout', 'param_attempts', 'param_retry_period'}:
+            sync = self.core.pilot_timeout
+            sync.max_attempts = self.params['param_attempts']
+            sync.retry_period = self.params['param_retry_period']
+            if self.link.state.connected:
+                sync.restart(self.params['pilot_timeout'])
+            else:
+                sync.value = self.params['pilot_timeout']
 
     # ----- commands in -----------------------------------------------------------------
     @staticmethod
@@ -404,31 +409,46 @@ class BridgeNode(Node):
 
     def _arm(self, want: bool) -> tuple[bool, str]:
         verb = 'arm' if want else 'disarm'
-        if not self.link.state.connected:
+        state = self.link.snapshot()
+        if not state.connected:
             return False, f'{verb}: vehicle not connected'
-        timeout = self._params['ack_timeout']
-        result = self.link.request(arm_command(want), timeout)
-        if result is None:
-            return False, f'{verb}: no COMMAND_ACK in {timeout:g} s'
-        state = None
-        if result == 0:
-            state = self.link.wait_heartbeat(lambda s: s.armed == want, timeout)
-        seen = 'armed' if self.link.state.armed else 'disarmed'
-        return (result == 0 and state is not None,
-                f'{verb}: COMMAND_ACK {MAV_RESULT.get(result, result)}; heartbeat says {seen}')
+        if state.armed == want:
+            # Idempotent: nothing is sent, so nothing can be applied twice.
+            return True, f'{verb}: heartbeat already says {"armed" if want else "disarmed"}'
+        return self._exchange(verb, arm_command(want), lambda s: s.armed == want,
+                              lambda s: 'armed' if s.armed else 'disarmed')
 
     def _set_mode(self, mode: str) -> tuple[bool, str]:
-        if not self.link.state.connected:
+        state = self.link.snapshot()
+        if not state.connected:
             return False, f'{mode}: vehicle not connected'
         number = MODES[mode]
-        timeout = self._params['ack_timeout']
-        result = self.link.request(set_mode_command(number), timeout)
-        state = self.link.wait_heartbeat(lambda s: s.custom_mode == number, timeout) \
-            if result in (0, None) else None
-        ack = 'no COMMAND_ACK' if result is None else \
-            f'COMMAND_ACK {MAV_RESULT.get(result, result)}'
-        return state is not None, f'{mode}: {ack}; heartbeat mode ' \
-            f'{mode_name(self.link.state.custom_mode)}'
+        if state.custom_mode == number:
+            return True, f'{mode}: heartbeat already says {mode}'
+        return self._exchange(mode, set_mode_command(number),
+                              lambda s: s.custom_mode == number,
+                              lambda s: f'mode {mode_name(s.custom_mode)}')
+
+    def _exchange(self, verb: str, command, confirmed, describe) -> tuple[bool, str]:
+        """Send until COMMAND_ACK, then wait for the HEARTBEAT that shows the result.
+
+        Bounded: at most ack_timeout for the ACK and ack_timeout for the heartbeat. An ACK
+        lost on the way still succeeds when the heartbeat shows the change; a refusal
+        (any result but ACCEPTED) fails at once with the vehicle's reason.
+        """
+        p = self.params
+        timeout = p['ack_timeout']
+        outcome = self.link.request(command, timeout, p['command_retry_period'])
+        tries = f'{outcome.attempts} send{"s" if outcome.attempts != 1 else ""}'
+        if outcome.result not in (None, 0):
+            return False, (f'{verb}: refused, COMMAND_ACK {result_name(outcome.result)} '
+                           f'({tries}); heartbeat says {describe(self.link.snapshot())}')
+        state = self.link.wait_heartbeat(confirmed, timeout)
+        ack = 'no COMMAND_ACK' if outcome.result is None else 'COMMAND_ACK ACCEPTED'
+        if state is None:
+            return False, (f'{verb}: failed, {ack} in {timeout:g} s ({tries}); heartbeat '
+                           f'says {describe(self.link.snapshot())}')
+        return True, f'{verb}: {ack} ({tries}); heartbeat says {describe(state)}'
 
     # ----- events, rejections, latency -------------------------------------------------
     def _on_event(self, level: str, text: str) -> None:
@@ -444,9 +464,13 @@ class BridgeNode(Node):
             log.info(text)
 
     def _on_reject(self, category: str, detail: str) -> None:
+        # Called from the link thread and from command callbacks.
         now = time.monotonic()
-        if now - self._reject_log.get(category, -1e9) >= 2.0:
-            self._reject_log[category] = now
+        with self._reject_lock:
+            due = now - self._reject_log.get(category, -1e9) >= 2.0
+            if due:
+                self._reject_log[category] = now
+        if due:
             self.get_logger().warning(f'rejected ({category}): {detail}')
 
     def _on_latency(self, kind: str, seconds: float) -> None:
@@ -535,7 +559,7 @@ class BridgeNode(Node):
     def _tm_named_value_float(self, m) -> None:
         name = m.name.rstrip('\x00') if isinstance(m.name, str) else m.name
         if name == 'CamTilt' and math.isfinite(m.value):
-            self._tilt_angle = camtilt_to_angle(m.value, self._params['camtilt_encoding'],
+            self._tilt_angle = camtilt_to_angle(m.value, self.params['camtilt_encoding'],
                                                 self.core.config.max_tilt)
             self._publish_joints()
 
@@ -573,50 +597,78 @@ class BridgeNode(Node):
             log.debug(f'vehicle: {text}')
 
     # ----- state and diagnostics -------------------------------------------------------
-    def _state_tuple(self) -> tuple:
-        s = self.link.state
-        return (s.connected, s.armed, s.custom_mode, s.system_id)
+    def _link_status(self, s, age: float) -> str:
+        """'ok', 'late' (heartbeat older than half the timeout), 'lost' or 'never'."""
+        if not s.connected:
+            return 'lost' if s.last_heartbeat else 'never'
+        return 'late' if age > self.link.heartbeat_timeout / 2 else 'ok'
 
-    def _publish_state_on_change(self) -> None:
-        if self._state_tuple() != self._last_state:
-            self._publish_state()
-
-    def _publish_state(self) -> None:
-        s = self.link.state
-        self._last_state = self._state_tuple()
+    def _state(self) -> tuple[DiagnosticStatus, tuple]:
+        s = self.link.snapshot()
         age = time.monotonic() - s.last_heartbeat if s.last_heartbeat else math.inf
+        link = self._link_status(s, age)
+        sync = self.core.pilot_timeout.status()
+        mode = mode_name(s.custom_mode) if s.custom_mode >= 0 else 'unknown'
         status = DiagnosticStatus(name='vehicle', hardware_id=f'mavlink sysid {s.system_id}')
-        if s.connected:
-            late = age > self.link.heartbeat_timeout / 2
-            status.level = DiagnosticStatus.WARN if late else DiagnosticStatus.OK
-            status.message = f'{"armed" if s.armed else "disarmed"} {mode_name(s.custom_mode)}' \
-                + (f', heartbeat {age:.1f} s old' if late else '')
+        notes = []
+        if link == 'ok':
+            status.level = DiagnosticStatus.OK
+        elif link == 'late':
+            status.level = DiagnosticStatus.WARN
+            notes.append(f'link late: heartbeat {age:.1f} s old')
         else:
             status.level = DiagnosticStatus.ERROR
+        if sync.state == FAILED:
+            status.level = max(status.level, DiagnosticStatus.WARN)
+            notes.append(f'failsafe not confirmed: {sync.detail}')
+        if s.connected:
+            status.message = f'{"armed" if s.armed else "disarmed"} {mode}'
+        elif link == 'lost':
+            status.message = (f'link lost: no vehicle heartbeat for over '
+                              f'{self.link.heartbeat_timeout:g} s')
+        else:
             status.message = 'vehicle not connected'
+        status.message = '; '.join([status.message, *notes])
         values = {'connected': str(s.connected).lower(), 'armed': str(s.armed).lower(),
-                  'mode': mode_name(s.custom_mode) if s.custom_mode >= 0 else 'unknown',
-                  'system_id': str(s.system_id), 'heartbeat_age': f'{age:.3f}',
-                  'reconnects': str(self.link.reconnects)}
+                  'mode': mode, 'system_id': str(s.system_id), 'link': link,
+                  'heartbeat_age': f'{age:.3f}', 'reconnects': str(self.link.reconnects),
+                  'pilot_timeout': f'{sync.wanted:g}', 'pilot_timeout_state': sync.state,
+                  'pilot_timeout_vehicle': 'unknown' if sync.vehicle_value is None
+                  else f'{sync.vehicle_value:g}'}
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        self.pub_state.publish(status)
-        self._publish_diagnostics(status, age)
+        key = (s.connected, s.armed, s.custom_mode, s.system_id, link, sync.state,
+               sync.wanted, self.link.reconnects)
+        return status, key
 
-    def _publish_diagnostics(self, state: DiagnosticStatus, age: float) -> None:
+    def _publish_state_on_change(self) -> None:
+        status, key = self._state()
+        if key != self._last_state:
+            self._last_state = key
+            self.pub_state.publish(status)
+
+    def _publish_state(self) -> None:
+        status, self._last_state = self._state()
+        self.pub_state.publish(status)
+
+    def _publish_diagnostics(self) -> None:
+        state, _ = self._state()
         now = time.monotonic()
         link = self.link
         lat = self.core.latency
+        received, lost, loss = link.loss.counts()
+        snap = link.snapshot()
+        age = now - snap.last_heartbeat if snap.last_heartbeat else math.inf
         # how late the steady-rate sends were against their schedule
-        jitter = percentile(self.core.period_errors[-500:], 99)
+        jitter = percentile(self.core.period_errors.values()[-500:], 99)
         link_status = DiagnosticStatus(name=f'{self.get_name()}: link',
                                        hardware_id=link.spec.describe())
-        lost = link.loss.loss_percent
-        link_status.level = DiagnosticStatus.OK if link.state.connected and lost < 10 else \
+        link_status.level = DiagnosticStatus.OK if snap.connected and loss < 10 else \
             DiagnosticStatus.WARN
-        link_status.message = f'loss {lost:.1f} %, heartbeat age {age:.2f} s'
+        link_status.message = f'loss {loss:.1f} %, heartbeat age {age:.2f} s'
+        sync = self.core.pilot_timeout.status()
         values = {
-            'heartbeat_age': f'{age:.3f}', 'packet_loss_percent': f'{lost:.2f}',
-            'packets_received': str(link.loss.received), 'packets_lost': str(link.loss.lost),
+            'heartbeat_age': f'{age:.3f}', 'packet_loss_percent': f'{loss:.2f}',
+            'packets_received': str(received), 'packets_lost': str(lost),
             'bytes_per_s_in': f'{link.rx_rate.rate(now):.1f}',
             'bytes_per_s_out': f'{link.tx_rate.rate(now):.1f}',
             'command_latency_p50_ms': f'{lat.p(50) * 1e3:.3f}',
@@ -625,21 +677,32 @@ class BridgeNode(Node):
             'manual_control_sent': str(self.core.manual_sent),
             'manual_control_period_error_p99_ms': f'{jitter * 1e3:.3f}',
             'reconnects': str(link.reconnects),
+            'pilot_timeout_state': sync.state, 'pilot_timeout_detail': sync.detail,
         }
         for category, count in sorted(link.rejected.items()):
             values[f'rejected_{category.replace(" ", "_")}'] = str(count)
+        for name, count in sorted(link.counts.items()):
+            values[name.replace(' ', '_')] = str(count)
         link_status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
-        state = DiagnosticStatus(name=f'{self.get_name()}: vehicle', level=state.level,
-                                 message=state.message, hardware_id=state.hardware_id,
-                                 values=state.values)
+        state.name = f'{self.get_name()}: vehicle'
         array.status = [state, link_status]
         self.pub_diag.publish(array)
 
     def destroy_node(self) -> None:
         self.core.stop()  # neutral goes out before the link closes
         super().destroy_node()
+
+
+def _spin(node: Node) -> None:
+    # A single-threaded executor: the services' blocking waits run in worker threads.
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    finally:
+        executor.shutdown()
 
 
 def main(args: list[str] | None = None) -> None:
@@ -650,20 +713,4 @@ def main(args: list[str] | None = None) -> None:
                     'bridge_node --ros-args -p connection:=udpin:0.0.0.0:14550 '
                     '--params-file bridge.yaml. See docs/rov_mavlink_bridge.md.')
     parser.parse_args(argv)
-    rclpy.init(args=args)
-    node = None
-    executor = SingleThreadedExecutor()
-    try:
-        node = BridgeNode()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as err:  # a bad parameter at start-up: say which, no traceback
-        print(f'bridge_node: {err}', file=sys.stderr)
-        raise SystemExit(2) from err
-    finally:
-        if node is not None:
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
+    run_node(BridgeNode, args, spin=_spin)

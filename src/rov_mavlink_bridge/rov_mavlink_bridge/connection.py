@@ -5,13 +5,19 @@ timing itself instead of relying on pymavlink's mavutil files, which print to st
 sleep inside their reconnect logic.
 """
 from dataclasses import dataclass
+import fcntl
 import re
 import select
 import socket
+import termios
 from typing import Protocol
 
 DEFAULT_URL = 'tcp:127.0.0.1:5760'
 UDP_MAX_PACKET = 65535
+# Bytes a TCP link may hold unsent or unacknowledged before new messages are dropped
+# instead of queued behind them: over a dark tether the kernel would otherwise keep
+# seconds of stale commands and deliver them, in order, after the link returns.
+TCP_MAX_QUEUED = 2048
 
 
 class LinkError(OSError):
@@ -126,10 +132,21 @@ class _SocketTransport:
 class TcpClient(_SocketTransport):
     """TCP client, as ArduSub SITL (a server on 5760) expects."""
 
-    def __init__(self, host: str, port: int, connect_timeout: float = 2.0) -> None:
+    def __init__(self, host: str, port: int, connect_timeout: float = 2.0,
+                 max_queued: int = TCP_MAX_QUEUED) -> None:
         self.sock = socket.create_connection((host, port), timeout=connect_timeout)
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.sock.settimeout(None)
+        self.max_queued = max_queued
+        self.dropped = 0  # messages not written because the link was backed up
+
+    def queued(self) -> int:
+        """Bytes the kernel holds for this socket, not yet acknowledged by the peer."""
+        try:
+            buf = fcntl.ioctl(self.sock.fileno(), termios.TIOCOUTQ, b'\0\0\0\0')
+        except OSError:
+            return 0
+        return int.from_bytes(buf, 'little', signed=True)
 
     def read(self, timeout: float) -> bytes:
         if not self._wait(timeout):
@@ -143,10 +160,28 @@ class TcpClient(_SocketTransport):
         return data
 
     def write(self, data: bytes) -> int:
+        # Never block the sender (the executor, the control loop) on a dark link, and
+        # never queue a backlog: a message that does not fit is dropped whole.
+        if self.queued() + len(data) > self.max_queued:
+            self.dropped += 1
+            return 0
         try:
-            self.sock.sendall(data)
+            sent = self.sock.send(data, socket.MSG_DONTWAIT)
+        except (BlockingIOError, InterruptedError):
+            self.dropped += 1
+            return 0
         except (ConnectionError, OSError) as err:
             raise LinkError(f'tcp send failed: {err}') from err
+        if sent < len(data):
+            # The kernel buffer is far larger than max_queued, so this is rare; the rest
+            # is written blocking-free or the link counts as broken.
+            try:
+                self.sock.settimeout(0.05)
+                self.sock.sendall(data[sent:])
+            except OSError as err:
+                raise LinkError(f'tcp send stalled: {err}') from err
+            finally:
+                self.sock.settimeout(None)
         return len(data)
 
 

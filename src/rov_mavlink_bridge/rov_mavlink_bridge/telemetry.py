@@ -1,33 +1,42 @@
 """MAVLink telemetry (NED world, FRD body) to REP 103 values (ENU world, FLU body)."""
 import math
 
-# ArduSub custom_mode numbers (HEARTBEAT.custom_mode, MAV_CMD_DO_SET_MODE param2).
-MODES: dict[str, int] = {
-    'stabilize': 0, 'acro': 1, 'alt_hold': 2, 'auto': 3, 'guided': 4, 'circle': 7,
-    'surface': 9, 'poshold': 16, 'manual': 19, 'motor_detect': 20, 'surftrak': 21,
-}
-MODE_NAMES: dict[int, str] = {number: name for name, number in MODES.items()}
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-MAV_TYPE_GCS = 6
-MAV_AUTOPILOT_INVALID = 8
-GRAVITY = 9.80665
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from rov_common.angles import (
+    Quaternion,
+    quaternion_from_euler,
+    quaternion_multiply,
+    wrap_angle,
+    yaw_from_quaternion,
+)
 
-Quaternion = tuple[float, float, float, float]  # x, y, z, w
+# ArduSub custom_mode numbers (HEARTBEAT.custom_mode, MAV_CMD_DO_SET_MODE param2), from
+# pymavlink's own SUB_MODE enum (SUB_MODE_ALT_HOLD -> 'alt_hold').
+MODES: dict[str, int] = {
+    entry.name.removeprefix('SUB_MODE_').lower(): number
+    for number, entry in mavlink.enums['SUB_MODE'].items()
+    if not entry.name.endswith('ENUM_END')}
+MODE_NAMES: dict[int, str] = {number: name for name, number in MODES.items()}
+# MAV_RESULT codes by number, names without the prefix ('ACCEPTED', 'DENIED', ...).
+MAV_RESULT: dict[int, str] = {
+    number: entry.name.removeprefix('MAV_RESULT_')
+    for number, entry in mavlink.enums['MAV_RESULT'].items()
+    if not entry.name.endswith('ENUM_END')}
+MAV_MODE_FLAG_SAFETY_ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+MAV_TYPE_GCS = mavlink.MAV_TYPE_GCS
+MAV_AUTOPILOT_INVALID = mavlink.MAV_AUTOPILOT_INVALID
+GRAVITY = 9.80665
 
 
 def mode_name(custom_mode: int) -> str:
     return MODE_NAMES.get(custom_mode, f'mode_{custom_mode}')
 
 
-def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> Quaternion:
-    """Z-Y-X (yaw, pitch, roll) Euler angles to a quaternion (x, y, z, w)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-            cr * cp * cy + sr * sp * sy)
+def result_name(result: int | None) -> str:
+    return 'none' if result is None else MAV_RESULT.get(result, str(result))
+
+
+euler_to_quaternion = quaternion_from_euler
 
 
 def ned_frd_to_enu_flu(roll: float, pitch: float, yaw: float) -> Quaternion:
@@ -36,8 +45,7 @@ def ned_frd_to_enu_flu(roll: float, pitch: float, yaw: float) -> Quaternion:
     Flipping both frames keeps roll, negates pitch and turns yaw into pi/2 - yaw (north,
     yaw 0 in NED, is +90 deg from east in ENU).
     """
-    yaw_enu = math.atan2(math.sin(math.pi / 2 - yaw), math.cos(math.pi / 2 - yaw))
-    return euler_to_quaternion(roll, -pitch, yaw_enu)
+    return quaternion_from_euler(roll, -pitch, wrap_angle(math.pi / 2 - yaw))
 
 
 def frd_to_flu(x: float, y: float, z: float) -> tuple[float, float, float]:
@@ -50,25 +58,20 @@ def ned_to_enu(north: float, east: float, down: float) -> tuple[float, float, fl
 
 
 def quaternion_yaw(q: Quaternion) -> float:
-    x, y, z, w = q
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
-def rotate_inverse(q: Quaternion, v: tuple[float, float, float]) -> tuple[float, float, float]:
-    """Express world vector v in the body frame whose orientation is q."""
-    x, y, z, w = q
-    qc = (-x, -y, -z, w)
-    return _rotate(qc, v)
+    return yaw_from_quaternion(*q)
 
 
 def _rotate(q: Quaternion, v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Rotate v by the unit quaternion q: q v q*."""
     x, y, z, w = q
-    vx, vy, vz = v
-    # t = 2 q_vec x v; v' = v + w t + q_vec x t
-    tx, ty, tz = 2 * (y * vz - z * vy), 2 * (z * vx - x * vz), 2 * (x * vy - y * vx)
-    return (vx + w * tx + y * tz - z * ty,
-            vy + w * ty + z * tx - x * tz,
-            vz + w * tz + x * ty - y * tx)
+    rotated = quaternion_multiply(quaternion_multiply(q, (*v, 0.0)), (-x, -y, -z, w))
+    return rotated[0], rotated[1], rotated[2]
+
+
+def rotate_inverse(q: Quaternion, v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Express world vector v in the body frame whose orientation is q: q* v q."""
+    x, y, z, w = q
+    return _rotate((-x, -y, -z, w), v)
 
 
 def pressure_to_depth(press_abs_hpa: float, surface_hpa: float, density: float) -> float:

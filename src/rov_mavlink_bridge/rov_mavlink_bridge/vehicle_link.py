@@ -5,7 +5,8 @@ returns at once (the bytes are written straight to the socket, so a command leav
 the machine in microseconds rather than a loop period later).
 """
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+import math
 import threading
 import time
 
@@ -13,7 +14,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rov_mavlink_bridge.commands import CommandLong
 from rov_mavlink_bridge.connection import LinkError, LinkSpec, open_transport, Transport
-from rov_mavlink_bridge.link_stats import ByteRate, SequenceLoss
+from rov_mavlink_bridge.link_stats import ByteRate, Counts, SequenceLoss
 from rov_mavlink_bridge.telemetry import (
     MAV_AUTOPILOT_INVALID,
     MAV_MODE_FLAG_SAFETY_ARMED,
@@ -21,6 +22,7 @@ from rov_mavlink_bridge.telemetry import (
 )
 
 MAV_STATE_ACTIVE = 4
+MAV_RESULT_IN_PROGRESS = 5
 
 EventSink = Callable[[str, str], None]  # (level 'info'|'warn'|'error', text)
 RejectSink = Callable[[str, str], None]  # (category, detail)
@@ -35,6 +37,25 @@ class VehicleState:
     custom_mode: int = -1
     last_heartbeat: float = 0.0  # time.monotonic() of the last vehicle HEARTBEAT
     heartbeats: int = 0
+
+
+@dataclass(frozen=True)
+class CommandOutcome:
+    """How a COMMAND_LONG exchange ended: the MAV_RESULT (None: no ACK), and the sends."""
+
+    result: int | None
+    attempts: int
+    elapsed: float  # s
+
+
+@dataclass(frozen=True)
+class ParamValue:
+    """A PARAM_VALUE as the vehicle last reported it."""
+
+    value: float
+    received: float  # time.monotonic()
+    count: int
+    index: int
 
 
 class VehicleLink:
@@ -63,7 +84,9 @@ class VehicleLink:
         self.loss = SequenceLoss()
         self.rx_rate = ByteRate()
         self.tx_rate = ByteRate()
-        self.rejected: dict[str, int] = {}
+        # Rejected input by category, and other link events ('ack unmatched', 'tx dropped').
+        self.rejected = Counts()
+        self.counts = Counts()
         self.reconnects = 0
         self._signing_key = signing_key
         self._signing_link_id = signing_link_id
@@ -77,6 +100,10 @@ class VehicleLink:
         self._send_lock = threading.Lock()
         self._cond = threading.Condition()
         self._acks: dict[int, list[dict]] = {}
+        # One outstanding request per command id: an ACK names only the command, so two
+        # requests of one command in flight at once could not be told apart.
+        self._request_locks: dict[int, threading.Lock] = {}
+        self.params: dict[str, ParamValue] = {}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._last_send_time = 0.0
@@ -151,30 +178,67 @@ class VehicleLink:
                                            cmd.command, confirmation, *cmd.params)
         return self.send(msg)
 
-    def request(self, cmd: CommandLong, timeout: float) -> int | None:
-        """Send a COMMAND_LONG and block (caller's thread) for its COMMAND_ACK result.
+    def request(self, cmd: CommandLong, timeout: float,
+                retry_period: float = 0.5) -> CommandOutcome:
+        """Send a COMMAND_LONG and block (caller's thread) until its COMMAND_ACK or timeout.
 
-        Re-sent with an incremented confirmation every 0.5 s; None when no ACK came.
+        Re-sent every retry_period with an incremented confirmation until an ACK with a
+        final result arrives (IN_PROGRESS keeps waiting without re-sending). Requests of
+        one command id are serialised; the ACK goes to the one outstanding request, and an
+        ACK with no request outstanding (the vehicle's answer to a retry that crossed the
+        first ACK) is counted as 'ack unmatched' and dropped. Never blocks beyond timeout.
         """
-        if not self.state.connected:
-            return None
-        waiter = {'event': threading.Event(), 'result': None}
-        with self._cond:
-            self._acks.setdefault(cmd.command, []).append(waiter)
+        started = time.monotonic()
+        deadline = started + timeout
+        lock = self._request_locks.setdefault(cmd.command, threading.Lock())
+        if not lock.acquire(timeout=timeout):
+            return CommandOutcome(None, 0, time.monotonic() - started)
+        attempts = 0
+        waiter = {'event': threading.Event(), 'result': None, 'progress': False}
         try:
-            deadline = time.monotonic() + timeout
+            if not self.state.connected:
+                return CommandOutcome(None, 0, time.monotonic() - started)
+            with self._cond:
+                self._acks.setdefault(cmd.command, []).append(waiter)
             confirmation = 0
             while time.monotonic() < deadline:
-                self.command_long(cmd, confirmation)
-                confirmation = min(confirmation + 1, 255)
-                if waiter['event'].wait(min(0.5, max(0.0, deadline - time.monotonic()))):
-                    return waiter['result']
-            return None
+                if not waiter['progress']:
+                    self.command_long(cmd, confirmation)
+                    attempts += 1
+                    confirmation = min(confirmation + 1, 255)
+                wait = min(retry_period, max(0.0, deadline - time.monotonic()))
+                if waiter['event'].wait(wait):
+                    return CommandOutcome(waiter['result'], attempts,
+                                          time.monotonic() - started)
+            return CommandOutcome(None, attempts, time.monotonic() - started)
         finally:
             with self._cond:
                 waiters = self._acks.get(cmd.command, [])
                 if waiter in waiters:
                     waiters.remove(waiter)
+            lock.release()
+
+    def snapshot(self) -> VehicleState:
+        """Return a consistent copy of the vehicle state (all fields from one update)."""
+        with self._cond:
+            return replace(self.state)
+
+    # ----- parameters ------------------------------------------------------------------
+    def send_param_set(self, name: str, value: float) -> float | None:
+        """Send PARAM_SET (REAL32, as ArduPilot takes every parameter as a float)."""
+        msg = self._tx.param_set_encode(self.target_system, self.target_component,
+                                        name.encode(), float(value),
+                                        mavlink.MAV_PARAM_TYPE_REAL32)
+        return self.send(msg)
+
+    def send_param_read(self, name: str) -> float | None:
+        msg = self._tx.param_request_read_encode(self.target_system, self.target_component,
+                                                 name.encode(), -1)
+        return self.send(msg)
+
+    def param(self, name: str) -> ParamValue | None:
+        with self._cond:
+            return self.params.get(name)
 
     def wait_heartbeat(self, predicate: Callable[[VehicleState], bool],
                        timeout: float) -> VehicleState | None:
@@ -267,7 +331,7 @@ class VehicleLink:
         self.on_event('error', f'vehicle disconnected: {reason}')
 
     def _reject(self, category: str, detail: str) -> None:
-        self.rejected[category] = self.rejected.get(category, 0) + 1
+        self.rejected.add(category)
         self.on_reject(category, detail)
 
     def _handle(self, msg: mavlink.MAVLink_message) -> None:
@@ -287,7 +351,8 @@ class VehicleLink:
                 self._reject('no vehicle yet', f'{mtype} from {src}/{comp} before a vehicle '
                              'heartbeat')
                 return
-            self.state.system_id = src
+            with self._cond:
+                self.state.system_id = src
         if src != self.state.system_id:
             self._reject('other system', f'{mtype} from system {src}, vehicle is '
                          f'{self.state.system_id}')
@@ -299,16 +364,38 @@ class VehicleLink:
                 return
             self._on_heartbeat(msg, comp)
         elif mtype == 'COMMAND_ACK':
-            with self._cond:
-                waiters = self._acks.get(msg.command, [])
-                if waiters:
-                    waiter = waiters.pop(0)
-                    waiter['result'] = msg.result
-                    waiter['event'].set()
+            self._on_ack(msg)
+        elif mtype == 'PARAM_VALUE':
+            name = msg.param_id.rstrip('\x00') if isinstance(msg.param_id, str) else \
+                msg.param_id.decode(errors='replace').rstrip('\x00')
+            if math.isfinite(msg.param_value):
+                with self._cond:
+                    self.params[name] = ParamValue(msg.param_value, time.monotonic(),
+                                                   msg.param_count, msg.param_index)
+                    self._cond.notify_all()
         try:
             self.on_message(msg)
         except Exception as err:  # noqa: BLE001 - a consumer bug must not kill the link
             self.on_event('error', f'handling {mtype} failed: {err!r}')
+
+    def _on_ack(self, msg: mavlink.MAVLink_message) -> None:
+        # MAVLink 2 ACKs name the requester; one for another GCS on the link is not ours.
+        target = getattr(msg, 'target_system', 0)
+        if target not in (0, self.source_system):
+            self.counts.add('ack for another system')
+            return
+        with self._cond:
+            waiters = self._acks.get(msg.command, [])
+            if not waiters:
+                self.counts.add('ack unmatched')
+                return
+            waiter = waiters[0]
+            if msg.result == MAV_RESULT_IN_PROGRESS:
+                waiter['progress'] = True  # a final ACK follows; stop re-sending
+                return
+            waiters.pop(0)
+            waiter['result'] = msg.result
+            waiter['event'].set()
 
     def _on_heartbeat(self, msg: mavlink.MAVLink_message, comp: int) -> None:
         came_back = False

@@ -25,6 +25,14 @@ class FakeVehicle:
         self.custom_mode = 19
         self.armed = False
         self.ack_result = 0
+        # Impairments and answers a test can set:
+        # Drop this many arm / mode COMMAND_LONGs on arrival (a lossy link).
+        self.drop_commands = 0
+        self.duplicate_acks = False  # answer every COMMAND_LONG twice
+        self.params: dict[str, float] = {'FS_PILOT_TIMEOUT': 3.0}
+        self.answer_params = True  # False: PARAM_SET is never answered
+        self.param_clamp: dict[str, float] = {}  # name -> the most the vehicle accepts
+        self.arm_transitions = 0  # times the armed state changed
         self.alt = 0.0  # VFR_HUD alt = -depth
         self.received: list[tuple[float, object]] = []
         self.bad: list[str] = []
@@ -128,15 +136,38 @@ class FakeVehicle:
             return
         self.received.append((time.monotonic(), msg))
         if msg.get_type() == 'COMMAND_LONG':
+            if self.drop_commands > 0 and msg.command in (
+                    mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_COMPONENT_ARM_DISARM):
+                self.drop_commands -= 1
+                return
             if msg.command == mavlink.MAV_CMD_DO_SET_MODE and self.ack_result == 0:
                 self.custom_mode = int(msg.param2)
             if msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and self.ack_result == 0:
-                self.armed = msg.param1 > 0.5
+                armed = msg.param1 > 0.5
+                self.arm_transitions += armed != self.armed
+                self.armed = armed
             if self.ack_result is not None:  # None: a vehicle that never answers
-                self.send(self._mav.command_ack_encode(msg.command, self.ack_result))
+                for _ in range(2 if self.duplicate_acks else 1):
+                    self.send(self._mav.command_ack_encode(
+                        msg.command, self.ack_result, 0, 0, msg.get_srcSystem(),
+                        msg.get_srcComponent()))
+        elif msg.get_type() == 'PARAM_SET' and self.answer_params:
+            name = msg.param_id
+            if name in self.params:
+                self.params[name] = min(msg.param_value, self.param_clamp.get(name, 1e9))
+                self.send(self._mav.param_value_encode(
+                    name.encode(), self.params[name], mavlink.MAV_PARAM_TYPE_REAL32,
+                    len(self.params), list(self.params).index(name)))
 
     def messages(self, mtype: str, since: float = 0.0) -> list:
         return [m for t, m in list(self.received) if m.get_type() == mtype and t >= since]
+
+
+@pytest.fixture
+def free_port() -> Callable[[str], int]:
+    """Give a function returning an unused loopback port ('tcp' or 'udp')."""
+    from rov_common.processes import free_port as find_free_port
+    return find_free_port
 
 
 def wait_for(predicate: Callable[[], bool], timeout: float = 10.0) -> bool:

@@ -11,6 +11,8 @@ from rov_mavlink_bridge.commands import arm_command, CommandError, Scaling, set_
 from rov_mavlink_bridge.connection import LinkSpec
 from rov_mavlink_bridge.vehicle_link import VehicleLink
 
+pytestmark = pytest.mark.e2e  # real MAVLink over real sockets
+
 KEY = hashlib.sha256(b'open sesame').digest()
 
 
@@ -168,13 +170,56 @@ def test_ack_and_mode_services(fake_vehicle, bridge, wait):
     vehicle = fake_vehicle()
     core = bridge(vehicle.port)
     assert wait(lambda: core.link.state.connected, 10)
-    assert core.link.request(arm_command(True), 3.0) == 0
+    assert core.link.request(arm_command(True), 3.0).result == 0
     assert core.link.wait_heartbeat(lambda s: s.armed, 3.0) is not None
-    assert core.link.request(set_mode_command(2), 3.0) == 0
+    assert core.link.request(set_mode_command(2), 3.0).result == 0
     assert core.link.wait_heartbeat(lambda s: s.custom_mode == 2, 3.0) is not None
     vehicle.ack_result = 2  # DENIED
-    assert core.link.request(arm_command(False), 3.0) == 2
+    outcome = core.link.request(arm_command(False), 3.0)
+    assert outcome.result == 2 and outcome.attempts == 1
     assert core.link.state.armed
+
+
+def arm_sends(vehicle, since: float = 0.0) -> list:
+    return [m for m in vehicle.messages('COMMAND_LONG', since)
+            if m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]
+
+
+def test_request_is_retried_through_loss_until_acknowledged(fake_vehicle, bridge, wait):
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port)
+    assert wait(lambda: core.link.state.connected, 10)
+    vehicle.drop_commands = 3  # the first three COMMAND_LONGs are lost on the way
+    outcome = core.link.request(arm_command(True), 5.0, retry_period=0.2)
+    assert outcome.result == 0 and outcome.attempts == 4
+    # Four sends reached the socket, each with the next confirmation; the 4th got through.
+    assert [m.confirmation for m in arm_sends(vehicle)] == [0, 1, 2, 3]
+    assert vehicle.armed and vehicle.arm_transitions == 1
+
+
+def test_request_without_any_answer_fails_in_bounded_time(fake_vehicle, bridge, wait):
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port)
+    assert wait(lambda: core.link.state.connected, 10)
+    vehicle.ack_result = None  # a vehicle (or link) that never answers
+    t0 = time.monotonic()
+    outcome = core.link.request(arm_command(True), 1.0, retry_period=0.25)
+    assert outcome.result is None and 3 <= outcome.attempts <= 5
+    assert time.monotonic() - t0 < 1.5
+
+
+def test_duplicate_ack_of_a_retry_is_not_taken_for_the_next_request(fake_vehicle, bridge,
+                                                                    wait):
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port)
+    assert wait(lambda: core.link.state.connected, 10)
+    vehicle.duplicate_acks = True  # the vehicle answers the original and its retry
+    assert core.link.request(arm_command(True), 3.0).result == 0
+    assert wait(lambda: core.link.counts.get('ack unmatched') >= 1, 5)
+    vehicle.duplicate_acks = False
+    vehicle.ack_result = 2  # DENIED: the next arm request must see this, not a stale ACK
+    assert core.link.request(arm_command(False), 3.0).result == 2
+    assert vehicle.armed and vehicle.arm_transitions == 1
 
 
 def test_vehicle_restart_reconnects_and_resumes(fake_vehicle, bridge, wait):

@@ -100,6 +100,6 @@ def test_latency_percentiles():
     stats = LatencyStats(size=100)
     for i in range(200):
         stats.add(i / 1000)
-    assert stats.count == 200 and len(stats.samples) == 100
+    assert stats.count == 200 and len(stats.values()) == 100
     assert stats.p(50) == pytest.approx(0.1495)
     assert stats.p(100) == pytest.approx(0.199)

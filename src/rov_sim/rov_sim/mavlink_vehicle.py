@@ -13,6 +13,7 @@ import math
 import time
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from rov_common.angles import wrap_angle
 
 from rov_sim.config import check_value
 from rov_sim.simulator import (
@@ -60,6 +61,14 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
 }
 STREAM_GROUPS[M.MAV_DATA_STREAM_ALL] = tuple(
     m for group in STREAM_GROUPS.values() for m in group)
+# The storage type ArduSub reports for each parameter answered (PARAM_VALUE.param_type).
+# The value itself always travels as a float, as ArduPilot sends it (PARAM_FLOAT).
+PARAM_TYPES: dict[str, int] = {
+    'FS_PILOT_TIMEOUT': M.MAV_PARAM_TYPE_REAL32, 'FS_PILOT_INPUT': M.MAV_PARAM_TYPE_INT8,
+    'FS_GCS_ENABLE': M.MAV_PARAM_TYPE_INT8, 'GRIP_ENABLE': M.MAV_PARAM_TYPE_INT8,
+    'SYSID_MYGCS': M.MAV_PARAM_TYPE_INT16, 'GRIP_GRAB': M.MAV_PARAM_TYPE_INT16,
+    'GRIP_RELEASE': M.MAV_PARAM_TYPE_INT16,
+}
 
 
 class RateLimitedLog:
@@ -281,35 +290,50 @@ class VehicleEndpoint:
                 link.intervals[msg_id] = 1.0 / rate
                 link.next_due[msg_id] = self.sim.time
 
+    @staticmethod
+    def _param_name(raw) -> str:
+        text = raw.decode(errors='replace') if isinstance(raw, bytes) else str(raw)
+        return text.split('\x00', 1)[0]
+
     def _on_param_request_read(self, link: Link, msg) -> None:
-        if not self._for_us(msg.target_system):
+        if not self._for_us(msg.target_system, msg.target_component):
             return
         names = list(VEHICLE_PARAMS)
-        name = msg.param_id if msg.param_index < 0 else (
-            names[msg.param_index] if msg.param_index < len(names) else '')
+        if msg.param_index < 0:
+            name = self._param_name(msg.param_id)
+        else:
+            name = names[msg.param_index] if msg.param_index < len(names) else ''
         if name in VEHICLE_PARAMS:
             self._send_param(link, name)
+        else:  # ArduPilot answers nothing for a parameter it does not have
+            self.log.warn('param-unknown', f'PARAM_REQUEST_READ of unknown {name!r} ignored')
 
     def _on_param_request_list(self, link: Link, msg) -> None:
-        if self._for_us(msg.target_system):
+        if self._for_us(msg.target_system, msg.target_component):
             for name in VEHICLE_PARAMS:
                 self._send_param(link, name)
 
     def _on_param_set(self, link: Link, msg) -> None:
-        if not self._for_us(msg.target_system):
+        if not self._for_us(msg.target_system, msg.target_component):
             return
-        key = VEHICLE_PARAMS.get(msg.param_id)
+        name = self._param_name(msg.param_id)
+        key = VEHICLE_PARAMS.get(name)
         if key is None:
-            self.log.warn('param-unknown', f'PARAM_SET of unknown {msg.param_id!r} ignored')
+            self.log.warn('param-unknown', f'PARAM_SET of unknown {name!r} ignored')
             return
+        if not math.isfinite(msg.param_value):
+            self.log.warn('param-bad', f'PARAM_SET {name} to a non-finite value ignored')
+            return  # ArduPilot drops these without an answer
         value, reason = check_value(key, msg.param_value)
         if reason is None and self.on_change is not None:
             reason = self.on_change(key, value)
         if reason is None:
             self.sim.reconfigure(key, value)
         else:
-            self.log.warn('param-bad', f'PARAM_SET {msg.param_id} refused: {reason}')
-        self._send_param(link, msg.param_id)  # the value in force, as ArduPilot answers
+            self.log.warn('param-bad', f'PARAM_SET {name} refused: {reason}')
+        # The value in force, to every GCS, as ArduPilot announces a parameter change.
+        for other in self.links:
+            self._send_param(other, name)
 
     def _on_command_long(self, link: Link, msg) -> None:
         if not self._for_us(msg.target_system, msg.target_component):
@@ -411,7 +435,7 @@ class VehicleEndpoint:
     def _send_param(self, link: Link, name: str) -> None:
         names = list(VEHICLE_PARAMS)
         link.send(M.MAVLink_param_value_message(
-            name.encode(), self.sim.get_param(name), M.MAV_PARAM_TYPE_REAL32, len(names),
+            name.encode(), self.sim.get_param(name), PARAM_TYPES[name], len(names),
             names.index(name)))
 
     def _send_version(self, link: Link) -> None:
@@ -478,7 +502,7 @@ class VehicleEndpoint:
                                             base, s.mode, status, 3)]
 
     def _attitude(self, s: Snapshot) -> list:
-        yaw_ned = _wrap(math.pi / 2.0 - s.body.yaw)
+        yaw_ned = wrap_angle(math.pi / 2.0 - s.body.yaw)
         return [M.MAVLink_attitude_message(self._time_ms(s), 0.0, 0.0, yaw_ned, 0.0, 0.0,
                                            -s.body.r)]
 
@@ -544,6 +568,3 @@ class VehicleEndpoint:
         unix_us = int((self._boot_wall + s.time) * 1e6)
         return [M.MAVLink_system_time_message(unix_us, self._time_ms(s))]
 
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi

@@ -9,20 +9,15 @@ import argparse
 import math
 import sys
 import threading
+from typing import Any
 
 from geometry_msgs.msg import Pose, PoseArray
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
 import rclpy
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
+from rov_common.angles import quaternion_from_euler
+from rov_common.params import NodeParameters, Param, ParameterError, run_node
+from rov_common.qos import LATCHED, SENSOR
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -33,23 +28,28 @@ from rov_sim.simulator import Snapshot
 PUBLISH_RATE_DEFAULT = 20.0
 
 
-def _descriptor(key: str) -> ParameterDescriptor:
-    spec = SPECS[key]
-    desc = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-    default = spec.default
-    if spec.low is not None and spec.high is not None and not isinstance(default, bool):
-        if isinstance(default, int):
-            desc.integer_range = [IntegerRange(from_value=int(spec.low),
-                                               to_value=int(spec.high), step=1)]
-        elif isinstance(default, float):
-            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
-                                                            to_value=float(spec.high),
-                                                            step=0.0)]
-    return desc
+def _rule(key: str):
+    def rule(value: Any) -> str | None:
+        return check_value(key, value)[1]
+    return rule
 
 
-def _quaternion_z(yaw: float) -> tuple[float, float]:
-    return math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+def sim_params() -> list[Param]:
+    """Return the simulator's settings (rov_sim.config.SPECS) as ROS parameters."""
+    params = [Param(key, spec.default, spec.description, low=spec.low, high=spec.high,
+                    read_only=spec.read_only, rule=_rule(key))
+              for key, spec in SPECS.items()]
+    params.append(Param('publish_rate', PUBLISH_RATE_DEFAULT, 'ground truth publishing '
+                        'rate (wall time)', 'Hz', 1.0, 200.0, read_only=True))
+    return params
+
+
+def _check_objects(values: dict[str, Any]) -> str | None:
+    try:
+        make_config({k: v for k, v in values.items() if k in SPECS})
+    except ValueError as exc:
+        return str(exc)
+    return None
 
 
 class SimNode(Node):
@@ -57,43 +57,23 @@ class SimNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('sim_node', **kwargs)
-        overrides = {}
-        for key, spec in SPECS.items():
-            try:
-                self.declare_parameter(key, spec.default, _descriptor(key))
-            except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-                self.get_logger().error(f'{exc}; using the default {spec.default!r}')
-                self.declare_parameter(key, spec.default, _descriptor(key),
-                                       ignore_override=True)
-            value = self.get_parameter(key).value
-            checked, reason = check_value(key, value)
-            if reason:
-                self.get_logger().error(f'parameter {reason}; using the default '
-                                        f'{spec.default!r}')
-                continue
-            overrides[key] = checked
-        self.declare_parameter('publish_rate', PUBLISH_RATE_DEFAULT, ParameterDescriptor(
-            description='ground truth publishing rate (Hz of wall time)', read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=200.0,
-                                                     step=0.0)]))
-        try:
-            config = make_config(overrides)
-        except ValueError as exc:
-            self.get_logger().error(f'objects: {exc}; using the default objects')
-            for key in ('object_ids', 'object_x', 'object_y', 'object_depth', 'object_size'):
-                overrides.pop(key, None)
-            config = make_config(overrides)
+        self.params = NodeParameters(self, sim_params(), check=_check_objects,
+                                     on_change=self._apply)
+        config = make_config({k: v for k, v in self.params.values.items() if k in SPECS})
         self.server = SimServer(config)
-        self.server.open()
-        self.odom_pub = self.create_publisher(Odometry, '~/odom', 10)
-        self.joint_pub = self.create_publisher(JointState, '~/joint_states', 10)
-        self.objects_pub = self.create_publisher(PoseArray, '~/objects', 10)
-        self.grasped_pub = self.create_publisher(String, '~/grasped', 10)
+        try:
+            self.server.open()
+        except OSError as exc:
+            raise ParameterError(f'sim_node: cannot listen on {config.bind_address} '
+                                 f'(tcp_port={config.tcp_port}, udp_port={config.udp_port})'
+                                 f': {exc.strerror or exc}') from None
+        # Ground truth streams: the sensor-data profile. grasped is state: latched, on change.
+        self.odom_pub = self.create_publisher(Odometry, '~/odom', SENSOR)
+        self.joint_pub = self.create_publisher(JointState, '~/joint_states', SENSOR)
+        self.objects_pub = self.create_publisher(PoseArray, '~/objects', SENSOR)
+        self.grasped_pub = self.create_publisher(String, '~/grasped', LATCHED)
         self._last_grasped: str | None = None
-        self._grasped_age = 0
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        rate = float(self.get_parameter('publish_rate').value)
-        self._rate = rate
+        rate = float(self.params['publish_rate'])
         self.create_timer(1.0 / rate, self._publish)
         self._thread = threading.Thread(target=self._run, name='sim_loop', daemon=True)
         self._thread.start()
@@ -107,25 +87,15 @@ class SimNode(Node):
         except Exception as exc:  # noqa: BLE001 - report, do not die silently
             self.get_logger().fatal(f'simulation loop stopped: {exc!r}')
 
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        checked = []
-        for param in params:
-            if param.name == 'publish_rate':
-                return SetParametersResult(successful=False, reason='publish_rate is read-only')
-            value, reason = check_value(param.name, param.value)
-            if reason:
-                return SetParametersResult(successful=False, reason=reason)
-            if SPECS[param.name].read_only:
-                return SetParametersResult(successful=False,
-                                           reason=f'{param.name} cannot change while running')
-            checked.append((param.name, value))
-        for key, value in checked:
+    def _apply(self, changed: dict[str, Any]) -> None:
+        """Apply live changes rclpy accepted (validated by NodeParameters)."""
+        for key, value in changed.items():
             if key == 'speed':
                 self.server.set_speed(value)
-            else:
+            elif key in SPECS:
+                checked, _ = check_value(key, value)
                 with self.server.lock:
-                    self.server.sim.reconfigure(key, value)
-        return SetParametersResult(successful=True)
+                    self.server.sim.reconfigure(key, checked)
 
     def _publish(self) -> None:
         snap: Snapshot = self.server.snapshot()
@@ -138,9 +108,8 @@ class SimNode(Node):
         odom.pose.pose.position.x = b.x
         odom.pose.pose.position.y = b.y
         odom.pose.pose.position.z = -b.depth
-        qz, qw = _quaternion_z(b.yaw)
-        odom.pose.pose.orientation.z = qz
-        odom.pose.pose.orientation.w = qw
+        q = odom.pose.pose.orientation
+        q.x, q.y, q.z, q.w = quaternion_from_euler(0.0, 0.0, b.yaw)
         odom.twist.twist.linear.x = b.u
         odom.twist.twist.linear.y = b.v
         odom.twist.twist.linear.z = -b.w
@@ -163,12 +132,10 @@ class SimNode(Node):
             objects.poses.append(pose)
         self.objects_pub.publish(objects)
 
-        # On change, and once a second so a late subscriber learns the state.
-        self._grasped_age += 1
-        if snap.held_object != self._last_grasped or self._grasped_age >= self._rate:
+        # On change only: the publisher is latched, a late subscriber gets the last value.
+        if snap.held_object != self._last_grasped:
             self.grasped_pub.publish(String(data=snap.held_object))
             self._last_grasped = snap.held_object
-            self._grasped_age = 0
 
     def destroy_node(self) -> None:
         self.server.stop()
@@ -184,20 +151,7 @@ def main(args: list[str] | None = None) -> None:
         'ground truth. Settings are ROS parameters (--ros-args -p tcp_port:=5760 ...); '
         'see docs/rov_sim.md.')
     parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
-    node = None
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except OSError as exc:
-        print(f'sim_node: cannot listen: {exc}', file=sys.stderr)
-        raise SystemExit(1) from exc
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(SimNode, args)
 
 
 if __name__ == '__main__':

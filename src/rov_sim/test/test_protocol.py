@@ -6,7 +6,7 @@ import subprocess
 import time
 
 import pytest
-from rov_sim.chain import executable
+from rov_common.processes import executable
 from rov_sim.gcs import Gcs, mavutil
 import yaml
 
