@@ -14,7 +14,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
-from rov_common.params import NodeParameters, Param, run_node
+from rov_common.params import NodeParameters, Param, params_file_problem, run_node
 from rov_common.qos import COMMANDS, EVENTS, LATCHED, SENSOR
 from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_msgs.msg import Float64
@@ -705,8 +705,20 @@ def _spin(node: Node) -> None:
         executor.shutdown()
 
 
+def user_args(argv: list[str], prog: str) -> list[str]:
+    """Return the arguments outside --ros-args; a bad ROS argument exits with one line."""
+    problem = params_file_problem(argv)
+    if problem:
+        sys.exit(f'{prog}: {problem}')
+    try:
+        return rclpy.utilities.remove_ros_args(argv)[1:]
+    except Exception as err:  # noqa: BLE001 - rcl's argument parser errors
+        text = str(err).strip().splitlines()[0] if str(err).strip() else repr(err)
+        sys.exit(f'{prog}: invalid ROS arguments: {text.split(", at /")[0]}')
+
+
 def main(args: list[str] | None = None) -> None:
-    argv = rclpy.utilities.remove_ros_args(sys.argv if args is None else args)[1:]
+    argv = user_args(sys.argv if args is None else args, 'bridge_node')
     parser = argparse.ArgumentParser(
         prog='bridge_node',
         description='ROS 2 <-> ArduSub MAVLink bridge. Parameters go after --ros-args, e.g. '

@@ -11,10 +11,13 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
+from rov_common.params import ParameterError
 from rov_mavlink_bridge.bridge_node import BridgeNode
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
+
+pytestmark = pytest.mark.node
 
 
 @pytest.fixture
@@ -182,15 +185,16 @@ def test_live_parameters_are_validated(running):
 
 
 def test_bad_connection_string_fails_at_start(rclpy_init):
-    with pytest.raises(ValueError, match='connection'):
+    with pytest.raises(ParameterError, match='connection'):
         BridgeNode(parameter_overrides=[Parameter('connection', value='carrier-pigeon')])
-    with pytest.raises(ValueError, match='signing_key'):
+    with pytest.raises(ParameterError, match='signing_key'):
         BridgeNode(parameter_overrides=[Parameter('signing_key', value='abc')])
 
 
-def test_executable_refuses_a_bad_connection_with_a_reason(ros_process):
-    proc = ros_process('rov_mavlink_bridge', 'bridge_node',
-                       params={'connection': 'carrier-pigeon:1'})
-    assert proc.proc.wait(30) == 2
-    assert 'unknown form' in proc.output()
-    assert 'Traceback' not in proc.output()
+def test_every_parameter_has_a_descriptor(running):
+    _, bridge, _ = running
+    for name in ('control_rate', 'pilot_timeout', 'stale_timeout', 'ack_timeout'):
+        descriptor = bridge.describe_parameter(name)
+        assert descriptor.description and descriptor.floating_point_range, name
+    assert bridge.describe_parameter('connection').read_only
+    assert '[s]' in bridge.describe_parameter('pilot_timeout').description

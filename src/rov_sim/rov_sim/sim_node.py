@@ -16,7 +16,13 @@ from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.node import Node
 from rov_common.angles import quaternion_from_euler
-from rov_common.params import NodeParameters, Param, ParameterError, run_node
+from rov_common.params import (
+    NodeParameters,
+    Param,
+    ParameterError,
+    params_file_problem,
+    run_node,
+)
 from rov_common.qos import LATCHED, SENSOR
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -144,13 +150,25 @@ class SimNode(Node):
         super().destroy_node()
 
 
+def user_args(argv: list[str], prog: str) -> list[str]:
+    """Return the arguments outside --ros-args; a bad ROS argument exits with one line."""
+    problem = params_file_problem(argv)
+    if problem:
+        sys.exit(f'{prog}: {problem}')
+    try:
+        return rclpy.utilities.remove_ros_args(argv)[1:]
+    except Exception as err:  # noqa: BLE001 - rcl's argument parser errors
+        text = str(err).strip().splitlines()[0] if str(err).strip() else repr(err)
+        sys.exit(f'{prog}: invalid ROS arguments: {text.split(", at /")[0]}')
+
+
 def main(args: list[str] | None = None) -> None:
     argv = sys.argv if args is None else args
     parser = argparse.ArgumentParser(
         prog='sim_node', description='Simulated BlueROV2 (ArduSub over MAVLink) with ROS '
         'ground truth. Settings are ROS parameters (--ros-args -p tcp_port:=5760 ...); '
         'see docs/rov_sim.md.')
-    parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    parser.parse_args(user_args(argv, 'sim_node'))
     run_node(SimNode, args)
 
 
