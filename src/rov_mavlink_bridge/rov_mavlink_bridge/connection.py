@@ -16,8 +16,10 @@ DEFAULT_URL = 'tcp:127.0.0.1:5760'
 UDP_MAX_PACKET = 65535
 # Bytes a TCP link may hold unsent or unacknowledged before new messages are dropped
 # instead of queued behind them: over a dark tether the kernel would otherwise keep
-# seconds of stale commands and deliver them, in order, after the link returns.
-TCP_MAX_QUEUED = 2048
+# every command of the outage and deliver them, in order, after the link returns. 1 KB
+# is about 1.5 s of the default command stream: room for a lossy link's retransmissions,
+# and a bound on what can arrive stale.
+TCP_MAX_QUEUED = 1024
 
 
 class LinkError(OSError):

@@ -33,6 +33,7 @@ class FakeVehicle:
         self.answer_params = True  # False: PARAM_SET is never answered
         self.param_clamp: dict[str, float] = {}  # name -> the most the vehicle accepts
         self.arm_transitions = 0  # times the armed state changed
+        self.dark = False  # a dark tether: nothing sent, everything received is lost
         self.alt = 0.0  # VFR_HUD alt = -depth
         self.received: list[tuple[float, object]] = []
         self.bad: list[str] = []
@@ -111,7 +112,7 @@ class FakeVehicle:
                 self._mav = self._make_mav()
                 self._client = client
             now = time.monotonic()
-            if now >= next_hb:
+            if now >= next_hb and not self.dark:
                 self._heartbeat()
                 next_hb = now + 1.0 / self.heartbeat_rate
             client = self._client
@@ -126,6 +127,8 @@ class FakeVehicle:
                 continue
             if not data:
                 self._client = None
+                continue
+            if self.dark:
                 continue
             for msg in self._mav.parse_buffer(data) or []:
                 self._on(msg)

@@ -59,9 +59,13 @@ def test_identifies_as_gcs_and_streams_manual_control(fake_vehicle, bridge, wait
 def test_new_command_goes_out_at_once_with_rep103_signs(fake_vehicle, bridge, wait):
     vehicle = fake_vehicle()
     scaling = Scaling(max_forward_speed=1.0, max_lateral_speed=1.0, max_yaw_rate=1.3)
-    core = bridge(vehicle.port, CoreConfig(scaling=scaling, control_rate=2.0))  # slow rate
+    # A slow rate with nothing to repeat: the last send is over a period old, so a new
+    # command may go at once (immediate sends are limited to the control rate).
+    core = bridge(vehicle.port, CoreConfig(scaling=scaling, control_rate=2.0,
+                                           suppress_unchanged=True, keepalive_period=2.0))
     assert wait(lambda: core.link.state.connected, 10)
-    time.sleep(0.1)
+    assert wait(lambda: vehicle.messages('MANUAL_CONTROL'), 5)  # the first (neutral) send
+    time.sleep(0.7)
     sent = time.monotonic()
     core.set_velocity(0.5, 0.2, 0.0, 0.65, time.time_ns())
     assert wait(lambda: any(m.x == 500 for m in vehicle.messages('MANUAL_CONTROL', sent)), 5)
@@ -357,3 +361,95 @@ def test_unreachable_vehicle_keeps_retrying(free_port, wait):
     core.stop()
     peer.close()
     server.close()
+
+
+def test_pilot_timeout_is_set_on_connect_and_confirmed(fake_vehicle, bridge, wait):
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port, CoreConfig(pilot_timeout=0.7))
+    assert wait(lambda: core.pilot_timeout.status().state == 'confirmed', 10), \
+        core.pilot_timeout.status()
+    assert vehicle.params['FS_PILOT_TIMEOUT'] == pytest.approx(0.7, abs=1e-6)
+    sets = vehicle.messages('PARAM_SET')
+    assert len(sets) == 1 and sets[0].param_id == 'FS_PILOT_TIMEOUT'
+    assert sets[0].param_type == mavlink.MAV_PARAM_TYPE_REAL32
+
+
+def test_pilot_timeout_never_answered_is_reported_failed(fake_vehicle, bridge, wait):
+    vehicle = fake_vehicle()
+    vehicle.answer_params = False
+    core = bridge(vehicle.port, CoreConfig(pilot_timeout=0.5, param_attempts=3,
+                                           param_retry_period=0.2))
+    assert wait(lambda: core.pilot_timeout.status().state == 'failed', 10)
+    status = core.pilot_timeout.status()
+    assert status.attempts == 3 and 'no PARAM_VALUE' in status.detail
+    assert len(vehicle.messages('PARAM_SET')) == 3
+    assert any(level == 'error' and 'not confirmed' in text for level, text in core.events)
+
+
+def test_pilot_timeout_the_vehicle_does_not_take_is_reported_with_its_value(
+        fake_vehicle, bridge, wait):
+    vehicle = fake_vehicle()
+    vehicle.param_clamp['FS_PILOT_TIMEOUT'] = 2.0  # it holds no more than 2 s
+    core = bridge(vehicle.port, CoreConfig(pilot_timeout=2.5, param_attempts=2,
+                                           param_retry_period=0.2))
+    assert wait(lambda: core.pilot_timeout.status().state == 'failed', 10)
+    status = core.pilot_timeout.status()
+    assert status.vehicle_value == pytest.approx(2.0) and 'holds 2' in status.detail
+
+
+def test_immediate_sends_stay_at_the_control_rate(fake_vehicle, bridge, wait):
+    # The mapping node may publish ~110 Hz; the link must still carry 25 Hz.
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port, CoreConfig(control_rate=25.0))
+    assert wait(lambda: core.link.state.connected, 10)
+    time.sleep(0.3)
+    t0 = time.monotonic()
+    i = 0
+    while time.monotonic() - t0 < 2.0:
+        core.set_velocity(0.01 * (i % 50), 0.0, 0.0, 0.0, time.time_ns())
+        i += 1
+        time.sleep(1 / 110)
+    sent = vehicle.messages('MANUAL_CONTROL', t0)
+    rate = len(sent) / 2.0
+    assert i > 120 and 20 <= rate <= 28, (i, rate)
+    gaps = [b - a for (a, _), (b, _) in zip(
+        [(t, m) for t, m in vehicle.received if m.get_type() == 'MANUAL_CONTROL' and t >= t0],
+        [(t, m) for t, m in vehicle.received if m.get_type() == 'MANUAL_CONTROL' and t >= t0][1:],
+        strict=False)]
+    assert sorted(gaps)[len(gaps) // 20] > 0.02  # 95 % of gaps near the 40 ms period
+
+
+def test_a_new_command_after_a_quiet_spell_still_goes_at_once(fake_vehicle, bridge, wait):
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port, CoreConfig(control_rate=2.0, suppress_unchanged=True,
+                                           keepalive_period=2.0))
+    assert wait(lambda: core.link.state.connected, 10)
+    assert wait(lambda: vehicle.messages('MANUAL_CONTROL'), 5)  # the first (neutral) send
+    time.sleep(0.7)  # the last send left more than one period ago
+    sent = time.monotonic()
+    core.set_velocity(0.5, 0.0, 0.0, 0.0, time.time_ns())
+    assert wait(lambda: any(m.x == 526 for m in vehicle.messages('MANUAL_CONTROL', sent)), 5)
+    arrival = next(t for t, m in vehicle.received
+                   if m.get_type() == 'MANUAL_CONTROL' and m.x == 526)
+    assert arrival - sent < 0.25  # at once, not at the next 0.5 s tick
+
+
+def test_after_an_outage_the_newest_command_goes_out_never_a_backlog(fake_vehicle, bridge,
+                                                                     wait):
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port, CoreConfig(stale_timeout=10.0), heartbeat_timeout=1.0)
+    assert wait(lambda: core.link.state.connected, 10)
+    core.set_velocity(0.095, 0.0, 0.0, 0.0, time.time_ns())  # x = 100
+    assert wait(lambda: any(m.x == 100 for m in vehicle.messages('MANUAL_CONTROL')), 5)
+    vehicle.dark = True
+    assert wait(lambda: not core.link.state.connected, 5)
+    for x in (200, 300, 400, 500):  # the operator keeps steering during the outage
+        core.set_velocity(x / 1000 * 0.95, 0.0, 0.0, 0.0, time.time_ns())
+        time.sleep(0.1)
+    back = time.monotonic()
+    vehicle.dark = False
+    assert wait(lambda: core.link.state.connected, 5)
+    assert wait(lambda: len(vehicle.messages('MANUAL_CONTROL', back)) >= 5, 5)
+    after = [m.x for m in vehicle.messages('MANUAL_CONTROL', back)]
+    assert after[0] == 500 and set(after) == {500}, after
+    assert core.link.reconnects == 0  # the TCP link itself never broke

@@ -198,3 +198,28 @@ def test_every_parameter_has_a_descriptor(running):
         assert descriptor.description and descriptor.floating_point_range, name
     assert bridge.describe_parameter('connection').read_only
     assert '[s]' in bridge.describe_parameter('pilot_timeout').description
+
+
+def test_vehicle_state_is_latched_and_shows_a_link_outage(running, wait):
+    from rov_common.qos import LATCHED
+    vehicle, bridge, tester = running
+    assert wait(lambda: bridge.link.state.connected, 10)
+    assert bridge.set_parameters([Parameter('heartbeat_timeout', value=1.0)])[0].successful
+    time.sleep(0.5)
+    # A late subscriber gets the current state at once, with nothing republished.
+    states = collect(tester, DiagnosticStatus, 'vehicle/state', LATCHED)
+    assert wait(lambda: states, 5)
+    assert {v.key: v.value for v in states[-1].values}['link'] == 'ok'
+    count = len(states)
+    time.sleep(1.5)
+    assert len(states) == count  # no timer republish of an unchanged state
+
+    def link() -> str:
+        return {v.key: v.value for v in states[-1].values}.get('link', '')
+    vehicle.dark = True
+    assert wait(lambda: link() == 'lost', 5)
+    assert states[-1].message.startswith('link lost')
+    assert states[-1].level == DiagnosticStatus.ERROR
+    vehicle.dark = False
+    assert wait(lambda: link() == 'ok', 5)
+    assert {v.key: v.value for v in states[-1].values}['connected'] == 'true'
