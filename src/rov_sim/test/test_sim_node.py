@@ -1,5 +1,6 @@
 """sim_node: MAVLink in, ground truth out on ROS topics; parameters validated live."""
 import math
+import subprocess
 import time
 
 from geometry_msgs.msg import PoseArray
@@ -7,18 +8,25 @@ from nav_msgs.msg import Odometry
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
+from rov_common.params import ParameterError
+from rov_common.processes import executable
+from rov_common.qos import LATCHED, SENSOR
 from rov_sim.gcs import Gcs, mavutil
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+
+pytestmark = pytest.mark.e2e
 
 
 @pytest.fixture
 def listener(rclpy_init):
     node = rclpy.create_node('sim_truth_listener')
     got: dict = {}
-    for topic, kind in [('/sim_node/odom', Odometry), ('/sim_node/joint_states', JointState),
-                        ('/sim_node/objects', PoseArray), ('/sim_node/grasped', String)]:
-        node.create_subscription(kind, topic, lambda m, t=topic: got.__setitem__(t, m), 10)
+    for topic, kind, qos in [('/sim_node/odom', Odometry, SENSOR),
+                             ('/sim_node/joint_states', JointState, SENSOR),
+                             ('/sim_node/objects', PoseArray, SENSOR),
+                             ('/sim_node/grasped', String, LATCHED)]:
+        node.create_subscription(kind, topic, lambda m, t=topic: got.__setitem__(t, m), qos)
     yield node, got
     node.destroy_node()
 
@@ -84,17 +92,44 @@ def test_parameters_are_declared_and_validated_live(rclpy_init, free_port, capsy
         node.destroy_node()
 
 
-def test_bad_startup_parameters_are_logged_and_replaced_by_defaults(rclpy_init, free_port):
+def test_bad_startup_parameters_refuse_the_start(rclpy_init, free_port):
     from rov_sim.sim_node import SimNode
-    node = SimNode(parameter_overrides=[
-        Parameter('tcp_port', value=free_port('tcp')), Parameter('speed', value=-1.0),
-        Parameter('signing_key', value='not-hex'), Parameter('max_yaw_rate', value='fast'),
-        Parameter('object_x', value=[1.0, 2.0])])  # arrays of different lengths
-    try:
-        config = node.server.config
-        assert config.speed == 1.0 and config.signing_key == ''
-        assert config.max_yaw_rate == 1.41
-        assert [o.id for o in config.objects()] == ['sample']
-        assert node.server.tcp_port > 0
-    finally:
-        node.destroy_node()
+    for name, value, rule in [('speed', -1.0, 'must be in [0, 1000]'),
+                              ('signing_key', 'not-hex', '64 hex characters'),
+                              ('max_yaw_rate', 'fast', 'must be of type float'),
+                              ('object_x', [1.0, 2.0], 'same length')]:
+        with pytest.raises(ParameterError, match=name if name != 'object_x' else 'object'
+                           ) as caught:
+            SimNode(parameter_overrides=[Parameter('tcp_port', value=free_port('tcp')),
+                                         Parameter(name, value=value)])
+        assert rule in str(caught.value)
+
+
+@pytest.mark.parametrize(('ros_args', 'expected'), [
+    (['-p', 'tcp_port:=-1'], 'tcp_port=-1: must be in [0, 65535]'),
+    (['-p', 'speed:=fast'], "speed='fast': must be of type float"),
+    (['-p', 'fs_pilot_timeout:=9.0'], 'fs_pilot_timeout=9.0: must be in [0.1, 3]'),
+    (['-p', 'object_x:=[1.0, 2.0]'], 'must have the same length'),
+    (['--params-file', '/nonexistent.yaml'], 'cannot read parameter file /nonexistent.yaml'),
+])
+def test_bad_start_is_one_line_and_a_non_zero_exit(ros_args, expected):
+    run = subprocess.run([executable('rov_sim', 'sim_node'), '--ros-args', *ros_args],
+                         capture_output=True, text=True, timeout=60)
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode != 0
+    assert len(lines) == 1, run.stderr
+    assert expected in lines[0]
+    assert 'Traceback' not in run.stderr + run.stdout
+
+
+def test_a_port_in_use_is_one_line_too(free_port):
+    import socket
+    with socket.socket() as busy:
+        busy.bind(('127.0.0.1', 0))
+        busy.listen(1)
+        port = busy.getsockname()[1]
+        run = subprocess.run([executable('rov_sim', 'sim_node'), '--ros-args', '-p',
+                              f'tcp_port:={port}'], capture_output=True, text=True,
+                             timeout=60)
+    assert run.returncode != 0 and 'Traceback' not in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1 and 'cannot listen' in run.stderr
