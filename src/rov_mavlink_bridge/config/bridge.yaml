@@ -24,3 +24,4 @@ mavlink_bridge:
     gripper_open_sign: -1   # below 1500 us opens (GRIP_RELEASE 1100), above closes
     gripper_refresh: 1.0
     stop_other_streams: false
+    pilot_timeout: 1.0      # FS_PILOT_TIMEOUT set on the vehicle on connect (s)

@@ -1,6 +1,6 @@
 # Low-bandwidth profile for acoustic / optical modems and long thin tethers.
-# - MANUAL_CONTROL at 5 Hz, no immediate duplicate, and an unchanged command only every
-#   2 s as a keepalive (ArduSub's pilot-input failsafe is 3 s).
+# - MANUAL_CONTROL at 5 Hz, no immediate send, and an unchanged command only every
+#   2 s as a keepalive; FS_PILOT_TIMEOUT is set to 3 s, above that keepalive.
 # - depth target re-sent at 0.5 Hz, a moving gripper PWM never refreshed.
 # - all vehicle streams stopped on connect, then only what the topics need requested.
 mavlink_bridge:
@@ -12,6 +12,7 @@ mavlink_bridge:
     send_immediately: false
     suppress_unchanged: true
     keepalive_period: 2.0
+    pilot_timeout: 3.0  # FS_PILOT_TIMEOUT: above the keepalive period
     stale_timeout: 1.0
     depth_rate: 0.5
     gripper_refresh: 0.0

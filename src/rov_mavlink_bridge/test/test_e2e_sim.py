@@ -19,8 +19,11 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
+from rov_common.qos import LATCHED
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import SetBool, Trigger
+
+pytestmark = pytest.mark.e2e
 
 KEY_HEX = hashlib.sha256(b'rov teleop').hexdigest()
 
@@ -42,7 +45,9 @@ class Operator:
         self.depth = node.create_publisher(PointStamped, 'cmd_depth', 10)
         self.tilt = node.create_publisher(JointState, 'cmd_camera_tilt', 10)
         self.grip = node.create_publisher(JointState, 'cmd_gripper', 10)
-        for kind, topic, qos in ((DiagnosticStatus, 'vehicle/state', 10),
+        # vehicle/state is latched and published on change: subscribe latched too, or a
+        # subscriber that matched late never hears the state until it next changes.
+        for kind, topic, qos in ((DiagnosticStatus, 'vehicle/state', LATCHED),
                                  (Odometry, 'odom', qos_profile_sensor_data),
                                  (Imu, 'imu/data', qos_profile_sensor_data),
                                  (PointStamped, 'depth', qos_profile_sensor_data),
@@ -293,3 +298,69 @@ def test_thin_profile_over_udp_with_a_mavros_url(procs, free_port, operator):
     op.spin_until(lambda: False, 3.0, publish=lambda: op.drive(wz=-0.6))  # turn right
     turned = math.remainder(yaw(op.latest['imu/data'].orientation) - before, 2 * math.pi)
     assert -2.2 < turned < -0.6, turned
+
+
+def test_bridge_sets_fs_pilot_timeout_on_the_simulator(procs, free_port, operator):
+    from rov_sim.gcs import Gcs
+    op = operator
+    port = free_port('tcp')
+    start_sim(procs, port)
+    bridge = start_bridge(procs, port, pilot_timeout=0.7)
+    assert op.spin_until(lambda: op.state().get('pilot_timeout_state') == 'confirmed', 40), \
+        (op.state(), bridge.output())
+    assert float(op.state()['pilot_timeout_vehicle']) == pytest.approx(0.7, abs=1e-6)
+    assert 'vehicle confirmed FS_PILOT_TIMEOUT=0.7' in bridge.output()
+    gcs = Gcs(f'tcp:127.0.0.1:{port}')  # a second GCS reads what the vehicle holds
+    try:
+        gcs.latest.pop('PARAM_VALUE', None)
+        with gcs.lock:
+            gcs.conn.mav.param_request_read_send(1, 1, b'FS_PILOT_TIMEOUT', -1)
+        assert gcs.wait(lambda: gcs.get('PARAM_VALUE') is not None, 10)
+        assert gcs.get('PARAM_VALUE').param_value == pytest.approx(0.7, abs=1e-6)
+    finally:
+        gcs.close()
+
+
+def test_killed_bridge_the_vehicle_goes_neutral_and_a_new_bridge_resumes(procs, free_port,
+                                                                        operator):
+    """Issue 10: the bridge dies mid-session (SIGKILL) while cmd_vel keeps coming."""
+    from rov_common.qos import SENSOR
+    op = operator
+    port = free_port('tcp')
+    # FS_PILOT_INPUT 1: the pilot-input failsafe centres the sticks and keeps the vehicle
+    # armed; FS_GCS_ENABLE 1: the GCS failsafe only warns.
+    sim = procs('rov_sim', 'sim_node', params={'tcp_port': port, 'fs_pilot_input': 1,
+                                               'fs_gcs_enable': 1})
+    op.node.create_subscription(Odometry, '/sim_node/odom',
+                                lambda m: op._keep('truth', m), SENSOR)
+    assert op.spin_until(lambda: 'sim ready' in sim.output(), 60), sim.output()
+
+    def surge() -> float:
+        truth = op.latest.get('truth')
+        return truth.twist.twist.linear.x if truth else math.nan
+
+    def drive() -> None:
+        op.drive(vx=0.5)
+    bridge = start_bridge(procs, port, pilot_timeout=0.5)
+    assert op.spin_until(lambda: connected(op) and op.state().get('pilot_timeout_state')
+                         == 'confirmed', 40), bridge.output()
+    assert op.call(op.arm_client, SetBool.Request(data=True)).success
+    stabilize = op.node.create_client(Trigger, 'mavlink_bridge/set_mode/stabilize')
+    assert op.call(stabilize, Trigger.Request()).success
+    assert op.spin_until(lambda: surge() > 0.35, 15, publish=drive), surge()
+
+    bridge.proc.kill()  # SIGKILL, as a crash ends it: no neutral, no goodbye
+    bridge.proc.wait(10)
+    killed = time.monotonic()
+    op.latest.pop('vehicle/state', None)
+    assert op.spin_until(lambda: abs(surge()) < 0.05, 6, publish=drive), surge()
+    neutral_after = time.monotonic() - killed  # pilot timeout 0.5 s + the 0.5 s slow-down
+    assert neutral_after < 5.0
+
+    # The respawned bridge: learns armed and mode from the heartbeat, never re-arms.
+    second = start_bridge(procs, port, pilot_timeout=0.5)
+    assert op.spin_until(lambda: connected(op), 40, publish=drive), second.output()
+    assert op.state()['armed'] == 'true' and op.state()['mode'] == 'stabilize', op.state()
+    assert op.spin_until(lambda: surge() > 0.35, 15, publish=drive), surge()
+    assert 'arm:' not in second.output()  # no arm request was made
+    assert sim.alive() and second.alive()

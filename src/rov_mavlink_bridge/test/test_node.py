@@ -12,6 +12,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rov_common.params import ParameterError
+from rov_common.qos import LATCHED
 from rov_mavlink_bridge.bridge_node import BridgeNode
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64
@@ -104,7 +105,7 @@ def test_nan_and_malformed_commands_are_rejected(running, wait):
 
 def test_state_telemetry_and_diagnostics(running, wait):
     vehicle, bridge, tester = running
-    states = collect(tester, DiagnosticStatus, 'vehicle/state')
+    states = collect(tester, DiagnosticStatus, 'vehicle/state', LATCHED)
     diags = collect(tester, DiagnosticArray, '/diagnostics')
     imus = collect(tester, Imu, 'imu/data', qos_profile_sensor_data)
     depths = collect(tester, PointStamped, 'depth', qos_profile_sensor_data)
@@ -201,7 +202,6 @@ def test_every_parameter_has_a_descriptor(running):
 
 
 def test_vehicle_state_is_latched_and_shows_a_link_outage(running, wait):
-    from rov_common.qos import LATCHED
     vehicle, bridge, tester = running
     assert wait(lambda: bridge.link.state.connected, 10)
     assert bridge.set_parameters([Parameter('heartbeat_timeout', value=1.0)])[0].successful

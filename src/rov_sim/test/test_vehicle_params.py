@@ -3,9 +3,8 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 import pytest
-from rov_sim.config import make_config
 from rov_sim.mavlink_vehicle import PARAM_TYPES, VehicleEndpoint
-from rov_sim.simulator import Simulator, VEHICLE_PARAMS
+from rov_sim.simulator import make_config, Simulator, VEHICLE_PARAMS
 
 pytestmark = pytest.mark.unit
 M = mavlink
