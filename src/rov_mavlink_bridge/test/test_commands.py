@@ -6,6 +6,8 @@ import pytest
 
 from rov_mavlink_bridge import commands as c
 
+pytestmark = pytest.mark.unit
+
 
 def test_rep103_signs_become_mavlink_signs():
     s = c.Scaling(max_forward_speed=1.0, max_lateral_speed=1.0, max_vertical_speed=0.5,

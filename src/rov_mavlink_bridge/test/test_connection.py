@@ -3,6 +3,8 @@ import socket
 import pytest
 from rov_mavlink_bridge.connection import LinkError, LinkSpec, open_transport, parse_connection
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.mark.parametrize('url, spec', [
     ('tcp:127.0.0.1:5760', LinkSpec('tcp', '127.0.0.1', 5760)),

@@ -5,6 +5,8 @@ from rov_mavlink_bridge.link_stats import ByteRate, LatencyStats, percentile, Se
 
 from rov_mavlink_bridge import telemetry as t
 
+pytestmark = pytest.mark.unit
+
 
 def yaw_of(q):
     return t.quaternion_yaw(q)

@@ -14,7 +14,8 @@ import time
 os.environ.setdefault('MAVLINK20', '1')
 from pymavlink import mavutil  # noqa: E402 - must follow MAVLINK20
 
-MODES = {'STABILIZE': 0, 'ALT_HOLD': 2, 'SURFACE': 9, 'MANUAL': 19}
+# ArduSub mode numbers by name, from pymavlink.
+MODES = {name: number for number, name in mavutil.mode_mapping_sub.items()}
 DEPTH_ONLY_MASK = 0b110111111011
 
 

@@ -10,21 +10,29 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 from rov_sim.config import make_config, SimConfig
 from rov_sim.gripper import CameraTilt, GripperParams, NewtonGripper, PWM_NEUTRAL, TiltParams
 from rov_sim.kinematics import BodyCommand, BodyState, KinematicParams
 from rov_sim.kinematics import step as kin_step
 from rov_sim.world import DropZone, JawGeometry, World
 
-# MAV_RESULT values.
-ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
+# MAV_RESULT values, from pymavlink.
+ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+DENIED = mavlink.MAV_RESULT_DENIED
+UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
+FAILED = mavlink.MAV_RESULT_FAILED
 
-# ArduSub custom modes.
-STABILIZE, ACRO, ALT_HOLD, AUTO, GUIDED, CIRCLE, SURFACE, POSHOLD, MANUAL, MOTOR_DETECT = (
-    0, 1, 2, 3, 4, 7, 9, 16, 19, 20)
-MODE_NAMES = {STABILIZE: 'STABILIZE', ACRO: 'ACRO', ALT_HOLD: 'ALT_HOLD', AUTO: 'AUTO',
-              GUIDED: 'GUIDED', CIRCLE: 'CIRCLE', SURFACE: 'SURFACE', POSHOLD: 'POSHOLD',
-              MANUAL: 'MANUAL', MOTOR_DETECT: 'MOTOR_DETECT'}
+# ArduSub custom modes, from pymavlink's SUB_MODE enum (number -> 'ALT_HOLD', ...).
+MODE_NAMES = {number: entry.name.removeprefix('SUB_MODE_')
+              for number, entry in mavlink.enums['SUB_MODE'].items()
+              if not entry.name.endswith('ENUM_END')}
+STABILIZE = mavlink.SUB_MODE_STABILIZE
+ALT_HOLD = mavlink.SUB_MODE_ALT_HOLD
+SURFACE = mavlink.SUB_MODE_SURFACE
+MANUAL = mavlink.SUB_MODE_MANUAL
 SUPPORTED_MODES = (STABILIZE, ALT_HOLD, SURFACE, MANUAL)
 
 # STATUSTEXT severities.

@@ -7,6 +7,8 @@ from rov_sim.simulator import ACCEPTED, DENIED, FAILED, Simulator
 
 from rov_sim.config import make_config
 
+pytestmark = pytest.mark.unit
+
 
 def gripper(opening=0.5):
     return NewtonGripper(GripperParams(stroke_time=2.0, deadband_us=25.0, max_opening=0.1),

@@ -7,6 +7,8 @@ from rov_sim.simulator import ALT_HOLD, Simulator
 
 from rov_sim.config import make_config
 
+pytestmark = pytest.mark.unit
+
 P = KinematicParams()
 
 

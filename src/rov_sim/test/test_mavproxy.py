@@ -5,7 +5,10 @@ import sys
 import threading
 import time
 
+import pytest
 from rov_sim.gcs import Gcs, mavutil
+
+pytestmark = pytest.mark.e2e
 
 
 def test_mavproxy_sees_a_submarine_and_arms_it(ros_process, free_port, tmp_path):

@@ -10,6 +10,8 @@ from rov_common.processes import executable
 from rov_sim.gcs import Gcs, mavutil
 import yaml
 
+pytestmark = pytest.mark.e2e
+
 M = mavutil.mavlink
 SPEED = 5.0
 KEY = bytes(range(32))
