@@ -13,7 +13,13 @@ import time
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rov_mavlink_bridge.commands import CommandLong
-from rov_mavlink_bridge.connection import LinkError, LinkSpec, open_transport, Transport
+from rov_mavlink_bridge.connection import (
+    LinkError,
+    LinkSpec,
+    open_transport,
+    TcpClient,
+    Transport,
+)
 from rov_mavlink_bridge.link_stats import ByteRate, Counts, SequenceLoss
 from rov_mavlink_bridge.telemetry import (
     MAV_AUTOPILOT_INVALID,
@@ -148,6 +154,8 @@ class VehicleLink:
         self._last_send_time = time.monotonic()
         if sent:
             self.tx_rate.add(self._last_send_time, sent)
+        elif isinstance(transport, TcpClient):
+            self.counts.add('tcp dropped')  # backed up: dropped, not queued behind
 
     def send(self, msg: mavlink.MAVLink_message) -> float | None:
         """Send msg now; returns time.monotonic() when it left, None if it could not."""
