@@ -232,9 +232,11 @@ class SimServer:
                 self._poll(0.0)
                 self.step_once()
                 continue
-            if self._anchor is None:
-                self._anchor = (now, self.sim.time)
-            wall0, sim0 = self._anchor
+            # set_speed() (another thread) may clear the anchor at any moment: read it once.
+            anchor = self._anchor
+            if anchor is None:
+                anchor = self._anchor = (now, self.sim.time)
+            wall0, sim0 = anchor
             due = wall0 + (self.sim.time - sim0) / speed
             if now < due:
                 self._poll(min(due - now, 0.05))
