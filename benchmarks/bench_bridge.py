@@ -3,7 +3,8 @@
 Run: . tools/env.sh && python benchmarks/bench_bridge.py [--seconds 10]
 
 A raw pymavlink peer in this process plays the vehicle on a loopback TCP socket (it sends
-HEARTBEAT and records when each MAVLink message arrives); bridge_node runs as its own
+HEARTBEAT, answers PARAM_SET as ArduSub does and records when each MAVLink message
+arrives); bridge_node runs as its own
 process, started as `ros2 run` would; a ROS node here publishes cmd_vel. Latency is the
 arrival of the MANUAL_CONTROL carrying a command minus the command's header stamp (both
 the system clock). Bytes per second are what the vehicle receives, per profile. With
@@ -80,6 +81,9 @@ class Peer:
             self.bytes.append((time.monotonic(), len(data)))
             for msg in self.parser.parse_buffer(data) or []:
                 self.arrivals.append((now_ns, msg))
+                if msg.get_type() == 'PARAM_SET':  # answered as ArduSub does: the value held
+                    self.mav.send(self.mav.param_value_encode(
+                        msg.param_id.encode(), msg.param_value, msg.param_type, 1, 0))
 
     def close(self) -> None:
         self.stop.set()
