@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 import math
 
+from rov_common.angles import wrap_angle
+
 
 @dataclass(frozen=True)
 class KinematicParams:
@@ -58,11 +60,6 @@ class BodyState:
         """East and north speed (m/s)."""
         c, s = math.cos(self.yaw), math.sin(self.yaw)
         return self.u * c - self.v * s, self.u * s + self.v * c
-
-
-def wrap_angle(angle: float) -> float:
-    """Wrap to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _clamp(value: float, limit: float) -> float:

@@ -3,8 +3,8 @@ import threading
 import time
 
 import pytest
-from rov_sim.config import make_config
 from rov_sim.sim_server import SimServer
+from rov_sim.simulator import make_config
 
 pytestmark = pytest.mark.unit
 
