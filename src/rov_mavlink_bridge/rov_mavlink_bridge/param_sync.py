@@ -71,8 +71,8 @@ class ParamSync:
 
     def tick(self, now: float) -> None:
         with self._lock:
-            if self._state != PENDING:
-                return
+            if self._state != PENDING or not self.link.state.connected:
+                return  # attempts are not spent on a vehicle that is not there
             answer = self.link.param(self.name)
             if self._attempts and answer is not None and answer.received >= self._last_send:
                 self._vehicle_value = answer.value

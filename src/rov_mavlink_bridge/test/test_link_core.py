@@ -453,3 +453,77 @@ def test_after_an_outage_the_newest_command_goes_out_never_a_backlog(fake_vehicl
     after = [m.x for m in vehicle.messages('MANUAL_CONTROL', back)]
     assert after[0] == 500 and set(after) == {500}, after
     assert core.link.reconnects == 0  # the TCP link itself never broke
+
+
+class UdpVehicle:
+    """A vehicle behind BlueOS: sends UDP to the topside's udpin port, answers commands.
+
+    drop: COMMAND_LONGs to lose on the way (the first N), as a lossy tether would.
+    """
+
+    def __init__(self, bridge_port: int, drop: int = 0) -> None:
+        import threading
+        self.addr = ('127.0.0.1', bridge_port)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(('127.0.0.1', 0))
+        self.sock.settimeout(0.05)
+        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.parser = mavlink.MAVLink(None)
+        self.drop = drop
+        self.armed = False
+        self.commands: list = []
+        self.acks_sent = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _send(self, msg) -> None:
+        self.sock.sendto(msg.pack(self.mav), self.addr)
+
+    def _run(self) -> None:
+        next_hb = 0.0
+        while not self._stop.is_set():
+            if time.monotonic() >= next_hb:
+                base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
+                    mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
+                self._send(self.mav.heartbeat_encode(mavlink.MAV_TYPE_SUBMARINE,
+                                                     mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                                     base, 19, 4))
+                next_hb = time.monotonic() + 0.2
+            try:
+                data = self.sock.recv(65535)
+            except (TimeoutError, OSError):
+                continue
+            for msg in self.parser.parse_buffer(data) or []:
+                if msg.get_type() != 'COMMAND_LONG':
+                    continue
+                self.commands.append(msg)
+                if self.drop > 0:
+                    self.drop -= 1
+                    continue
+                if msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+                    self.armed = msg.param1 > 0.5
+                self._send(self.mav.command_ack_encode(msg.command, 0, 0, 0, 255, 190))
+                self.acks_sent += 1
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        self.sock.close()
+
+
+def test_arm_over_udp_survives_dropped_commands(free_port, wait):
+    port = free_port('udp')
+    link = VehicleLink(LinkSpec('udpin', '127.0.0.1', port), reconnect_period=0.2)
+    link.start()
+    vehicle = UdpVehicle(port, drop=3)
+    try:
+        assert wait(lambda: link.state.connected, 10)
+        outcome = link.request(arm_command(True), 5.0, retry_period=0.2)
+        assert outcome.result == 0 and outcome.attempts == 4, outcome
+        assert link.wait_heartbeat(lambda s: s.armed, 3.0) is not None
+        arms = [m for m in vehicle.commands if m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]
+        assert [m.confirmation for m in arms] == [0, 1, 2, 3] and vehicle.acks_sent == 1
+    finally:
+        vehicle.close()
+        link.stop()
