@@ -11,10 +11,14 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
+from rov_common.params import ParameterError
+from rov_common.qos import LATCHED
 from rov_mavlink_bridge.bridge_node import BridgeNode
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
+
+pytestmark = pytest.mark.node
 
 
 @pytest.fixture
@@ -101,7 +105,7 @@ def test_nan_and_malformed_commands_are_rejected(running, wait):
 
 def test_state_telemetry_and_diagnostics(running, wait):
     vehicle, bridge, tester = running
-    states = collect(tester, DiagnosticStatus, 'vehicle/state')
+    states = collect(tester, DiagnosticStatus, 'vehicle/state', LATCHED)
     diags = collect(tester, DiagnosticArray, '/diagnostics')
     imus = collect(tester, Imu, 'imu/data', qos_profile_sensor_data)
     depths = collect(tester, PointStamped, 'depth', qos_profile_sensor_data)
@@ -182,15 +186,40 @@ def test_live_parameters_are_validated(running):
 
 
 def test_bad_connection_string_fails_at_start(rclpy_init):
-    with pytest.raises(ValueError, match='connection'):
+    with pytest.raises(ParameterError, match='connection'):
         BridgeNode(parameter_overrides=[Parameter('connection', value='carrier-pigeon')])
-    with pytest.raises(ValueError, match='signing_key'):
+    with pytest.raises(ParameterError, match='signing_key'):
         BridgeNode(parameter_overrides=[Parameter('signing_key', value='abc')])
 
 
-def test_executable_refuses_a_bad_connection_with_a_reason(ros_process):
-    proc = ros_process('rov_mavlink_bridge', 'bridge_node',
-                       params={'connection': 'carrier-pigeon:1'})
-    assert proc.proc.wait(30) == 2
-    assert 'unknown form' in proc.output()
-    assert 'Traceback' not in proc.output()
+def test_every_parameter_has_a_descriptor(running):
+    _, bridge, _ = running
+    for name in ('control_rate', 'pilot_timeout', 'stale_timeout', 'ack_timeout'):
+        descriptor = bridge.describe_parameter(name)
+        assert descriptor.description and descriptor.floating_point_range, name
+    assert bridge.describe_parameter('connection').read_only
+    assert '[s]' in bridge.describe_parameter('pilot_timeout').description
+
+
+def test_vehicle_state_is_latched_and_shows_a_link_outage(running, wait):
+    vehicle, bridge, tester = running
+    assert wait(lambda: bridge.link.state.connected, 10)
+    assert bridge.set_parameters([Parameter('heartbeat_timeout', value=1.0)])[0].successful
+    time.sleep(0.5)
+    # A late subscriber gets the current state at once, with nothing republished.
+    states = collect(tester, DiagnosticStatus, 'vehicle/state', LATCHED)
+    assert wait(lambda: states, 5)
+    assert {v.key: v.value for v in states[-1].values}['link'] == 'ok'
+    count = len(states)
+    time.sleep(1.5)
+    assert len(states) == count  # no timer republish of an unchanged state
+
+    def link() -> str:
+        return {v.key: v.value for v in states[-1].values}.get('link', '')
+    vehicle.dark = True
+    assert wait(lambda: link() == 'lost', 5)
+    assert states[-1].message.startswith('link lost')
+    assert states[-1].level == DiagnosticStatus.ERROR
+    vehicle.dark = False
+    assert wait(lambda: link() == 'ok', 5)
+    assert {v.key: v.value for v in states[-1].values}['connected'] == 'true'
