@@ -7,6 +7,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rov_common.qos import LATCHED
 from std_srvs.srv import SetBool, Trigger
 
 SERVICE_TIMEOUT = 10.0
@@ -23,7 +24,10 @@ class VehicleClient:
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self.state: dict[str, str] = {}
-        self.node.create_subscription(DiagnosticStatus, 'vehicle/state', self._on_state, 10)
+        # vehicle/state is latched and published on change only: a subscriber that joins
+        # after the bridge's first message still gets the current state.
+        self.node.create_subscription(DiagnosticStatus, 'vehicle/state', self._on_state,
+                                      LATCHED)
 
     def __enter__(self) -> 'VehicleClient':
         return self
