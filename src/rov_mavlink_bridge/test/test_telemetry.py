@@ -5,6 +5,8 @@ from rov_mavlink_bridge.link_stats import ByteRate, LatencyStats, percentile, Se
 
 from rov_mavlink_bridge import telemetry as t
 
+pytestmark = pytest.mark.unit
+
 
 def yaw_of(q):
     return t.quaternion_yaw(q)
@@ -100,6 +102,6 @@ def test_latency_percentiles():
     stats = LatencyStats(size=100)
     for i in range(200):
         stats.add(i / 1000)
-    assert stats.count == 200 and len(stats.samples) == 100
+    assert stats.count == 200 and len(stats.values()) == 100
     assert stats.p(50) == pytest.approx(0.1495)
     assert stats.p(100) == pytest.approx(0.199)
