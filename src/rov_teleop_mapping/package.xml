@@ -19,13 +19,14 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- torch (map_solver, optimal_map) has no rosdep key: it comes from
-       requirements-ros.txt (pip install -r requirements-ros.txt, torch==2.13.0 CPU). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
+    <!-- torch (map_solver, optimal_map) has no rosdep key: pip-installed from
+         requirements-ros.txt (torch==2.13.0, the CPU build). -->
+    <pip_depend>torch</pip_depend>
   </export>
 </package>

@@ -18,7 +18,6 @@ from geometry_msgs.msg import PointStamped, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 from rov_common.angles import yaw_from_quaternion
 from rov_common.params import NodeParameters, Param, run_node
@@ -134,22 +133,11 @@ def config_problem(values: dict[str, Any]) -> str | None:
     return config_of(values).validate()
 
 
-def _float_arrays(overrides: dict[str, Parameter]) -> None:
-    # `-p a_min:=[-1, -1, -1, -1, -1]` is an integer array to rclpy, a list of numbers to a
-    # person: given for a list-of-doubles parameter, it is taken as doubles.
-    for name in _FLOAT_LISTS:
-        given = overrides.get(name)
-        if given is not None and given.type_ == Parameter.Type.INTEGER_ARRAY:
-            overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY,
-                                             [float(v) for v in given.value])
-
-
 class MappingNode(Node):
     """Mapping node: u = G a with engagement, dead bands, filters and fail-safes."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('mapping_node', **kwargs)
-        _float_arrays(self._parameter_overrides)
         self.params = NodeParameters(self, PARAMS, check=config_problem,
                                      on_change=self._apply_parameters)
         p = self.params
