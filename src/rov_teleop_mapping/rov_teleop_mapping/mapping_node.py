@@ -20,7 +20,7 @@ import rclpy
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 from rov_common.angles import yaw_from_quaternion
-from rov_common.params import NodeParameters, Param, run_node
+from rov_common.params import NodeParameters, Param, Rule, run_node
 from rov_common.qos import COMMANDS, LATCHED, SENSOR
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Bool
@@ -33,7 +33,7 @@ _DEFAULTS = MappingConfig()
 _ORDER = '(tilt, yaw, forward, vertical, gripper)'
 
 
-def _vector(count: int, sign: str = '') -> Any:
+def _vector(count: int, sign: str = '') -> Rule:
     """Rule: a list of `count` finite numbers, each > 0 (sign '>0') or >= 0 ('>=0')."""
     def rule(value: Any) -> str | None:
         if len(value) != count:
