@@ -166,13 +166,29 @@ def summarise(bag: Path, world: World | None = None
             {'x': p.position.x, 'y': p.position.y} for p in last])
     engaged = series.get('engaged')
     if engaged and engaged.values:
-        summary.engaged_share = sum(v['engaged'] for v in engaged.values) / len(engaged.values)
+        summary.engaged_share = engaged_share(engaged, summary.duration)
     lat = _latencies(bag)
     if lat:
         summary.latency_ms = {'p50': _percentile(lat, 0.5) * 1e3,
                               'p99': _percentile(lat, 0.99) * 1e3,
                               'max': max(lat) * 1e3, 'n': float(len(lat))}
     return summary, series
+
+
+def engaged_share(engaged: Series, end: float) -> float:
+    """Return the share of the session the operator was engaged, weighted by time.
+
+    `engaged` is latched and published on change: each value holds until the next one,
+    the last until the session's end (when known), so counting messages would weigh a
+    short disengage as much as a long engaged stretch.
+    """
+    times, values = engaged.times, [bool(v['engaged']) for v in engaged.values]
+    end = max(end, times[-1])
+    span = end - times[0]
+    if span <= 0.0:
+        return float(values[-1])
+    held = [(b - a) for a, b in zip(times, [*times[1:], end])]
+    return sum(h for h, on in zip(held, values) if on) / span
 
 
 def plot(series: dict[str, Series], out_png: Path, title: str = 'teleoperation run',
