@@ -207,7 +207,7 @@ class NodeParameters:
 
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
              spin: Callable[[Node], None] | None = None) -> None:
-    """Run one node the Jazzy way; a bad parameter or argument exits 2 with one line.
+    """Run one node the Jazzy way; a bad parameter or argument exits 1 with one line.
 
     init, build the node, spin until Ctrl-C or an external shutdown, then destroy the node
     and shut down. `spin` replaces rclpy.spin(node) where a node needs its own executor.
