@@ -1,0 +1,1 @@
+"""Tether impairment relay and two-host rigs for the ROV teleoperation suite."""

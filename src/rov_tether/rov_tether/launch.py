@@ -1,0 +1,117 @@
+"""Start the relay from a runner or a test: start_relay(...) -> RelayHandle.
+
+    relay = start_relay('outage', listen='127.0.0.1:0', forward='10.77.0.1:14550',
+                        workdir=out_dir, netns='rov-t1', names=('telemetry', 'commands'))
+    relay.listen            # ('127.0.0.1', 40123): where to send
+    relay.restart_schedule()  # the profile's outages count from now
+    relay.counters()        # the stats JSON, as written every 0.5 s
+    relay.stop()            # SIGINT; returns the final stats
+
+The relay runs as its own process (`tether_relay`, in a namespace with `netns`), so it
+keeps its timing when the caller is busy, and stops by itself after `duration` s.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+import json
+import os
+from pathlib import Path
+import re
+import signal
+import time
+from typing import Any
+
+from rov_common.processes import executable, Process
+
+READY = re.compile(r'tether_relay ready \w+ listen=([\d.]+):(\d+)')
+
+
+class RelayHandle:
+    """A running tether_relay: its address, its counters, its schedule, its stop."""
+
+    def __init__(self, process: Process, stats_path: Path, trace_path: Path | None,
+                 listen: tuple[str, int]) -> None:
+        self.process = process
+        self.stats_path = stats_path
+        self.trace_path = trace_path
+        self.listen = listen
+        self.final: dict[str, Any] | None = None
+
+    @property
+    def listen_text(self) -> str:
+        return f'{self.listen[0]}:{self.listen[1]}'
+
+    def counters(self) -> dict[str, Any]:
+        """Return the latest stats the relay wrote ({} before the first write)."""
+        if self.final is not None:
+            return self.final
+        try:
+            return json.loads(self.stats_path.read_text(encoding='utf-8'))
+        except (OSError, ValueError):
+            return {}
+
+    def restart_schedule(self) -> float:
+        """Start the outage schedule now; returns the wall time it was asked at."""
+        asked = time.time()
+        os.kill(self.process.pid, signal.SIGUSR1)
+        return asked
+
+    def trace(self) -> list[dict[str, Any]]:
+        """Return the packet trace so far (needs trace=True)."""
+        if self.trace_path is None or not self.trace_path.exists():
+            return []
+        records = []
+        for line in self.trace_path.read_text(encoding='utf-8').splitlines():
+            try:
+                records.append(json.loads(line))
+            except ValueError:
+                pass  # the line being written
+        return records
+
+    def alive(self) -> bool:
+        return self.process.alive()
+
+    def stop(self, timeout: float = 5.0) -> dict[str, Any]:
+        """Stop the relay; return its final counters."""
+        self.process.stop(timeout)
+        self.final = None
+        self.final = self.counters()
+        return self.final
+
+
+def start_relay(profile: str, listen: str, forward: str, workdir: Path, *,
+                mode: str = 'udp', names: Sequence[str] = ('forward', 'reverse'),
+                netns: str | None = None, seed: int | None = None, trace: bool = False,
+                trace_payload: bool = False, duration: float = 0.0, name: str = 'relay',
+                env: dict[str, str] | None = None, ready_timeout: float = 15.0
+                ) -> RelayHandle:
+    """Start tether_relay and wait until it listens; raise RuntimeError if it does not."""
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    stats_path = workdir / f'{name}_stats.json'
+    trace_path = workdir / f'{name}_trace.jsonl' if trace else None
+    argv = [executable('rov_tether', 'tether_relay'), '--profile', str(profile),
+            '--listen', listen, '--forward', forward, '--mode', mode,
+            '--names', ','.join(names), '--stats', str(stats_path)]
+    if seed is not None:
+        argv += ['--seed', str(seed)]
+    if trace_path is not None:
+        argv += ['--trace', str(trace_path)]
+        if trace_payload:
+            argv.append('--trace-payload')
+    if duration > 0:
+        argv += ['--duration', str(duration)]
+    if netns:
+        argv = ['ip', 'netns', 'exec', netns, *argv]
+    process = Process(name, argv, workdir / f'{name}.log', env)
+    deadline = time.monotonic() + ready_timeout
+    while time.monotonic() < deadline:
+        match = READY.search(process.output())
+        if match:
+            return RelayHandle(process, stats_path, trace_path,
+                               (match.group(1), int(match.group(2))))
+        if not process.alive():
+            break
+        time.sleep(0.05)
+    process.stop(2.0)
+    raise RuntimeError(f'tether_relay did not start: {process.tail(800)}')
