@@ -53,7 +53,7 @@ def sent(packets: Iterable[Packet], kind: str) -> list[tuple[float, Any]]:
 
 def first(records: Iterable[dict[str, Any]], after: float, **match: Any
           ) -> dict[str, Any] | None:
-    """The first probe record at or after `after` whose fields equal `match`."""
+    """Return the first probe record at or after `after` whose fields equal `match`."""
     for record in records:
         if record.get('t', 0) >= after and all(record.get(k) == v for k, v in match.items()):
             return record
@@ -75,8 +75,10 @@ def percentiles(values: list[float], qs: Iterable[float] = (0.5, 0.99)) -> list[
 
 def command_latencies(commands: list[dict[str, Any]], manual: list[tuple[float, Any]],
                       to_stick) -> list[float]:
-    """Latency at the vehicle of each change of command: arrival of its first MANUAL_CONTROL
-    minus its ROS stamp. `to_stick(record)` gives the (x, r) the bridge sends for a command.
+    """Return the latency at the vehicle of each change of command.
+
+    That is the arrival of its first MANUAL_CONTROL minus its ROS stamp; `to_stick(record)`
+    gives the (x, r) the bridge sends for a command record.
     """
     out = []
     previous = None

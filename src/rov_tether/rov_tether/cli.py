@@ -6,7 +6,8 @@
 
 Prints 'tether_relay ready <mode> listen=HOST:PORT forward=HOST:PORT' once listening (the
 real port when --listen asks for port 0). SIGUSR1 restarts the outage schedule (the
-profile's start_s count from then); SIGINT / SIGTERM stop it. The counters go to --stats
+profile's start_s count from then); SIGHUP re-reads the profile file (the link changes
+from now on, counters carry on); SIGINT / SIGTERM stop it. The counters go to --stats
 as JSON every half second and at exit, and to stdout at exit.
 """
 from __future__ import annotations
@@ -97,6 +98,13 @@ def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: relay.stop())
     signal.signal(signal.SIGUSR1, lambda *_: relay.restart_schedule())
+
+    def reload(*_) -> None:
+        try:
+            relay.set_profile(load(args.profile))
+        except ProfileError as exc:
+            print(f'tether_relay: reload refused, profile unchanged: {exc}', file=sys.stderr)
+    signal.signal(signal.SIGHUP, reload)
     print(f'tether_relay ready {args.mode} listen=%s:%d forward=%s:%d profile={profile.name}'
           % (*relay.listen_address, *relay.forward_address), flush=True)
     try:

@@ -23,6 +23,8 @@ from typing import Any
 
 from rov_common.processes import executable, Process
 
+from rov_tether.profile import load, resolve
+
 READY = re.compile(r'tether_relay ready \w+ listen=([\d.]+):(\d+)')
 
 
@@ -30,8 +32,9 @@ class RelayHandle:
     """A running tether_relay: its address, its counters, its schedule, its stop."""
 
     def __init__(self, process: Process, stats_path: Path, trace_path: Path | None,
-                 listen: tuple[str, int]) -> None:
+                 listen: tuple[str, int], profile_path: Path) -> None:
         self.process = process
+        self.profile_path = profile_path
         self.stats_path = stats_path
         self.trace_path = trace_path
         self.listen = listen
@@ -56,6 +59,11 @@ class RelayHandle:
         os.kill(self.process.pid, signal.SIGUSR1)
         return asked
 
+    def switch_profile(self, profile: str) -> None:
+        """Make the link behave like another profile from now on (SIGHUP re-reads it)."""
+        _write_profile(self.profile_path, profile)
+        os.kill(self.process.pid, signal.SIGHUP)
+
     def trace(self) -> list[dict[str, Any]]:
         """Return the packet trace so far (needs trace=True)."""
         if self.trace_path is None or not self.trace_path.exists():
@@ -79,6 +87,12 @@ class RelayHandle:
         return self.final
 
 
+def _write_profile(path: Path, profile: str) -> None:
+    source = resolve(profile).resolve()  # a preset name or a file; raises ProfileError
+    name = load(str(source)).name
+    path.write_text(f'extends: {source}\nname: {name}\n', encoding='utf-8')
+
+
 def start_relay(profile: str, listen: str, forward: str, workdir: Path, *,
                 mode: str = 'udp', names: Sequence[str] = ('forward', 'reverse'),
                 netns: str | None = None, seed: int | None = None, trace: bool = False,
@@ -90,7 +104,10 @@ def start_relay(profile: str, listen: str, forward: str, workdir: Path, *,
     workdir.mkdir(parents=True, exist_ok=True)
     stats_path = workdir / f'{name}_stats.json'
     trace_path = workdir / f'{name}_trace.jsonl' if trace else None
-    argv = [executable('rov_tether', 'tether_relay'), '--profile', str(profile),
+    # The relay reads a file of its own, so that switch_profile() can rewrite it.
+    profile_path = workdir / f'{name}_profile.yaml'
+    _write_profile(profile_path, profile)
+    argv = [executable('rov_tether', 'tether_relay'), '--profile', str(profile_path),
             '--listen', listen, '--forward', forward, '--mode', mode,
             '--names', ','.join(names), '--stats', str(stats_path)]
     if seed is not None:
@@ -109,7 +126,7 @@ def start_relay(profile: str, listen: str, forward: str, workdir: Path, *,
         match = READY.search(process.output())
         if match:
             return RelayHandle(process, stats_path, trace_path,
-                               (match.group(1), int(match.group(2))))
+                               (match.group(1), int(match.group(2))), profile_path)
         if not process.alive():
             break
         time.sleep(0.05)

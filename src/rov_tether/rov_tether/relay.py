@@ -104,6 +104,17 @@ class Relay:
         self._sel.register(sock, selectors.EVENT_READ, ('listen', None))
         return sock
 
+    def set_profile(self, profile: Profile) -> None:
+        """Change what the link does from now on (the link degrading, or a backup modem).
+
+        Counters, queues and the schedule's epoch carry on; the new outages count from it.
+        """
+        self.profile = profile
+        for name, link in self.links.items():
+            link.imp = profile.direction(name)
+        self.schedule.outages = profile.outages
+        self._trace({'ev': 'profile', 'name': profile.name})
+
     def restart_schedule(self) -> None:
         """Count the outage schedule from now (the profile's start_s are relative to it)."""
         self.schedule.restart(self.clock())

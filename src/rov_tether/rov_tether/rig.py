@@ -25,9 +25,9 @@ import time
 from typing import Any
 import uuid
 
+from rov_common.processes import executable, free_port, Process
 import yaml
 
-from rov_common.processes import executable, free_port, Process
 from rov_tether import netns
 from rov_tether.launch import RelayHandle, start_relay
 
@@ -172,12 +172,13 @@ def _ros_value(value: Any) -> str:
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, (list, tuple)):
-        return '[' + ','.join(_ros_value(v) for v in value) + ']'
+        return '[' + ','.join(f"'{v}'" if isinstance(v, str) else _ros_value(v)
+                              for v in value) + ']'
     return str(value)
 
 
 def ros_env(domain_id: int | str | None = None) -> dict[str, str]:
-    """The ROS environment the rig's processes get (domain, discovery inside one host)."""
+    """Return the ROS environment of the rig's processes (domain, discovery in one host)."""
     env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                            'LOCALHOST')}
     if domain_id is not None:

@@ -30,9 +30,10 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rov_common import qos
 from sensor_msgs.msg import Imu
 from std_srvs.srv import SetBool, Trigger
+
+from rov_common import qos
 
 MODES = ('manual', 'stabilize', 'alt_hold', 'surface')
 
@@ -84,6 +85,8 @@ class TopsideProbe(Node):
         return 0.0, 0.0
 
     def _tick(self) -> None:
+        if self.finished:
+            return
         now = time.monotonic()
         if self.t0 is None:
             if now - self.started > float(self.plan.get('wait_connected', 30.0)):

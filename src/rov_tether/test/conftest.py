@@ -5,9 +5,9 @@ from pathlib import Path
 import uuid
 
 import pytest
+from rov_tether.rig import ros_env, TetherRig
 
 from rov_tether import netns
-from rov_tether.rig import ros_env, TetherRig
 
 
 @pytest.fixture

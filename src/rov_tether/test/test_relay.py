@@ -6,7 +6,7 @@ import time
 
 import pytest
 from rov_tether.launch import start_relay
-from rov_tether.profile import from_mapping, load
+from rov_tether.profile import from_mapping, load, ProfileError
 from rov_tether.relay import parse_address, Relay
 
 pytestmark = pytest.mark.e2e
@@ -71,7 +71,7 @@ def test_udp_both_directions_delayed_and_counted(echo):
     thread = in_thread(relay, 5.0)
     client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sent = time.monotonic()
-    for i in range(5):
+    for _ in range(5):
         client.sendto(b'p%d' % i, relay.listen_address)
     got = collect(client, time.monotonic() + 3.0, 5)
     relay.stop()
@@ -210,8 +210,36 @@ def test_cli_counters_trace_and_schedule_restart(echo, tmp_path):
 def test_cli_rejects_bad_arguments(tmp_path):
     with pytest.raises(RuntimeError, match='must be HOST:PORT'):
         start_relay('clean', 'nowhere', '127.0.0.1:9', tmp_path)
-    with pytest.raises(RuntimeError, match='no tether profile'):
+    with pytest.raises(ProfileError, match='no tether profile'):
         start_relay('nonesuch', '127.0.0.1:0', '127.0.0.1:9', tmp_path)
+
+
+def test_switch_profile_changes_the_link_live(echo, tmp_path):
+    dark = tmp_path / 'dark.yaml'
+    dark.write_text('loss: 1.0\n')
+    target = f'{echo.address[0]}:{echo.address[1]}'
+    relay = start_relay('clean', '127.0.0.1:0', target, tmp_path, duration=30)
+    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for _ in range(5):
+            client.sendto(b'a', relay.listen)
+        wait = time.monotonic() + 5
+        while relay.counters().get('directions', {}).get('forward', {}).get('forwarded', 0) < 5:
+            assert time.monotonic() < wait
+            time.sleep(0.05)
+        relay.switch_profile(str(dark))
+        wait = time.monotonic() + 5
+        while relay.counters()['profile']['name'] != 'dark':
+            assert time.monotonic() < wait, 'the relay never took the new profile'
+            time.sleep(0.05)
+        for _ in range(5):
+            client.sendto(b'b', relay.listen)
+        time.sleep(0.3)
+    finally:
+        final = relay.stop()
+        client.close()
+    assert final['directions']['forward']['forwarded'] == 5
+    assert final['directions']['forward']['dropped_loss'] == 5
 
 
 def test_parse_address():
