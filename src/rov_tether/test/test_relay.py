@@ -71,7 +71,7 @@ def test_udp_both_directions_delayed_and_counted(echo):
     thread = in_thread(relay, 5.0)
     client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sent = time.monotonic()
-    for _ in range(5):
+    for i in range(5):
         client.sendto(b'p%d' % i, relay.listen_address)
     got = collect(client, time.monotonic() + 3.0, 5)
     relay.stop()
