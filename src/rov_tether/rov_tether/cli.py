@@ -36,7 +36,9 @@ def parser() -> argparse.ArgumentParser:
                    help='where the relay receives (port 0: any free port)')
     p.add_argument('--forward', required=True, metavar='HOST:PORT',
                    help='where it sends what it receives')
-    p.add_argument('--mode', choices=('udp', 'tcp'), default='udp')
+    p.add_argument('--mode', choices=('udp', 'tcp', 'ether'), default='udp',
+                   help='udp / tcp: relay a port; ether: bridge two interfaces frame by frame '
+                   '(--listen IFACE_A --forward IFACE_B, root)')
     p.add_argument('--names', default='forward,reverse', metavar='A,B',
                    help='labels of the two directions in the counters')
     p.add_argument('--source', default='0.0.0.0',
@@ -62,8 +64,11 @@ def main(argv: list[str] | None = None) -> int:
         profile = load(args.profile)
         if args.seed is not None:
             profile = dataclasses.replace(profile, seed=args.seed)
-        listen = parse_address(args.listen)
-        forward = parse_address(args.forward)
+        if args.mode == 'ether':
+            listen, forward = (args.listen, 0), (args.forward, 0)
+        else:
+            listen = parse_address(args.listen)
+            forward = parse_address(args.forward)
         names = tuple(n.strip() for n in args.names.split(','))
         if len(names) != 2 or not all(names) or names[0] == names[1]:
             raise ValueError(f'--names {args.names!r} must be two different labels A,B')
@@ -105,8 +110,9 @@ def main(argv: list[str] | None = None) -> int:
         except ProfileError as exc:
             print(f'tether_relay: reload refused, profile unchanged: {exc}', file=sys.stderr)
     signal.signal(signal.SIGHUP, reload)
-    print(f'tether_relay ready {args.mode} listen=%s:%d forward=%s:%d profile={profile.name}'
-          % (*relay.listen_address, *relay.forward_address), flush=True)
+    print(f'tether_relay ready {args.mode} listen={relay.listen_address[0]}:'
+          f'{relay.listen_address[1]} forward={relay.forward_address[0]}:'
+          f'{relay.forward_address[1]} profile={profile.name}', flush=True)
     try:
         relay.run(args.duration, on_tick=tick)
     finally:

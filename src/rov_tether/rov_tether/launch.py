@@ -25,7 +25,7 @@ from rov_common.processes import executable, Process
 
 from rov_tether.profile import load, resolve
 
-READY = re.compile(r'tether_relay ready \w+ listen=([\d.]+):(\d+)')
+READY = re.compile(r'tether_relay ready \w+ listen=([\w.-]+):(\d+)')
 
 
 class RelayHandle:

@@ -18,6 +18,7 @@ import uuid
 
 SUBNET = ('10.77.0.1', '10.77.0.2', 30)  # topside, rov, prefix length (inside the pair only)
 DEVICE = 'tether0'
+PORTS = ('to-topside', 'to-rov')  # the middle namespace's ends of the two veths
 
 
 def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess:
@@ -45,7 +46,7 @@ def unavailable() -> str | None:
 class TwoHosts:
     """The namespaces of one rig; create() builds them, close() removes them."""
 
-    def __init__(self, tag: str | None = None) -> None:
+    def __init__(self, tag: str | None = None, middle: bool = False) -> None:
         tag = tag or uuid.uuid4().hex[:8]
         if not tag.replace('-', '').isalnum() or len(tag) > 20:
             raise ValueError(f'namespace tag {tag!r} must be short and alphanumeric')
@@ -53,6 +54,9 @@ class TwoHosts:
         self.topside = f'topside-{tag}'
         self.rov = f'rov-{tag}'
         self.topside_ip, self.rov_ip, self.prefix = SUBNET
+        # With a middle, the two hosts are not wired to each other but to `tether-<tag>`,
+        # whose two ports (PORTS) only a relay in --mode ether joins: the tether itself.
+        self.middle = f'tether-{tag}' if middle else None
         self._made: list[str] = []
 
     def create(self) -> TwoHosts:
@@ -62,8 +66,16 @@ class TwoHosts:
                 self._made.append(ns)
                 _ip('-n', ns, 'link', 'set', 'lo', 'up')
             # Created straight inside the namespaces: no name ever appears on the host.
-            _ip('link', 'add', DEVICE, 'netns', self.topside, 'type', 'veth', 'peer', 'name',
-                DEVICE, 'netns', self.rov)
+            if self.middle is None:
+                _ip('link', 'add', DEVICE, 'netns', self.topside, 'type', 'veth', 'peer',
+                    'name', DEVICE, 'netns', self.rov)
+            else:
+                _ip('netns', 'add', self.middle)
+                self._made.append(self.middle)
+                for ns, port in ((self.topside, PORTS[0]), (self.rov, PORTS[1])):
+                    _ip('link', 'add', DEVICE, 'netns', ns, 'type', 'veth', 'peer', 'name',
+                        port, 'netns', self.middle)
+                    _ip('-n', self.middle, 'link', 'set', port, 'up')
             for ns, address in ((self.topside, self.topside_ip), (self.rov, self.rov_ip)):
                 _ip('-n', ns, 'addr', 'add', f'{address}/{self.prefix}', 'dev', DEVICE)
                 _ip('-n', ns, 'link', 'set', DEVICE, 'up')
@@ -83,7 +95,7 @@ class TwoHosts:
         while self._made:
             _ip('netns', 'delete', self._made.pop(), check=False)
 
-    def __enter__(self) -> TwoHosts:
+    def __enter__(self) -> TwoHosts:  # noqa: D105
         return self.create()
 
     def __exit__(self, *exc) -> None:

@@ -6,6 +6,10 @@ listen side to the forward target, `reverse` the replies.
 UDP: every peer that sends to the listen address gets its own upstream socket towards the
 forward target (as a NAT would), so the target answers the relay and the relay answers
 the peer. A MAVLink vehicle sending to a GCS on udpin sees one peer.
+Ether: a userspace bridge between two interfaces (AF_PACKET, root): every Ethernet frame
+that arrives on one leaves from the other, impaired, so everything between two hosts
+(ARP, multicast DDS discovery, RTPS on any port, TCP) crosses the tether as it would a
+netem bridge. `listen` and `forward` name the interfaces.
 TCP: every accepted connection opens one to the forward target; bytes are impaired in
 chunks as they are read (delay, jitter, bandwidth, outages; loss does not exist on a TCP
 stream: TCP retransmits it away, so only its cost in delay shows). A full bandwidth queue
@@ -23,6 +27,7 @@ from pathlib import Path
 import random
 import selectors
 import socket
+import struct
 import time
 from typing import Any, TextIO
 
@@ -31,6 +36,8 @@ from rov_tether.profile import DIRECTIONS, Profile
 
 LOG = logging.getLogger('rov_tether.relay')
 MAX_UDP_PEERS = 16
+ETH_P_ALL = 0x0003
+PACKET_OUTGOING = 4
 MAX_DATAGRAM = 65535
 TCP_CHUNK = 4096
 
@@ -65,8 +72,8 @@ class Relay:
                  clock: Callable[[], float] = time.monotonic,
                  trace: TextIO | None = None, trace_payload: bool = False,
                  source: str = '0.0.0.0') -> None:
-        if mode not in ('udp', 'tcp'):
-            raise ValueError(f'mode {mode!r} must be udp or tcp')
+        if mode not in ('udp', 'tcp', 'ether'):
+            raise ValueError(f'mode {mode!r} must be udp, tcp or ether')
         self.profile = profile
         self.mode = mode
         self.names = dict(zip(DIRECTIONS, names, strict=True))
@@ -88,9 +95,13 @@ class Relay:
         self._seq = 0
         self._peers: dict[tuple[str, int], socket.socket] = {}  # udp: peer -> upstream
         self._streams: list[_Stream] = []
+        self._stop = False
+        if mode == 'ether':
+            self._ports = {name: self._open_port(str(ifname), name)
+                           for name, ifname in (('forward', listen[0]), ('reverse', forward[0]))}
+            return
         self._listener = self._open_listener(listen)
         self.listen_address = self._listener.getsockname()[:2]
-        self._stop = False
 
     # ----- setup -----------------------------------------------------------------------
     def _open_listener(self, address: tuple[str, int]) -> socket.socket:
@@ -114,6 +125,35 @@ class Relay:
             link.imp = profile.direction(name)
         self.schedule.outages = profile.outages
         self._trace({'ev': 'profile', 'name': profile.name})
+
+    def _open_port(self, ifname: str, direction: str) -> socket.socket:
+        # A raw port on one interface: every frame it receives goes out of the other one.
+        sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETH_P_ALL))
+        sock.bind((ifname, 0))
+        sock.setblocking(False)
+        self._sel.register(sock, selectors.EVENT_READ, ('port', direction))
+        return sock
+
+    def _ether_from(self, direction: str) -> None:
+        sock = self._ports[direction]
+        out = self._ports['reverse' if direction == 'forward' else 'forward']
+        for _ in range(64):
+            try:
+                data, address = sock.recvfrom(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            if address[2] == PACKET_OUTGOING:
+                continue  # our own sends on this port
+            data = complete_checksums(data)
+
+            def send(frame: bytes) -> None:
+                try:
+                    out.send(frame)
+                except OSError:
+                    pass  # e.g. a frame larger than the far side's MTU: lost
+            self._impair(direction, data, send)
 
     def restart_schedule(self) -> None:
         """Count the outage schedule from now (the profile's start_s are relative to it)."""
@@ -387,7 +427,9 @@ class Relay:
             wait = max(0.0, min(wait, self._heap[0][0] - now))
         for key, events in self._sel.select(wait):
             role, extra = key.data
-            if role == 'listen':
+            if role == 'port':
+                self._ether_from(extra)
+            elif role == 'listen':
                 if self.mode == 'udp':
                     self._udp_from_listen()
                 else:
@@ -417,6 +459,42 @@ class Relay:
             if on_tick is not None and self.clock() >= next_tick:
                 next_tick = self.clock() + tick
                 on_tick()
+
+
+def _checksum(data: bytes) -> int:
+    if len(data) % 2:
+        data += b'\0'
+    total = sum(struct.unpack(f'!{len(data) // 2}H', data))
+    while total >> 16:
+        total = (total & 0xFFFF) + (total >> 16)
+    return ~total & 0xFFFF
+
+
+def complete_checksums(frame: bytes) -> bytes:
+    """Give an IPv4 UDP or TCP frame a valid checksum before it is sent on.
+
+    A veth hands a packet socket its frames with the checksum left to the hardware
+    (checksum offload); sent on as they are, the far host drops them as corrupt. UDP over
+    IPv4 may carry no checksum at all (0); TCP is summed again.
+    """
+    if len(frame) < 34 or frame[12:14] != b'\x08\x00':
+        return frame
+    ihl = (frame[14] & 0x0F) * 4
+    proto = frame[23]
+    flags_offset = struct.unpack('!H', frame[20:22])[0]
+    if flags_offset & 0x3FFF and flags_offset & 0x1FFF:
+        return frame  # a later fragment: no transport header in it
+    start = 14 + ihl
+    if proto == 17 and len(frame) >= start + 8:
+        return frame[:start + 6] + b'\0\0' + frame[start + 8:]
+    if proto == 6 and not flags_offset & 0x2000 and len(frame) >= start + 20:
+        total = struct.unpack('!H', frame[16:18])[0]
+        segment = bytearray(frame[start:14 + total])
+        segment[16:18] = b'\0\0'
+        pseudo = frame[26:34] + struct.pack('!BBH', 0, 6, len(segment))
+        segment[16:18] = struct.pack('!H', _checksum(pseudo + bytes(segment)))
+        return frame[:start] + bytes(segment) + frame[14 + total:]
+    return frame
 
 
 def _text(address: tuple[str, int]) -> str:

@@ -1,0 +1,60 @@
+"""ROS split across the tether: a DDS probe in `rov-<tag>`, one in `topside-<tag>`, and the
+tether between them a relay in --mode ether in `tether-<tag>`, so that every frame (SPDP
+multicast, RTPS user data, ACKNACKs, heartbeats) crosses the impairment.
+
+Discovery across the veth: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET (the suite's LOCALHOST
+default stays inside one namespace). Fast DDS's shared-memory transport is turned off
+(FASTDDS_BUILTIN_TRANSPORTS=UDPv4): both namespaces share /dev/shm, and Fast DDS would
+otherwise take the shortcut around the tether.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import sys
+from typing import Any
+
+from rov_common.processes import Process
+from rov_tether import netns
+from rov_tether.launch import start_relay
+
+
+def dds_env(domain_id: int | str) -> dict[str, str]:
+    return {'ROS_DOMAIN_ID': str(domain_id), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
+            'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}
+
+
+def dds_run(workdir: Path, profile: str, qos: str, domain_id: int | str,
+            seconds: float = 20.0, warmup: float = 6.0, tag: str | None = None
+            ) -> dict[str, Any]:
+    """Measure one QoS across one tether profile; returns both probes' summaries + relay."""
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    env = dds_env(domain_id)
+    hosts = netns.TwoHosts(tag, middle=True).create()
+    processes: list[Process] = []
+    relay = None
+    try:
+        relay = start_relay(profile, f'{netns.PORTS[0]}:0', f'{netns.PORTS[1]}:0', workdir,
+                            mode='ether', names=('commands', 'telemetry'),
+                            netns=hosts.middle, duration=warmup + seconds + 60, env=env)
+        for role, ns in (('rov', hosts.rov), ('topside', hosts.topside)):
+            processes.append(Process(role, hosts.exec_argv(ns, [
+                sys.executable, '-m', 'rov_tether.dds_probe', '--role', role, '--qos', qos,
+                '--seconds', str(seconds), '--warmup', str(warmup),
+                '--out', str(workdir / f'{role}.json')]), workdir / f'{role}.log', env))
+        for process in processes:
+            if process.wait(warmup + seconds + 45) is None:
+                process.stop(5)
+        results = {}
+        for role in ('rov', 'topside'):
+            path = workdir / f'{role}.json'
+            results[role] = json.loads(path.read_text()) if path.exists() else None
+        results['relay'] = relay.stop()['directions']
+        return results
+    finally:
+        for process in processes:
+            process.stop(5)
+        if relay is not None:
+            relay.stop()
+        hosts.close()
