@@ -8,6 +8,8 @@ and subscribes `tether_probe/cmd_vel` (TwistStamped); role topside does the reve
 25 Hz, as the mapping node does. Both stamp with the ROS clock (one machine: one clock
 for both namespaces), so that
 - telemetry latency = arrival at topside - stamp, for each sample that arrived;
+- delivered = the share of the peer's samples (sequence numbers) in the window that
+  arrived;
 - command freshness = at each 25 Hz control tick on the rov side, the age of the newest
   command it holds (what a bridge there would send to the vehicle).
 Commands are keep-last 1 (rov_common.qos.COMMANDS with the reliability asked for);
@@ -47,6 +49,7 @@ class DdsProbe(Node):
         self.samples: list[float] = []  # latencies of what arrived (s)
         self.freshness: list[float] = []
         self.sent = 0
+        self.seqs: set[int] = set()
         self.newest: float | None = None
         if role == 'rov':
             self.pub = self.create_publisher(PointStamped, 'tether_probe/telemetry',
@@ -69,6 +72,7 @@ class DdsProbe(Node):
         msg = PointStamped()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.point.z = -1.0
+        msg.point.x = float(self.sent)  # a sequence number: the share that arrived
         self.pub.publish(msg)
         self.sent += 1
 
@@ -76,10 +80,12 @@ class DdsProbe(Node):
         msg = TwistStamped()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.twist.linear.x = 0.3
+        msg.twist.linear.y = float(self.sent)
         self.pub.publish(msg)
         self.sent += 1
 
     def _on_cmd(self, msg: TwistStamped) -> None:
+        self.seqs.add(int(msg.twist.linear.y))
         stamp = _seconds(msg.header.stamp)
         self.samples.append(self._now() - stamp)
         if self.newest is None or stamp > self.newest:
@@ -90,12 +96,15 @@ class DdsProbe(Node):
             self.freshness.append(self._now() - self.newest)
 
     def _on_telemetry(self, msg: PointStamped) -> None:
+        self.seqs.add(int(msg.point.x))
         self.samples.append(self._now() - _seconds(msg.header.stamp))
 
     def summary(self) -> dict:
         ms = [round(v * 1e3, 1) if v is not None else None
               for v in percentiles(self.samples, (0.5, 0.99, 1.0))]
+        span = max(self.seqs) - min(self.seqs) + 1 if self.seqs else 0
         out = {'role': self.role, 'sent': self.sent, 'received': len(self.samples),
+               'delivered': round(len(self.seqs) / span, 4) if span else None,
                'latency_ms_p50': ms[0], 'latency_ms_p99': ms[1], 'latency_ms_max': ms[2]}
         if self.role == 'rov':
             fresh = [round(v * 1e3, 1) if v is not None else None
@@ -128,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
             executor.spin_once(timeout_sec=0.05)
         node.samples.clear()
         node.freshness.clear()
-        node.sent = 0
+        node.seqs.clear()
         end = time.monotonic() + args.seconds
         while rclpy.ok() and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)

@@ -27,8 +27,8 @@ def test_discovery_and_data_cross_a_clean_tether(can_netns, tmp_path):
     print(json.dumps(result, indent=1))
     rov, topside = result['rov'], result['topside']
     assert rov and topside, result
-    assert topside['received'] >= 0.9 * rov['sent'] > 0  # telemetry rov -> topside
-    assert rov['received'] >= 0.9 * topside['sent'] > 0  # commands topside -> rov
+    assert topside['delivered'] >= 0.95 and topside['received'] > 30  # telemetry
+    assert rov['delivered'] >= 0.95 and rov['received'] > 80  # commands
     # Everything went through the relay: it forwarded the probes' frames both ways.
     assert result['relay']['commands']['forwarded'] > 100
     assert result['relay']['telemetry']['forwarded'] > 100
@@ -42,8 +42,9 @@ def test_best_effort_under_loss_is_fresh_and_reliable_still_arrives(can_netns, t
     for r in (be, rel):
         assert r['rov'] and r['topside'], r
         assert r['topside']['latency_ms_p50'] >= 150  # the 200 +- 50 ms one way
-    # Best effort loses about 5 %, and what arrives is at most one delay old.
-    assert 0.85 * be['rov']['sent'] <= be['topside']['received'] <= be['rov']['sent']
+    # Best effort loses about 5 % (a sample is one frame), and what arrives is at most
+    # one delay old.
+    assert 0.85 <= be['topside']['delivered'] < 1.0
     assert be['topside']['latency_ms_p99'] < 400
     # Reliable repairs the losses, at the cost of the repair's round trips.
-    assert rel['topside']['received'] >= 0.97 * rel['rov']['sent']
+    assert rel['topside']['delivered'] >= 0.97
