@@ -1,6 +1,8 @@
-"""ROS split across the tether: a DDS probe in `rov-<tag>`, one in `topside-<tag>`, and the
-tether between them a relay in --mode ether in `tether-<tag>`, so that every frame (SPDP
-multicast, RTPS user data, ACKNACKs, heartbeats) crosses the impairment.
+"""ROS split across the tether: one DDS probe per host, the relay between them.
+
+A DDS probe in `rov-<tag>`, one in `topside-<tag>`, and the tether between them a relay in
+--mode ether in `tether-<tag>`, so that every frame (SPDP multicast, RTPS user data,
+ACKNACKs, heartbeats) crosses the impairment.
 
 Discovery across the veth: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET (the suite's LOCALHOST
 default stays inside one namespace). Fast DDS's shared-memory transport is turned off
@@ -15,6 +17,7 @@ import sys
 from typing import Any
 
 from rov_common.processes import Process
+
 from rov_tether import netns
 from rov_tether.launch import start_relay
 

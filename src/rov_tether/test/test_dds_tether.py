@@ -1,12 +1,15 @@
-"""ROS discovery and data across the tether: rov and topside in their own namespaces, every
-frame between them through the relay (--mode ether) in a third (issue 12, item 5)."""
+"""ROS discovery and data across the tether (issue 12, item 5).
+
+rov and topside in their own namespaces, every frame between them through the relay
+(--mode ether) in a third.
+"""
 import json
 import os
 
 import pytest
+from rov_tether.dds_rig import dds_run
 
 from rov_tether import netns
-from rov_tether.dds_rig import dds_run
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(200)]
 
