@@ -23,6 +23,7 @@
   <exec_depend>rov_bag_tools</exec_depend>
   <exec_depend>rov_sim</exec_depend>
   <exec_depend>rov_mavlink_bridge</exec_depend>
+  <exec_depend>rov_tether</exec_depend>
   <exec_depend>rov_teleop_mapping</exec_depend>
   <exec_depend>rov_teleop_perception</exec_depend>
 

@@ -112,6 +112,10 @@ class ChainConfig:
     play_topics: list[str] | None = None
     extra_params: dict[str, dict[str, object]] = field(default_factory=dict)
     quiet: bool = True
+    # A tether profile (preset name or YAML file, docs/tether.md): the simulator's MAVLink
+    # then goes through tether_relay on loopback (UDP, as BlueOS sends it to the topside),
+    # and the profile's outages count from the start of the session.
+    tether: str | None = None
 
 
 class ChainError(RuntimeError):
@@ -128,6 +132,8 @@ class ChainRun:
         self.log_dir = config.out_dir / 'logs'
         self.bag_path = config.out_dir / 'run_bag'
         self.processes: list[Process] = []
+        self.relay = None  # rov_tether.launch.RelayHandle with a tether
+        self.tether_counters: dict[str, object] | None = None
 
     @functools.cached_property
     def played(self) -> dict[str, str]:
@@ -148,6 +154,8 @@ class ChainRun:
     def node_params(self, port: int) -> dict[str, dict[str, object]]:
         """Parameters per node name, as one ROS parameter file serves them all."""
         connection = self.config.connection or f'tcp:127.0.0.1:{port}'
+        if self.relay is not None:
+            connection = f'udpin:127.0.0.1:{self.gcs_port}'
         params: dict[str, dict[str, object]] = {
             BRIDGE: {'connection': connection},
             'mapping_node': {},
@@ -155,6 +163,8 @@ class ChainRun:
         }
         if self.config.connection is None:
             params[SIM] = {'tcp_port': port, 'udp_port': 0}
+            if self.relay is not None:
+                params[SIM]['udp_out'] = self.relay.listen_text
         if self.config.video:
             # A clip shorter than the session keeps the operator in view by looping.
             params['landmark_node'] = {'source': self.config.video,
@@ -239,6 +249,8 @@ class ChainRun:
             shutil.rmtree(self.bag_path)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         try:
+            if cfg.tether and cfg.connection is None:
+                self.start_tether()
             self.progress('starting nodes' + (' (composed)' if cfg.composed else ''))
             self.start_nodes()
             recorder = Process('bag_record', [
@@ -247,6 +259,8 @@ class ChainRun:
             self.processes.append(recorder)
             self.prepare_vehicle()
             self.progress(f'playing {cfg.session.name} at rate {cfg.rate}')
+            if self.relay is not None:
+                self.relay.restart_schedule()  # outages count from the session's start
             player = subprocess.run(
                 [executable('rov_bag_tools', 'bag_play'), str(cfg.session),
                  '--rate', str(cfg.rate),
@@ -268,11 +282,22 @@ class ChainRun:
                              f'{recorder.tail()}')
         return self.bag_path
 
+    def start_tether(self) -> None:
+        from rov_tether.launch import start_relay
+        self.gcs_port = free_port('udp')
+        self.relay = start_relay(self.config.tether, '127.0.0.1:0',
+                                 f'127.0.0.1:{self.gcs_port}', self.log_dir,
+                                 names=('telemetry', 'commands'), name='tether_relay',
+                                 duration=24 * 3600)
+        self.progress(f'tether {self.config.tether}: relay on {self.relay.listen_text}')
+
     def stop(self) -> None:
         # Recorder last, so it sees the neutral commands the nodes send as they stop.
         for proc in [p for p in self.processes if p.name != 'bag_record'] + [
                 p for p in self.processes if p.name == 'bag_record']:
             proc.stop()
+        if self.relay is not None and self.tether_counters is None:
+            self.tether_counters = self.relay.stop()
 
 
 def stderr_progress(text: str) -> None:

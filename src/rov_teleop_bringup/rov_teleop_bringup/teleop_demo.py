@@ -40,6 +40,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument('--rate', type=float, default=1.0, help='replay rate (default 1)')
     parser.add_argument('--out', type=Path, default=Path('out/teleop_demo'),
                         help='folder for the run bag, logs, summary and plots')
+    parser.add_argument('--tether', metavar='PROFILE',
+                        help='put the vehicle behind an impaired tether: a preset (clean, '
+                        'lossy, outage, thin, radio) or a profile file (docs/tether.md)')
     parser.add_argument('--no-arm', action='store_true',
                         help='do not arm the vehicle (commands then move nothing)')
     return parser.parse_args(argv)
@@ -53,7 +56,7 @@ def main(args: list[str] | None = None) -> None:
     video = opts.video or (f'camera:{opts.camera}' if opts.camera is not None else None)
     config = ChainConfig(session=session, out_dir=opts.out, composed=opts.composed,
                          connection=opts.connection, rate=opts.rate, arm=not opts.no_arm,
-                         video=video, quiet=False,
+                         video=video, quiet=False, tether=opts.tether,
                          play_topics=['/joy'] if video else None)
     try:
         run = ChainRun(config, progress=stderr_progress)
@@ -64,10 +67,30 @@ def main(args: list[str] | None = None) -> None:
     summary, series = summarise(bag, world)
     png = plot(series, opts.out / 'run.png', title=f'teleoperation run: {session.name}',
                world=world)
-    (opts.out / 'summary.json').write_text(json.dumps(summary.__dict__, indent=2))
+    report = dict(summary.__dict__)
+    if run.tether_counters is not None:
+        report['tether'] = run.tether_counters
+    (opts.out / 'summary.json').write_text(json.dumps(report, indent=2))
     print('\n== run summary ==')
     print(summary.text())
+    if run.tether_counters is not None:
+        print(tether_text(run.tether_counters))
     print(f'\nplots: {png}\nrun bag: {bag}\nlogs: {opts.out / "logs"}')
+
+
+def tether_text(stats: dict) -> str:
+    """Say what the relay did to each direction, for the summary."""
+    lines = [f"tether {stats['profile']['name']} (loopback relay):"]
+    for name, d in stats['directions'].items():
+        lines.append(
+            f"  {name}: {d['received']} packets, {d['forwarded']} forwarded, dropped "
+            f"{d['dropped_loss']} loss / {d['dropped_burst']} burst / {d['dropped_outage']} "
+            f"outage / {d['dropped_queue']} queue, {d['duplicated']} duplicated, "
+            f"{d['reordered']} reordered; delay p50 {d['delay_ms_p50']} ms; "
+            f"{d['bytes_per_s_in']:.0f} B/s in")
+    for outage in stats.get('outages', []):
+        lines.append(f"  outage {outage['end'] - outage['start']:.1f} s")
+    return '\n'.join(lines)
 
 
 if __name__ == '__main__':

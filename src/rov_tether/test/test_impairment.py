@@ -110,3 +110,26 @@ def test_schedule_restart_moves_the_outages():
     schedule.restart(200.0)
     assert schedule.dark_until(101.5) is None
     assert schedule.dark_until(201.0) == pytest.approx(203.0)
+
+
+def test_checksums_completed_for_a_veth_frame():
+    import struct
+
+    from rov_tether.relay import _checksum, complete_checksums
+    ip = bytearray(struct.pack('!BBHHHBBH4s4s', 0x45, 0, 20 + 8 + 4, 1, 0, 64, 17, 0,
+                               bytes([10, 77, 0, 1]), bytes([10, 77, 0, 2])))
+    udp = struct.pack('!HHHH', 7400, 7401, 12, 0xBEEF) + b'data'
+    frame = b'\x02' * 12 + b'\x08\x00' + bytes(ip) + udp
+    fixed = complete_checksums(frame)
+    assert fixed[14 + 20 + 6:14 + 20 + 8] == b'\0\0'  # IPv4 UDP: no checksum is valid
+    tcp = bytearray(struct.pack('!HHIIBBHHH', 1, 2, 0, 0, 0x50, 0x18, 100, 0xDEAD, 0) + b'x')
+    ip_tcp = bytearray(ip)
+    ip_tcp[9] = 6
+    ip_tcp[2:4] = struct.pack('!H', 20 + len(tcp))
+    frame = b'\x02' * 12 + b'\x08\x00' + bytes(ip_tcp) + bytes(tcp)
+    fixed = complete_checksums(frame)
+    segment = fixed[34:]
+    pseudo = bytes(ip_tcp[12:20]) + struct.pack('!BBH', 0, 6, len(segment))
+    assert _checksum(pseudo + segment) == 0  # a valid TCP checksum sums to zero
+    arp = b'\x02' * 12 + b'\x08\x06' + b'\0' * 28
+    assert complete_checksums(arp) == arp
