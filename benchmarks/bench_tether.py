@@ -34,14 +34,11 @@ from rov_tether.analysis import (
     percentiles,
 )
 from rov_tether.dds_rig import dds_run
-from rov_tether.rig import ros_env, TetherRig
+from rov_tether.rig import ros_env, TetherRig, THIN_BRIDGE_OVERRIDES
 
 from rov_tether import netns
 
 VEHICLE = {'fs_pilot_timeout': 0.5, 'fs_pilot_input': 1, 'fs_gcs_enable': 3}
-THIN_BRIDGE = {'stream_rates': ['ATTITUDE:1', 'VFR_HUD:1', 'SYS_STATUS:0.1',
-                                'SERVO_OUTPUT_RAW:0.2', 'NAMED_VALUE_FLOAT:0.2'],
-               'ack_timeout': 8.0}
 DRIVE = (10.0, 32.0)  # plan seconds of the command ramp
 OUTAGE_AT = 14.0
 
@@ -73,7 +70,7 @@ def run_profile(name: str, out: Path, domain: str) -> dict:
         from ament_index_python.packages import get_package_share_directory
         options = {'sim_config': {**VEHICLE, 'fs_pilot_timeout': 3.0},
                    'bridge_params_file': get_package_share_directory('rov_mavlink_bridge')
-                   + '/config/bridge_thin.yaml', 'bridge_params': THIN_BRIDGE}
+                   + '/config/bridge_thin.yaml', 'bridge_params': THIN_BRIDGE_OVERRIDES}
         profile = 'clean'
     rig = TetherRig(work, profile, use_netns=True, env=ros_env(domain), **options).start()
     try:

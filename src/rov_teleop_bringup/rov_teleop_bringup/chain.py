@@ -284,6 +284,10 @@ class ChainRun:
 
     def start_tether(self) -> None:
         from rov_tether.launch import start_relay
+        from rov_tether.rig import bridge_params_for
+        thin = bridge_params_for(self.config.tether)
+        if thin:  # a modem-like link: the bridge's thin profile, with what fits in it
+            self.config.extra_params.setdefault(BRIDGE, {}).update(thin)
         self.gcs_port = free_port('udp')
         self.relay = start_relay(self.config.tether, '127.0.0.1:0',
                                  f'127.0.0.1:{self.gcs_port}', self.log_dir,

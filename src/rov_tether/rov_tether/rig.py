@@ -32,6 +32,30 @@ from rov_tether import netns
 from rov_tether.launch import RelayHandle, start_relay
 
 GCS_PORT = 14550
+# bridge_thin.yaml asks for about 170 B/s of telemetry: more than a 1,200 bit/s (150 B/s)
+# link carries, so the modem's queue stays full, every reply waits ~2.7 s behind it and an
+# ACK misses the 3 s ack_timeout. What fits (about 120 B/s with the 1 Hz heartbeat), and
+# an ACK wait that allows for the queue; proposed for bridge_thin.yaml (docs/tether.md).
+THIN_BRIDGE_OVERRIDES = {'stream_rates': ['ATTITUDE:1', 'VFR_HUD:1', 'SYS_STATUS:0.1',
+                                          'SERVO_OUTPUT_RAW:0.2', 'NAMED_VALUE_FLOAT:0.2'],
+                         'ack_timeout': 8.0}
+THIN_LINK_BPS = 20_000  # a link this slow or slower takes the bridge's thin profile
+
+
+def bridge_params_for(profile: str) -> dict[str, Any]:
+    """Bridge parameters a tether profile needs: the thin profile below THIN_LINK_BPS."""
+    from ament_index_python.packages import get_package_share_directory
+
+    from rov_tether.profile import load
+    p = load(profile)
+    caps = [p.direction(d).bandwidth for d in ('forward', 'reverse')
+            if p.direction(d).bandwidth > 0]
+    if not caps or min(caps) > THIN_LINK_BPS:
+        return {}
+    path = Path(get_package_share_directory('rov_mavlink_bridge')) / 'config' / 'bridge_thin.yaml'
+    values = dict(yaml.safe_load(path.read_text())['mavlink_bridge']['ros__parameters'])
+    values.pop('connection', None)
+    return {**values, **THIN_BRIDGE_OVERRIDES}
 
 
 def _read_jsonl(path: Path) -> list[dict[str, Any]]:

@@ -17,6 +17,7 @@ import time
 
 import pytest
 from rov_tether.analysis import delivered, first, mavlink_packets, sent
+from rov_tether.rig import THIN_BRIDGE_OVERRIDES
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(240)]
 
@@ -162,15 +163,6 @@ def test_arm_disarm_during_loss_retried_acknowledged_never_twice(tether_rig, tmp
           rig.relay.counters()['directions']['commands'])
 
 
-# bridge_thin.yaml asks for about 170 B/s of telemetry: more than a 1,200 bit/s (150 B/s)
-# link carries, so the modem's queue stays full, every reply waits ~2.7 s behind it and an
-# ACK misses the 3 s ack_timeout. What fits (about 120 B/s with the 1 Hz heartbeat), and an
-# ACK wait that allows for the queue: proposed for bridge_thin.yaml (docs/tether.md).
-THIN_OVERRIDES = {'stream_rates': ['ATTITUDE:1', 'VFR_HUD:1', 'SYS_STATUS:0.1',
-                                   'SERVO_OUTPUT_RAW:0.2', 'NAMED_VALUE_FLOAT:0.2'],
-                  'ack_timeout': 8.0}
-
-
 def test_thin_link_commands_fit_and_the_vehicle_follows(tether_rig, tmp_path):
     from ament_index_python.packages import get_package_share_directory
     thin = (f"{get_package_share_directory('rov_mavlink_bridge')}/config/bridge_thin.yaml")
@@ -181,7 +173,7 @@ def test_thin_link_commands_fit_and_the_vehicle_follows(tether_rig, tmp_path):
     # board), and on a lossy link a lost stream request is not re-sent (docs/tether.md).
     # The thin profile's keepalive (2 s) needs FS_PILOT_TIMEOUT above it: ArduSub's 3 s.
     rig = tether_rig('clean', sim_config={**VEHICLE, 'fs_pilot_timeout': 3.0},
-                     bridge_params_file=thin, bridge_params=THIN_OVERRIDES)
+                     bridge_params_file=thin, bridge_params=THIN_BRIDGE_OVERRIDES)
     commands = []  # a ramp, a new command every 0.1 s, so that every 5 Hz tick has news
     for i in range(100):
         t = 16 + i * 0.1
