@@ -9,7 +9,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 
-SERVICE_TIMEOUT = 10.0
+# Above the bridge's longest answer: an ACK wait and a heartbeat wait of ack_timeout each
+# (3 s by default, 8 s on a thin tether).
+SERVICE_TIMEOUT = 20.0
 
 
 class VehicleClient:
