@@ -260,6 +260,8 @@ class ChainRun:
             self.prepare_vehicle()
             self.progress(f'playing {cfg.session.name} at rate {cfg.rate}')
             if self.relay is not None:
+                if self.tether_later:
+                    self.relay.switch_profile(self.tether_later)
                 self.relay.restart_schedule()  # outages count from the session's start
             player = subprocess.run(
                 [executable('rov_bag_tools', 'bag_play'), str(cfg.session),
@@ -288,8 +290,12 @@ class ChainRun:
         thin = bridge_params_for(self.config.tether)
         if thin:  # a modem-like link: the bridge's thin profile, with what fits in it
             self.config.extra_params.setdefault(BRIDGE, {}).update(thin)
+        # A vehicle on a modem has its telemetry set for it before the dive; rov_sim starts
+        # with its full streams, so the bridge sets them over a clean tether first and the
+        # link becomes the modem when the session starts (docs/tether.md).
+        self.tether_later = self.config.tether if thin else None
         self.gcs_port = free_port('udp')
-        self.relay = start_relay(self.config.tether, '127.0.0.1:0',
+        self.relay = start_relay('clean' if thin else self.config.tether, '127.0.0.1:0',
                                  f'127.0.0.1:{self.gcs_port}', self.log_dir,
                                  names=('telemetry', 'commands'), name='tether_relay',
                                  duration=24 * 3600)
