@@ -10,18 +10,19 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>rov_common</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- iproute2 gives `ip netns` for the two-host rigs (the tests and the tether option of run.sh). -->
+  <!-- the probes and the trace analysis: the rig's operator, vehicle and DDS ends -->
+  <exec_depend>python3-pymavlink</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <!-- iproute2 gives `ip netns` for the two-host rigs (the tests and the benchmark). -->
   <exec_depend>iproute2</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>rclpy</test_depend>
-  <test_depend>std_msgs</test_depend>
-  <test_depend>geometry_msgs</test_depend>
-  <test_depend>diagnostic_msgs</test_depend>
-  <test_depend>std_srvs</test_depend>
   <test_depend>rov_sim</test_depend>
   <test_depend>rov_mavlink_bridge</test_depend>
-  <!-- pymavlink decodes the relay's packet traces in tests; it comes from requirements-ros.txt. -->
 
   <export>
     <build_type>ament_python</build_type>
