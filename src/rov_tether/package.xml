@@ -21,8 +21,8 @@
   <exec_depend>iproute2</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>rov_sim</test_depend>
-  <test_depend>rov_mavlink_bridge</test_depend>
+  <exec_depend>rov_sim</exec_depend>
+  <exec_depend>rov_mavlink_bridge</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>
