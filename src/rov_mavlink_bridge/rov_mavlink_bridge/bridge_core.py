@@ -27,6 +27,7 @@ from rov_mavlink_bridge.commands import (
 )
 from rov_mavlink_bridge.link_stats import LatencyStats, Samples
 from rov_mavlink_bridge.param_sync import ParamSync
+from rov_mavlink_bridge.stream_check import StreamCheck
 from rov_mavlink_bridge.telemetry import pressure_to_depth
 from rov_mavlink_bridge.vehicle_link import VehicleLink
 
@@ -64,6 +65,13 @@ class CoreConfig:
     pilot_timeout: float = 1.0  # s, FS_PILOT_TIMEOUT set on the vehicle on every connect
     param_attempts: int = 5  # PARAM_SET sends before the setting counts as failed
     param_retry_period: float = 1.0  # s between PARAM_SET re-sends
+    stream_check_window: float = 5.0  # s, window over which the vehicle's streams are checked
+    stream_attempts: int = 5  # re-sends of the stream requests per connect
+    # B/s for everything the control loop sends (0: no budget). With a budget each tick
+    # sends at most one message: changed sticks first, a depth/tilt/gripper command when
+    # the sticks are unchanged or it has waited aux_max_wait, else the keepalive.
+    command_budget: float = 0.0
+    aux_max_wait: float = 1.0  # s
 
 
 @dataclass
@@ -114,6 +122,15 @@ class BridgeCore:
         # time.monotonic() of the last send per kind, for the immediate-send rate limit.
         self._last_sent: dict[str, float] = {}
         self._immediate_mc = False  # a MANUAL_CONTROL went out at once since the last tick
+        self._tokens = 0.0  # bytes the budget allows now
+        self._tokens_time = 0.0
+        self._aux_since: float | None = None  # when a depth/tilt/gripper command began waiting
+        self._aux_next = 0  # round robin over depth / tilt / gripper
+        self.streams = StreamCheck(config.stream_rates, config.stop_other_streams,
+                                   send_stop=self._send_stream_stop,
+                                   send_interval=self._send_stream_interval,
+                                   window=config.stream_check_window,
+                                   attempts=config.stream_attempts, on_event=self.on_event)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         link.on_connect = self.on_vehicle_connect
@@ -198,6 +215,7 @@ class BridgeCore:
     def on_message(self, msg) -> None:
         """Track the depth used for depth pursuit (called on the link thread)."""
         mtype = msg.get_type()
+        self.streams.on_message(mtype, time.monotonic())
         source = self.config.depth_source
         if mtype == 'VFR_HUD' and source == 'vfr_hud':
             self.depth = -msg.alt
@@ -210,22 +228,27 @@ class BridgeCore:
     def on_vehicle_connect(self) -> None:
         """Ask for the telemetry this profile wants (link thread: send only, no waiting)."""
         cfg = self.config
-        link = self.link
-        if cfg.stop_other_streams:
-            link.send(link.encoder().request_data_stream_encode(
-                link.target_system, link.target_component, MAV_DATA_STREAM_ALL, 0, 0))
-        for name, rate in cfg.stream_rates.items():
-            msg_id = message_id(name)
-            if msg_id is None:
+        for name in cfg.stream_rates:
+            if message_id(name) is None:
                 self.on_event('warn', f'stream_rates: unknown message {name!r}')
-                continue
-            link.command_long(message_interval_command(msg_id, rate))
+        # Sent now and checked on the vehicle's stream from the control loop.
+        self.streams.restart(time.monotonic())
         # A vehicle that restarted has forgotten tilt and gripper: tell it again.
         with self._lock:
             self._last_tilt_sent = None
             self._last_pwm = None
         # Its pilot-input failsafe is what stops it when we cannot: make sure of it.
         self.pilot_timeout.restart(cfg.pilot_timeout)
+
+    def _send_stream_stop(self) -> None:
+        link = self.link
+        link.send(link.encoder().request_data_stream_encode(
+            link.target_system, link.target_component, MAV_DATA_STREAM_ALL, 0, 0))
+
+    def _send_stream_interval(self, name: str, rate: float) -> None:
+        msg_id = message_id(name)
+        if msg_id is not None:
+            self.link.command_long(message_interval_command(msg_id, rate))
 
     # ----- sending ---------------------------------------------------------------------
     def _record(self, kind: str, command: _Command) -> None:
@@ -329,6 +352,15 @@ class BridgeCore:
 
     def _tick(self, now: float) -> None:
         cfg = self.config
+        if self.link.state.connected:
+            self.streams.tick(now)
+        else:
+            self.streams.disconnect()
+        if cfg.command_budget > 0:
+            with self._lock:
+                self._tick_budgeted(now)
+            self.pilot_timeout.tick(now)
+            return
         with self._lock:
             vel_fresh = now - self._vel.received <= cfg.stale_timeout
             mc = self._vel.value if vel_fresh else NEUTRAL
@@ -349,6 +381,57 @@ class BridgeCore:
             self._send_tilt()
             self._pursue_depth(now)
         self.pilot_timeout.tick(now)
+
+    def _tick_budgeted(self, now: float) -> None:
+        """One message per tick at most, and no more bytes than command_budget allows."""
+        cfg = self.config
+        dt = now - self._tokens_time if self._tokens_time else 0.0
+        self._tokens_time = now
+        # A burst of one COMMAND_LONG (45 B) on top of a tick's share; no more saved up.
+        cap = 48.0 + cfg.command_budget / cfg.control_rate
+        self._tokens = min(cap, self._tokens + cfg.command_budget * dt)
+        if self._tokens < 0:  # the last send overdrew: this tick stays silent
+            return
+        vel_fresh = now - self._vel.received <= cfg.stale_timeout
+        mc = self._vel.value if vel_fresh else NEUTRAL
+        if not vel_fresh and not self._stale_reported and self._vel.received > 0:
+            self._stale_reported = True
+            self.on_event('warn', f'no cmd_vel for {cfg.stale_timeout:g} s: neutral')
+        changed = mc != self._last_mc
+        keepalive_due = now - self._last_mc_time >= (
+            cfg.keepalive_period if cfg.suppress_unchanged else 1.0 / cfg.control_rate)
+        pending = not (self._tilt.sent and self._grip.sent and self._depth.sent)
+        if pending and self._aux_since is None:
+            self._aux_since = now
+        elif not pending:
+            self._aux_since = None
+        aux_turn = not changed or (self._aux_since is not None and
+                                   now - self._aux_since >= cfg.aux_max_wait)
+        before = self.link.tx_rate.total
+        if aux_turn and self._send_one_aux(now):
+            self._aux_since = None
+        elif changed or keepalive_due:
+            self._send_manual(mc)
+        self._tokens -= self.link.tx_rate.total - before
+
+    def _send_one_aux(self, now: float) -> bool:
+        """Send one depth/tilt/gripper command that is due; whether one went out.
+
+        Round robin from the kind after the last one sent, so a tilt that changes with
+        every head movement cannot starve the gripper or the depth target.
+        """
+        link = self.link
+        grip_fresh = now - self._grip.received <= self.config.stale_timeout
+        sends = (lambda: self._send_gripper(self._grip.value if grip_fresh else 0.0),
+                 self._send_tilt, lambda: self._pursue_depth(now))
+        for k in range(len(sends)):
+            index = (self._aux_next + k) % len(sends)
+            before = link.tx_rate.total
+            sends[index]()
+            if link.tx_rate.total != before:
+                self._aux_next = index + 1
+                return True
+        return False
 
     def _pursue_depth(self, now: float) -> None:
         cfg = self.config

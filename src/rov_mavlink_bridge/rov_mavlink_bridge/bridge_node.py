@@ -193,6 +193,17 @@ PARAMS: tuple[Param, ...] = (
         rule=_raises(parse_stream_rates), rule_text='MESSAGE:Hz entries'),
     _ro('stop_other_streams', False, 'on connect, stop all vehicle streams first '
         '(REQUEST_DATA_STREAM all, 0) so only stream_rates flow'),
+    _ro('stream_check_window', 5.0, "window over which the vehicle's streams are "
+        'compared with stream_rates / stop_other_streams; a stream off by more than 2x is '
+        're-requested', 's', 1.0, 60.0),
+    Param('command_budget', 0.0, 'bytes/s for all that the control loop sends (thin '
+          'links); with it, at most one message per tick: changed sticks first, depth / '
+          'tilt / gripper when the sticks are unchanged or after aux_max_wait; 0: no budget',
+          'B/s', 0.0, 100000.0),
+    Param('aux_max_wait', 1.0, 'with command_budget: longest a depth, tilt or gripper '
+          'command waits behind changing sticks', 's', 0.1, 10.0),
+    Param('tilt_min_change', math.radians(0.5), 'camera tilt changes smaller than this '
+          'are not sent', 'rad', 0.0, 0.5),
     _ro('state_rate', 1.0, '/diagnostics publishing rate (vehicle/state is latched and '
         'published on change)', 'Hz', 0.1, 10.0),
     Param('ack_timeout', 3.0, 'time an arm or mode request waits for its COMMAND_ACK, '
@@ -233,7 +244,9 @@ def make_config(p) -> CoreConfig:
         gripper_channel=p['gripper_channel'], gripper_refresh=p['gripper_refresh'],
         stream_rates=parse_stream_rates(p['stream_rates']),
         stop_other_streams=p['stop_other_streams'], pilot_timeout=p['pilot_timeout'],
-        param_attempts=p['param_attempts'], param_retry_period=p['param_retry_period'])
+        param_attempts=p['param_attempts'], param_retry_period=p['param_retry_period'],
+        stream_check_window=p['stream_check_window'], command_budget=p['command_budget'],
+        aux_max_wait=p['aux_max_wait'], tilt_min_change=p['tilt_min_change'])
 
 
 class BridgeNode(Node):

@@ -292,7 +292,7 @@ def test_thin_profile_over_udp_with_a_mavros_url(procs, free_port, operator):
     before_counts = dict(op.counts)
     op.spin_until(lambda: False, 3.0)
     imu_rate = (op.counts['imu/data'] - before_counts['imu/data']) / 3.0
-    assert 1.0 <= imu_rate <= 3.5, imu_rate  # ATTITUDE asked for at 2 Hz (default 10)
+    assert 0.5 <= imu_rate <= 2.0, imu_rate  # ATTITUDE asked for at 1 Hz (default 10)
     assert op.counts.get('odom', 0) == before_counts.get('odom', 0)  # position: stopped
     before = yaw(op.latest['imu/data'].orientation)
     op.spin_until(lambda: False, 3.0, publish=lambda: op.drive(wz=-0.6))  # turn right

@@ -527,3 +527,62 @@ def test_arm_over_udp_survives_dropped_commands(free_port, wait):
     finally:
         vehicle.close()
         link.stop()
+
+
+def _thin_config(**kw) -> CoreConfig:
+    return CoreConfig(control_rate=5.0, send_immediately=False, suppress_unchanged=True,
+                      keepalive_period=2.0, pilot_timeout=3.0, stale_timeout=1.0,
+                      depth_rate=0.5, gripper_refresh=0.0, command_budget=120.0,
+                      tilt_min_change=math.radians(2.0), **kw)
+
+
+def _bytes_from_bridge(vehicle, since: float) -> int:
+    return sum(len(m.get_msgbuf()) for t, m in list(vehicle.received) if t >= since)
+
+
+def test_command_budget_sticks_at_5_hz_under_125_bytes_per_second(fake_vehicle, bridge, wait):
+    # Thin link: 5 Hz MANUAL_CONTROL (23 B) and a 0.25 Hz GCS heartbeat fit in 125 B/s.
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port, _thin_config(), heartbeat_rate=0.25)
+    assert wait(lambda: core.pilot_timeout.status().state == 'confirmed', 10)
+    t0 = time.monotonic()
+    i = 0
+    while time.monotonic() - t0 < 8.0:
+        core.set_velocity(0.01 * (i % 40), 0.0, 0.0, 0.1, time.time_ns())
+        i += 1
+        time.sleep(0.02)
+    seconds = time.monotonic() - t0
+    rate = len(vehicle.messages('MANUAL_CONTROL', t0)) / seconds
+    per_s = _bytes_from_bridge(vehicle, t0) / seconds
+    assert rate >= 4.5 and per_s <= 125.0, (rate, per_s)
+
+
+def test_command_budget_folds_tilt_gripper_and_depth_into_it(fake_vehicle, bridge, wait):
+    # The whole chain's commands (sticks changing all the time, head-tracked tilt, the
+    # gripper, a depth target): all get through, and the bytes stay within the budget.
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port, _thin_config(), heartbeat_rate=0.25)
+    assert wait(lambda: core.pilot_timeout.status().state == 'confirmed', 10)
+    t0 = time.monotonic()
+    i = 0
+    core.set_depth(-1.5, time.time_ns())
+    while time.monotonic() - t0 < 10.0:
+        now = time.time_ns()
+        core.set_velocity(0.01 * (i % 40), 0.0, 0.0, 0.1, now)
+        core.set_tilt(math.radians(-20.0 + 0.1 * i), now)  # 5 deg/s
+        core.set_gripper(1.0 if i < 250 else -1.0, now)
+        if i % 25 == 0:
+            core.set_depth(-1.5, now)
+        i += 1
+        time.sleep(0.02)
+    seconds = time.monotonic() - t0
+    per_s = _bytes_from_bridge(vehicle, t0) / seconds
+    longs = vehicle.messages('COMMAND_LONG', t0)
+    tilts = [m for m in longs if m.command == mavlink.MAV_CMD_DO_MOUNT_CONTROL]
+    servos = [m for m in longs if m.command == mavlink.MAV_CMD_DO_SET_SERVO]
+    manual = len(vehicle.messages('MANUAL_CONTROL', t0)) / seconds
+    assert per_s <= 125.0, per_s
+    assert len(tilts) >= 5, len(tilts)
+    assert len({round(m.param2) for m in servos}) >= 2, [m.param2 for m in servos]  # both ways
+    assert vehicle.messages('SET_POSITION_TARGET_GLOBAL_INT', t0)
+    assert manual >= 2.5, manual  # the sticks still go at least every other tick

@@ -244,6 +244,10 @@ class VehicleEndpoint:
                           f'{msg.get_srcSystem()} (GCS is {self.sim.config.gcs_sysid})')
             return
         clamped = self.sim.counters.clamped_values
+        # ArduSub counts MANUAL_CONTROL from its GCS as GCS presence for the GCS failsafe
+        # (ArduSub/GCS_Mavlink.cpp sets failsafe.last_heartbeat_ms there too): a thin link
+        # may send its HEARTBEAT rarely while sticks flow.
+        self.sim.gcs_heartbeat()
         self.sim.command_manual(msg.x, msg.y, msg.z, msg.r)
         if self.sim.counters.clamped_values > clamped:
             self.log.warn('manual-range', f'clamped out-of-range MANUAL_CONTROL x={msg.x} '
