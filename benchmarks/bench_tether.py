@@ -34,11 +34,12 @@ from rov_tether.analysis import (
     percentiles,
 )
 from rov_tether.dds_rig import dds_run
-from rov_tether.rig import ros_env, TetherRig, THIN_BRIDGE_OVERRIDES
+from rov_tether.rig import ros_env, TetherRig
 
 from rov_tether import netns
 
-VEHICLE = {'fs_pilot_timeout': 0.5, 'fs_pilot_input': 1, 'fs_gcs_enable': 3}
+VEHICLE = {'fs_pilot_input': 1, 'fs_gcs_enable': 3}
+BRIDGE = {'pilot_timeout': 0.5}  # FS_PILOT_TIMEOUT, set by the bridge on connect
 DRIVE = (10.0, 32.0)  # plan seconds of the command ramp
 OUTAGE_AT = 14.0
 
@@ -60,7 +61,7 @@ def stick(record: dict) -> tuple[int, int]:
 def run_profile(name: str, out: Path, domain: str) -> dict:
     work = out / name
     profile = name
-    options = {'sim_config': VEHICLE}
+    options = {'sim_config': VEHICLE, 'bridge_params': BRIDGE}
     if name == 'outage':
         work.mkdir(parents=True, exist_ok=True)
         profile = str(work / 'outage_bench.yaml')
@@ -68,9 +69,9 @@ def run_profile(name: str, out: Path, domain: str) -> dict:
                                  f'outages: [{{start_s: {OUTAGE_AT}, duration_s: 10}}]\n')
     if name == 'thin':
         from ament_index_python.packages import get_package_share_directory
-        options = {'sim_config': {**VEHICLE, 'fs_pilot_timeout': 3.0},
+        options = {'sim_config': VEHICLE,  # FS_PILOT_TIMEOUT 3 s from bridge_thin.yaml
                    'bridge_params_file': get_package_share_directory('rov_mavlink_bridge')
-                   + '/config/bridge_thin.yaml', 'bridge_params': THIN_BRIDGE_OVERRIDES}
+                   + '/config/bridge_thin.yaml'}
         profile = 'clean'
     rig = TetherRig(work, profile, use_netns=True, env=ros_env(domain), **options).start()
     try:

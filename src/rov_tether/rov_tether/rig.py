@@ -1,6 +1,6 @@
 """The vehicle behind an impaired tether, the topside in front of it: one rig, real processes.
 
-    rig = TetherRig(workdir, 'outage', sim_config={'fs_pilot_timeout': 0.5})
+    rig = TetherRig(workdir, 'outage', bridge_params={'pilot_timeout': 0.5})
     rig.start()                          # namespaces (or loopback), relay, sim, probe, bridge
     probe = rig.start_topside_probe(plan)
     ...
@@ -32,13 +32,6 @@ from rov_tether import netns
 from rov_tether.launch import RelayHandle, start_relay
 
 GCS_PORT = 14550
-# bridge_thin.yaml asks for about 170 B/s of telemetry: more than a 1,200 bit/s (150 B/s)
-# link carries, so the modem's queue stays full, every reply waits ~2.7 s behind it and an
-# ACK misses the 3 s ack_timeout. What fits (about 120 B/s with the 1 Hz heartbeat), and
-# an ACK wait that allows for the queue; proposed for bridge_thin.yaml (docs/tether.md).
-THIN_BRIDGE_OVERRIDES = {'stream_rates': ['ATTITUDE:1', 'VFR_HUD:1', 'SYS_STATUS:0.1',
-                                          'SERVO_OUTPUT_RAW:0.2', 'NAMED_VALUE_FLOAT:0.2'],
-                         'ack_timeout': 8.0}
 THIN_LINK_BPS = 20_000  # a link this slow or slower takes the bridge's thin profile
 
 
@@ -55,7 +48,7 @@ def bridge_params_for(profile: str) -> dict[str, Any]:
     path = Path(get_package_share_directory('rov_mavlink_bridge')) / 'config' / 'bridge_thin.yaml'
     values = dict(yaml.safe_load(path.read_text())['mavlink_bridge']['ros__parameters'])
     values.pop('connection', None)
-    return {**values, **THIN_BRIDGE_OVERRIDES}
+    return values
 
 
 def _read_jsonl(path: Path) -> list[dict[str, Any]]:

@@ -7,7 +7,9 @@ vehicle probe beside the sim records what the vehicle does; the relay's packet t
 records what reached it. Outcomes are asserted, not millisecond timings (those are in
 benchmarks/bench_tether.py).
 
-The vehicle: FS_PILOT_TIMEOUT 0.5 s, FS_PILOT_INPUT 1 (neutral, stay armed: ArduSub's
+The vehicle: FS_PILOT_TIMEOUT 0.5 s, set by the bridge on connect (its `pilot_timeout`
+parameter, PARAM_SET; the sim's own default is ArduSub's 3 s, so a neutral within 0.5 s
+shows the bridge's setting took), FS_PILOT_INPUT 1 (neutral, stay armed: ArduSub's
 "warn only" still centres the sticks), FS_GCS_ENABLE 3 (hold depth): a tethered ROV that
 holds still through an outage and can be driven again when the link returns.
 """
@@ -17,11 +19,11 @@ import time
 
 import pytest
 from rov_tether.analysis import delivered, first, mavlink_packets, sent
-from rov_tether.rig import THIN_BRIDGE_OVERRIDES
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(240)]
 
-VEHICLE = {'fs_pilot_timeout': 0.5, 'fs_pilot_input': 1, 'fs_gcs_enable': 3}
+VEHICLE = {'fs_pilot_input': 1, 'fs_gcs_enable': 3}  # FS_PILOT_TIMEOUT: the bridge's
+BRIDGE = {'pilot_timeout': 0.5}
 FS_PILOT_TIMEOUT = 0.5
 SETUP = [{'at': 0.5, 'call': 'arm'}, {'at': 4.0, 'call': 'alt_hold'}]
 FORWARD_X = round(1000 * 0.3 / 0.95)  # the bridge's MANUAL_CONTROL x for 0.3 m/s
@@ -48,7 +50,8 @@ def outage_profile(tmp_path, start, extends='lossy'):
 def test_outage_neutral_no_stale_command_and_back_in_2s(tether_rig, tmp_path):
     # Plan time (s) from the first 'connected': armed in ALT_HOLD by 8 s, forward 8-16 s,
     # the link dark 14-24 s, a turn asked from 19 s (during the outage) to 30 s.
-    rig = tether_rig(outage_profile(tmp_path, 14.0), sim_config=VEHICLE)
+    rig = tether_rig(outage_profile(tmp_path, 14.0), sim_config=VEHICLE,
+                     bridge_params=BRIDGE)
     probe = rig.start_topside_probe({
         'duration': 32, 'requests': SETUP + [{'at': 2.0, 'call': 'arm'},
                                              {'at': 7.0, 'call': 'alt_hold'}],
@@ -130,7 +133,7 @@ def _vehicle_armed(vehicle, t):
 
 
 def _arm_disarm_run(tether_rig, tmp_path, n):
-    rig = tether_rig('lossy', sim_config=VEHICLE)
+    rig = tether_rig('lossy', sim_config=VEHICLE, bridge_params=BRIDGE)
     probe = rig.start_topside_probe({'duration': 2 + n * 4.5, 'requests': _requests(n),
                                      'grace': 12})
     assert probe.wait(60 + n * 5) is not None, probe.tail()
@@ -170,10 +173,10 @@ def test_thin_link_commands_fit_and_the_vehicle_follows(tether_rig, tmp_path):
     # the thin link; then the link falls back to the 1,200 bit/s modem. Straight onto the
     # modem, the sim's default ~1,270 B/s of telemetry keeps the modem's queue full and the
     # first heartbeat can take minutes (a vehicle on a thin link has its streams set on
-    # board), and on a lossy link a lost stream request is not re-sent (docs/tether.md).
-    # The thin profile's keepalive (2 s) needs FS_PILOT_TIMEOUT above it: ArduSub's 3 s.
-    rig = tether_rig('clean', sim_config={**VEHICLE, 'fs_pilot_timeout': 3.0},
-                     bridge_params_file=thin, bridge_params=THIN_BRIDGE_OVERRIDES)
+    # board; docs/tether.md). The thin profile's keepalive (2 s) needs FS_PILOT_TIMEOUT
+    # above it: bridge_thin.yaml sets 3 s. Its GCS heartbeat is 0.25 Hz: MANUAL_CONTROL
+    # keeps the vehicle's GCS failsafe (FS_GCS_ENABLE 3) quiet, as on ArduSub.
+    rig = tether_rig('clean', sim_config=VEHICLE, bridge_params_file=thin)
     commands = []  # a ramp, a new command every 0.1 s, so that every 5 Hz tick has news
     for i in range(100):
         t = 16 + i * 0.1
@@ -197,6 +200,9 @@ def test_thin_link_commands_fit_and_the_vehicle_follows(tether_rig, tmp_path):
     seconds = 13.0
     rate = sum(m.get_type() == 'MANUAL_CONTROL' for p in window for m in p.messages) / seconds
     bytes_per_s = sum(p.size for p in window) / seconds
+    window_telemetry = [p for p in mavlink_packets(rig.relay.trace(), 'telemetry')
+                        if t0 + 17 <= p.t < t0 + 30]
+    kinds = [m.get_type() for p in window_telemetry for m in p.messages]
     pos = [r for r in rig.vehicle_records() if r['m'] == 'POS']
     start = [r for r in pos if r['t'] <= t0 + 16][-1]
     mid = [r for r in pos if r['t'] <= t0 + 26][-1]
@@ -204,6 +210,8 @@ def test_thin_link_commands_fit_and_the_vehicle_follows(tether_rig, tmp_path):
     report = {'manual_control_hz': round(rate, 2), 'command_bytes_per_s': round(bytes_per_s, 1),
               'forward_m': round(math.hypot(mid['x'] - start['x'], mid['y'] - start['y']), 2),
               'turned_rad': round(abs(stop['yaw'] - mid['yaw']), 2),
+              'telemetry_bytes_per_s': round(sum(p.size for p in window_telemetry) / seconds, 1),
+              'telemetry_hz': {k: round(kinds.count(k) / seconds, 2) for k in sorted(set(kinds))},
               'requests': [(r['call'], r['success'], r['message']) for r in requests],
               'relay': rig.relay.counters()['directions']}
     (tmp_path / 'thin_report.json').write_text(json.dumps(report, indent=1))
@@ -212,8 +220,13 @@ def test_thin_link_commands_fit_and_the_vehicle_follows(tether_rig, tmp_path):
     assert rate >= 5.0 * 0.9  # 5 Hz from the bridge, counted as it reaches the relay
     assert report['forward_m'] > 1.5  # 0.2-0.4 m/s for 10 s, less the lag of the link
     assert report['turned_rad'] > 1.0  # 0.4-0.65 rad/s for 5 s
-    assert bytes_per_s <= 150  # the link's cap: everything sent fits
-    if bytes_per_s > 125:
-        pytest.xfail(f'{bytes_per_s:.0f} B/s of commands, the issue asks <= 125: waits on '
-                     'bridge_thin.yaml (5 Hz MANUAL_CONTROL of 23 B + a 1 Hz HEARTBEAT of 21 B '
-                     '= 136 B/s; a 0.2 Hz heartbeat while sticks flow gives about 119 B/s)')
+    # The issue's budget: 5 Hz MANUAL_CONTROL (23 B) + a 0.25 Hz GCS HEARTBEAT (21 B).
+    assert bytes_per_s <= 125, bytes_per_s
+    # The vehicle streams what bridge_thin.yaml asked for (its own stream, as it crossed
+    # the relay), not its defaults: ATTITUDE at 1 Hz, nothing unrequested but events.
+    asked = {'ATTITUDE', 'VFR_HUD', 'SYS_STATUS', 'SERVO_OUTPUT_RAW', 'NAMED_VALUE_FLOAT'}
+    events = {'HEARTBEAT', 'STATUSTEXT', 'COMMAND_ACK', 'PARAM_VALUE'}
+    streamed = [m.get_type() for p in window_telemetry for m in p.messages]
+    assert 0.5 <= streamed.count('ATTITUDE') / seconds <= 2.0, report['telemetry_hz']
+    assert set(streamed) <= asked | events, report['telemetry_hz']
+    assert report['telemetry_bytes_per_s'] <= 150
