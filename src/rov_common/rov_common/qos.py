@@ -3,6 +3,12 @@
 - COMMANDS: what the operator wants now. Reliable, so a command is not lost on an idle
   link, but keep-last 1: a slow subscriber gets the newest command, never a queue of
   stale ones to work through.
+- COMMANDS_SUBSCRIBER: the subscription side of a command topic (the bridge's). Best
+  effort, keep-last 1, volatile. It matches a COMMANDS (reliable) publisher, so nothing
+  changes on one host; across a lossy tether it stops paying for repairs: the next
+  command (40 ms later) replaces a lost one sooner than a NACK round trip repairs it, and a
+  repaired command is stale anyway (measured in docs/tether.md: reliable made commands
+  staler, p99 486 vs 351 ms, with 5 % loss and 200 ms delay).
 - LATCHED: state a late subscriber needs at once (engaged, grasped, vehicle state).
   Reliable and transient-local, keep-last 1: it is published on change, and a subscriber
   that joins later gets the last value without waiting for a republish. A subscriber
@@ -24,6 +30,9 @@ from rclpy.qos import (
 COMMANDS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+COMMANDS_SUBSCRIBER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                 reliability=ReliabilityPolicy.BEST_EFFORT,
+                                 durability=DurabilityPolicy.VOLATILE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

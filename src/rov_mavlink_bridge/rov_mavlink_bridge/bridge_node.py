@@ -15,7 +15,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 from rov_common.params import NodeParameters, Param, params_file_problem, run_node
-from rov_common.qos import COMMANDS, EVENTS, LATCHED, SENSOR
+from rov_common.qos import COMMANDS_SUBSCRIBER, EVENTS, LATCHED, SENSOR
 from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
@@ -298,17 +298,21 @@ class BridgeNode(Node):
             for kind in LATENCY_KINDS}
 
         commands = MutuallyExclusiveCallbackGroup()
+        # Best effort on our side: it matches the mapping node's reliable COMMANDS
+        # publishers, and across a DDS tether a lost command is replaced by the next one
+        # instead of waiting for a repair (rov_common.qos, docs/tether.md).
+        qos = COMMANDS_SUBSCRIBER
         if p['cmd_vel_stamped']:
-            self.create_subscription(TwistStamped, 'cmd_vel', self._on_twist_stamped,
-                                     COMMANDS, callback_group=commands)
-        else:
-            self.create_subscription(Twist, 'cmd_vel', self._on_twist, COMMANDS,
+            self.create_subscription(TwistStamped, 'cmd_vel', self._on_twist_stamped, qos,
                                      callback_group=commands)
-        self.create_subscription(PointStamped, 'cmd_depth', self._on_depth, COMMANDS,
+        else:
+            self.create_subscription(Twist, 'cmd_vel', self._on_twist, qos,
+                                     callback_group=commands)
+        self.create_subscription(PointStamped, 'cmd_depth', self._on_depth, qos,
                                  callback_group=commands)
-        self.create_subscription(JointState, 'cmd_camera_tilt', self._on_tilt, COMMANDS,
+        self.create_subscription(JointState, 'cmd_camera_tilt', self._on_tilt, qos,
                                  callback_group=commands)
-        self.create_subscription(JointState, 'cmd_gripper', self._on_gripper, COMMANDS,
+        self.create_subscription(JointState, 'cmd_gripper', self._on_gripper, qos,
                                  callback_group=commands)
         # Services wait for the vehicle's answer in a worker thread and await it (async
         # callbacks in a reentrant group): commands keep flowing meanwhile, whatever the

@@ -223,3 +223,30 @@ def test_vehicle_state_is_latched_and_shows_a_link_outage(running, wait):
     vehicle.dark = False
     assert wait(lambda: link() == 'ok', 5)
     assert {v.key: v.value for v in states[-1].values}['connected'] == 'true'
+
+
+def test_command_subscriptions_are_best_effort_and_take_reliable_publishers(running, wait):
+    # The mapping node publishes with COMMANDS (reliable); the bridge subscribes best
+    # effort (COMMANDS_SUBSCRIBER), which DDS matches, and a command still arrives.
+    from rclpy.qos import ReliabilityPolicy
+    from rov_common.qos import COMMANDS
+    vehicle, bridge, tester = running
+    pubs = {topic: tester.create_publisher(kind, topic, COMMANDS)
+            for topic, kind in (('cmd_vel', TwistStamped), ('cmd_depth', PointStamped),
+                                ('cmd_camera_tilt', JointState), ('cmd_gripper', JointState))}
+    assert wait(lambda: bridge.link.state.connected and
+                all(p.get_subscription_count() > 0 for p in pubs.values()), 10)
+    for topic in pubs:
+        infos = [i for i in tester.get_subscriptions_info_by_topic(f'/{topic}')
+                 if i.node_name == 'mavlink_bridge']
+        assert infos and infos[0].qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+    t0 = time.monotonic()
+    msg = TwistStamped()
+    msg.header.frame_id = 'base_link'
+    msg.twist.linear.x = 0.475
+
+    def drive() -> bool:
+        msg.header.stamp = tester.get_clock().now().to_msg()
+        pubs['cmd_vel'].publish(msg)
+        return any(m.x == 500 for m in vehicle.messages('MANUAL_CONTROL', t0))
+    assert wait(drive, 10)
