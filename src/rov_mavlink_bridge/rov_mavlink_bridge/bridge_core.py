@@ -408,7 +408,12 @@ class BridgeCore:
         aux_turn = not changed or (self._aux_since is not None and
                                    now - self._aux_since >= cfg.aux_max_wait)
         before = self.link.tx_rate.total
-        if aux_turn and self._send_one_aux(now):
+        # A due keepalive beats everything: without MANUAL_CONTROL for FS_PILOT_TIMEOUT the
+        # vehicle's failsafe fires (and disarms, on ArduSub's defaults), however busy the
+        # head-tracked tilt keeps the other ticks.
+        if keepalive_due and cfg.suppress_unchanged:
+            self._send_manual(mc)
+        elif aux_turn and self._send_one_aux(now):
             self._aux_since = None
         elif changed or keepalive_due:
             self._send_manual(mc)

@@ -582,7 +582,31 @@ def test_command_budget_folds_tilt_gripper_and_depth_into_it(fake_vehicle, bridg
     servos = [m for m in longs if m.command == mavlink.MAV_CMD_DO_SET_SERVO]
     manual = len(vehicle.messages('MANUAL_CONTROL', t0)) / seconds
     assert per_s <= 125.0, per_s
-    assert len(tilts) >= 5, len(tilts)
+    assert len(tilts) >= 2, len(tilts)  # about one aux turn a second, shared by three kinds
     assert len({round(m.param2) for m in servos}) >= 2, [m.param2 for m in servos]  # both ways
     assert vehicle.messages('SET_POSITION_TARGET_GLOBAL_INT', t0)
     assert manual >= 2.5, manual  # the sticks still go at least every other tick
+
+
+def test_command_budget_keepalive_wins_over_a_busy_tilt(fake_vehicle, bridge, wait):
+    # Sticks held still while the head-tracked tilt changes every tick: the MANUAL_CONTROL
+    # keepalive still goes at least every keepalive_period (else FS_PILOT_TIMEOUT fires).
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port, _thin_config(), heartbeat_rate=0.25)
+    assert wait(lambda: core.pilot_timeout.status().state == 'confirmed', 10)
+    core.set_velocity(0.2, 0.0, 0.0, 0.0, time.time_ns())
+    time.sleep(0.5)
+    t0 = time.monotonic()
+    i = 0
+    while time.monotonic() - t0 < 8.0:
+        now = time.time_ns()
+        core.set_velocity(0.2, 0.0, 0.0, 0.0, now)
+        core.set_tilt(math.radians(-40.0 + 1.0 * (i % 80)), now)  # 50 deg/s back and forth
+        i += 1
+        time.sleep(0.02)
+    times = [t for t, m in list(vehicle.received)
+             if m.get_type() == 'MANUAL_CONTROL' and t >= t0]
+    gaps = [b - a for a, b in zip([t0] + times, times + [time.monotonic()], strict=True)]
+    assert max(gaps) < 2.0 + 0.5, gaps  # keepalive_period plus a tick or two of budget
+    assert len([m for _, m in list(vehicle.received) if m.get_type() == 'COMMAND_LONG' and
+                _ >= t0]) >= 10  # and the tilt kept going
