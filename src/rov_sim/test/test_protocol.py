@@ -228,6 +228,27 @@ def test_gcs_heartbeat_failsafe_disarms(ros_process, free_port, tmp_path):
         gcs.close()
 
 
+def test_manual_control_from_the_gcs_counts_as_gcs_presence(ros_process, free_port,
+                                                            tmp_path):
+    # As ArduSub (GCS_Mavlink.cpp, MANUAL_CONTROL sets failsafe.last_heartbeat_ms): a GCS
+    # that sends sticks but no HEARTBEAT (a thin link's rare heartbeat) is present.
+    _, port = start_sim(ros_process, free_port, tmp_path, settings={'fs_pilot_input': 0})
+    gcs = Gcs(f'tcp:127.0.0.1:{port}', speed=SPEED)
+    try:
+        gcs.sticks = (0, 0, 500, 0)
+        gcs.arm()
+        assert gcs.wait(gcs.armed, 10)
+        gcs._hb_period = 1e9  # heartbeats stop, sticks go on
+        t0 = gcs.get('ATTITUDE').time_boot_ms
+        assert gcs.wait(lambda: gcs.get('ATTITUDE').time_boot_ms - t0 > 8000, 20)
+        assert gcs.armed() and 'Lost GCS heartbeat' not in gcs.texts
+        gcs.sticks = None  # now nothing at all: the GCS failsafe fires
+        assert gcs.wait(lambda: not gcs.armed(), 15)
+        assert 'Lost GCS heartbeat' in gcs.texts
+    finally:
+        gcs.close()
+
+
 def test_bad_input_is_ignored_and_never_crashes(sim, gcs):
     proc, port = sim
     gcs.send_raw(os.urandom(4000))
