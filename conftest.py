@@ -2,24 +2,189 @@
 
 The tests import the packages from the colcon install space (test.sh sources
 install/setup.sh), so they exercise what `ros2 run` would start.
+
+Every test gets a tier (README, "Tests"): an explicit `unit`, `node`, `e2e` or `chain`
+mark wins; otherwise pytest_collection_modifyitems below reads what the test uses.
 """
 from collections.abc import Callable, Iterator
+import inspect
 import os
 from pathlib import Path
 import random
+import re
 import time
+import types
 
 import pytest
 
 REPO = Path(__file__).resolve().parent
 SHARED_DATA = REPO.parent / 'shared' / 'data'
+TIERS = ('unit', 'node', 'e2e', 'chain')
 
-# DDS stays on loopback, and one pytest run gets a domain of its own so that two runs on
-# one machine (or a stray node) cannot cross-talk. A ROS_DOMAIN_ID set by the caller wins.
+# DDS stays on loopback, and one pytest run is a ROS graph of its own: a domain that no
+# participant on this host uses, leased (locked) for the whole run, so that two runs on one
+# machine, a chain run or a live stack on domain 0 cannot cross-talk. A ROS_DOMAIN_ID set
+# by the caller wins.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random(os.getpid()).randint(1, 100)))
+_DOMAIN_LEASE = None
+if not os.environ.get('ROS_DOMAIN_ID', '').strip():
+    try:
+        from rov_common.domains import lease_free_domain
+        _DOMAIN_LEASE = lease_free_domain()
+        os.environ['ROS_DOMAIN_ID'] = str(_DOMAIN_LEASE.domain_id)
+    except ImportError:  # the workspace is not built/sourced: only ROS-free tests can run
+        os.environ['ROS_DOMAIN_ID'] = str(random.Random(os.getpid()).randint(1, 100))
 os.environ.setdefault('GLOG_minloglevel', '2')
 os.environ.setdefault('TF_CPP_MIN_LOG_LEVEL', '2')
+
+
+# -- tiers ----------------------------------------------------------------------------
+# What a test's code (its function, the module's helpers it calls, its fixtures) names,
+# and the tier that implies; the first that matches wins.
+_TIER_PATTERNS = [
+    # the whole chain, in rov_teleop_bringup's tests only
+    ('chain', re.compile(r'\b(ChainRun|teleop_demo|chain_regress|teleop_composed|DEMO)\b')),
+    # processes: workspace executables, subprocesses
+    ('e2e', re.compile(r'\b(subprocess|Popen|ros_process|start_process|executable\(|'
+                       r'Process\()')),
+    # rclpy in the test's own process
+    ('node', re.compile(r'\b(rclpy|rclpy_init|spin_once|create_node)\b')),
+]
+
+
+def _source(obj) -> str:
+    try:
+        return inspect.getsource(obj)
+    except (OSError, TypeError):
+        return ''
+
+
+def _names(code: types.CodeType) -> set[str]:
+    names = set(code.co_names)
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            names |= _names(const)
+    return names
+
+
+def _code_of(obj) -> types.CodeType | None:
+    obj = inspect.unwrap(obj)
+    if inspect.isclass(obj):
+        return None
+    return getattr(obj, '__code__', None)
+
+
+def _used_source(func, module) -> str:
+    """Return the source of func and of the module-level code it reaches, transitively."""
+    texts = [_source(func)]
+    module_text = _source(module) if module is not None else ''
+    todo = [func]
+    seen = {id(func)}
+    while todo:
+        obj = todo.pop()
+        code = _code_of(obj)
+        if code is None:
+            names: set[str] = set()
+            for member in vars(obj).values() if inspect.isclass(obj) else ():
+                member_code = _code_of(member) if callable(member) else None
+                if member_code is not None:
+                    names |= _names(member_code)
+        else:
+            names = _names(code)
+        for name in names:
+            value = getattr(module, name, None) if module is not None else None
+            if value is None or id(value) in seen:
+                continue
+            seen.add(id(value))
+            if (inspect.isfunction(value) or inspect.isclass(value)) and \
+                    getattr(value, '__module__', None) == module.__name__:
+                texts.append(_source(value))
+                todo.append(value)
+            elif isinstance(value, (str, Path)):
+                # a module constant, e.g. DEMO = executable(...): its assignment counts
+                texts += re.findall(rf'^{re.escape(name)}\s*=.*$', module_text, re.M)
+    return '\n'.join(texts)
+
+
+def tier_of(item: pytest.Item) -> str:
+    """Return the tier a test belongs to: its explicit mark, else what its code uses."""
+    for marker in item.iter_markers():
+        if marker.name in TIERS:
+            return marker.name
+    func = getattr(item, 'function', None)
+    module = getattr(item, 'module', None)
+    text = [_used_source(func, module) if func is not None else '']
+    info = getattr(item, '_fixtureinfo', None)
+    for name in getattr(item, 'fixturenames', ()):
+        text.append(name)
+        for fixturedef in (info.name2fixturedefs.get(name, ()) if info else ()):
+            fixture_module = inspect.getmodule(fixturedef.func)
+            text.append(_used_source(fixturedef.func, fixture_module))
+    text = '\n'.join(text)
+    in_bringup = 'rov_teleop_bringup' in Path(str(item.path)).parts
+    for tier, pattern in _TIER_PATTERNS:
+        if tier == 'chain' and not in_bringup:
+            continue
+        if pattern.search(text):
+            return tier
+    return 'unit'
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        tier = tier_of(item)
+        item.rov_tier = tier
+        if tier not in {m.name for m in item.iter_markers()}:
+            item.add_marker(getattr(pytest.mark, tier))
+
+
+class RosInUnitTierError(RuntimeError):
+    """A test of the unit tier initialised rclpy or started a workspace executable."""
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem):
+    # A unit-tier test runs with ROS refused, so that the tier's promise ("no ROS") holds
+    # on every run, not only where the classification guessed right.
+    if getattr(item, 'rov_tier', None) != 'unit':
+        return (yield)
+    undo = _refuse_ros()
+    try:
+        return (yield)
+    finally:
+        undo()
+
+
+def _refuse_ros() -> Callable[[], None]:
+    import subprocess
+    try:
+        from rclpy import context as rclpy_context
+    except ImportError:  # no ROS here at all: nothing to refuse
+        rclpy_context = None
+    Context = getattr(rclpy_context, 'Context', None)  # noqa: N806 - the class
+    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    popen_init = subprocess.Popen.__init__
+    context_init = Context.init if Context is not None else None
+
+    def refuse_init(self, *args, **kwargs):
+        raise RosInUnitTierError('rclpy initialised by a test of the unit tier: mark it '
+                                'node (or e2e/chain)')
+
+    def refuse_workspace_process(self, args, *rest, **kwargs):
+        first = str(args[0] if isinstance(args, (list, tuple)) else args)
+        if any(first.startswith(prefix + os.sep) for prefix in prefixes):
+            raise RosInUnitTierError(f'a test of the unit tier started {first}: mark it e2e')
+        popen_init(self, args, *rest, **kwargs)
+
+    subprocess.Popen.__init__ = refuse_workspace_process
+    if Context is not None:
+        Context.init = refuse_init
+
+    def undo() -> None:
+        subprocess.Popen.__init__ = popen_init
+        if Context is not None:
+            Context.init = context_init
+    return undo
 
 
 @pytest.fixture

@@ -4,4 +4,4 @@
 set -eo pipefail
 cd "$(dirname "$0")"
 . tools/env.sh
-exec tools/ros2run rov_sim teleop_demo "$@"
+exec tools/ros2run rov_teleop_bringup teleop_demo "$@"

@@ -5,17 +5,33 @@ real process (or all composed in one process on one executor), talking real DDS 
 MAVLink over loopback. The session bag is replayed into the chain by bag_play and the
 outputs are recorded by bag_record, so a run is itself a rosbag2 bag that the golden
 comparison and the run summary read.
+
+Each run is a ROS graph of its own: it leases a ROS domain id that nothing on this host
+uses (rov_common.domains), unless the user set ROS_DOMAIN_ID, holds it for the whole run
+and exports it to every process it starts, its own client included. Two runs on one host
+therefore never see each other's topics, and a run never publishes into a live stack on
+domain 0.
+
+Inputs are checked before anything starts: the session bag is read to its end, and a
+video or camera is opened and one frame read. While the session plays, the runner
+supervises the nodes: a bridge that dies is started again (as the launch file respawns
+it) and counted, any other node that dies, or a perception source the landmark node
+reports unusable, stops the run at once.
 """
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 import functools
+import os
 from pathlib import Path
+import re
 import shutil
+import signal
 import subprocess
 import sys
 import time
 
 from ament_index_python.packages import get_package_share_directory
+from rov_common.domains import DomainLease, isolated_domain
 from rov_common.processes import executable, free_port, Process
 import yaml
 
@@ -46,6 +62,12 @@ NODE_START_TIMEOUT = 60.0
 # Session topics of camera images bring the landmark node in. The run does not record
 # them: they are the session's, and large.
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
+# How often the runner looks at its nodes while the session plays (s).
+SUPERVISE_PERIOD = 0.2
+# A bridge that keeps dying is not respawned for ever: the run then fails.
+MAX_BRIDGE_RESPAWNS = 5
+# Like the launch file's respawn_delay: give the dead bridge's sockets time to close.
+RESPAWN_DELAY = 1.0
 
 
 def default_session() -> Path:
@@ -64,6 +86,66 @@ def world_for(session: Path) -> Path | None:
     path = Path(get_package_share_directory('rov_teleop_bringup')) / 'config' / \
         f'{session.name}_world.yaml'
     return path if path.is_file() else None
+
+
+def check_session(session: Path) -> int:
+    """Read a session bag to its end; return its message count or raise ChainError.
+
+    A truncated or damaged bag must stop the run before any node starts, not half way
+    through the replay.
+    """
+    from rov_bag_tools.bagio import BagError, BagReader
+    remedy = ('use a complete bag (re-record it; the bundled session is regenerated with '
+              '`session_generate --force --out DIR`)')
+    if not (session / 'metadata.yaml').is_file():
+        raise ChainError(f'no rosbag2 session at {session} (no metadata.yaml): {remedy}')
+    try:
+        with BagReader(session) as reader:
+            promised = reader.message_count
+            read = sum(1 for _ in reader.messages())
+    except BagError as err:
+        # bagio's hint names bag_play's --recover, which the runner does not offer: a
+        # session is played whole or not at all.
+        reason = re.sub(r' \(pass --recover[^)]*\)', '', str(err))
+        raise ChainError(f'the session bag cannot be played: {reason}; {remedy}') from None
+    if read < promised:
+        raise ChainError(f'the session bag {session} is incomplete: {read} of {promised} '
+                         f'messages readable; {remedy}')
+    if read == 0:
+        raise ChainError(f'the session bag {session} holds no messages; {remedy}')
+    return read
+
+
+def check_video_source(spec: str) -> None:
+    """Open a video file or a camera (camera:N) with OpenCV and read one frame.
+
+    Raises ChainError with one line when it cannot: the landmark node would only log
+    'cannot open' while the run played a session with nobody in it.
+    """
+    import cv2
+    # OpenCV's own backends log every probe they try (V4L2, obsensor) to stderr; the one
+    # line below says what matters.
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    if spec.startswith('camera:'):
+        index = spec.split(':', 1)[1]
+        if not index.isdigit():
+            raise ChainError(f'bad camera {spec!r}: use camera:N, N an integer')
+        what, capture = f'camera {index}', cv2.VideoCapture(int(index))
+    else:
+        path = Path(spec).expanduser()
+        if not path.is_file():
+            raise ChainError(f'video not found: {spec}')
+        what, capture = f'video {spec}', cv2.VideoCapture(str(path))
+    try:
+        if not capture.isOpened():
+            raise ChainError(f'OpenCV cannot open the {what} (no such device, or not a '
+                             'video it can decode)')
+        ok, frame = capture.read()
+        if not ok or frame is None or frame.size == 0:
+            raise ChainError(f'the {what} gives no frames (not a video OpenCV can decode, '
+                             'or the camera is busy)')
+    finally:
+        capture.release()
 
 
 def played_topics(session: Path, topics: Sequence[str] | None = None) -> dict[str, str]:
@@ -112,6 +194,11 @@ class ChainConfig:
     play_topics: list[str] | None = None
     extra_params: dict[str, dict[str, object]] = field(default_factory=dict)
     quiet: bool = True
+    # ROS domain of the run: None takes ROS_DOMAIN_ID where the user set it, else leases
+    # a free one for the run.
+    domain_id: int | None = None
+    # Start the bridge again when it dies mid-run (separate processes only).
+    respawn_bridge: bool = True
 
 
 class ChainError(RuntimeError):
@@ -128,6 +215,44 @@ class ChainRun:
         self.log_dir = config.out_dir / 'logs'
         self.bag_path = config.out_dir / 'run_bag'
         self.processes: list[Process] = []
+        self.domain_id: int | None = None
+        self.domain_source = ''
+        self.bridge_respawns = 0
+        self._lease: DomainLease | None = None
+        self._client = None
+        self._rearm = False
+
+    @property
+    def env(self) -> dict[str, str]:
+        """Environment every process of the run gets on top of the runner's own."""
+        env = {'ROS_DOMAIN_ID': str(self.domain_id)}
+        # MediaPipe, TensorFlow Lite and absl log to stderr from C++; only real errors
+        # are worth a line in the node logs (warnings there carry nothing for a run).
+        env.update({key: os.environ.get(key, value) for key, value in (
+            ('GLOG_minloglevel', '2'), ('TF_CPP_MIN_LOG_LEVEL', '2'),
+            ('ABSL_MIN_LOG_LEVEL', '2'))})
+        return env
+
+    def take_domain(self) -> int:
+        """Take the run's ROS domain: configured, ROS_DOMAIN_ID, or a leased free one."""
+        if self.config.domain_id is not None:
+            self.domain_id, self.domain_source = self.config.domain_id, 'configured'
+        else:
+            self.domain_id, self._lease = isolated_domain()
+            self.domain_source = ('leased, free on this host' if self._lease
+                                  else 'from ROS_DOMAIN_ID')
+        return self.domain_id
+
+    def release_domain(self) -> None:
+        if self._lease is not None:
+            self._lease.close()
+            self._lease = None
+
+    def check_inputs(self) -> None:
+        """Check the session and the video or camera before anything is started."""
+        check_session(self.config.session)
+        if self.config.video:
+            check_video_source(self.config.video)
 
     @functools.cached_property
     def played(self) -> dict[str, str]:
@@ -194,13 +319,13 @@ class ChainRun:
             if 'landmark_node' in params:
                 argv.append('--landmarks')
             self.processes.append(Process('teleop_composed', argv + ros,
-                                          self.log_dir / 'teleop_composed.log'))
+                                          self.log_dir / 'teleop_composed.log', self.env))
             return
         for node in EXECUTABLES:  # vehicle side first, so there is a vehicle to talk to
             if node in params:
                 package, exe, _ = EXECUTABLES[node]
                 self.processes.append(Process(node, [executable(package, exe), *ros],
-                                              self.log_dir / f'{node}.log'))
+                                              self.log_dir / f'{node}.log', self.env))
 
     def check_alive(self) -> None:
         for proc in self.processes:
@@ -208,65 +333,140 @@ class ChainRun:
                 raise ChainError(f'{proc.name} exited with code {proc.proc.returncode}:\n'
                                  f'{proc.tail()}')
 
+    def supervise(self) -> None:
+        """Respawn a dead bridge; raise ChainError for any other dead node or bad source."""
+        for i, proc in enumerate(self.processes):
+            if proc.alive():
+                continue
+            if proc.name == BRIDGE and self.config.respawn_bridge and \
+                    self.bridge_respawns < MAX_BRIDGE_RESPAWNS:
+                self.bridge_respawns += 1
+                code = proc.stop()
+                self.progress(f'{BRIDGE} exited with code {code}: respawning it '
+                              f'(respawn {self.bridge_respawns})')
+                time.sleep(RESPAWN_DELAY)
+                self.processes[i] = Process(
+                    BRIDGE, proc.argv,
+                    self.log_dir / f'{BRIDGE}.respawn{self.bridge_respawns}.log', self.env)
+                if self._client is not None:
+                    self._client.state = {}  # the dead bridge's state is stale
+                self._rearm = self.config.arm
+                continue
+            raise ChainError(f'{proc.name} exited with code {proc.proc.returncode}:\n'
+                             f'{proc.tail()}')
+        client = self._client
+        if client is None:
+            return
+        if client.source_error:
+            raise ChainError(f'the landmark node reports its source unusable: '
+                             f'{client.source_error}')
+        if self._rearm and client.connected():
+            # A respawned bridge takes mode and arming from the vehicle's heartbeat; a
+            # vehicle that disarmed meanwhile (pilot-input failsafe) is armed again.
+            self._rearm = False
+            if not client.armed():
+                ok, message = client.call_mode(self.config.mode)
+                self.progress(f'after the respawn: mode {self.config.mode}: {message}')
+                ok, message = client.call_arm(True)
+                self.progress(f'after the respawn: {"armed" if ok else "arming refused"}: '
+                              f'{message}')
+            else:
+                self.progress('after the respawn: the vehicle is still armed')
+
     # -- vehicle ----------------------------------------------------------------------
     def prepare_vehicle(self) -> None:
         """Wait for the bridge to see the vehicle, then arm it and set the mode."""
-        from rov_teleop_bringup.chain_client import VehicleClient
-        with VehicleClient(BRIDGE) as client:
-            deadline = time.monotonic() + NODE_START_TIMEOUT
-            while not client.connected():
-                self.check_alive()
-                if time.monotonic() > deadline:
-                    raise ChainError('the bridge did not report a connected vehicle within '
-                                     f'{NODE_START_TIMEOUT:.0f} s')
-                client.spin(0.1)
-            self.progress('vehicle connected')
-            if self.config.arm:
-                ok, message = client.call_mode(self.config.mode)
-                if not ok:
-                    raise ChainError(f'mode {self.config.mode} refused: {message}')
-                self.progress(f'mode {self.config.mode}: {message}')
-                ok, message = client.call_arm(True)
-                if not ok:
-                    raise ChainError(f'arming refused: {message}')
-                self.progress(f'armed: {message}')
+        client = self._client
+        deadline = time.monotonic() + NODE_START_TIMEOUT
+        while not client.connected():
+            self.supervise()
+            if time.monotonic() > deadline:
+                raise ChainError('the bridge did not report a connected vehicle within '
+                                 f'{NODE_START_TIMEOUT:.0f} s')
+            client.spin(0.1)
+        self.progress('vehicle connected')
+        if self.config.arm:
+            ok, message = client.call_mode(self.config.mode)
+            if not ok:
+                raise ChainError(f'mode {self.config.mode} refused: {message}')
+            self.progress(f'mode {self.config.mode}: {message}')
+            ok, message = client.call_arm(True)
+            if not ok:
+                raise ChainError(f'arming refused: {message}')
+            self.progress(f'armed: {message}')
+        self._rearm = False
 
     # -- session ----------------------------------------------------------------------
     def run(self) -> Path:
         """Play the session through the chain; returns the recorded bag."""
+        from rov_teleop_bringup.chain_client import VehicleClient
         cfg = self.config
+        self.check_inputs()
         if self.bag_path.exists():
             shutil.rmtree(self.bag_path)
         self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.take_domain()
+        self.progress(f'ROS domain {self.domain_id} ({self.domain_source})')
+        player = None
+        recorder = None
         try:
             self.progress('starting nodes' + (' (composed)' if cfg.composed else ''))
             self.start_nodes()
             recorder = Process('bag_record', [
                 executable('rov_bag_tools', 'bag_record'), '--out', str(self.bag_path),
-                '--topics', *RECORDED_TOPICS], self.log_dir / 'bag_record.log')
+                '--topics', *RECORDED_TOPICS], self.log_dir / 'bag_record.log', self.env)
             self.processes.append(recorder)
+            self._client = VehicleClient(
+                BRIDGE, domain_id=self.domain_id,
+                watch_source='landmark_node' if 'landmark_node' in self.node_names else None)
             self.prepare_vehicle()
             self.progress(f'playing {cfg.session.name} at rate {cfg.rate}')
-            player = subprocess.run(
-                [executable('rov_bag_tools', 'bag_play'), str(cfg.session),
-                 '--rate', str(cfg.rate),
-                 '--restamp', '--wait-timeout', str(NODE_START_TIMEOUT),
-                 *(['--wait-for', *(f'{t}={subscribers_to_wait_for(t)}' for t in self.played)]
-                   if self.played else []),
-                 *(['--topics', *cfg.play_topics] if cfg.play_topics else [])],
-                stdout=None if not cfg.quiet else subprocess.PIPE,
-                stderr=None if not cfg.quiet else subprocess.STDOUT, text=True)
+            player_log = self.log_dir / 'bag_play.log'
+            with open(player_log, 'w') as log:
+                player = subprocess.Popen(
+                    [executable('rov_bag_tools', 'bag_play'), str(cfg.session),
+                     '--rate', str(cfg.rate),
+                     '--restamp', '--wait-timeout', str(NODE_START_TIMEOUT),
+                     *(['--wait-for', *(f'{t}={subscribers_to_wait_for(t)}'
+                                        for t in self.played)] if self.played else []),
+                     *(['--topics', *cfg.play_topics] if cfg.play_topics else [])],
+                    stdout=log if cfg.quiet else None,
+                    stderr=subprocess.STDOUT if cfg.quiet else None,
+                    stdin=subprocess.DEVNULL, env={**os.environ, **self.env})
+                while player.poll() is None:
+                    self.supervise()
+                    self._client.spin(SUPERVISE_PERIOD)
             if player.returncode != 0:
                 raise ChainError(f'bag_play failed ({player.returncode}):\n'
-                                 f'{(player.stdout or "")[-3000:]}')
-            self.check_alive()
-            time.sleep(cfg.tail)
+                                 f'{player_log.read_text(errors="replace")[-3000:]}')
+            deadline = time.monotonic() + cfg.tail
+            while time.monotonic() < deadline:
+                self.supervise()
+                self._client.spin(min(SUPERVISE_PERIOD, max(0.0, deadline - time.monotonic())))
         finally:
+            if player is not None and player.poll() is None:
+                player.send_signal(signal.SIGINT)
+                try:
+                    player.wait(10)
+                except subprocess.TimeoutExpired:
+                    player.kill()
+                    player.wait()
+            if self._client is not None:
+                self._client.close()
+                self._client = None
             self.stop()
+            self.release_domain()
+        if self.bridge_respawns:
+            self.progress(f'{BRIDGE} was respawned {self.bridge_respawns} time(s)')
         if not (self.bag_path / 'metadata.yaml').is_file():
             raise ChainError(f'the recorder left no bag at {self.bag_path}:\n'
                              f'{recorder.tail()}')
         return self.bag_path
+
+    @functools.cached_property
+    def node_names(self) -> list[str]:
+        """Return the names of the chain's nodes this run starts."""
+        return list(self.node_params(0))
 
     def stop(self) -> None:
         # Recorder last, so it sees the neutral commands the nodes send as they stop.

@@ -2,6 +2,9 @@
 
 Compare (exit 1 on a change): chain_regress --golden bags/operator_session_golden
 Re-bless after an intended change: chain_regress --golden bags/operator_session_golden --bless
+
+Like the main job, each run leases a free ROS domain of its own (ROS_DOMAIN_ID, where set,
+wins) and prints it with the result.
 """
 import argparse
 from pathlib import Path
@@ -33,10 +36,13 @@ def main(args: list[str] | None = None) -> None:
     opts = parser.parse_args(sys.argv[1:] if args is None else args)
     session = opts.session or default_session()
     config = ChainConfig(session=session, out_dir=opts.out, composed=opts.composed)
+    run = ChainRun(config, progress=stderr_progress)
     try:
-        bag = ChainRun(config, progress=stderr_progress).run()
+        bag = run.run()
     except ChainError as err:
         sys.exit(f'chain_regress: {err}')
+    print(f'ROS domain {run.domain_id} ({run.domain_source}); bridge respawns '
+          f'{run.bridge_respawns}')
     if opts.bless:
         count = write_golden(bag, opts.golden)
         print(f'blessed {opts.golden} from this run ({count} messages)')

@@ -5,13 +5,22 @@ releases it, over 72 s. The bag holds what the perception front end and the joys
 would publish (docs/interfaces.md): `hand/landmarks` (geometry_msgs/PoseArray, 21
 MediaPipe landmarks in pixels of a mirrored 640x480 image), `head/pose`
 (geometry_msgs/PoseStamped) at the 30 Hz camera rate, and `joy` (sensor_msgs/Joy) at
-25 Hz. It includes a face-loss and a hand-loss episode and one NaN glitch. The same seed
-gives the same bytes. ROS-free: messages are serialized with the rosbags typestore.
+25 Hz. It includes a face-loss and a hand-loss episode and one NaN glitch. ROS-free:
+messages are serialized with the rosbags typestore.
+
+The same seed gives the same values on any machine: the geometry is scalar Python float
+arithmetic (IEEE 754, one rounding per operation), not numpy's vectorised kernels, whose
+last bits differ by CPU (a matrix product once changed 641 of 6,123 messages in the last
+bit of a double). The noise comes from numpy's PCG64 generator, which is bit-stable.
+The compressed bytes depend on the zstd build, so sessions are compared by their decoded
+messages, not byte for byte (see `compare_sessions`).
 """
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
 from dataclasses import dataclass
+from itertools import zip_longest
 import json
 import math
 from pathlib import Path
@@ -19,7 +28,7 @@ import shutil
 import sys
 
 import numpy as np
-from rov_bag_tools.bagio import BagError, BagWriter, jazzy_typestore, SENSOR_QOS
+from rov_bag_tools.bagio import BagError, BagReader, BagWriter, jazzy_typestore, SENSOR_QOS
 
 # 2026-01-01T12:00:00Z: a fixed epoch keeps the bag byte for byte reproducible.
 EPOCH_NS = 1_767_268_800 * 10**9
@@ -88,9 +97,11 @@ def hand_model(openness: float) -> np.ndarray:
     p = base
     for j in range(3):
         ang = heading - bend[j] * 1.2
-        d = np.array([math.cos(ang) * math.cos(lift), math.sin(ang) * math.cos(lift),
-                      math.sin(lift + bend[j])])
-        p = p + lengths[j] * d / np.linalg.norm(d)
+        d = (math.cos(ang) * math.cos(lift), math.sin(ang) * math.cos(lift),
+             math.sin(lift + bend[j]))
+        norm = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        p = p + np.array([lengths[j] * d[0] / norm, lengths[j] * d[1] / norm,
+                          lengths[j] * d[2] / norm])
         points[2 + j] = p
     for k, name in enumerate(('index', 'middle', 'ring', 'pinky')):
         bx, by = _BASES[name]
@@ -210,8 +221,8 @@ class SessionGenerator:
         pts = hand_model(s.openness(t))
         roll = 0.15 + s._wander(t, 2, 0.08, 0.17)
         c, n = math.cos(roll), math.sin(roll)
-        rot = np.array([[c, -n, 0], [n, c, 0], [0, 0, 1]])
-        pts = pts @ rot.T
+        # The roll about the camera axis, one point at a time (see the module docstring).
+        pts = np.array([(x * c - y * n, x * n + y * c, z) for x, y, z in pts.tolist()])
         scale = cfg.palm_px * (1.0 + s._wander(t, 3, 0.05, 0.11))
         cx = 0.62 * cfg.width + s._wander(t, 4, 14.0, 0.21) + s._wander(t, 5, 5.0, 0.9)
         cy = 0.78 * cfg.height + s._wander(t, 6, 10.0, 0.17) + s._wander(t, 7, 4.0, 1.1)
@@ -330,6 +341,66 @@ def write_session(out: str | Path, config: SessionConfig | None = None,
         writer.write(topic, stamp, data)
     writer.close()
     return dict(writer.counts)
+
+
+def _flatten(value, prefix: str = '') -> Iterator[tuple[str, object]]:
+    """Yield (field path, leaf value) of a decoded message, arrays element by element."""
+    if hasattr(value, '__dataclass_fields__'):
+        for name in value.__dataclass_fields__:
+            yield from _flatten(getattr(value, name), f'{prefix}.{name}' if prefix else name)
+    elif isinstance(value, (list, tuple, np.ndarray)):
+        for i, item in enumerate(value):
+            yield from _flatten(item, f'{prefix}[{i}]')
+    else:
+        yield prefix, value.item() if isinstance(value, np.generic) else value
+
+
+def _same(a: object, b: object, tolerance: float) -> bool:
+    if isinstance(a, float) and isinstance(b, float):
+        if math.isnan(a) or math.isnan(b):
+            return math.isnan(a) and math.isnan(b)
+        return abs(a - b) <= tolerance * max(1.0, abs(a), abs(b))
+    return a == b
+
+
+def compare_sessions(a: str | Path, b: str | Path, tolerance: float = 1e-12) -> list[str]:
+    """Compare two session bags message by message; return the differences (empty: same).
+
+    Topics, types, order, receive times and every integer and string field must be
+    equal; floats may differ by `tolerance` relative (1e-12: last-bit differences of a
+    double, about 1e-16 relative, pass; any change of the script fails). At most the
+    first ten differences are listed, each naming the message and the field.
+    """
+    store = jazzy_typestore()
+    problems: list[str] = []
+    with BagReader(a) as ra, BagReader(b) as rb:
+        types_a = {n: t.msgtype for n, t in ra.topics.items()}
+        types_b = {n: t.msgtype for n, t in rb.topics.items()}
+        if types_a != types_b:
+            return [f'topics differ: {types_a} != {types_b}']
+        count = 0
+        for ma, mb in zip_longest(ra.messages(), rb.messages()):
+            if ma is None or mb is None:
+                problems.append(f'message {count}: one bag ends here '
+                                f'({ra.message_count} vs {rb.message_count} messages)')
+                break
+            where = f'message {count} ({ma.topic} at {ma.stamp_ns} ns)'
+            if (ma.topic, ma.stamp_ns) != (mb.topic, mb.stamp_ns):
+                problems.append(f'{where}: the other bag has {mb.topic} at {mb.stamp_ns} ns')
+            elif ma.data != mb.data:
+                fa = list(_flatten(store.deserialize_cdr(ma.data, ma.msgtype)))
+                fb = list(_flatten(store.deserialize_cdr(mb.data, mb.msgtype)))
+                if [k for k, _ in fa] != [k for k, _ in fb]:
+                    problems.append(f'{where}: different fields or array lengths')
+                else:
+                    for (key, va), (_, vb) in zip(fa, fb):
+                        if not _same(va, vb, tolerance):
+                            problems.append(f'{where}: {key} {va!r} != {vb!r}')
+                            break
+            count += 1
+            if len(problems) >= 10:
+                break
+    return problems
 
 
 def mapping_defaults(path: str | Path | None = None) -> dict[str, int]:

@@ -22,14 +22,28 @@ class RunSummary:
     distance: float = 0.0
     max_depth: float = 0.0
     final_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    grasped: list[str] = field(default_factory=list)
+    # None: unknown. Only the simulator's ground truth says what the jaws hold; a real
+    # vehicle (or SITL) reports no such thing over MAVLink.
+    grasped: list[str] | None = field(default_factory=list)
     moved_objects: dict[str, float] = field(default_factory=dict)
-    delivered: list[str] = field(default_factory=list)
+    delivered: list[str] | None = field(default_factory=list)
     latency_ms: dict[str, float] = field(default_factory=dict)
     engaged_share: float = 0.0
     source: str = 'simulator ground truth'
+    # The run's own ROS graph, and how often the runner had to start the bridge again.
+    domain_id: int | None = None
+    domain_source: str = ''
+    bridge_respawns: int = 0
+
+    @property
+    def ground_truth(self) -> bool:
+        return self.source == 'simulator ground truth'
 
     def text(self) -> str:
+        unknown = 'unknown (no simulator ground truth from this vehicle)'
+        grasped = unknown if self.grasped is None else ', '.join(self.grasped) or 'none'
+        delivered = unknown if self.delivered is None else (
+            (', '.join(self.delivered) or 'none') + ' (in the drop zone at the end)')
         lines = [
             f'positions from      {self.source}',
             f'session time        {self.duration:8.1f} s',
@@ -38,18 +52,20 @@ class RunSummary:
             'final position      ({:.2f}, {:.2f}, {:.2f}) m (x, y, z in odom, ENU)'.format(
                 *self.final_position),
             f'operator engaged    {self.engaged_share:8.0%} of the session',
-            f'objects grasped     {", ".join(self.grasped) if self.grasped else "none"}',
+            f'objects grasped     {grasped}',
         ]
         for name, dist in self.moved_objects.items():
             lines.append(f'object moved        {name}: {dist:.2f} m from where it lay')
-        lines.append('objects delivered   ' + (', '.join(self.delivered) or 'none')
-                     + ' (in the drop zone at the end)')
+        lines.append(f'objects delivered   {delivered}')
         if self.latency_ms:
             lines.append('command latency     p50 {p50:.2f} ms, p99 {p99:.2f} ms, max '
                          '{max:.2f} ms (input stamp to MAVLink send, n={n:.0f})'.format(
                              **self.latency_ms))
         else:
             lines.append('command latency     not reported by the bridge')
+        if self.domain_id is not None:
+            lines.append(f'ROS domain          {self.domain_id} ({self.domain_source})')
+        lines.append(f'bridge respawns     {self.bridge_respawns}')
         return '\n'.join(lines)
 
 
@@ -139,7 +155,9 @@ def summarise(bag: Path, world: World | None = None
         summary.final_position = pts[-1]
         summary.duration = odom.times[-1]
     grasped = series.get('sim_node/grasped')
-    if grasped:
+    if not summary.ground_truth:
+        summary.grasped = summary.delivered = None
+    elif grasped:
         seen = []
         for value in grasped.values:
             name = value['grasped']
@@ -156,7 +174,7 @@ def summarise(bag: Path, world: World | None = None
                               (b.position.x, b.position.y, b.position.z))
             if moved > 0.25:
                 summary.moved_objects[name] = moved
-            if world.drop_zone and name != held_at_end:
+            if world.drop_zone and name != held_at_end and summary.delivered is not None:
                 zx, zy, radius = world.drop_zone
                 if math.dist((b.position.x, b.position.y), (zx, zy)) <= radius:
                     summary.delivered.append(name)

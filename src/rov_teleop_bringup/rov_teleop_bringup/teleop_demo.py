@@ -4,6 +4,11 @@ Starts the simulator (or connects to another MAVLink vehicle), the bridge, the m
 and gesture nodes (and the landmark node for a video or a camera), arms the vehicle,
 replays the operator session through the chain, then prints what the vehicle did and
 writes plots of the run.
+
+Each run is its own ROS graph: a free ROS domain leased for the run (ROS_DOMAIN_ID, where
+the user set it, wins), printed in the summary. Inputs are checked before any node
+starts (the session read to its end, a video or camera opened); a bad one ends the run
+with one line and exit code 1.
 """
 import argparse
 import json
@@ -48,8 +53,6 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 def main(args: list[str] | None = None) -> None:
     opts = parse_args(sys.argv[1:] if args is None else args)
     session = opts.session or default_session()
-    if not (session / 'metadata.yaml').is_file():
-        sys.exit(f'teleop_demo: no rosbag2 session at {session}')
     video = opts.video or (f'camera:{opts.camera}' if opts.camera is not None else None)
     config = ChainConfig(session=session, out_dir=opts.out, composed=opts.composed,
                          connection=opts.connection, rate=opts.rate, arm=not opts.no_arm,
@@ -62,6 +65,8 @@ def main(args: list[str] | None = None) -> None:
         sys.exit(f'teleop_demo: {err}')
     world = World.from_params(*run.sim_param_files())
     summary, series = summarise(bag, world)
+    summary.domain_id, summary.domain_source = run.domain_id, run.domain_source
+    summary.bridge_respawns = run.bridge_respawns
     png = plot(series, opts.out / 'run.png', title=f'teleoperation run: {session.name}',
                world=world)
     (opts.out / 'summary.json').write_text(json.dumps(summary.__dict__, indent=2))

@@ -1,4 +1,5 @@
 """The scripted operator session: deterministic, long enough, and holding its episodes."""
+import hashlib
 import json
 import math
 from pathlib import Path
@@ -9,6 +10,7 @@ import pytest
 from rov_bag_tools.bagio import BagReader, jazzy_typestore
 from rov_common.processes import executable
 from rov_teleop_bringup.session import (
+    compare_sessions,
     hand_model,
     mapping_defaults,
     quaternion,
@@ -18,6 +20,11 @@ from rov_teleop_bringup.session import (
 )
 
 REPO = Path(__file__).resolve().parents[3]
+
+
+def digest(path: Path) -> str:
+    """Return a file's SHA-256: large files are compared by digest, never with ==."""
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 @pytest.fixture(scope='module')
@@ -36,16 +43,37 @@ def session(tmp_path_factory):
 
 
 def test_same_seed_same_bytes(session, tmp_path):
+    # On one machine (one zstd build) the same seed writes the same file.
     out, _, _ = session
     again = tmp_path / 'operator_session'
     write_session(again)
-    assert (again / 'operator_session.mcap').read_bytes() == \
-        (out / 'operator_session.mcap').read_bytes()
+    assert digest(again / 'operator_session.mcap') == digest(out / 'operator_session.mcap')
     assert (again / 'metadata.yaml').read_text() == (out / 'metadata.yaml').read_text()
+    assert compare_sessions(again, out) == []
     other = tmp_path / 'seed8' / 'operator_session'
     write_session(other, SessionConfig(seed=8))
-    assert (other / 'operator_session.mcap').read_bytes() != \
-        (out / 'operator_session.mcap').read_bytes()
+    assert digest(other / 'operator_session.mcap') != digest(out / 'operator_session.mcap')
+    differences = compare_sessions(other, out)
+    assert differences and all('message' in line for line in differences)
+
+
+def test_the_committed_session_is_what_the_generator_writes(session):
+    # Across machines the values must agree, not the bytes: the compressed chunks depend
+    # on the zstd build, and a double may differ in its last bit between CPUs.
+    out, _, _ = session
+    committed = REPO / 'bags' / 'operator_session'
+    if not (committed / 'metadata.yaml').is_file():
+        pytest.skip(f'no committed session at {committed}')
+    assert compare_sessions(out, committed) == []
+
+
+def test_session_comparison_names_the_first_difference(session, tmp_path):
+    base, _, _ = session
+    moved = tmp_path / 'b' / 'operator_session'
+    write_session(moved, SessionConfig(jitter_px=1.2 + 1e-6))
+    differences = compare_sessions(base, moved)
+    assert differences[0].startswith('message ') and 'poses[' in differences[0]
+    assert len(differences) <= 10
 
 
 def test_topics_rates_duration_and_size(session):
@@ -176,9 +204,9 @@ def test_session_generate_executable(tmp_path):
                              timeout=120)
     assert refused.returncode == 2
     assert '--force' in refused.stderr and 'Traceback' not in refused.stderr
-    committed = REPO / 'bags' / 'operator_session' / 'operator_session.mcap'
-    if committed.exists():
-        assert (out / 'operator_session.mcap').read_bytes() == committed.read_bytes()
+    committed = REPO / 'bags' / 'operator_session'
+    if (committed / 'metadata.yaml').is_file():
+        assert compare_sessions(out, committed) == []
 
 
 def test_the_trained_gesture_model_reads_the_scripted_hand():
