@@ -25,6 +25,13 @@ from rov_sim.simulator import Snapshot
 
 M = mavutil.mavlink
 CRUISE_DEPTH = 2.0
+# --speed 0, "as fast as possible", for a closed loop: the pilot steers from telemetry in
+# passes of about 10 ms wall time, so the simulator may only run as fast as each pass
+# covers at most SIM_PER_PASS simulated seconds (--speed 10 was the tested factor), and
+# never above FASTEST. An unthrottled simulator ran a thousand times faster than the
+# pilot could react, and the first depth hold timed out.
+SIM_PER_PASS = 0.1
+FASTEST = 40.0
 
 
 @dataclass
@@ -49,10 +56,28 @@ class MissionError(RuntimeError):
 class Mission:
     """The pilot's script; every wait is bounded in simulated seconds."""
 
-    def __init__(self, server: SimServer, gcs: Gcs) -> None:
+    def __init__(self, server: SimServer, gcs: Gcs, adaptive: bool = False) -> None:
         self.server = server
         self.gcs = gcs
         self.log: list[str] = []
+        # --speed 0: pace the simulator to what the pilot's control passes keep up with.
+        self.adaptive = adaptive
+        self._pass_wall = 0.0
+        self._last_pass: float | None = None
+        self.speeds: list[float] = []
+
+    def pace(self) -> None:
+        """Set the simulator's speed from the measured wall time of a control pass."""
+        now = time.monotonic()
+        if self._last_pass is not None:
+            dt = now - self._last_pass
+            self._pass_wall = dt if not self._pass_wall else 0.9 * self._pass_wall + 0.1 * dt
+            want = max(1.0, min(FASTEST, SIM_PER_PASS / max(self._pass_wall, 1e-4)))
+            current = float(self.server.config.speed)
+            if current <= 0 or abs(want - current) > 0.1 * current:
+                self.server.set_speed(want)
+                self.speeds.append(want)
+        self._last_pass = now
 
     def now(self) -> float:
         return self.server.snapshot().time
@@ -68,6 +93,8 @@ class Mission:
     def until(self, predicate, sim_timeout: float, what: str, control=None) -> None:
         end = self.now() + sim_timeout
         while self.now() < end:
+            if self.adaptive:
+                self.pace()
             if predicate():
                 return
             if control is not None:
@@ -221,15 +248,20 @@ def summarise(samples: list[Sample], mission: Mission, wall: float, ok: bool) ->
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog='sim_demo', description='Scripted MAVLink pick-and-place '
                                 'on the simulated BlueROV2; writes a plot and a summary.')
-    p.add_argument('--speed', type=float, default=8.0, help='real-time factor (default 8)')
+    p.add_argument('--speed', type=float, default=8.0,
+                   help='real-time factor (default 8); 0: as fast as the scripted pilot '
+                   f'keeps control (paced from its control passes, at most {FASTEST:.0f})')
     p.add_argument('--out', default='out/sim_demo', help='output folder')
     p.add_argument('--config', default=None, help='simulator settings YAML (as sim_server)')
     p.add_argument('--port', type=int, default=0, help='TCP port (default: a free one)')
     args = p.parse_args(argv)
+    if args.speed < 0:
+        p.error('--speed must be 0 (as fast as possible) or a positive real-time factor')
+    adaptive = args.speed == 0
     overrides = {k: v for k, v in (load_yaml(args.config) if args.config else {}).items()
                  if k in SPECS}
     overrides.update({'tcp_port': args.port or free_port(), 'udp_port': 0,
-                      'speed': args.speed})
+                      'speed': FASTEST if adaptive else args.speed})
     cfg = make_config(overrides)
     server = SimServer(cfg)
     server.open()
@@ -248,8 +280,9 @@ def main(argv: list[str] | None = None) -> int:
     thread.start()
     print(server.ready_line(), flush=True)
     wall0 = time.monotonic()
-    gcs = Gcs(f'tcp:127.0.0.1:{server.tcp_port}', speed=args.speed)
-    mission = Mission(server, gcs)
+    # Paced, the GCS keeps its rates for the fastest factor the simulator may reach.
+    gcs = Gcs(f'tcp:127.0.0.1:{server.tcp_port}', speed=FASTEST if adaptive else args.speed)
+    mission = Mission(server, gcs, adaptive=adaptive)
     ok = True
     try:
         mission.run()
@@ -265,6 +298,9 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     summary = summarise(samples, mission, wall, ok)
+    if adaptive and mission.speeds:
+        summary['paced_speed'] = {'min': round(min(mission.speeds), 1),
+                                  'max': round(max(mission.speeds), 1)}
     plot(samples, cfg, out / 'sim_demo.png')
     (out / 'summary.json').write_text(json.dumps(summary, indent=2))
     print(f"summary: distance {summary['distance_m']} m, max depth {summary['max_depth_m']} m, "
