@@ -12,20 +12,32 @@ _rov_python=${PYTHON:-python3.11}
 
 _rov_want=$(cat "$ROV_ROOT/requirements.txt" "$ROV_ROOT/constraints.txt" \
   "$ROV_ROOT/requirements-nodeps.txt" | sha256sum | cut -d' ' -f1)
+_rov_t0=$SECONDS
 if [ ! -x "$ROV_VENV/bin/python" ] || \
    [ "$(cat "$ROV_VENV/.rov_stamp" 2>/dev/null)" != "$_rov_want" ]; then
-  echo "[env] creating the virtual environment in $ROV_VENV (a few minutes the first time)"
+  # The first run builds a 2.3 GB environment: say what it does, step by step, and show
+  # pip's progress (one line per package it collects and a summary), never sit silent.
+  echo "[env] 1/4 creating the virtual environment in $ROV_VENV (first time: a few minutes)"
   "$_rov_python" -m venv "$ROV_VENV" || return 1
   _rov_pip() {
     # This machine's pip configuration names local indexes that may be absent; that
-    # warning repeats for every package and hides real errors.
-    "$ROV_VENV/bin/python" -m pip install --quiet --disable-pip-version-check "$@" 2>&1 \
-      | grep -v 'is ignored: it is neither a file nor a directory'
+    # warning repeats for every package and hides real errors. Of the rest, one line
+    # per package collected, the install summary and every error or warning.
+    "$ROV_VENV/bin/python" -m pip install --disable-pip-version-check --progress-bar off \
+      "$@" 2>&1 \
+      | grep --line-buffered -v 'is ignored: it is neither a file nor a directory' \
+      | grep --line-buffered -E '^(Collecting|Installing collected|Successfully|ERROR|WARNING|error)' \
+      | sed -u 's/^/[env]     pip: /'
     return "${PIPESTATUS[0]}"
   }
+  echo "[env] 2/4 installing the pinned requirements (ROS 2 Jazzy wheels, MediaPipe, torch)"
   _rov_pip -r "$ROV_ROOT/requirements.txt" -c "$ROV_ROOT/constraints.txt" || return 1
+  echo "[env] 3/4 installing the packages pinned without their dependencies"
   _rov_pip --no-deps -r "$ROV_ROOT/requirements-nodeps.txt" || return 1
   echo "$_rov_want" > "$ROV_VENV/.rov_stamp"
+  echo "[env]     environment ready ($((SECONDS - _rov_t0)) s)"
+else
+  echo "[env] 1-3/4 the virtual environment in $ROV_VENV is up to date"
 fi
 # shellcheck disable=SC1091
 . "$ROV_VENV/bin/activate"
@@ -33,18 +45,27 @@ fi
 # DDS discovery stays on this machine unless the user says otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
 export RMW_IMPLEMENTATION=${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
-# MediaPipe and TensorFlow Lite are chatty on stderr; keep real errors.
+# MediaPipe, TensorFlow Lite and OpenCV are chatty on stderr; keep real errors. (What
+# MediaPipe's absl logging prints before it is initialised cannot be turned off this way;
+# the chain runner routes every node's output to its log file.)
 export GLOG_minloglevel=${GLOG_minloglevel:-2}
 export TF_CPP_MIN_LOG_LEVEL=${TF_CPP_MIN_LOG_LEVEL:-2}
+export OPENCV_LOG_LEVEL=${OPENCV_LOG_LEVEL:-ERROR}
+# protobuf's deprecation notice from MediaPipe's Python graph code says nothing to a user.
+export PYTHONWARNINGS=${PYTHONWARNINGS:-ignore::UserWarning:google.protobuf.symbol_database}
 
 mkdir -p "$ROV_WS/log"
+_rov_t1=$SECONDS
+echo "[env] 4/4 building the workspace with colcon (log: $ROV_WS/log/colcon_build.txt)"
 if ! (cd "$ROV_ROOT" && colcon --log-base "$ROV_WS/log" build --base-paths src \
       --build-base "$ROV_WS/build" --install-base "$ROV_WS/install" \
-      --event-handlers console_direct- console_start_end- \
+      --event-handlers console_direct- console_start_end+ \
       > "$ROV_WS/log/colcon_build.txt" 2>&1); then
   cat "$ROV_WS/log/colcon_build.txt"
   echo "[env] colcon build failed" >&2
   return 1
 fi
+echo "[env]     built $(grep -c '^Finished <<<' "$ROV_WS/log/colcon_build.txt") packages in" \
+  "$((SECONDS - _rov_t1)) s"
 # shellcheck disable=SC1091
 . "$ROV_WS/install/setup.sh"

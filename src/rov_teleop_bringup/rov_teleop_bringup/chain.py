@@ -122,10 +122,12 @@ def check_video_source(spec: str) -> None:
     Raises ChainError with one line when it cannot: the landmark node would only log
     'cannot open' while the run played a session with nobody in it.
     """
+    # OpenCV's backends log every probe they try (V4L2, obsensor) to stderr; the one line
+    # this raises says what matters.
+    os.environ.setdefault('OPENCV_LOG_LEVEL', 'SILENT')
     import cv2
-    # OpenCV's own backends log every probe they try (V4L2, obsensor) to stderr; the one
-    # line below says what matters.
-    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    if hasattr(cv2, 'setLogLevel'):
+        cv2.setLogLevel(0)
     if spec.startswith('camera:'):
         index = spec.split(':', 1)[1]
         if not index.isdigit():

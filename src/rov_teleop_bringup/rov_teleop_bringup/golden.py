@@ -68,6 +68,8 @@ EXTRACTORS: dict[str, tuple[str, Callable[[Any], Signals]]] = {
     # The session's own input, played from the session bag: what the clocks align on.
     'head/pose': ('reference', _pose),
 }
+# The quantile of the reference messages' votes taken as the session's zero (session_zero).
+ZERO_QUANTILE = 0.1
 # How many of the run's first reference messages vote on the alignment.
 ALIGN_VOTES = 50
 
@@ -134,16 +136,34 @@ def _topic_key(topic: str) -> str | None:
     return None
 
 
+def session_zero(receipts: list[tuple[float, float]]) -> float:
+    """Return the receive time (s) at which the session started, from (receive, stamp) pairs.
+
+    Every reference message says where the session's zero lies: its receive time minus
+    its stamp's offset from the first stamp. A loaded machine delivers some late, never
+    early, so a low quantile of those votes is the zero, not the first message's receive
+    time. (In one run of two at once under load 16, the player fell 1.8 s behind at the
+    start and then caught up: timed from its first message, all of its ground truth
+    seemed 1.8 s early.)
+    """
+    stamp0 = receipts[0][1]
+    votes = sorted(receive - (stamp - stamp0) for receive, stamp in receipts)
+    return votes[int(ZERO_QUANTILE * (len(votes) - 1))]
+
+
 def load_series(bag: Path, reference_topic: str = 'head/pose') -> dict[str, Series]:
-    """Read the compared topics of a bag; times are relative to its first reference message.
+    """Read the compared topics of a bag; times are relative to the session's start.
 
     The reference is an input of the session (played from the session bag), so a run and
-    its golden share the same zero even though they were recorded at different times.
+    its golden share the same zero even though they were recorded at different times:
+    the receive time of its first message, as the stamps of all of them place it
+    (session_zero).
     """
     store = get_typestore(Stores.ROS2_JAZZY)
     series: dict[str, Series] = {}
     t0: float | None = None
     stamp0: float | None = None
+    receipts: list[tuple[float, float]] = []
     with AnyReader([Path(bag)], default_typestore=store) as reader:
         for conn, timestamp, raw in reader.messages():
             topic_is_reference = conn.topic.rstrip('/').endswith(reference_topic)
@@ -151,9 +171,11 @@ def load_series(bag: Path, reference_topic: str = 'head/pose') -> dict[str, Seri
             if key is None and not topic_is_reference:
                 continue
             msg = reader.deserialize(raw, conn.msgtype)
-            if topic_is_reference and t0 is None:
-                t0 = timestamp * 1e-9
-                stamp0 = _stamp(msg)
+            if topic_is_reference:
+                if t0 is None:
+                    t0 = timestamp * 1e-9
+                    stamp0 = _stamp(msg)
+                receipts.append((timestamp * 1e-9, _stamp(msg)))
             if key is None:
                 continue
             mode, extract = EXTRACTORS[key]
@@ -164,6 +186,7 @@ def load_series(bag: Path, reference_topic: str = 'head/pose') -> dict[str, Seri
     if t0 is None:
         raise ValueError(f'{bag}: no {reference_topic!r} message, so no session start to '
                          'align on (was the session played while recording?)')
+    t0 = session_zero(receipts)
     for entry in series.values():
         entry.times = [t - t0 for t in entry.times]
         entry.stamps = [None if s is None else round(s - stamp0, 6) for s in entry.stamps]

@@ -1,6 +1,7 @@
 """The golden comparison core: what counts as the same behaviour, and how it reports."""
 import copy
 
+import pytest
 from rov_teleop_bringup.golden import compare, report, Series, Tolerances
 
 
@@ -193,3 +194,13 @@ def test_a_run_of_another_session_fails_the_alignment():
     other = session([1.0 + f for f in FRAMES])
     results = compare(session(FRAMES), other)
     assert not results[0].passed and 'not the same session' in results[0].detail
+
+
+def test_the_session_zero_ignores_a_late_first_message():
+    from rov_teleop_bringup.golden import session_zero
+    # 30 Hz inputs received 5 ms after their stamps; the first ten arrive late, in a burst.
+    receipts = [(100.0 + i / 30 + 0.005 + (max(0.0, 1.8 - i / 30) if i < 10 else 0.0),
+                 50.0 + i / 30) for i in range(300)]
+    assert session_zero(receipts) == pytest.approx(100.005, abs=1e-6)
+    on_time = [(100.0 + i / 30, 50.0 + i / 30) for i in range(300)]
+    assert session_zero(on_time) == pytest.approx(100.0, abs=1e-9)

@@ -2,15 +2,21 @@
 
 Every node runs for real, over real DDS and real MAVLink.
 
-Both ways of running are covered: every node in its own process (through the ChainRun
-API the regression command uses), and all nodes composed in one process (through the
-main job's own executable, as README's first command runs it).
+Both ways of running are covered by two main jobs started at once (every node in its own
+process, and all nodes composed in one process), as README's first command runs them:
+each must be a ROS graph of its own, and each must match the golden. The tests that only
+read their results share these two runs (the module fixture two_main_jobs).
 Re-bless after an intended change (see bags/README.md):
     tools/ros2run rov_teleop_bringup chain_regress --golden bags/operator_session_golden --bless
 """
+from collections import Counter
 import json
+import os
 from pathlib import Path
+import re
+import signal
 import subprocess
+import time
 
 from ament_index_python.packages import get_package_share_directory
 import pytest
@@ -23,6 +29,10 @@ REPO = Path(__file__).resolve().parents[3]
 SESSION = REPO / 'bags' / 'operator_session'
 DEMO = executable('rov_teleop_bringup', 'teleop_demo')
 GOLDEN = REPO / 'bags' / 'operator_session_golden'
+RUN_TIMEOUT = 400.0
+CHAIN_NODES = ('sim_node', 'mavlink_bridge', 'mapping_node', 'gesture_node')
+# A whole-chain run takes 80-200 s here, and the shared fixture runs two at once.
+pytestmark = pytest.mark.timeout(600)
 
 
 def check_against_golden(bag: Path, world: World) -> None:
@@ -38,24 +48,151 @@ def check_against_golden(bag: Path, world: World) -> None:
     assert summary.distance > 3.0, summary.text()
 
 
-def test_session_through_separate_processes_matches_golden(tmp_path):
-    run = ChainRun(ChainConfig(session=SESSION, out_dir=tmp_path))
-    bag = run.run()
-    check_against_golden(bag, World.from_params(*run.sim_param_files()))
+def session_world() -> World:
+    return World.from_params(*ChainRun(ChainConfig(SESSION, Path('unused'))).sim_param_files())
 
 
-def test_main_job_composed_in_one_process_matches_golden(tmp_path):
-    out = tmp_path / 'demo'
-    proc = subprocess.run([executable('rov_teleop_bringup', 'teleop_demo'), '--composed',
-                           '--session', str(SESSION), '--out', str(out)],
-                          capture_output=True, text=True, timeout=400)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    assert 'run summary' in proc.stdout and 'objects grasped' in proc.stdout
-    assert (out / 'run.png').stat().st_size > 10_000
-    summary = json.loads((out / 'summary.json').read_text())
-    assert summary['delivered'] == ['sample']
-    world = World.from_params(*ChainRun(ChainConfig(SESSION, out)).sim_param_files())
-    check_against_golden(out / 'run_bag', world)
+class MainJob:
+    """One teleop_demo process, as ./run.sh starts it: its own ROS graph (no ROS_DOMAIN_ID)."""
+
+    def __init__(self, out: Path, *args: str) -> None:
+        self.out = out
+        out.mkdir(parents=True, exist_ok=True)
+        self.stdout_path, self.stderr_path = out.parent / f'{out.name}.stdout', \
+            out.parent / f'{out.name}.stderr'
+        env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+        with open(self.stdout_path, 'w') as so, open(self.stderr_path, 'w') as se:
+            self.proc = subprocess.Popen([DEMO, *args, '--out', str(out)], stdout=so,
+                                         stderr=se, stdin=subprocess.DEVNULL, env=env)
+
+    @property
+    def stdout(self) -> str:
+        return self.stdout_path.read_text(errors='replace')
+
+    @property
+    def stderr(self) -> str:
+        return self.stderr_path.read_text(errors='replace')
+
+    def wait_for(self, predicate, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            if self.proc.poll() is not None:
+                return predicate()
+            time.sleep(0.2)
+        return predicate()
+
+    def domain(self) -> int | None:
+        found = re.search(r'\[chain\] ROS domain (\d+)', self.stderr)
+        return int(found.group(1)) if found else None
+
+    def session_time(self) -> float:
+        """Return how far the replay is (session seconds), from bag_play's progress."""
+        times = re.findall(r'([0-9.]+)/[0-9.]+ s', self.stderr)
+        return float(times[-1]) if times else 0.0
+
+    def finish(self) -> int:
+        try:
+            return self.proc.wait(RUN_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            self.proc.send_signal(signal.SIGINT)
+            self.proc.wait(30)
+            raise
+
+    def failure(self) -> str:
+        return self.stdout[-3000:] + self.stderr.replace('\r', '\n')[-3000:]
+
+
+def probe_graph(domain: int, settle: float = 2.0, timeout: float = 20.0) -> dict:
+    """Look into one ROS domain from outside: which nodes, how many cmd_vel publishers."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = Node('graph_probe', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        def names() -> Counter:
+            return Counter(name for name, _ in node.get_node_names_and_namespaces())
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not all(names()[n] for n in CHAIN_NODES):
+            executor.spin_once(timeout_sec=0.1)
+        settled = time.monotonic() + settle  # discovery of anything else in the domain
+        while time.monotonic() < settled:
+            executor.spin_once(timeout_sec=0.1)
+        return {'nodes': names(), 'cmd_vel_publishers': node.count_publishers('/cmd_vel')}
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture(scope='module')
+def two_main_jobs(tmp_path_factory):
+    """Start two main jobs at once on one host, and look into each one's graph.
+
+    One runs every node in its own process, the other all composed in one process. Each
+    must be a graph of its own; the tests that only read their results share these runs.
+    """
+    base = tmp_path_factory.mktemp('two_main_jobs')
+    jobs = {'separate': MainJob(base / 'separate', '--session', str(SESSION)),
+            'composed': MainJob(base / 'composed', '--composed', '--session', str(SESSION))}
+    probes = {}
+    try:
+        for name, job in jobs.items():
+            # While both replay, look into this job's domain.
+            if job.wait_for(lambda job=job: '[chain] playing' in job.stderr, 120):
+                probes[name] = probe_graph(job.domain())
+        codes = {name: job.finish() for name, job in jobs.items()}
+    finally:
+        for job in jobs.values():
+            if job.proc.poll() is None:
+                job.proc.send_signal(signal.SIGINT)
+                job.proc.wait(30)
+    return jobs, codes, probes
+
+
+def test_two_main_jobs_at_once_are_separate_graphs(two_main_jobs):
+    jobs, codes, probes = two_main_jobs
+    for name, job in jobs.items():
+        assert codes[name] == 0, job.failure()
+    domains = {name: job.domain() for name, job in jobs.items()}
+    assert None not in domains.values() and len(set(domains.values())) == 2, domains
+    for name, job in jobs.items():
+        summary = json.loads((job.out / 'summary.json').read_text())
+        assert summary['domain_id'] == domains[name]
+        assert f'ROS domain          {domains[name]} (leased, free on this host)' in job.stdout
+        # Each job's domain holds one chain: its own.
+        assert set(probes) == {'separate', 'composed'}, probes
+        nodes = probes[name]['nodes']
+        assert all(nodes[n] == 1 for n in CHAIN_NODES), (name, nodes)
+        assert nodes['chain_runner'] == 1, (name, nodes)
+        assert probes[name]['cmd_vel_publishers'] == 1, probes[name]
+
+
+def test_main_job_in_separate_processes_matches_golden(two_main_jobs):
+    jobs, codes, _ = two_main_jobs
+    job = jobs['separate']
+    assert codes['separate'] == 0, job.failure()
+    for node in CHAIN_NODES:
+        assert (job.out / 'logs' / f'{node}.log').is_file(), f'{node} had no process'
+    check_against_golden(job.out / 'run_bag', session_world())
+
+
+def test_main_job_composed_in_one_process_matches_golden(two_main_jobs):
+    jobs, codes, _ = two_main_jobs
+    job = jobs['composed']
+    assert codes['composed'] == 0, job.failure()
+    assert 'run summary' in job.stdout and 'objects grasped' in job.stdout
+    assert (job.out / 'logs' / 'teleop_composed.log').is_file()
+    assert (job.out / 'run.png').stat().st_size > 10_000
+    summary = json.loads((job.out / 'summary.json').read_text())
+    assert summary['delivered'] == ['sample'] and summary['bridge_respawns'] == 0
+    check_against_golden(job.out / 'run_bag', session_world())
 
 
 def test_golden_bag_is_committed_and_aligned():
@@ -67,10 +204,32 @@ def test_golden_bag_is_committed_and_aligned():
         assert series.get(topic) and series[topic].values, f'golden lacks {topic}'
 
 
-def test_main_job_against_a_vehicle_it_does_not_start(tmp_path, free_port):
+def child_pids(pid: int) -> list[int]:
+    """Return every descendant of a process (Linux /proc)."""
+    out = []
+    try:
+        children = Path(f'/proc/{pid}/task/{pid}/children').read_text().split()
+    except OSError:
+        return out
+    for child in map(int, children):
+        out += [child, *child_pids(child)]
+    return out
+
+
+def cmdline(pid: int) -> str:
+    try:
+        return Path(f'/proc/{pid}/cmdline').read_bytes().replace(b'\0', b' ').decode()
+    except OSError:
+        return ''
+
+
+def test_main_job_against_a_vehicle_it_does_not_start_survives_a_bridge_crash(
+        tmp_path, free_port):
     # --connection: the demo starts no simulator and talks to whatever listens there,
     # here sim_server without ROS, as ArduSub SITL would be; positions then come from
-    # the vehicle's own telemetry through the bridge.
+    # the vehicle's own telemetry through the bridge, and what the jaws hold is unknown.
+    # Mid-session the bridge is killed as a crash would end it: the runner starts it
+    # again, as the launch file respawns it, and the run goes on.
     port = free_port('tcp')
     world = Path(get_package_share_directory('rov_teleop_bringup')) / 'config' / \
         'operator_session_world.yaml'
@@ -78,17 +237,27 @@ def test_main_job_against_a_vehicle_it_does_not_start(tmp_path, free_port):
                                 '--config', str(world)], stdout=subprocess.PIPE, text=True)
     try:
         assert 'sim ready' in vehicle.stdout.readline()
-        out = tmp_path / 'demo'
-        proc = subprocess.run([DEMO, '--session', str(SESSION),
-                               '--connection', f'tcp:127.0.0.1:{port}', '--out', str(out)],
-                              capture_output=True, text=True, timeout=400)
+        job = MainJob(tmp_path / 'demo', '--session', str(SESSION),
+                      '--connection', f'tcp:127.0.0.1:{port}')
+        # While the operator only tilts the camera (25-30 s), so the path hardly changes.
+        assert job.wait_for(lambda: job.session_time() >= 25.0, 200), job.failure()
+        bridges = [p for p in child_pids(job.proc.pid) if 'bridge_node' in cmdline(p)]
+        assert len(bridges) == 1, [cmdline(p) for p in child_pids(job.proc.pid)]
+        os.kill(bridges[0], signal.SIGKILL)
+        code = job.finish()
     finally:
         vehicle.terminate()
         vehicle.wait(10)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    assert 'positions from      vehicle telemetry' in proc.stdout
-    summary = json.loads((out / 'summary.json').read_text())
-    assert summary['distance'] > 3.0 and summary['max_depth'] > 1.0, proc.stdout
+    assert code == 0, job.failure()
+    assert 'mavlink_bridge exited with code -9: respawning it (respawn 1)' in job.stderr
+    assert 'bridge respawns     1' in job.stdout
+    assert (job.out / 'logs' / 'mavlink_bridge.respawn1.log').is_file()
+    assert 'positions from      vehicle telemetry' in job.stdout
+    assert 'objects grasped     unknown' in job.stdout
+    summary = json.loads((job.out / 'summary.json').read_text())
+    assert summary['bridge_respawns'] == 1
+    assert summary['grasped'] is None and summary['delivered'] is None
+    assert summary['distance'] > 3.0 and summary['max_depth'] > 1.0, job.stdout
 
 
 def test_main_job_on_the_real_video(tmp_path, shared_data):
@@ -99,7 +268,7 @@ def test_main_job_on_the_real_video(tmp_path, shared_data):
     out = tmp_path / 'video'
     proc = subprocess.run([DEMO, '--session', str(SESSION),
                            '--video', str(video), '--out', str(out)],
-                          capture_output=True, text=True, timeout=400)
+                          capture_output=True, text=True, timeout=RUN_TIMEOUT)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     series = load_series(out / 'run_bag')
     states = {v['hand_open'] for v in series['hand/state'].values if 'hand_open' in v}
@@ -128,7 +297,8 @@ def test_main_job_on_an_image_session_bag_matches_the_perception_core(tmp_path, 
     assert '/image_raw/compressed 493' in made.stdout
     out = tmp_path / 'demo'
     proc = subprocess.run([DEMO, '--session', str(session),
-                           '--out', str(out)], capture_output=True, text=True, timeout=400)
+                           '--out', str(out)], capture_output=True, text=True,
+                          timeout=RUN_TIMEOUT)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert (out / 'logs' / 'landmark_node.log').is_file(), 'the landmark node did not run'
     offline = subprocess.run([executable('rov_teleop_perception', 'perception_offline'),
