@@ -270,6 +270,11 @@ def test_main_job_on_the_real_video(tmp_path, shared_data):
                            '--video', str(video), '--out', str(out)],
                           capture_output=True, text=True, timeout=RUN_TIMEOUT)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    # MediaPipe's and TensorFlow Lite's start-up chatter goes to the node's log, not to
+    # the user's terminal.
+    for noise in ('absl::InitializeLog', 'XNNPACK delegate', 'W0000'):
+        assert noise not in proc.stderr and noise not in proc.stdout, noise
+    assert 'XNNPACK' in (out / 'logs' / 'landmark_node.log').read_text()
     series = load_series(out / 'run_bag')
     states = {v['hand_open'] for v in series['hand/state'].values if 'hand_open' in v}
     assert states == {0.0, 1.0}, 'the video shows a fist and an open hand'
