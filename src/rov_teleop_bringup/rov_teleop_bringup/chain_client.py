@@ -13,6 +13,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rov_common.qos import LATCHED
 from std_srvs.srv import SetBool, Trigger
 
 SERVICE_TIMEOUT = 10.0
@@ -36,7 +37,11 @@ class VehicleClient:
         # Name prefix of the diagnostics status whose ERROR means the source is unusable.
         self._watch_source = watch_source
         self.source_error: str | None = None
-        self.node.create_subscription(DiagnosticStatus, 'vehicle/state', self._on_state, 10)
+        # vehicle/state is latched and published on change only: a subscriber that joins
+        # after the bridge's first message (or a respawned bridge's) still gets the
+        # current state.
+        self.node.create_subscription(DiagnosticStatus, 'vehicle/state', self._on_state,
+                                      LATCHED)
         if watch_source:
             self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
 
