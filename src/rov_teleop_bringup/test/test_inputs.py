@@ -91,3 +91,23 @@ def test_the_summary_says_unknown_without_ground_truth():
     assert 'objects grasped     unknown' in text and 'objects delivered   unknown' in text
     assert 'ROS domain          42 (from ROS_DOMAIN_ID)' in text
     assert 'objects grasped     none' in RunSummary().text()
+
+
+@pytest.mark.unit
+def test_a_run_takes_the_users_domain_or_leases_a_free_one(monkeypatch, tmp_path):
+    monkeypatch.setenv('ROS_DOMAIN_ID', '77')
+    given = ChainRun(ChainConfig(SESSION, tmp_path / 'a'))
+    assert given.take_domain() == 77 and given.domain_source == 'from ROS_DOMAIN_ID'
+    assert given.env['ROS_DOMAIN_ID'] == '77'
+    given.release_domain()
+    monkeypatch.delenv('ROS_DOMAIN_ID')
+    first, second = (ChainRun(ChainConfig(SESSION, tmp_path / name)) for name in 'bc')
+    try:
+        # Two runs at once: two domains, neither the default 0 of a live stack.
+        domains = {first.take_domain(), second.take_domain()}
+        assert len(domains) == 2 and 0 not in domains
+        assert first.domain_source == 'leased, free on this host'
+        assert first.env['ROS_DOMAIN_ID'] == str(first.domain_id)
+    finally:
+        first.release_domain()
+        second.release_domain()
