@@ -3,17 +3,22 @@
 Run: . tools/env.sh && python benchmarks/bench_gesture.py [--csv PATH] [--model PATH]
 Prints the median over repeats of the time per sample for the numpy pass (what
 gesture_node runs), the torch reference, and the whole per-frame work of the node.
+
+``--startup [N]``: start the real gesture_node executable N times (3) and print, per run,
+the time from process start to its 'loaded' log line and to its first hand/state message
+(answering an empty hand/landmarks), and its resident memory (VmRSS, VmHWM from
+/proc/<pid>/status) once it answered.
 """
 import argparse
+import os
 from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import time
 import timeit
 
 import numpy as np
-from rov_teleop_perception.datasets import integer_scales, read_keypoint_csv, row_to_pixels
-from rov_teleop_perception.gesture_model import GestureClassifier
-from rov_teleop_perception.openness import hand_openness
-from rov_teleop_perception.preprocess import preprocess_landmarks
-import torch
 
 DEFAULT_CSV = (Path(__file__).resolve().parents[2] / 'shared' / 'data' / 'keypoints'
                / 'kazuhito00_open_close.csv')
@@ -25,12 +30,93 @@ def per_sample_us(func, samples: int, number: int, repeat: int = 7) -> float:
     return float(np.median(times)) / number / samples * 1e6
 
 
+def proc_memory_kb(pid: int) -> dict[str, int]:
+    """VmRSS and VmHWM (kB) of a running process, from /proc/<pid>/status."""
+    out = {}
+    with open(f'/proc/{pid}/status', encoding='ascii') as status:
+        for line in status:
+            key, _, value = line.partition(':')
+            if key in ('VmRSS', 'VmHWM'):
+                out[key] = int(value.split()[0])
+    return out
+
+
+def startup_once(timeout: float = 60.0) -> dict[str, float]:
+    """Start gesture_node, time 'loaded' and the first hand/state; read its memory."""
+    from geometry_msgs.msg import PoseArray
+    import rclpy
+    from rclpy.qos import qos_profile_sensor_data
+    from rov_sim.chain import executable
+    from sensor_msgs.msg import JointState
+
+    node = rclpy.create_node('bench_gesture_startup')
+    states: list[JointState] = []
+    node.create_subscription(JointState, 'hand/state', states.append, 10)
+    pub = node.create_publisher(PoseArray, 'hand/landmarks', qos_profile_sensor_data)
+    with tempfile.TemporaryFile() as log:
+        started = time.monotonic()
+        proc = subprocess.Popen([executable('rov_teleop_perception', 'gesture_node')],
+                                stdout=log, stderr=subprocess.STDOUT)
+        loaded = first = None
+        memory: dict[str, int] = {}
+        try:
+            while time.monotonic() - started < timeout and first is None:
+                rclpy.spin_once(node, timeout_sec=0.005)
+                if loaded is None:
+                    log.seek(0)
+                    if b'loaded' in log.read():
+                        loaded = time.monotonic() - started
+                pub.publish(PoseArray())
+                if states:
+                    first = time.monotonic() - started
+                    memory = proc_memory_kb(proc.pid)
+                if proc.poll() is not None:
+                    break
+        finally:
+            proc.send_signal(2)
+            proc.wait(10)
+            node.destroy_node()
+    if first is None:
+        raise RuntimeError('gesture_node did not answer')
+    return {'loaded_s': loaded or float('nan'), 'first_state_s': first,
+            'rss_mb': memory.get('VmRSS', 0) / 1024, 'hwm_mb': memory.get('VmHWM', 0) / 1024}
+
+
+def startup(runs: int) -> None:
+    import rclpy
+    rclpy.init()
+    try:
+        results = [startup_once() for _ in range(runs)]
+    finally:
+        rclpy.try_shutdown()
+    print(f'gesture_node start-up, {runs} runs (process start -> event; memory once it '
+          f'answered); load average {" ".join(f"{v:.2f}" for v in os.getloadavg())}')
+    print(f'  {"run":<5}{"loaded s":>10}{"first state s":>15}{"VmRSS MB":>10}{"VmHWM MB":>10}')
+    for i, r in enumerate(results, 1):
+        print(f'  {i:<5}{r["loaded_s"]:>10.2f}{r["first_state_s"]:>15.2f}{r["rss_mb"]:>10.1f}'
+              f'{r["hwm_mb"]:>10.1f}')
+    med = {k: float(np.median([r[k] for r in results])) for k in results[0]}
+    print(f'  {"med":<5}{med["loaded_s"]:>10.2f}{med["first_state_s"]:>15.2f}'
+          f'{med["rss_mb"]:>10.1f}{med["hwm_mb"]:>10.1f}')
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--csv', type=Path, default=DEFAULT_CSV,
                         help='keypoint CSV for real inputs (random inputs when absent)')
     parser.add_argument('--model', type=Path, default=None, help='model file (shipped)')
+    parser.add_argument('--startup', type=int, nargs='?', const=3, default=0, metavar='N',
+                        help='measure the gesture_node start-up N times (3) instead')
     args = parser.parse_args()
+    if args.startup:
+        startup(args.startup)
+        return
+    from rov_teleop_perception.datasets import (
+        integer_scales, read_keypoint_csv, row_to_pixels)
+    from rov_teleop_perception.gesture_model import GestureClassifier
+    from rov_teleop_perception.openness import hand_openness
+    from rov_teleop_perception.preprocess import preprocess_landmarks
+    import torch
     torch.set_num_threads(1)
     clf = GestureClassifier.load(args.model)
     if args.csv.is_file():
