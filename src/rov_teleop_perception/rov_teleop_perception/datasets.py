@@ -1,6 +1,6 @@
 """Keypoint CSV files (``class, x0, y0, ..., x20, y20``) and the reproducible split.
 
-The format is the real keypoints' (/work/shared/data/README.md) and the project's own
+The format is the real keypoints' (../shared/data/README.md) and the project's own
 recordings': no header, 43 values a row, class 0 = open, 1 = closed, 42 preprocessed
 values. A malformed row is an error naming the file and line, never silently dropped:
 a training set that quietly loses rows is worse than one that refuses to load.
@@ -11,6 +11,7 @@ from collections.abc import Iterable, Sequence
 import csv
 from dataclasses import dataclass, field
 import hashlib
+import os
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,21 @@ class KeypointDataset:
 
     def subset(self, indices: np.ndarray) -> KeypointDataset:
         return KeypointDataset(self.features[indices], self.labels[indices], self.sources)
+
+
+def display_path(path: str | Path) -> str:
+    """A path fit for metadata: relative to the working directory, never this machine's.
+
+    From the repository root the shared data reads ``../shared/data/keypoints/...``; a file
+    that lies far from the working directory is named by its file name alone (its
+    SHA-256 identifies it), so no absolute path of one machine lands in a model file.
+    """
+    path = Path(path)
+    try:
+        rel = Path(os.path.relpath(path.resolve(), Path.cwd()))
+    except ValueError:
+        return path.name
+    return path.name if rel.parts[:3] == ('..', '..', '..') else rel.as_posix()
 
 
 def file_sha256(path: str | Path) -> str:
@@ -83,7 +99,7 @@ def load_keypoint_csvs(paths: Iterable[str | Path]) -> KeypointDataset:
         x, y = read_keypoint_csv(path)
         feats.append(x)
         labs.append(y)
-        sources.append({'path': str(Path(path).resolve()), 'rows': int(len(y)),
+        sources.append({'path': display_path(path), 'rows': int(len(y)),
                         'sha256': file_sha256(path)})
     if not feats:
         raise DatasetError('no CSV files given')

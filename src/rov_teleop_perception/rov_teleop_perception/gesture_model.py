@@ -1,54 +1,37 @@
-"""The paper's open/closed hand classifier: torch reference plus a numpy forward pass.
+"""The open/closed hand classifier at run time: numpy weights, no torch.
 
-Network (Padrao et al.): 42 inputs, Dropout 0.2, Dense 20 ReLU, Dropout 0.4, Dense 10
-ReLU, Dense 2 softmax; 1,092 parameters. Class 0 = open, 1 = closed, as in the CSV.
-
-The model file is a torch ``state_dict`` (loaded with ``weights_only=True``) beside a JSON
-of its training metadata (same stem, ``.json``). torch in ``no_grad`` and eval mode is the
-reference; the numpy pass runs the very same weights without torch's per-call overhead
-(a few microseconds per sample instead of tens), and a test checks that they agree.
+The paper's network (Padrao et al.): 42 inputs, Dropout 0.2, Dense 20 ReLU, Dropout 0.4,
+Dense 10 ReLU, Dense 2 softmax; 1,092 parameters. Class 0 = open, 1 = closed, as in the
+CSV. Training (train.py, with torch in gesture_torch.py) writes the weights as a plain
+``.npz`` (``layer<i>.weight`` of shape (out, in) and ``layer<i>.bias``, no pickles) beside a
+JSON of the training metadata (same stem, ``.json``). This module imports numpy only, so
+the gesture node and the offline runner start without torch; dropout is the identity at
+inference, so the forward pass is three affine maps with ReLU in between.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from pathlib import Path
 from typing import Any
+import zipfile
+import zlib
 
 import numpy as np
-import torch
-from torch import nn
 
 from rov_teleop_perception.preprocess import NUM_FEATURES, preprocess_landmarks, validate_features
 
 CLASS_NAMES = ('open', 'closed')
 OPEN, CLOSED = 0, 1
 MODELS_DIR = Path(__file__).resolve().parent / 'models'
-DEFAULT_MODEL_PATH = MODELS_DIR / 'gesture_mlp.pt'
+DEFAULT_MODEL_PATH = MODELS_DIR / 'gesture_mlp.npz'
+# The paper's layer sizes: input, hidden..., output.
+PAPER_LAYERS = (NUM_FEATURES, 20, 10, 2)
 
 
-class GestureMLP(nn.Module):
-    """The paper's network; forward returns logits (softmax belongs to the loss/inference)."""
-
-    def __init__(self, dropout_in: float = 0.2, dropout_hidden: float = 0.4) -> None:
-        super().__init__()
-        self.net = nn.Sequential(
-            nn.Dropout(dropout_in),
-            nn.Linear(NUM_FEATURES, 20),
-            nn.ReLU(),
-            nn.Dropout(dropout_hidden),
-            nn.Linear(20, 10),
-            nn.ReLU(),
-            nn.Linear(10, 2),
-        )
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x)
-
-
-def count_parameters(model: nn.Module) -> int:
-    """Count the trainable parameters (1,092 for GestureMLP)."""
-    return sum(p.numel() for p in model.parameters() if p.requires_grad)
+class ModelError(ValueError):
+    """A model file that cannot be used: missing, not an .npz of weights, wrong shapes."""
 
 
 def metadata_path(model_path: str | Path) -> Path:
@@ -56,61 +39,130 @@ def metadata_path(model_path: str | Path) -> Path:
     return Path(model_path).with_suffix('.json')
 
 
-class GestureClassifier:
-    """A trained GestureMLP in eval mode, with torch and numpy inference."""
+def _check_layers(layers: list[tuple[np.ndarray, np.ndarray]]) -> str | None:
+    """Why these (weight (out, in), bias (out,)) layers are not a 42 -> ... -> 2 MLP."""
+    if not layers:
+        return 'no layers'
+    fan_in = NUM_FEATURES
+    for i, (weight, bias) in enumerate(layers):
+        if weight.ndim != 2 or weight.shape[1] != fan_in:
+            return f'layer {i} weight has shape {weight.shape}, expected (n, {fan_in})'
+        if bias.shape != (weight.shape[0],):
+            return f'layer {i} bias has shape {bias.shape}, expected ({weight.shape[0]},)'
+        if not (np.all(np.isfinite(weight)) and np.all(np.isfinite(bias))):
+            return f'layer {i} holds NaN or inf'
+        fan_in = weight.shape[0]
+    if fan_in != len(CLASS_NAMES):
+        return f'the last layer has {fan_in} outputs, expected {len(CLASS_NAMES)}'
+    return None
 
-    def __init__(self, model: GestureMLP, metadata: dict[str, Any] | None = None,
-                 path: Path | None = None) -> None:
-        self.model = model.eval()
+
+class GestureClassifier:
+    """A trained MLP (ReLU hidden layers, softmax output) as float64 numpy arrays."""
+
+    def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]],
+                 metadata: dict[str, Any] | None = None, path: Path | None = None) -> None:
+        layers = [(np.asarray(w, dtype=np.float64), np.asarray(b, dtype=np.float64))
+                  for w, b in layers]
+        reason = _check_layers(layers)
+        if reason:
+            raise ModelError(f'not a gesture model: {reason}')
+        self.layers = layers
         self.metadata = dict(metadata or {})
         self.path = path
-        self._refresh_numpy()
-
-    def _refresh_numpy(self) -> None:
-        linears = [m for m in self.model.net if isinstance(m, nn.Linear)]
-        # Transposed, contiguous float64 copies: x @ W + b with no per-call conversion.
-        self._weights = [np.ascontiguousarray(m.weight.detach().numpy().T, dtype=np.float64)
-                         for m in linears]
-        self._biases = [m.bias.detach().numpy().astype(np.float64) for m in linears]
+        # Transposed, contiguous copies: x @ W + b with no per-call conversion.
+        self._weights = [np.ascontiguousarray(w.T) for w, _ in layers]
+        self._biases = [b.copy() for _, b in layers]
         # Two-class softmax is a logistic of the logit difference, so the last layer folds
         # into one dot product for the single-sample path.
-        self._w_diff = np.ascontiguousarray(self._weights[2][:, 1] - self._weights[2][:, 0])
-        self._b_diff = float(self._biases[2][1] - self._biases[2][0])
+        self._w_diff = np.ascontiguousarray(self._weights[-1][:, 1] - self._weights[-1][:, 0])
+        self._b_diff = float(self._biases[-1][1] - self._biases[-1][0])
+
+    @property
+    def layer_sizes(self) -> tuple[int, ...]:
+        """(42, hidden..., 2); the paper's model is (42, 20, 10, 2)."""
+        return (NUM_FEATURES, *(w.shape[0] for w, _ in self.layers))
+
+    @property
+    def parameters(self) -> int:
+        """Number of weights and biases (1,092 for the paper's network)."""
+        return sum(w.size + b.size for w, b in self.layers)
+
+    def digest(self) -> str:
+        """SHA-256 over the weights as float32 (as trained) in layer order."""
+        h = hashlib.sha256()
+        for w, b in self.layers:
+            h.update(np.ascontiguousarray(w, dtype=np.float32).tobytes())
+            h.update(np.ascontiguousarray(b, dtype=np.float32).tobytes())
+        return h.hexdigest()
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> GestureClassifier:
-        """Load a model file (default: the one shipped in the package)."""
+        """Load an .npz model file (default: the one shipped in the package).
+
+        Raises FileNotFoundError for a missing file and ModelError (a ValueError) with one
+        line for anything else that is not a model (a torch file, garbage, wrong shapes,
+        a metadata JSON that does not parse).
+        """
         path = Path(path) if path is not None else DEFAULT_MODEL_PATH
         if not path.is_file():
             raise FileNotFoundError(f'gesture model file not found: {path}')
-        state = torch.load(path, map_location='cpu', weights_only=True)
-        model = GestureMLP()
-        model.load_state_dict(state)
+        try:
+            archive = np.load(path, allow_pickle=False)
+            if not isinstance(archive, np.lib.npyio.NpzFile):
+                raise ValueError('one bare array, not an .npz archive of layers')
+            with archive:
+                arrays = {name: archive[name] for name in archive.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            hint = (' (a torch .pt file: convert it with train_gesture --convert)'
+                    if path.suffix == '.pt' else '')
+            raise ModelError(f'{path}: not an .npz of gesture weights{hint}: '
+                             f'{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}'
+                             ) from None
+        layers = []
+        for i in range(len(arrays) // 2):
+            try:
+                layers.append((arrays[f'layer{i}.weight'], arrays[f'layer{i}.bias']))
+            except KeyError:
+                break
+        if 2 * len(layers) != len(arrays):
+            raise ModelError(f'{path}: not a gesture model: expected arrays layer<i>.weight '
+                             f'and layer<i>.bias, found {", ".join(sorted(arrays)) or "none"}')
+        metadata: dict[str, Any] = {}
         meta_file = metadata_path(path)
-        metadata = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
-        return cls(model, metadata, path)
+        if meta_file.is_file():
+            try:
+                metadata = json.loads(meta_file.read_text(encoding='utf-8'))
+            except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+                raise ModelError(f'{meta_file}: metadata is not JSON: {exc}') from None
+            if not isinstance(metadata, dict):
+                raise ModelError(f'{meta_file}: metadata is not a JSON object')
+        try:
+            return cls(layers, metadata, path)
+        except ModelError as exc:
+            raise ModelError(f'{path}: {exc}') from None
 
     def save(self, path: str | Path, metadata: dict[str, Any] | None = None) -> Path:
-        """Write the state_dict and its metadata JSON; returns the model path."""
+        """Write the weights (.npz, float32 as trained) and the metadata JSON; returns path."""
         path = Path(path)
+        if path.suffix != '.npz':
+            raise ModelError(f'{path}: a gesture model file must end in .npz')
         path.parent.mkdir(parents=True, exist_ok=True)
-        torch.save(self.model.state_dict(), path)
+        arrays = {}
+        for i, (w, b) in enumerate(self.layers):
+            arrays[f'layer{i}.weight'] = w.astype(np.float32)
+            arrays[f'layer{i}.bias'] = b.astype(np.float32)
+        with open(path, 'wb') as handle:
+            np.savez(handle, **arrays)
         if metadata is not None:
             self.metadata = dict(metadata)
         metadata_path(path).write_text(json.dumps(self.metadata, indent=2, sort_keys=True)
-                                       + '\n')
+                                       + '\n', encoding='utf-8')
+        self.path = path
         return path
 
-    def predict_proba_torch(self, batch: np.ndarray) -> np.ndarray:
-        """Run the torch reference: (N, 42) preprocessed -> (N, 2) [p_open, p_closed]."""
-        arr = validate_features(batch)
-        self.model.eval()
-        with torch.no_grad():
-            logits = self.model(torch.as_tensor(arr, dtype=torch.float32))
-            return torch.softmax(logits, dim=1).numpy().astype(np.float64)
-
     def predict_proba(self, batch: np.ndarray) -> np.ndarray:
-        """(N, 42) preprocessed -> (N, 2) [p_open, p_closed] (numpy pass, same weights)."""
+        """(N, 42) preprocessed -> (N, 2) [p_open, p_closed]."""
         arr = validate_features(batch)
         logits = self._logits(arr)
         logits -= logits.max(axis=1, keepdims=True)
@@ -118,18 +170,16 @@ class GestureClassifier:
         return exp / exp.sum(axis=1, keepdims=True)
 
     def _logits(self, arr: np.ndarray) -> np.ndarray:
-        w1, w2, w3 = self._weights
-        b1, b2, b3 = self._biases
-        h = np.maximum(arr @ w1 + b1, 0.0)
-        h = np.maximum(h @ w2 + b2, 0.0)
-        return h @ w3 + b3
+        h = arr
+        for w, b in zip(self._weights[:-1], self._biases[:-1], strict=True):
+            h = np.maximum(h @ w + b, 0.0)
+        return h @ self._weights[-1] + self._biases[-1]
 
     def p_open_features(self, features: np.ndarray) -> float:
         """Probability of 'open' for one already-validated (42,) input (the fast path)."""
-        w1, w2, _ = self._weights
-        b1, b2, _ = self._biases
-        h = np.maximum(features @ w1 + b1, 0.0)
-        h = np.maximum(h @ w2 + b2, 0.0)
+        h = features
+        for w, b in zip(self._weights[:-1], self._biases[:-1], strict=True):
+            h = np.maximum(h @ w + b, 0.0)
         diff = float(h @ self._w_diff) + self._b_diff
         if diff > 700.0:
             return 0.0
@@ -146,3 +196,8 @@ class GestureClassifier:
     def predict(self, batch: np.ndarray) -> np.ndarray:
         """(N, 42) preprocessed -> (N,) class indices (0 open, 1 closed)."""
         return np.argmax(self.predict_proba(batch), axis=1)
+
+    def predict_proba_torch(self, batch: np.ndarray) -> np.ndarray:
+        """The torch reference of predict_proba (imports torch; for tests and tools)."""
+        from rov_teleop_perception.gesture_torch import torch_proba
+        return torch_proba(self, batch)
