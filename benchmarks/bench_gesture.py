@@ -13,7 +13,6 @@ import argparse
 import os
 from pathlib import Path
 import subprocess
-import sys
 import tempfile
 import time
 import timeit
@@ -46,7 +45,7 @@ def startup_once(timeout: float = 60.0) -> dict[str, float]:
     from geometry_msgs.msg import PoseArray
     import rclpy
     from rclpy.qos import qos_profile_sensor_data
-    from rov_sim.chain import executable
+    from rov_common.processes import executable
     from sensor_msgs.msg import JointState
 
     node = rclpy.create_node('bench_gesture_startup')
@@ -111,8 +110,7 @@ def main() -> None:
     if args.startup:
         startup(args.startup)
         return
-    from rov_teleop_perception.datasets import (
-        integer_scales, read_keypoint_csv, row_to_pixels)
+    from rov_teleop_perception.datasets import integer_scales, read_keypoint_csv, row_to_pixels
     from rov_teleop_perception.gesture_model import GestureClassifier
     from rov_teleop_perception.openness import hand_openness
     from rov_teleop_perception.preprocess import preprocess_landmarks

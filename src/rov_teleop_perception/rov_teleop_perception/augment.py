@@ -93,7 +93,7 @@ STRENGTHS: dict[str, dict[str, Any]] = {
 
 def config_with(names: tuple[str, ...] | list[str], probability: float = 0.8
                 ) -> AugmentConfig:
-    """An AugmentConfig with the named augmentations on at their STRENGTHS."""
+    """Return an AugmentConfig with the named augmentations on at their STRENGTHS."""
     config = AugmentConfig(probability=probability)
     for name in names:
         if name not in STRENGTHS:

@@ -39,18 +39,18 @@ class KeypointDataset:
 
 
 def display_path(path: str | Path) -> str:
-    """A path fit for metadata: relative to the working directory, never this machine's.
+    """Return a path fit for metadata: relative to the working directory, never absolute.
 
     From the repository root the shared data reads ``../shared/data/keypoints/...``; a file
-    that lies far from the working directory is named by its file name alone (its
-    SHA-256 identifies it), so no absolute path of one machine lands in a model file.
+    further away than the working directory's parent is named by its file name alone (its
+    SHA-256 identifies it), so no path of one machine's layout lands in a model file.
     """
     path = Path(path)
     try:
-        rel = Path(os.path.relpath(path.resolve(), Path.cwd()))
+        rel = Path(os.path.relpath(os.path.abspath(path), os.getcwd()))
     except ValueError:
         return path.name
-    return path.name if rel.parts[:3] == ('..', '..', '..') else rel.as_posix()
+    return path.name if rel.parts[:2] == ('..', '..') else rel.as_posix()
 
 
 def file_sha256(path: str | Path) -> str:

@@ -1,10 +1,15 @@
-"""evaluate_gesture: score a gesture model file on keypoint CSVs.
+"""evaluate_gesture: score a gesture model file on keypoint CSVs, or the recipe by LORO.
 
 Prints accuracy, per-class precision and recall and the confusion matrix (rows = true
 class, columns = predicted), or the same as JSON with ``--json``. ``--split validation``
-scores only the held-out rows of the model's own training split, recomputed from the
-seed and fraction stored in the model metadata (or given with ``--seed`` and
-``--val-fraction``), so the held-out accuracy is reproducible from the model file alone.
+scores only the held-out rows of a model trained on a split (train_gesture
+--val-fraction), recomputed from the seed and fraction in its metadata.
+
+``--loro`` scores the training recipe instead of a model file: for each CSV (one per
+recording) it trains on all the others and scores the one left out, then trains on all of
+them and scores each; it prints the table and writes it as JSON (``--json-out``).
+``--ablation`` repeats that with each augmentation alone and each one left out.
+These two train (torch); scoring a model file needs numpy only.
 """
 from __future__ import annotations
 
@@ -83,12 +88,14 @@ def select_split(data: KeypointDataset, split: str, seed: int,
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='evaluate_gesture', description=__doc__.splitlines()[0],
-        epilog='Example: evaluate_gesture /work/shared/data/keypoints/'
-               'kazuhito00_open_close.csv --split validation')
+        epilog='Examples, from the repository root: evaluate_gesture '
+               '../shared/data/keypoints/huyg1108_open_close.csv; evaluate_gesture --loro '
+               '../shared/data/keypoints/{kazuhito00,huyg1108,bubupenguin}_open_close.csv')
     parser.add_argument('csv', nargs='+', type=Path,
-                        help='keypoint CSV files (class, 42 values), concatenated in order')
+                        help='keypoint CSV files (class, 42 values), concatenated in order; '
+                             'one per recording for --loro and --ablation')
     parser.add_argument('--model', type=Path, default=None,
-                        help='model file (.pt state_dict; default: the shipped model)')
+                        help='model file (.npz; default: the shipped model)')
     parser.add_argument('--split', choices=('all', 'validation', 'train'), default='all',
                         help='rows to score: all, or one side of the stratified split')
     parser.add_argument('--seed', type=int, default=None,
@@ -96,7 +103,76 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--val-fraction', type=float, default=None,
                         help='validation fraction (default: the one in the model metadata)')
     parser.add_argument('--json', action='store_true', help='print the metrics as JSON')
+    parser.add_argument('--loro', action='store_true',
+                        help='leave-one-recording-out scores of the training recipe')
+    parser.add_argument('--ablation', action='store_true',
+                        help='LORO for each augmentation alone and each one left out')
+    parser.add_argument('--epochs', type=int, default=None,
+                        help='training epochs for --loro (recipe: 400) / --ablation (200)')
+    parser.add_argument('--seeds', default='1,2',
+                        help='comma-separated seeds for --ablation (1,2); --loro uses the '
+                             'first')
+    parser.add_argument('--augment', default=None,
+                        help="augmentations for --loro (default: the recipe's)")
+    parser.add_argument('--hidden', default='20,10', help='hidden layers for --loro (20,10)')
+    parser.add_argument('--json-out', type=Path, default=None,
+                        help='JSON file for --loro / --ablation (gesture_loro.json, '
+                             'gesture_ablation.json)')
+    parser.add_argument('--no-progress', action='store_true', help='no tqdm progress bars')
     return parser
+
+
+def run_loro(args: argparse.Namespace) -> int:
+    """--loro and --ablation: train per fold, print the table, write the JSON."""
+    from dataclasses import replace
+
+    from rov_teleop_perception.augment import config_with
+    from rov_teleop_perception.loro import (
+        ablation,
+        format_ablation,
+        format_loro,
+        format_per_recording,
+        leave_one_recording_out,
+        score_each,
+    )
+    from rov_teleop_perception.train import merge, parse_list, train_model, TrainConfig
+    recordings = [load_keypoint_csvs([p]) for p in args.csv]
+    if len(recordings) < 2:
+        raise ValueError('--loro and --ablation need two or more CSV files (recordings)')
+    seeds = tuple(int(s) for s in parse_list(args.seeds))
+    if not seeds:
+        raise ValueError('--seeds needs at least one seed')
+    config = TrainConfig(seed=seeds[0], hidden=tuple(int(v) for v in parse_list(args.hidden)))
+    if args.augment is not None:
+        config = replace(config, augment=config_with(parse_list(args.augment)))
+    progress = not args.no_progress
+    if args.ablation:
+        config = replace(config, epochs=args.epochs or 200)
+        reason = config.validate()
+        if reason:
+            raise ValueError(reason)
+        result = ablation(recordings, config, seeds, progress=progress)
+        print(format_ablation(result))
+        out = args.json_out or Path('gesture_ablation.json')
+    else:
+        config = replace(config, epochs=args.epochs or config.epochs)
+        reason = config.validate()
+        if reason:
+            raise ValueError(reason)
+        result = leave_one_recording_out(recordings, config, progress=progress)
+        print(format_loro(result))
+        merged = merge(recordings)
+        every = train_model(merged.features, merged.labels, config, progress=progress,
+                            desc='all recordings').classifier
+        result['trained_on_all'] = score_each(every, recordings)
+        print('trained on every recording, scored on each:')
+        print(format_per_recording(result['trained_on_all']))
+        result.pop('table')
+        out = args.json_out or Path('gesture_loro.json')
+    result['csv'] = [s for r in recordings for s in r.sources]
+    out.write_text(json.dumps(result, indent=1) + '\n', encoding='utf-8')
+    print(f'wrote {out}')
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -104,12 +180,17 @@ def main(argv: list[str] | None = None) -> int:
         from rclpy.utilities import remove_ros_args
         argv = remove_ros_args(sys.argv)[1:]
     args = build_parser().parse_args(argv)
-    # torch is heavy: imported after argparse so that --help answers at once.
-    from rov_teleop_perception.gesture_model import GestureClassifier
+    if args.loro or args.ablation:
+        try:
+            return run_loro(args)
+        except (DatasetError, ValueError, OSError) as exc:
+            print(f'evaluate_gesture: error: {exc}', file=sys.stderr)
+            return 2
+    from rov_teleop_perception.gesture_model import GestureClassifier, ModelError
     try:
         clf = GestureClassifier.load(args.model)
         data = load_keypoint_csvs(args.csv)
-    except (FileNotFoundError, DatasetError, RuntimeError) as exc:
+    except (FileNotFoundError, DatasetError, ModelError) as exc:
         print(f'evaluate_gesture: error: {exc}', file=sys.stderr)
         return 2
     split_meta = clf.metadata.get('split', {})
@@ -118,8 +199,8 @@ def main(argv: list[str] | None = None) -> int:
                 else split_meta.get('val_fraction'))
     if args.split != 'all':
         if seed is None or fraction is None:
-            print('evaluate_gesture: error: the model metadata has no split; '
-                  'give --seed and --val-fraction', file=sys.stderr)
+            print('evaluate_gesture: error: the model was trained on every row (no split); '
+                  'give --seed and --val-fraction, or score other recordings', file=sys.stderr)
             return 2
         trained_on = [s.get('sha256') for s in clf.metadata.get('data', [])]
         given = [s['sha256'] for s in data.sources]

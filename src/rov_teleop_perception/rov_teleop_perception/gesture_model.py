@@ -198,6 +198,6 @@ class GestureClassifier:
         return np.argmax(self.predict_proba(batch), axis=1)
 
     def predict_proba_torch(self, batch: np.ndarray) -> np.ndarray:
-        """The torch reference of predict_proba (imports torch; for tests and tools)."""
+        """Run the torch reference of predict_proba (imports torch; tests and tools)."""
         from rov_teleop_perception.gesture_torch import torch_proba
         return torch_proba(self, batch)

@@ -11,22 +11,15 @@ from dataclasses import replace
 import gc
 import sys
 import time
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray
 import numpy as np
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
+from rov_common.params import NodeParameters, Param, ParameterError, run_node
+from rov_common.qos import SENSOR
 from sensor_msgs.msg import JointState
 
 from rov_teleop_perception.hysteresis import HandState, HandStateTracker, HysteresisConfig
@@ -35,14 +28,34 @@ from rov_teleop_perception.preprocess import LandmarkError, NUM_LANDMARKS
 
 # Live-changeable parameters that make up the HysteresisConfig.
 _HYSTERESIS_PARAMS = ('open_threshold', 'close_threshold', 'min_dwell_frames',
-                      'min_dwell_time', 'forget_after')
+                      'min_dwell_time', 'forget_after', 'openness_veto', 'veto_threshold')
+_D = HysteresisConfig()
+PARAMS = [
+    Param('model_path', '', 'gesture model file (.npz weights, JSON beside it); empty: the '
+          'shipped model', read_only=True),
+    Param('open_threshold', _D.open_threshold, 'P(open) at or above which a frame counts as '
+          'open; must be >= close_threshold', 'probability', 0.0, 1.0),
+    Param('close_threshold', _D.close_threshold, 'P(open) at or below which a frame counts '
+          'as closed', 'probability', 0.0, 1.0),
+    Param('min_dwell_frames', _D.min_dwell_frames, 'consecutive frames of new evidence '
+          'needed to switch open/closed', 'frames', 1, 100),
+    Param('min_dwell_time', _D.min_dwell_time, 'time (source stamps) the new evidence must '
+          'last to switch', 's', 0.0, 5.0),
+    Param('forget_after', _D.forget_after, 'time without a hand after which the debounced '
+          'state is forgotten', 's', 0.0, 10.0),
+    Param('openness_veto', _D.openness_veto, 'the geometric openness vetoes network '
+          'evidence that contradicts it (docs/gesture.md)'),
+    Param('veto_threshold', _D.veto_threshold, 'raw openness at or above which "closed" is '
+          'vetoed (at or below 1 - it, "open")', 'openness', 0.5, 1.0),
+    Param('openness_time_constant', 0.15, 'time constant of the first-order low-pass on '
+          'hand_openness; 0: raw', 's', 0.0, 5.0),
+    Param('diagnostics_period', 1.0, 'period of the /diagnostics status', 's', 0.1, 60.0,
+          read_only=True),
+]
 
 
-def _float_desc(description: str, low: float, high: float,
-                read_only: bool = False) -> ParameterDescriptor:
-    return ParameterDescriptor(
-        description=description, read_only=read_only,
-        floating_point_range=[FloatingPointRange(from_value=low, to_value=high, step=0.0)])
+def _thresholds_in_order(values: dict[str, Any]) -> str | None:
+    return replace(HysteresisConfig(), **{k: values[k] for k in _HYSTERESIS_PARAMS}).validate()
 
 
 class GestureNode(Node):
@@ -50,79 +63,44 @@ class GestureNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('gesture_node', **kwargs)
-        defaults = HysteresisConfig()
-        self.declare_parameter('model_path', '', ParameterDescriptor(
-            description='gesture model file (.pt state_dict); empty: the shipped model',
-            read_only=True))
-        self.declare_parameter('open_threshold', defaults.open_threshold, _float_desc(
-            'P(open) at or above which a frame counts as open (probability, 0..1); '
-            'must be >= close_threshold', 0.0, 1.0))
-        self.declare_parameter('close_threshold', defaults.close_threshold, _float_desc(
-            'P(open) at or below which a frame counts as closed (probability, 0..1)',
-            0.0, 1.0))
-        self.declare_parameter('min_dwell_frames', defaults.min_dwell_frames,
-                               ParameterDescriptor(
-                                   description='consecutive frames (count) of new evidence '
-                                               'needed to switch open/closed',
-                                   integer_range=[IntegerRange(from_value=1, to_value=100,
-                                                               step=1)]))
-        self.declare_parameter('min_dwell_time', defaults.min_dwell_time, _float_desc(
-            'seconds (source stamps) the new evidence must last to switch', 0.0, 5.0))
-        self.declare_parameter('forget_after', defaults.forget_after, _float_desc(
-            'seconds without a hand after which the debounced state is forgotten', 0.0, 10.0))
-        self.declare_parameter('openness_time_constant', 0.15, _float_desc(
-            'time constant (s) of the first-order low-pass on hand_openness; 0: raw',
-            0.0, 5.0))
-        self.declare_parameter('diagnostics_period', 1.0, _float_desc(
-            'period (s) of the /diagnostics status', 0.1, 60.0, read_only=True))
+        self.params = NodeParameters(self, PARAMS, check=_thresholds_in_order,
+                                     on_change=self._after_set_parameters)
+        # numpy only: the weights are an .npz, so no torch at run time (docs/gesture.md).
+        from rov_teleop_perception.gesture_model import GestureClassifier, ModelError
+        model_path = self.params['model_path'] or None
+        try:
+            self.classifier = GestureClassifier.load(model_path)
+        except (FileNotFoundError, ModelError) as exc:
+            raise ParameterError(f'{self.get_name()}: invalid parameter model_path='
+                                 f'{model_path!r}: {exc}') from None
+        self.tracker = HandStateTracker(self._hysteresis_config(),
+                                        self.params['openness_time_constant'])
 
-        config = self._hysteresis_config({})
-        reason = config.validate()
-        if reason:
-            raise ValueError(f'gesture_node parameters: {reason}')
-        # torch loads in seconds: imported here, so that --help answers at once.
-        from rov_teleop_perception.gesture_model import GestureClassifier
-        model_path = self.get_parameter('model_path').value or None
-        self.classifier = GestureClassifier.load(model_path)
-        self.tracker = HandStateTracker(
-            config, self.get_parameter('openness_time_constant').value)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._after_set_parameters)
-
-        self.counts = {'messages': 0, 'hands': 0, 'no_hand': 0, 'invalid': 0}
+        self.counts = {'messages': 0, 'hands': 0, 'no_hand': 0, 'invalid': 0, 'vetoed': 0}
         self.last_invalid = ''
         self._invalid_at_last_diag = 0
         self._inference_s = 0.0
         self._last = HandState()
 
+        # Reliable: serves the mapping node's sensor-data subscription and a recorder alike.
         self.state_pub = self.create_publisher(JointState, 'hand/state', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(PoseArray, 'hand/landmarks', self._on_landmarks,
-                                 qos_profile_sensor_data)
-        self.create_timer(self.get_parameter('diagnostics_period').value,
-                          self._publish_diagnostics)
-        self.get_logger().info(f'gesture model {self.classifier.path} loaded')
+        self.create_subscription(PoseArray, 'hand/landmarks', self._on_landmarks, SENSOR)
+        self.create_timer(self.params['diagnostics_period'], self._publish_diagnostics)
+        self.get_logger().info(f'gesture model {self.classifier.path} loaded '
+                               f'({self.classifier.parameters} parameters)')
 
     # Parameters ------------------------------------------------------------------------
 
-    def _hysteresis_config(self, changes: dict) -> HysteresisConfig:
-        values = {name: changes.get(name, self.get_parameter(name).value)
-                  for name in _HYSTERESIS_PARAMS}
-        return replace(HysteresisConfig(), **values)
+    def _hysteresis_config(self) -> HysteresisConfig:
+        return replace(HysteresisConfig(),
+                       **{name: self.params[name] for name in _HYSTERESIS_PARAMS})
 
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        changes = {p.name: p.value for p in params}
-        reason = self._hysteresis_config(changes).validate()
-        if reason:
-            return SetParametersResult(successful=False, reason=reason)
-        return SetParametersResult(successful=True)
-
-    def _after_set_parameters(self, params: list[Parameter]) -> None:
-        names = {p.name for p in params}
-        if names & set(_HYSTERESIS_PARAMS):
-            self.tracker.debouncer.reconfigure(self._hysteresis_config({}))
-        if 'openness_time_constant' in names:
-            self.tracker.smoother.tau = self.get_parameter('openness_time_constant').value
+    def _after_set_parameters(self, changed: dict[str, Any]) -> None:
+        if set(changed) & set(_HYSTERESIS_PARAMS):
+            self.tracker.debouncer.reconfigure(self._hysteresis_config())
+        if 'openness_time_constant' in changed:
+            self.tracker.smoother.tau = self.params['openness_time_constant']
 
     # Landmarks -> state ----------------------------------------------------------------
 
@@ -147,6 +125,7 @@ class GestureNode(Node):
                 self._inference_s += time.perf_counter() - started
                 state = self.tracker.hand(p_open, openness, t)
                 self.counts['hands'] += 1
+                self.counts['vetoed'] += state.vetoed
             except LandmarkError as exc:
                 self._invalid(str(exc))
         if state is None:
@@ -187,35 +166,43 @@ class GestureNode(Node):
         self.diag_pub.publish(diag)
 
 
-def main(args: list[str] | None = None) -> int:
+class _Executor(SingleThreadedExecutor):
+    """SingleThreadedExecutor whose finaliser survives a Ctrl-C inside its constructor.
+
+    rclpy.spin builds its global executor on first use, right after 'model loaded'; a
+    Ctrl-C landing in that constructor left a half-built executor whose __del__ failed
+    with AttributeError '_sigint_gc'. The class default makes the finaliser a no-op then.
+    """
+
+    _sigint_gc = None
+
+
+def spin_safely(node: Node) -> None:
+    """Spin on an executor built here, so that Ctrl-C at any moment ends cleanly."""
+    executor = None
+    try:
+        executor = _Executor()
+        executor.add_node(node)
+        # The start-up heap (numpy, rclpy, message types) stays out of full GC passes,
+        # which would otherwise pause the node for milliseconds (docs/chain.md).
+        gc.collect()
+        gc.freeze()
+        executor.spin()
+    finally:
+        if executor is not None:
+            executor.shutdown()
+
+
+def main(args: list[str] | None = None) -> None:
     from rclpy.utilities import remove_ros_args
     argv = remove_ros_args(sys.argv if args is None else args)[1:]
     argparse.ArgumentParser(
         prog='gesture_node', description=__doc__.splitlines()[0],
-        epilog='Parameters (--ros-args -p name:=value): model_path, open_threshold, '
-               'close_threshold, min_dwell_frames, min_dwell_time, forget_after, '
-               'openness_time_constant, diagnostics_period; see docs/gesture.md.'
+        epilog='Parameters (--ros-args -p name:=value): '
+               + ', '.join(p.name for p in PARAMS) + '; see docs/gesture.md.'
     ).parse_args(argv)
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = GestureNode()
-        # torch leaves a large start-up heap; keep it out of full GC passes, which would
-        # otherwise pause the node for tens of milliseconds (docs/chain.md).
-        gc.collect()
-        gc.freeze()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, FileNotFoundError, ParameterException, RuntimeError) as exc:
-        print(f'gesture_node: error: {exc}', file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    run_node(GestureNode, args, spin=spin_safely)
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    main()

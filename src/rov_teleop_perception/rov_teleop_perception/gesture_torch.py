@@ -66,7 +66,7 @@ def to_module(clf: GestureClassifier) -> GestureMLP:
 
 
 def torch_proba(clf: GestureClassifier, batch: np.ndarray) -> np.ndarray:
-    """The torch reference: (N, 42) preprocessed -> (N, 2), no_grad and eval mode."""
+    """Run the torch reference: (N, 42) preprocessed -> (N, 2), no_grad, eval mode."""
     arr = validate_features(batch)
     model = to_module(clf)
     with torch.no_grad():
@@ -76,8 +76,9 @@ def torch_proba(clf: GestureClassifier, batch: np.ndarray) -> np.ndarray:
 
 def convert_state_dict(pt_path: str | Path, npz_path: str | Path) -> Path:
     """Convert an older torch state_dict model (.pt) and its JSON to the .npz format."""
-    from rov_teleop_perception.gesture_model import metadata_path, ModelError
     import json
+
+    from rov_teleop_perception.gesture_model import metadata_path, ModelError
     try:
         state = torch.load(pt_path, map_location='cpu', weights_only=True)
         weights = [k for k in state if k.endswith('.weight')]

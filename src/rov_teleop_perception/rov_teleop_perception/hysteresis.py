@@ -4,6 +4,12 @@ The gripper must not toggle on a flicker: the classifier's P(open) passes throug
 thresholds (a dead band between them holds the state) and a switch needs the new evidence
 to last a minimum number of consecutive frames and a minimum time. Times are the source
 stamps (seconds), so a replayed bag debounces exactly as the live run did.
+
+The network alone never flips the state against the hand's geometry: a frame where the
+network says closed while the raw geometric openness is at least ``veto_threshold`` (0.7),
+or says open while the openness is at most ``1 - veto_threshold``, is vetoed. A vetoed
+frame is no evidence at all: like a frame in the dead band, it neither counts toward a
+switch nor breaks a run of evidence, so the state holds (docs/gesture.md).
 """
 from __future__ import annotations
 
@@ -21,10 +27,13 @@ class HysteresisConfig:
     min_dwell_frames: int = 3  # consecutive frames of evidence needed to switch
     min_dwell_time: float = 0.0  # s the evidence must have lasted to switch
     forget_after: float = 0.5  # s without a hand after which the state is unknown again
+    openness_veto: bool = True  # the geometry may veto the network's evidence
+    veto_threshold: float = 0.7  # openness at or above it vetoes "closed" (<= 1 - it: "open")
 
     def validate(self) -> str | None:
         """Return why this configuration is unusable, or None."""
-        for name in ('open_threshold', 'close_threshold', 'min_dwell_time', 'forget_after'):
+        for name in ('open_threshold', 'close_threshold', 'min_dwell_time', 'forget_after',
+                     'veto_threshold'):
             if not math.isfinite(getattr(self, name)):
                 return f'{name} must be finite'
         if not 0.0 <= self.close_threshold <= self.open_threshold <= 1.0:
@@ -34,6 +43,8 @@ class HysteresisConfig:
             return 'min_dwell_frames must be >= 1'
         if self.min_dwell_time < 0.0 or self.forget_after < 0.0:
             return 'min_dwell_time and forget_after must be >= 0'
+        if not 0.5 <= self.veto_threshold <= 1.0:
+            return f'veto_threshold must be in [0.5, 1], got {self.veto_threshold}'
         return None
 
 
@@ -54,6 +65,7 @@ class HandStateDebouncer:
 
     def reset(self) -> None:
         self.state: bool | None = None
+        self.vetoed = False  # the last frame's network evidence was vetoed
         self._candidate: bool | None = None
         self._candidate_frames = 0
         self._candidate_since = 0.0
@@ -66,22 +78,33 @@ class HandStateDebouncer:
             raise ValueError(reason)
         self.config = config
 
-    def _evidence(self, p_open: float) -> bool | None:
-        if p_open >= self.config.open_threshold:
-            return True
-        if p_open <= self.config.close_threshold:
-            return False
-        return None
+    def _evidence(self, p_open: float, openness: float | None) -> bool | None:
+        c = self.config
+        evidence = True if p_open >= c.open_threshold else (
+            False if p_open <= c.close_threshold else None)
+        self.vetoed = False
+        if evidence is not None and c.openness_veto and openness is not None:
+            against = openness >= c.veto_threshold if evidence is False \
+                else openness <= 1.0 - c.veto_threshold
+            if against:
+                self.vetoed = True
+                return None
+        return evidence
 
-    def update(self, p_open: float, t: float) -> bool | None:
-        """Feed one frame's P(open) at source time t (s); returns the debounced state."""
+    def update(self, p_open: float, t: float, openness: float | None = None) -> bool | None:
+        """Feed one frame's P(open) (and raw openness) at source time t (s).
+
+        Returns the debounced state. Without an openness no veto applies.
+        """
         if not math.isfinite(p_open):
             raise ValueError(f'P(open) must be finite, got {p_open}')
+        if openness is not None and not math.isfinite(openness):
+            openness = None
         if self._last_time is not None and t < self._last_time:
             # Time went backwards (a bag looped): earlier evidence no longer means anything.
             self.reset()
         self._last_time = t
-        evidence = self._evidence(p_open)
+        evidence = self._evidence(p_open, openness)
         if evidence is None or evidence == self.state:
             # Inside the dead band, or confirming the state: no switch pending.
             if evidence == self.state:
@@ -116,6 +139,7 @@ class HandState:
     p_open: float | None = None
     is_open: bool | None = None  # debounced; None: no hand or not decided yet
     openness: float | None = None  # smoothed, 0 fist .. 1 open
+    vetoed: bool = False  # this frame's network evidence contradicted the geometry
 
     @property
     def seen(self) -> bool:
@@ -146,8 +170,9 @@ class HandStateTracker:
 
     def hand(self, p_open: float, openness: float, t: float) -> HandState:
         """Take a hand seen at source time t (s) with P(open) and raw openness."""
-        is_open = self.debouncer.update(p_open, t)
-        return HandState(p_open, is_open, self.smoother.update(openness, t))
+        is_open = self.debouncer.update(p_open, t, openness)
+        return HandState(p_open, is_open, self.smoother.update(openness, t),
+                         self.debouncer.vetoed)
 
     def no_hand(self, t: float) -> HandState:
         """No (usable) hand at time t: the neutral state; smoothing starts afresh."""

@@ -21,7 +21,7 @@ from rov_teleop_perception.evaluate import compute_metrics
 
 
 def recording_name(data: KeypointDataset) -> str:
-    """The recording's name: its file name without the _open_close.csv suffix."""
+    """Name a recording: its file name without the _open_close.csv suffix."""
     name = Path(data.sources[0]['path']).name if data.sources else 'recording'
     for suffix in ('.csv', '_open_close'):
         name = name.removesuffix(suffix)
@@ -47,11 +47,15 @@ def leave_one_recording_out(recordings: list[KeypointDataset], config: Any,
     folds = []
     for i, held_out in enumerate(recordings):
         rest = merge([r for j, r in enumerate(recordings) if j != i])
-        result = train_model(rest.features, rest.labels, config, progress=progress,
-                             desc=f'LORO without {recording_name(held_out)}')
+        result = train_model(rest.features, rest.labels, config,
+                             validation=(held_out.features, held_out.labels),
+                             progress=progress, desc=f'LORO without {recording_name(held_out)}')
         fold = score_each(result.classifier, [held_out])[0]
         fold['train_rows'] = len(rest)
         fold['train_seconds'] = round(result.seconds, 2)
+        fold['curve'] = {'epochs': result.curve_epochs,
+                         'held_out_accuracy': [round(a, 5) for a in
+                                               result.validation_accuracy]}
         folds.append(fold)
     accuracies = [f['accuracy'] for f in folds]
     report = {'folds': folds, 'min_accuracy': min(accuracies),
@@ -136,8 +140,8 @@ def plot_training(png: Path, curves: dict[str, Any], loro: dict[str, Any] | None
     matplotlib.use('Agg')
     from matplotlib import pyplot as plt
 
-    fig, (ax_loss, ax_table) = plt.subplots(1, 2, figsize=(12, 4.5),
-                                            gridspec_kw={'width_ratios': [1.2, 1]})
+    fig, (ax_loss, ax_loro, ax_table) = plt.subplots(
+        1, 3, figsize=(16, 4.5), gridspec_kw={'width_ratios': [1.2, 1.2, 1]})
     ax_loss.plot(curves['epochs'], curves['loss'], color='tab:blue', lw=1)
     ax_loss.set_xlabel('epoch')
     ax_loss.set_ylabel('training loss (cross-entropy)', color='tab:blue')
@@ -147,6 +151,18 @@ def plot_training(png: Path, curves: dict[str, Any], loro: dict[str, Any] | None
     ax_acc.set_ylabel('accuracy on the training rows', color='tab:green')
     ax_acc.set_ylim(0.9, 1.0)
     ax_loss.set_title('final model, every row')
+    for fold in (loro or {}).get('folds', []):
+        curve = fold.get('curve') or {}
+        if curve.get('held_out_accuracy'):
+            ax_loro.plot(curve['epochs'], curve['held_out_accuracy'], lw=1,
+                         label=fold['recording'])
+    ax_loro.set_xlabel('epoch')
+    ax_loro.set_ylabel('accuracy on the recording left out')
+    ax_loro.set_ylim(0.9, 1.0)
+    ax_loro.axhline(0.99, color='grey', lw=0.8, ls='--')
+    ax_loro.set_title('leave-one-recording-out folds')
+    if loro:
+        ax_loro.legend(loc='lower right', fontsize=8)
     ax_table.axis('off')
     cells = []
     by_name = {s['recording']: s for s in per_recording}

@@ -7,10 +7,11 @@ it works on raw pixels and on the preprocessed CSV rows alike. The thumb is left
 the image plane it moves little between a fist and an open hand (on the real keypoints
 its ratio overlaps between the classes), and it would only add noise.
 
-Calibrated on the real keypoints (/work/shared/data/keypoints, 3,094 rows): the median
-ratio of the fists is 0.85 and that of the open hands 2.05 (5th-95th percentiles
-0.47-1.25 and 1.70-2.76, no overlap). Those medians map to 0 and 1, linearly in between,
-clipped to [0, 1]. Only x and y are used, since the calibration data has no z.
+Calibrated on the real keypoints (../shared/data/keypoints/kazuhito00_open_close.csv,
+3,094 rows): the median ratio of the fists is 0.85 and that of the open hands 2.05
+(5th-95th percentiles 0.47-1.25 and 1.70-2.76, no overlap). Those medians map to 0 and
+1, linearly in between, clipped to [0, 1]. Only x and y are used, since the calibration
+data has no z.
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Hand landmarks in pixels -> the 42 classifier inputs, made as the training data was made.
 
-The real keypoints (``/work/shared/data/README.md``) were produced by the recording app as:
+The real keypoints (``../shared/data/README.md``) were produced by the recording app as:
 
 1. mirror the frame, run MediaPipe Hands;
 2. ``x = min(int(lm.x * W), W - 1)``, the same for y (pixel, truncated to an integer);

@@ -1,7 +1,7 @@
 """record_landmarks: labelled hand samples in the training CSV format, for your own hands.
 
 Rows are `class, x0, y0, ..., x20, y20` (class 0 open, 1 closed; 42 values made as in
-/work/shared/data/README.md by preprocess_landmarks), appended to the output file.
+../shared/data/README.md by preprocess_landmarks), appended to the output file.
 Sources: camera:N, a video file, a folder of images (MediaPipe runs here), or a rosbag2
 folder/file (sqlite3 or mcap) whose hand/landmarks PoseArray messages are read directly.
 """

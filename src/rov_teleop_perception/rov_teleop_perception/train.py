@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from datetime import datetime, UTC
 from pathlib import Path
 import sys
@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from rov_teleop_perception.augment import AugmentConfig, augment_rows, config_with
+from rov_teleop_perception.augment import augment_rows, AugmentConfig, config_with
 from rov_teleop_perception.datasets import (
     DatasetError,
     KeypointDataset,
@@ -202,7 +202,7 @@ def train_final(recordings: list[KeypointDataset], config: TrainConfig,
                 progress: bool = True, with_loro: bool = True,
                 report: Callable[[str], None] = print) -> tuple[Any, dict[str, Any],
                                                                   dict[str, Any]]:
-    """The leave-one-recording-out folds, then the model on every row, scored per file.
+    """Run the leave-one-recording-out folds, then train on every row and score each file.
 
     Returns (classifier, metadata, curves) where curves holds the final run's loss and
     accuracy per epoch for the PNG.
@@ -262,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='comma-separated augmentations among mirror, rotation, aspect, '
                              f'scale, jitter; "none" for none ({",".join(RECIPE_AUGMENTATIONS)})')
     parser.add_argument('--hidden', default='20,10',
-                        help='hidden layer sizes (20,10: the paper\'s 1,092-parameter net)')
+                        help="hidden layer sizes (20,10: the paper's 1,092-parameter net)")
     parser.add_argument('--val-fraction', type=float, default=None,
                         help='train on a stratified split of the rows instead and report its '
                              'held-out part (the older single-split figure); no LORO table')

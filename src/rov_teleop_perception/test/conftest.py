@@ -5,6 +5,7 @@ import pytest
 from rov_teleop_perception.datasets import read_keypoint_csv
 
 KEYPOINTS_CSV = 'keypoints/kazuhito00_open_close.csv'
+RECORDINGS = ('kazuhito00', 'huyg1108', 'bubupenguin')
 
 
 @functools.cache
@@ -16,3 +17,10 @@ def _read(path):
 def real_rows(shared_data):
     """(features, labels) of the real open/closed keypoints in ../shared/data."""
     return _read(shared_data / KEYPOINTS_CSV)
+
+
+@pytest.fixture
+def recordings(shared_data):
+    """{name: (features, labels)} of the three real recordings, in a fixed order."""
+    return {name: _read(shared_data / 'keypoints' / f'{name}_open_close.csv')
+            for name in RECORDINGS}

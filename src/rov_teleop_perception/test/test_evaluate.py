@@ -1,14 +1,20 @@
-"""evaluate_gesture: the shipped model on the held-out real keypoints, as a real process."""
+"""evaluate_gesture as a real process: per-recording scores, the LORO report, bad input."""
 import json
 
 import numpy as np
 import pytest
 from rov_teleop_perception.evaluate import compute_metrics, confusion_matrix, format_metrics
 
-CSV = 'keypoints/kazuhito00_open_close.csv'
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(300)]
+
+NAMES = ('kazuhito00', 'huyg1108', 'bubupenguin')
 
 
-def run_to_end(proc, timeout=120.0) -> str:
+def csv(shared_data, name):
+    return str(shared_data / 'keypoints' / f'{name}_open_close.csv')
+
+
+def run_to_end(proc, timeout=240.0) -> str:
     proc.proc.wait(timeout)
     return proc.output()
 
@@ -19,32 +25,60 @@ def json_block(text: str) -> dict:
     return json.loads(text[start:end])
 
 
-def test_shipped_model_reaches_the_papers_accuracy_on_held_out_rows(shared_data, ros_process):
-    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', str(shared_data / CSV),
-                       '--split', 'validation', '--json')
-    out = run_to_end(proc)
-    assert proc.proc.returncode == 0, out
-    metrics = json_block(out)
-    assert metrics['split'] == 'validation' and metrics['seed'] == 42
-    assert metrics['samples'] == 773
-    assert metrics['accuracy'] >= 0.981
-    matrix = np.array(metrics['confusion_matrix'])
-    assert matrix.sum() == 773
-    assert matrix.trace() / 773 == pytest.approx(metrics['accuracy'])
-    for name in ('open', 'closed'):
-        assert metrics['per_class'][name]['precision'] > 0.95
-        assert metrics['per_class'][name]['recall'] > 0.95
-    print(f"held-out accuracy {metrics['accuracy']:.4f}")
+def test_shipped_model_on_each_recording(shared_data, ros_process):
+    for name in NAMES:
+        proc = ros_process('rov_teleop_perception', 'evaluate_gesture', csv(shared_data, name),
+                           '--json')
+        out = run_to_end(proc)
+        assert proc.proc.returncode == 0, out
+        metrics = json_block(out)
+        matrix = np.array(metrics['confusion_matrix'])
+        assert matrix.trace() / matrix.sum() == pytest.approx(metrics['accuracy'])
+        print(f"{name}: accuracy {metrics['accuracy']:.4f}")
+        assert metrics['accuracy'] >= 0.99, name
+        assert metrics['csv'] == [csv(shared_data, name)]
 
 
-def test_text_report_and_explicit_split(shared_data, ros_process):
-    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', str(shared_data / CSV),
+def test_explicit_split_of_one_file(shared_data, ros_process):
+    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', csv(shared_data, NAMES[0]),
                        '--split', 'train', '--seed', '42', '--val-fraction', '0.25')
     out = run_to_end(proc)
     assert proc.proc.returncode == 0, out
-    assert 'samples: 2321' in out
-    assert 'accuracy: 0.9' in out
-    assert 'confusion matrix (rows true, columns predicted):' in out
+    assert 'samples: 2321' in out and 'confusion matrix (rows true, columns predicted):' in out
+    # The shipped model trained on every row: no split of its own to rebuild.
+    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', csv(shared_data, NAMES[1]),
+                       '--split', 'validation')
+    assert run_to_end(proc) and proc.proc.returncode == 2
+    assert 'no split' in proc.output()
+
+
+def test_loro_report_prints_the_table_and_writes_json(shared_data, ros_process, tmp_path):
+    """A short LORO run (20 epochs): the report's shape, not the recipe's score."""
+    out_json = tmp_path / 'loro.json'
+    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', '--loro',
+                       *(csv(shared_data, n) for n in NAMES), '--epochs', '20',
+                       '--json-out', str(out_json), '--no-progress')
+    out = run_to_end(proc)
+    assert proc.proc.returncode == 0, out
+    assert 'leave-one-recording-out' in out and 'trained on every recording' in out
+    for name in NAMES:
+        assert name in out
+    report = json.loads(out_json.read_text())
+    assert [f['recording'] for f in report['folds']] == list(NAMES)
+    assert [f['samples'] for f in report['folds']] == [3094, 601, 657]
+    assert [f['train_rows'] for f in report['folds']] == [601 + 657, 3094 + 657, 3094 + 601]
+    assert report['min_accuracy'] == min(f['accuracy'] for f in report['folds'])
+    assert [s['recording'] for s in report['trained_on_all']] == list(NAMES)
+    assert report['recipe']['epochs'] == 20
+    assert all(0.5 < f['accuracy'] <= 1.0 for f in report['folds'])
+    assert len(report['folds'][0]['curve']['held_out_accuracy']) == 2
+
+
+def test_loro_needs_two_recordings(shared_data, ros_process):
+    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', '--loro',
+                       csv(shared_data, NAMES[1]))
+    assert run_to_end(proc) and proc.proc.returncode == 2
+    assert 'two or more CSV files' in proc.output()
 
 
 def test_bad_input_exits_with_a_message(tmp_path, ros_process):
@@ -56,6 +90,30 @@ def test_bad_input_exits_with_a_message(tmp_path, ros_process):
     assert 'bad.csv:1: expected 43 values' in out
 
 
+def test_garbage_model_file_gives_one_line(tmp_path, ros_process):
+    ok = tmp_path / 'ok.csv'
+    ok.write_text('0' + ',0.5' * 42 + '\n')
+    for name, content in (('garbage.npz', b'\x00garbage' * 50), ('old.pt', b'PK\x03\x04xx')):
+        model = tmp_path / name
+        model.write_bytes(content)
+        proc = ros_process('rov_teleop_perception', 'evaluate_gesture', str(ok),
+                           '--model', str(model))
+        out = run_to_end(proc)
+        assert proc.proc.returncode == 2, out
+        lines = [line for line in out.splitlines() if line.strip()]
+        assert len(lines) == 1 and lines[0].startswith('evaluate_gesture: error:'), out
+        assert 'Traceback' not in out and name in out
+
+
+def test_help_names_no_absolute_path(ros_process):
+    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', '--help')
+    out = run_to_end(proc)
+    assert proc.proc.returncode == 0
+    assert '--loro' in out and '../shared/data/keypoints/' in out
+    assert '/work/' not in out and '/root/' not in out
+
+
+@pytest.mark.unit
 def test_metrics():
     labels = np.array([0, 0, 0, 1, 1, 1, 1])
     predicted = np.array([0, 0, 1, 1, 1, 1, 0])

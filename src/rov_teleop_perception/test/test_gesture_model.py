@@ -1,23 +1,30 @@
-"""The paper's network, the shipped model, torch/numpy agreement."""
+"""The paper's network, the shipped .npz model, torch/numpy agreement, bad model files."""
 import json
+import subprocess
+import sys
+import zipfile
 
 import numpy as np
 import pytest
-from rov_teleop_perception.datasets import (
-    integer_scales,
-    row_to_pixels,
-    stratified_split,
-)
+from rov_teleop_perception.datasets import integer_scales, row_to_pixels
 from rov_teleop_perception.gesture_model import (
-    count_parameters,
     DEFAULT_MODEL_PATH,
     GestureClassifier,
-    GestureMLP,
     metadata_path,
+    ModelError,
+)
+from rov_teleop_perception.gesture_torch import (
+    convert_state_dict,
+    count_parameters,
+    GestureMLP,
+    to_classifier,
+    to_module,
 )
 from rov_teleop_perception.preprocess import LandmarkError
 import torch
 from torch import nn
+
+pytestmark = [pytest.mark.unit, pytest.mark.timeout(120)]
 
 
 @pytest.fixture(scope='module')
@@ -37,14 +44,30 @@ def test_architecture_is_the_papers():
         == [(42, 20), (20, 10), (10, 2)]
 
 
-def test_shipped_model_is_a_plain_state_dict(clf):
-    state = torch.load(DEFAULT_MODEL_PATH, map_location='cpu', weights_only=True)
-    assert set(state) == set(GestureMLP().state_dict())
+def test_shipped_model_is_the_papers_network_as_plain_arrays(clf):
+    with np.load(DEFAULT_MODEL_PATH, allow_pickle=False) as archive:
+        shapes = {name: archive[name].shape for name in archive.files}
+    assert shapes == {'layer0.weight': (20, 42), 'layer0.bias': (20,),
+                      'layer1.weight': (10, 20), 'layer1.bias': (10,),
+                      'layer2.weight': (2, 10), 'layer2.bias': (2,)}
+    assert clf.parameters == 1092 and clf.layer_sizes == (42, 20, 10, 2)
     meta = json.loads(metadata_path(DEFAULT_MODEL_PATH).read_text())
-    assert meta['parameters'] == 1092
-    assert meta['split']['method'] == 'stratified'
     assert clf.metadata == meta
-    assert not clf.model.training
+    assert meta['parameters'] == 1092
+    assert meta['weights_sha256'] == clf.digest()
+    # Trained on the three recordings, named relative to the repository.
+    assert [s['path'] for s in meta['data']] == [
+        f'../shared/data/keypoints/{n}_open_close.csv'
+        for n in ('kazuhito00', 'huyg1108', 'bubupenguin')]
+    text = metadata_path(DEFAULT_MODEL_PATH).read_text()
+    assert '/work/' not in text and '/root/' not in text
+
+
+def test_shipped_model_on_each_recording(clf, recordings):
+    for name, (features, labels) in recordings.items():
+        accuracy = float(np.mean(clf.predict(features) == labels))
+        print(f'{name}: {accuracy:.4f}')
+        assert accuracy >= 0.99, name
 
 
 def test_numpy_pass_agrees_with_torch(clf, real_rows):
@@ -59,26 +82,23 @@ def test_numpy_pass_agrees_with_torch(clf, real_rows):
     assert np.allclose(singles, reference[:300, 0], atol=1e-5)
 
 
-def test_inference_is_deterministic_in_eval_mode(clf, real_rows):
-    features, _ = real_rows
-    first = clf.predict_proba_torch(features[:50])
-    assert np.array_equal(first, clf.predict_proba_torch(features[:50]))
+def test_torch_module_round_trip(clf):
+    again = to_classifier(to_module(clf))
+    assert again.digest() == clf.digest()
 
 
-def test_predict_proba_open_on_pixels_of_held_out_rows(clf, real_rows):
+def test_predict_proba_open_on_pixels_of_real_rows(clf, real_rows):
     features, labels = real_rows
-    split = clf.metadata['split']
-    _, val_idx = stratified_split(labels, split['val_fraction'], split['seed'])
+    idx = np.arange(0, len(labels), 7)
     rng = np.random.default_rng(5)
-    scales = integer_scales(features[val_idx])
+    scales = integer_scales(features[idx])
     p_open = np.array([
         clf.predict_proba_open(
             row_to_pixels(features[i], scale=m, fraction=rng.uniform(0, 0.99, (21, 2))))
-        for i, m in zip(val_idx, scales, strict=True)])
-    accuracy = np.mean((p_open < 0.5).astype(int) == labels[val_idx])
-    assert accuracy >= 0.981
+        for i, m in zip(idx, scales, strict=True)])
+    assert np.mean((p_open < 0.5).astype(int) == labels[idx]) >= 0.99
     # Same rows through the batch API give the same probabilities.
-    assert np.allclose(p_open, clf.predict_proba(features[val_idx])[:, 0], atol=1e-12)
+    assert np.allclose(p_open, clf.predict_proba(features[idx])[:, 0], atol=1e-12)
 
 
 def test_bad_landmarks_never_get_a_prediction(clf):
@@ -94,12 +114,75 @@ def test_bad_landmarks_never_get_a_prediction(clf):
 
 def test_save_load_round_trip(tmp_path, clf, real_rows):
     features, _ = real_rows
-    path = GestureClassifier(clf.model).save(tmp_path / 'copy.pt', {'note': 'round trip'})
+    path = GestureClassifier(clf.layers).save(tmp_path / 'copy.npz', {'note': 'round trip'})
     again = GestureClassifier.load(path)
     assert again.metadata == {'note': 'round trip'}
+    assert again.digest() == clf.digest()
     assert np.array_equal(again.predict_proba(features[:20]), clf.predict_proba(features[:20]))
+    with pytest.raises(ModelError, match='.npz'):
+        clf.save(tmp_path / 'copy.pt')
 
 
 def test_missing_model_file(tmp_path):
     with pytest.raises(FileNotFoundError, match='not found'):
-        GestureClassifier.load(tmp_path / 'none.pt')
+        GestureClassifier.load(tmp_path / 'none.npz')
+
+
+def bad_model_files(tmp_path, clf):
+    """(path, what the one-line message must say) for files that are not a model."""
+    text = tmp_path / 'text.npz'
+    text.write_text('not a model\n')
+    noise = tmp_path / 'noise.npz'
+    noise.write_bytes(np.random.default_rng(1).bytes(4000))
+    pt = tmp_path / 'old.pt'
+    torch.save(to_module(clf).state_dict(), pt)
+    bare = tmp_path / 'bare.npy'
+    np.save(bare, np.zeros(3))
+    other = tmp_path / 'other.npz'
+    np.savez(other, weights=np.zeros((3, 3)))
+    shapes = tmp_path / 'shapes.npz'
+    np.savez(shapes, **{'layer0.weight': np.zeros((20, 41)), 'layer0.bias': np.zeros(20)})
+    cut = tmp_path / 'cut.npz'
+    cut.write_bytes(DEFAULT_MODEL_PATH.read_bytes()[:900])
+    meta = tmp_path / 'meta.npz'
+    meta.write_bytes(DEFAULT_MODEL_PATH.read_bytes())
+    meta.with_suffix('.json').write_text('{not json')
+    return [(text, 'not an .npz'), (noise, 'not an .npz'), (pt, 'train_gesture --convert'),
+            (bare, 'not an .npz'), (other, 'layer<i>.weight'), (shapes, 'expected (n, 42)'),
+            (cut, 'not an .npz'), (meta, 'not JSON')]
+
+
+def test_garbage_model_files_give_one_clear_error(tmp_path, clf):
+    for path, says in bad_model_files(tmp_path, clf):
+        with pytest.raises(ModelError) as info:
+            GestureClassifier.load(path)
+        message = str(info.value)
+        assert '\n' not in message and says in message and path.name in message, message
+
+
+def test_a_torch_model_converts_to_the_same_classifier(tmp_path, clf):
+    pt = tmp_path / 'old.pt'
+    torch.save(to_module(clf).state_dict(), pt)
+    pt.with_suffix('.json').write_text('{"note": "old"}')
+    converted = GestureClassifier.load(convert_state_dict(pt, tmp_path / 'new.npz'))
+    assert converted.digest() == clf.digest() and converted.metadata == {'note': 'old'}
+    assert zipfile.is_zipfile(tmp_path / 'new.npz')
+
+
+def test_run_time_path_does_not_import_torch():
+    """The node's and the offline runner's classifier path: numpy only."""
+    code = (
+        'import sys, numpy as np\n'
+        'from rov_teleop_perception.gesture_model import GestureClassifier\n'
+        'from rov_teleop_perception.openness import hand_openness\n'
+        'from rov_teleop_perception.hysteresis import HandStateTracker\n'
+        'import rov_teleop_perception.gesture_node, rov_teleop_perception.offline\n'
+        'clf = GestureClassifier.load()\n'
+        'px = np.random.default_rng(0).uniform(100, 300, (21, 2))\n'
+        'state = HandStateTracker().hand(clf.predict_proba_open(px), hand_openness(px), 0.0)\n'
+        'assert state.p_open is not None\n'
+        'print("torch" in sys.modules)\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=90)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == 'False'

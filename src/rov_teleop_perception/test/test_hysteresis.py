@@ -3,6 +3,7 @@ import math
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+import numpy as np
 import pytest
 from rov_teleop_perception.hysteresis import (
     HandState,
@@ -11,6 +12,8 @@ from rov_teleop_perception.hysteresis import (
     HysteresisConfig,
     LowPass,
 )
+
+pytestmark = [pytest.mark.unit, pytest.mark.timeout(60)]
 
 DT = 1.0 / 30.0
 
@@ -136,3 +139,62 @@ def test_tracker_named_values_and_no_hand():
     none = tracker.no_hand(2 * DT)
     assert none == HandState() and none.named_values() == ([], [])
     assert tracker.smoother.value is None
+
+
+def feed_fused(debouncer, pairs, t0=0.0):
+    return [debouncer.update(p, t0 + i * DT, o) for i, (p, o) in enumerate(pairs)]
+
+
+def test_network_alone_never_flips_against_the_geometry():
+    deb = HandStateDebouncer(HysteresisConfig(min_dwell_frames=3))
+    feed_fused(deb, [(0.95, 0.9)] * 4)
+    # The network says closed for 20 frames while the hand is geometrically open: held.
+    states = feed_fused(deb, [(0.02, 0.85)] * 20, t0=1.0)
+    assert states == [True] * 20 and deb.vetoed
+    # The same closed evidence with a closing geometry switches after the dwell.
+    assert feed_fused(deb, [(0.02, 0.1)] * 3, t0=2.0) == [True, True, False]
+    assert not deb.vetoed
+    # The reverse: network open, geometry a fist (openness <= 1 - 0.7): held closed.
+    assert set(feed_fused(deb, [(0.97, 0.2)] * 10, t0=3.0)) == {False}
+
+
+def test_a_vetoed_frame_neither_counts_nor_breaks_the_evidence_run():
+    deb = HandStateDebouncer(HysteresisConfig(min_dwell_frames=3))
+    feed_fused(deb, [(0.95, 0.9)] * 4)
+    states = feed_fused(deb, [(0.02, 0.1), (0.02, 0.9), (0.02, 0.1), (0.02, 0.1)], t0=1.0)
+    assert states == [True, True, True, False]
+
+
+def test_veto_threshold_and_switch_off():
+    pairs = [(0.02, 0.75)] * 5
+    strict = HandStateDebouncer(HysteresisConfig(min_dwell_frames=1, veto_threshold=0.8))
+    assert feed_fused(strict, pairs)[-1] is False      # 0.75 < 0.8: no veto
+    off = HandStateDebouncer(HysteresisConfig(min_dwell_frames=1, openness_veto=False))
+    assert feed_fused(off, [(0.02, 1.0)])[-1] is False
+    default = HandStateDebouncer(HysteresisConfig(min_dwell_frames=1))
+    assert feed_fused(default, pairs)[-1] is None       # vetoed from the first frame on
+    assert HysteresisConfig(veto_threshold=0.4).validate() is not None
+    # Without an openness (or a NaN one) nothing is vetoed.
+    assert HandStateDebouncer(HysteresisConfig(min_dwell_frames=1)).update(
+        0.02, 0.0, math.nan) is False
+
+
+def test_tracker_reports_the_veto():
+    tracker = HandStateTracker(HysteresisConfig(min_dwell_frames=1), tau=0.0)
+    assert tracker.hand(0.9, 0.95, 0.0).is_open is True
+    state = tracker.hand(0.05, 0.95, DT)
+    assert state.vetoed and state.is_open is True and state.openness == 0.95
+
+
+def test_veto_on_the_real_rows(real_rows):
+    """Where the trained network and the geometry disagree on real rows, and what holds."""
+    from rov_teleop_perception.gesture_model import GestureClassifier
+    from rov_teleop_perception.openness import openness_ratios, ratio_to_openness
+    features, labels = real_rows
+    p_open = GestureClassifier.load().predict_proba(features)[:, 0]
+    openness = ratio_to_openness(openness_ratios(features))
+    net_closed_geo_open = (p_open <= 0.3) & (openness >= 0.7)
+    net_open_geo_closed = (p_open >= 0.7) & (openness <= 0.3)
+    # Rare on rows the network was trained on, and a veto there is never worse than the
+    # network: it only withholds evidence.
+    assert np.mean(net_closed_geo_open | net_open_geo_closed) < 0.02

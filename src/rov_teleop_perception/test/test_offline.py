@@ -1,15 +1,22 @@
-"""perception_offline on folders of images, bad input, and the record format."""
+"""perception_offline on the labelled video, the photos, bad input, and the record format."""
+import io
 import json
+from pathlib import Path
 import shutil
 
 import numpy as np
 import pytest
 from rov_teleop_perception.hands import Hand, Perception
 from rov_teleop_perception.head_pose import camera_matrix, project_model, solve_head_pose
-from rov_teleop_perception.offline import frame_record
+from rov_teleop_perception.offline import check_labels, frame_record, read_labels, run
+
+pytestmark = pytest.mark.timeout(300)
 
 KEYS = {'index', 'name', 'stamp', 'hand_found', 'handedness', 'hand_score', 'label',
-        'probability', 'openness', 'face_found', 'head_yaw', 'head_pitch', 'head_roll'}
+        'probability', 'openness', 'hand_open', 'vetoed', 'face_found', 'head_yaw',
+        'head_pitch', 'head_roll'}
+LABELS = Path(__file__).resolve().parent / 'data' / 'coderenko007_hand_labels.csv'
+VIDEO = 'hand_videos/coderenko007_hand.mp4'
 
 
 class FixedClassifier:
@@ -23,6 +30,7 @@ class FixedClassifier:
         return self.p_open
 
 
+@pytest.mark.unit
 def test_frame_record_fields():
     k = camera_matrix(640, 480)
     head = solve_head_pose(project_model(0.2, -0.1, 0.05, np.array([0, 0, 0.6]), k), k)
@@ -41,6 +49,7 @@ def test_frame_record_fields():
     assert not empty['hand_found'] and empty['label'] is None and empty['head_yaw'] is None
 
 
+@pytest.mark.e2e
 @pytest.mark.shared_data
 def test_folder_of_photos(ros_process, shared_data, tmp_path):
     folder = tmp_path / 'photos'
@@ -63,6 +72,7 @@ def test_folder_of_photos(ros_process, shared_data, tmp_path):
     assert 'skipped 99_broken.jpg' in proc.output()
 
 
+@pytest.mark.e2e
 def test_bad_arguments(ros_process, tmp_path):
     proc = ros_process('rov_teleop_perception', 'perception_offline', str(tmp_path / 'x.mp4'))
     assert proc.proc.wait(timeout=60) == 1
@@ -74,3 +84,107 @@ def test_bad_arguments(ros_process, tmp_path):
     proc = ros_process('rov_teleop_perception', 'perception_offline', str(tmp_path))
     assert proc.proc.wait(timeout=60) == 1
     assert 'no images' in proc.output()
+
+
+def one_line(output: str) -> str:
+    lines = [line for line in output.splitlines() if line.strip()]
+    assert len(lines) == 1, output
+    assert 'Traceback' not in output
+    return lines[0]
+
+
+@pytest.mark.e2e
+def test_garbage_image_and_video_fail_with_one_line(ros_process, tmp_path):
+    noise = np.random.default_rng(3).bytes(5000)
+    for name in ('garbage.jpg', 'garbage.mp4'):
+        (tmp_path / name).write_bytes(noise)
+        proc = ros_process('rov_teleop_perception', 'perception_offline',
+                           str(tmp_path / name), '-o', str(tmp_path / 'out.jsonl'))
+        assert proc.proc.wait(timeout=60) == 1
+        line = one_line(proc.output())
+        assert line.startswith('perception_offline:') and 'garbage' in line, line
+        assert '0 frames' not in line
+
+
+@pytest.mark.e2e
+def test_garbage_model_fails_with_one_line(ros_process, tmp_path, shared_data):
+    model = tmp_path / 'garbage.npz'
+    model.write_bytes(b'garbage' * 100)
+    photo = sorted((shared_data / 'hand_images' / 'open').glob('*.jpg'))[0]
+    proc = ros_process('rov_teleop_perception', 'perception_offline', str(photo),
+                       '--model', str(model))
+    assert proc.proc.wait(timeout=60) == 1
+    line = one_line(proc.output())
+    assert 'cannot load the gesture model' in line and 'garbage.npz' in line
+
+
+@pytest.mark.e2e
+@pytest.mark.shared_data
+def test_single_image_is_named_by_its_file(ros_process, tmp_path, shared_data):
+    photo = sorted((shared_data / 'hand_images' / 'closed').glob('*.jpg'))[0]
+    out = tmp_path / 'one.jsonl'
+    proc = ros_process('rov_teleop_perception', 'perception_offline', str(photo),
+                       '--pad-fraction', '0.25', '--no-face', '-o', str(out))
+    assert proc.proc.wait(timeout=120) == 0, proc.output()
+    (rec,) = [json.loads(line) for line in out.read_text().splitlines()]
+    assert rec['name'] == photo.name and rec['index'] == 0
+    assert rec['hand_found'] and rec['hand_open'] is False
+    assert '1 frames, hand in 1' in proc.output()
+
+
+@pytest.mark.unit
+def test_check_labels_counts_no_hand_as_wrong_and_other_ends_a_run():
+    labels = {0: 'open', 1: 'open', 2: 'open', 3: 'other', 4: 'open', 5: 'closed'}
+    recs = [{'index': 0, 'hand_found': True, 'hand_open': True},
+            {'index': 1, 'hand_found': False, 'hand_open': None},
+            {'index': 2, 'hand_found': True, 'hand_open': False},
+            {'index': 3, 'hand_found': True, 'hand_open': False},
+            {'index': 4, 'hand_found': True, 'hand_open': None},
+            {'index': 5, 'hand_found': True, 'hand_open': False}]
+    result = check_labels(recs, labels)
+    assert (result['frames'], result['right']) == (5, 2)
+    assert result['wrong_frames'] == [1, 2, 4] and result['no_hand'] == [1]
+    assert result['longest_wrong_run'] == 2
+    labels_csv = read_labels(LABELS)
+    assert len(labels_csv) == 493 and set(labels_csv.values()) == {'open', 'closed', 'other'}
+
+
+@pytest.mark.unit
+@pytest.mark.shared_data
+@pytest.mark.timeout(600)
+def test_video_labelled_by_eye(shared_data):
+    """The decision the gripper sees, frame by frame, against the labels made by eye."""
+    from rov_teleop_perception.gesture_model import GestureClassifier
+    from rov_teleop_perception.hands import PerceptionConfig
+    labels = read_labels(LABELS)
+    records = list(run(str(shared_data / VIDEO), PerceptionConfig(enable_face=False),
+                       GestureClassifier.load(), io.StringIO()))
+    assert [r['index'] for r in records] == list(range(493))
+    result = check_labels(records, labels)
+    network = check_labels(records, labels, key='label')
+    print(f"hand_open right in {result['right']}/{result['frames']} labelled frames "
+          f"(network alone {network['right']}); wrong {result['wrong_frames']}; longest "
+          f"wrong run {result['longest_wrong_run']}; vetoed frames "
+          f"{sum(r['vetoed'] for r in records)}")
+    assert result['accuracy'] >= 0.97, result
+    assert result['longest_wrong_run'] <= 3, result
+
+
+@pytest.mark.unit
+@pytest.mark.shared_data
+@pytest.mark.timeout(300)
+def test_every_photo_right(shared_data):
+    """All 24 photos, each decided alone, with the runner's 25 % border padding."""
+    from rov_teleop_perception.gesture_model import GestureClassifier
+    from rov_teleop_perception.hands import PerceptionConfig
+    clf = GestureClassifier.load()
+    config = PerceptionConfig(enable_face=False, static_image_mode=True, pad_fraction=0.25)
+    wrong = []
+    count = 0
+    for label in ('open', 'closed'):
+        for rec in run(str(shared_data / 'hand_images' / label), config, clf, io.StringIO()):
+            count += 1
+            if rec['hand_open'] is not (label == 'open'):
+                wrong.append((label, rec['name'], rec['probability'], rec['openness']))
+    assert count == 24
+    assert not wrong, wrong
