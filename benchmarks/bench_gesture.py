@@ -127,7 +127,8 @@ def main() -> None:
     row = features[:1]
     batch = features[:1024]
     pixels = row_to_pixels(one, scale=int(integer_scales(one)[0]) or 200) + 0.5
-    model = clf.model.eval()
+    from rov_teleop_perception.gesture_torch import to_module
+    model = to_module(clf)
     tensor_one = torch.as_tensor(row, dtype=torch.float32)
     tensor_batch = torch.as_tensor(batch, dtype=torch.float32)
 
@@ -135,7 +136,9 @@ def main() -> None:
         with torch.no_grad():
             return torch.softmax(model(x), dim=1)
 
-    print(f'gesture classifier, 1,092 parameters; inputs: {source}')
+    print(f'gesture classifier {clf.layer_sizes}, {clf.parameters:,} parameters; '
+          f'inputs: {source}; load average '
+          f'{" ".join(f"{v:.2f}" for v in os.getloadavg())}')
     print(f'torch {torch.__version__}, 1 thread; median of 7 repeats, per sample')
     rows = [
         ('numpy, single sample  p_open_features(42,)', per_sample_us(
@@ -146,8 +149,6 @@ def main() -> None:
             lambda: clf.predict_proba(batch), len(batch), 200)),
         ('torch, single sample  no_grad forward', per_sample_us(
             lambda: torch_raw(tensor_one), 1, 3000)),
-        ('torch, single sample  predict_proba_torch', per_sample_us(
-            lambda: clf.predict_proba_torch(row), 1, 3000)),
         ('torch, batch of 1024  no_grad forward', per_sample_us(
             lambda: torch_raw(tensor_batch), len(batch), 200)),
         ('preprocess_landmarks (21, 2) px', per_sample_us(

@@ -39,7 +39,7 @@ class AugmentConfig:
     aspect: float = 0.0
     scale_px: tuple[float, float] | None = None
     jitter: float = 0.0
-    probability: float = 0.8
+    probability: float = 0.5
 
     def validate(self) -> str | None:
         """Return why this configuration is unusable, or None."""
@@ -91,7 +91,7 @@ STRENGTHS: dict[str, dict[str, Any]] = {
 }
 
 
-def config_with(names: tuple[str, ...] | list[str], probability: float = 0.8
+def config_with(names: tuple[str, ...] | list[str], probability: float = 0.5
                 ) -> AugmentConfig:
     """Return an AugmentConfig with the named augmentations on at their STRENGTHS."""
     config = AugmentConfig(probability=probability)

@@ -107,6 +107,8 @@ class GestureClassifier:
         path = Path(path) if path is not None else DEFAULT_MODEL_PATH
         if not path.is_file():
             raise FileNotFoundError(f'gesture model file not found: {path}')
+        hint = (' (a torch .pt file? convert it with train_gesture --convert)'
+                if path.suffix == '.pt' else '')
         try:
             archive = np.load(path, allow_pickle=False)
             if not isinstance(archive, np.lib.npyio.NpzFile):
@@ -114,8 +116,6 @@ class GestureClassifier:
             with archive:
                 arrays = {name: archive[name] for name in archive.files}
         except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
-            hint = (' (a torch .pt file: convert it with train_gesture --convert)'
-                    if path.suffix == '.pt' else '')
             raise ModelError(f'{path}: not an .npz of gesture weights{hint}: '
                              f'{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}'
                              ) from None
@@ -126,17 +126,19 @@ class GestureClassifier:
             except KeyError:
                 break
         if 2 * len(layers) != len(arrays):
-            raise ModelError(f'{path}: not a gesture model: expected arrays layer<i>.weight '
-                             f'and layer<i>.bias, found {", ".join(sorted(arrays)) or "none"}')
+            found = ', '.join(sorted(arrays)[:6]) or 'none'
+            raise ModelError(f'{path}: not a gesture model{hint}: expected arrays '
+                             f'layer<i>.weight and layer<i>.bias, found {found}')
         metadata: dict[str, Any] = {}
         meta_file = metadata_path(path)
         if meta_file.is_file():
             try:
                 metadata = json.loads(meta_file.read_text(encoding='utf-8'))
             except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-                raise ModelError(f'{meta_file}: metadata is not JSON: {exc}') from None
+                raise ModelError(f'{path}: its metadata {meta_file.name} is not JSON: {exc}'
+                                 ) from None
             if not isinstance(metadata, dict):
-                raise ModelError(f'{meta_file}: metadata is not a JSON object')
+                raise ModelError(f'{path}: its metadata {meta_file.name} is not a JSON object')
         try:
             return cls(layers, metadata, path)
         except ModelError as exc:

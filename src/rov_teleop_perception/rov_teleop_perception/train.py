@@ -33,7 +33,7 @@ from rov_teleop_perception.datasets import (
 from rov_teleop_perception.evaluate import compute_metrics, format_metrics
 
 # The augmentations the leave-one-recording-out ablation kept (docs/gesture.md).
-RECIPE_AUGMENTATIONS: tuple[str, ...] = ('mirror', 'rotation', 'scale')
+RECIPE_AUGMENTATIONS: tuple[str, ...] = ('mirror', 'rotation', 'jitter')
 EXAMPLE_CSVS = ' '.join(f'../shared/data/keypoints/{name}_open_close.csv'
                         for name in ('kazuhito00', 'huyg1108', 'bubupenguin'))
 SHIPPED_MODEL = 'src/rov_teleop_perception/rov_teleop_perception/models/gesture_mlp.npz'

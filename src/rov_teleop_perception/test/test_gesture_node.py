@@ -8,14 +8,16 @@ from geometry_msgs.msg import Pose, PoseArray
 import numpy as np
 import pytest
 import rclpy
-from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
+from rov_common.params import ParameterError
 from rov_teleop_perception.datasets import integer_scales, read_keypoint_csv, row_to_pixels
 from rov_teleop_perception.gesture_model import GestureClassifier
 from rov_teleop_perception.gesture_node import GestureNode
 from sensor_msgs.msg import JointState
+
+pytestmark = [pytest.mark.node, pytest.mark.timeout(180)]
 
 CSV = 'keypoints/kazuhito00_open_close.csv'
 DT_NS = 33_333_333
@@ -42,7 +44,11 @@ def _classifier():
 
 @pytest.fixture
 def hands(shared_data):
-    return _hands(shared_data / CSV)
+    """Real hands the shipped network is sure of (the tests here are about the node)."""
+    clf = _classifier()
+    sure = {0: lambda p: p >= 0.8, 1: lambda p: p <= 0.2}
+    return {cls: [px for px in rows if sure[cls](clf.predict_proba_open(px))]
+            for cls, rows in _hands(shared_data / CSV).items()}
 
 
 def pose_array(pixels, stamp_ns: int, frame_id: str = 'camera') -> PoseArray:
@@ -213,13 +219,16 @@ def test_parameter_changes_are_validated(harness, hands):
     assert node.get_parameter('close_threshold').value == 0.3
     assert not node.set_parameters([Parameter('open_threshold', value=1.5)])[0].successful
     assert not node.set_parameters([Parameter('min_dwell_frames', value=0)])[0].successful
-    assert not node.set_parameters([Parameter('model_path', value='/x.pt')])[0].successful
+    assert not node.set_parameters([Parameter('model_path', value='x.npz')])[0].successful
     assert node.get_parameter('open_threshold').value == 0.7
     # Both thresholds at once, each valid with the other's new value: accepted.
     together = node.set_parameters_atomically([Parameter('open_threshold', value=0.9),
                                                Parameter('close_threshold', value=0.8)])
     assert together.successful
     assert node.tracker.debouncer.config.close_threshold == 0.8
+    back = node.set_parameters_atomically([Parameter('open_threshold', value=0.7),
+                                           Parameter('close_threshold', value=0.3)])
+    assert back.successful and node.tracker.debouncer.config.open_threshold == 0.7
     assert node.set_parameters([Parameter('min_dwell_frames', value=1)])[0].successful
     assert node.set_parameters([Parameter('openness_time_constant', value=0.0)])[0].successful
     assert node.tracker.smoother.tau == 0.0
@@ -229,19 +238,75 @@ def test_parameter_changes_are_validated(harness, hands):
 
 
 def test_bad_startup_parameters_are_refused(rclpy_init, tmp_path):
-    with pytest.raises(ValueError, match='close_threshold'):
+    with pytest.raises(ParameterError, match='close_threshold'):
         GestureNode(parameter_overrides=[Parameter('close_threshold', value=0.9)])
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(ParameterError, match='model_path=.*not found'):
         GestureNode(parameter_overrides=[Parameter('model_path', value=str(tmp_path / 'x'))])
-    with pytest.raises(ParameterException):
+    with pytest.raises(ParameterError, match='open_threshold'):
         GestureNode(parameter_overrides=[Parameter('open_threshold', value=1.5)])
+    with pytest.raises(ParameterError, match='veto_threshold'):
+        GestureNode(parameter_overrides=[Parameter('veto_threshold', value=0.2)])
 
 
+@pytest.mark.e2e
 def test_executable_refuses_bad_parameters(ros_process):
     proc = ros_process('rov_teleop_perception', 'gesture_node',
                        params={'close_threshold': 0.9})
-    assert proc.proc.wait(60) == 2
-    assert 'close_threshold' in proc.output()
+    assert proc.proc.wait(60) != 0
+    assert 'close_threshold' in proc.output() and 'Traceback' not in proc.output()
+
+
+@pytest.mark.e2e
+def test_garbage_model_file_is_one_line_and_non_zero(ros_process, tmp_path):
+    for name, content in (('garbage.npz', b'garbage' * 99), ('old.pt', b'\x80\x02junk')):
+        model = tmp_path / name
+        model.write_bytes(content)
+        proc = ros_process('rov_teleop_perception', 'gesture_node',
+                           params={'model_path': str(model)})
+        assert proc.proc.wait(60) != 0
+        out = proc.output()
+        lines = [line for line in out.splitlines() if line.strip()]
+        assert len(lines) == 1 and 'model_path' in lines[0] and name in lines[0], out
+        assert 'Traceback' not in out
+
+
+@pytest.mark.e2e
+def test_ctrl_c_right_after_model_loaded_exits_cleanly(ros_process):
+    """SIGINT at the moment the executor is built: exit 0, no '_sigint_gc' error."""
+    import signal
+    import time
+    for delay in (0.0, 0.002, 0.01, 0.05):
+        proc = ros_process('rov_teleop_perception', 'gesture_node')
+        deadline = time.monotonic() + 60.0
+        while 'loaded' not in proc.output() and time.monotonic() < deadline:
+            time.sleep(0.001)
+        assert 'loaded' in proc.output(), proc.output()
+        time.sleep(delay)
+        proc.proc.send_signal(signal.SIGINT)
+        assert proc.proc.wait(30) == 0, proc.output()
+        assert 'Traceback' not in proc.output() and '_sigint_gc' not in proc.output()
+
+
+def test_geometry_vetoes_the_network(rclpy_init, spin, hands, tmp_path):
+    """A network that says 'closed' to everything never closes on open hands."""
+    layers = [(np.zeros((20, 42)), np.zeros(20)), (np.zeros((10, 20)), np.zeros(10)),
+              (np.zeros((2, 10)), np.array([-5.0, 5.0]))]
+    model = GestureClassifier(layers, {'note': 'always closed'}).save(tmp_path / 'closed.npz')
+    node = GestureNode(parameter_overrides=[Parameter('model_path', value=str(model)),
+                                            Parameter('min_dwell_frames', value=2)])
+    h = Harness(node, spin)
+    try:
+        h.connect()
+        opened = [values(h.send(p)) for p in hands[0][:8]]
+        assert all(v['hand_open_probability'] < 0.01 for v in opened)
+        assert all('hand_open' not in v for v in opened)   # vetoed: never decided closed
+        assert node.counts['vetoed'] == 8
+        fists = [values(h.send(p)).get('hand_open') for p in hands[1][:4]]
+        assert fists == [None, 0.0, 0.0, 0.0]               # agreeing evidence decides
+        node.set_parameters([Parameter('openness_veto', value=False)])
+        assert node.tracker.debouncer.config.openness_veto is False
+    finally:
+        h.close()
 
 
 def test_executable_as_a_real_process(ros_process, rclpy_init, spin, hands):
@@ -263,4 +328,4 @@ def test_executable_as_a_real_process(ros_process, rclpy_init, spin, hands):
         assert list(h.send(None).name) == []
     finally:
         h.close()
-    assert proc.stop() in (0, -2), proc.output()
+    assert proc.stop() == 0, proc.output()

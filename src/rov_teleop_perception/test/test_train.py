@@ -93,14 +93,13 @@ def test_split_mode_and_architecture_option(shared_data, tmp_path, capsys):
 
 
 def test_metadata_paths_are_relative_never_absolute(shared_data, tmp_path, monkeypatch):
-    monkeypatch.chdir(shared_data.parent.parent)
-    assert display_path(shared_data / CSV) == f'shared/data/{CSV}'
-    monkeypatch.chdir(shared_data.parent.parent / 'shared')
-    assert display_path(shared_data / CSV) == f'data/{CSV}'
-    monkeypatch.chdir(shared_data / 'keypoints')   # as ../shared/data from a repository
-    assert display_path(shared_data / 'README.md') == '../README.md'
+    data = shared_data.resolve()
+    monkeypatch.chdir(data.parent.parent)
+    assert display_path(data / CSV) == f'{data.parent.name}/data/{CSV}'
+    monkeypatch.chdir(data / 'keypoints')   # as ../shared/data from a repository
+    assert display_path(data / 'README.md') == '../README.md'
     monkeypatch.chdir(tmp_path)      # far away: the file name alone
-    assert display_path(shared_data / CSV) == 'kazuhito00_open_close.csv'
+    assert display_path(data / CSV) == 'kazuhito00_open_close.csv'
 
 
 def test_convert_an_older_torch_model(tmp_path, capsys):
