@@ -221,6 +221,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(args: list[str] | None = None) -> int:
+    import os
+    # FFmpeg's own messages about a file it cannot demux ("moov atom not found") carry no
+    # more than the one line below says; read when the first capture opens.
+    os.environ.setdefault('OPENCV_FFMPEG_LOGLEVEL', '-8')
     from rclpy.utilities import remove_ros_args
     argv = remove_ros_args(args if args is not None else sys.argv)[1:]
     opts = build_parser().parse_args(argv)
