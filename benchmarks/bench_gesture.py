@@ -7,12 +7,16 @@ gesture_node runs), the torch reference, and the whole per-frame work of the nod
 ``--startup [N]``: start the real gesture_node executable N times (3) and print, per run,
 the time from process start to its 'loaded' log line and to its first hand/state message
 (answering an empty hand/landmarks), and its resident memory (VmRSS, VmHWM from
-/proc/<pid>/status) once it answered.
+/proc/<pid>/status) once it answered. ``--compare-source DIR`` also starts, interleaved
+with those runs, the gesture_node of another checkout's package source (DIR holds the
+``rov_teleop_perception`` package, e.g. one taken with ``git archive``), so that two
+versions are timed under the same load.
 """
 import argparse
 import os
 from pathlib import Path
 import subprocess
+import sys
 import tempfile
 import time
 import timeit
@@ -40,7 +44,7 @@ def proc_memory_kb(pid: int) -> dict[str, int]:
     return out
 
 
-def startup_once(timeout: float = 60.0) -> dict[str, float]:
+def startup_once(timeout: float = 60.0, source: Path | None = None) -> dict[str, float]:
     """Start gesture_node, time 'loaded' and the first hand/state; read its memory."""
     from geometry_msgs.msg import PoseArray
     import rclpy
@@ -54,8 +58,12 @@ def startup_once(timeout: float = 60.0) -> dict[str, float]:
     pub = node.create_publisher(PoseArray, 'hand/landmarks', qos_profile_sensor_data)
     with tempfile.TemporaryFile() as log:
         started = time.monotonic()
-        proc = subprocess.Popen([executable('rov_teleop_perception', 'gesture_node')],
-                                stdout=log, stderr=subprocess.STDOUT)
+        argv = [executable('rov_teleop_perception', 'gesture_node')]
+        env = dict(os.environ)
+        if source is not None:
+            argv = [sys.executable, '-m', 'rov_teleop_perception.gesture_node']
+            env['PYTHONPATH'] = f'{source}{os.pathsep}{env.get("PYTHONPATH", "")}'
+        proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env)
         loaded = first = None
         memory: dict[str, int] = {}
         try:
@@ -81,22 +89,29 @@ def startup_once(timeout: float = 60.0) -> dict[str, float]:
             'rss_mb': memory.get('VmRSS', 0) / 1024, 'hwm_mb': memory.get('VmHWM', 0) / 1024}
 
 
-def startup(runs: int) -> None:
+def startup(runs: int, compare: Path | None = None) -> None:
     import rclpy
     rclpy.init()
+    versions = {'installed': None, **({f'source {compare}': compare} if compare else {})}
+    results: dict[str, list[dict[str, float]]] = {name: [] for name in versions}
     try:
-        results = [startup_once() for _ in range(runs)]
+        for _ in range(runs):
+            for name, source in versions.items():
+                results[name].append(startup_once(source=source))
     finally:
         rclpy.try_shutdown()
-    print(f'gesture_node start-up, {runs} runs (process start -> event; memory once it '
+    print(f'gesture_node start-up, {runs} runs each (process start -> event; memory once it '
           f'answered); load average {" ".join(f"{v:.2f}" for v in os.getloadavg())}')
-    print(f'  {"run":<5}{"loaded s":>10}{"first state s":>15}{"VmRSS MB":>10}{"VmHWM MB":>10}')
-    for i, r in enumerate(results, 1):
-        print(f'  {i:<5}{r["loaded_s"]:>10.2f}{r["first_state_s"]:>15.2f}{r["rss_mb"]:>10.1f}'
-              f'{r["hwm_mb"]:>10.1f}')
-    med = {k: float(np.median([r[k] for r in results])) for k in results[0]}
-    print(f'  {"med":<5}{med["loaded_s"]:>10.2f}{med["first_state_s"]:>15.2f}'
-          f'{med["rss_mb"]:>10.1f}{med["hwm_mb"]:>10.1f}')
+    for name, rows in results.items():
+        print(f'  {name}')
+        print(f'  {"run":<5}{"loaded s":>10}{"first state s":>15}{"VmRSS MB":>10}'
+              f'{"VmHWM MB":>10}')
+        for i, r in enumerate(rows, 1):
+            print(f'  {i:<5}{r["loaded_s"]:>10.2f}{r["first_state_s"]:>15.2f}'
+                  f'{r["rss_mb"]:>10.1f}{r["hwm_mb"]:>10.1f}')
+        med = {k: float(np.median([r[k] for r in rows])) for k in rows[0]}
+        print(f'  {"med":<5}{med["loaded_s"]:>10.2f}{med["first_state_s"]:>15.2f}'
+              f'{med["rss_mb"]:>10.1f}{med["hwm_mb"]:>10.1f}')
 
 
 def main() -> None:
@@ -106,9 +121,12 @@ def main() -> None:
     parser.add_argument('--model', type=Path, default=None, help='model file (shipped)')
     parser.add_argument('--startup', type=int, nargs='?', const=3, default=0, metavar='N',
                         help='measure the gesture_node start-up N times (3) instead')
+    parser.add_argument('--compare-source', type=Path, default=None, metavar='DIR',
+                        help='with --startup: also time the gesture_node of this package '
+                             'source folder, interleaved')
     args = parser.parse_args()
     if args.startup:
-        startup(args.startup)
+        startup(args.startup, args.compare_source)
         return
     from rov_teleop_perception.datasets import integer_scales, read_keypoint_csv, row_to_pixels
     from rov_teleop_perception.gesture_model import GestureClassifier
