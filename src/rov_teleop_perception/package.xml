@@ -8,23 +8,32 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rov_common</exec_depend>
   <!-- landmark node, offline runner, recorder -->
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
-  <!-- mediapipe 0.10.14 and rosbags come from PyPI (requirements.txt): no rosdep keys -->
+  <!-- mediapipe 0.10.14 and rosbags come from PyPI (requirements-ros.txt): no rosdep
+       keys, declared as pip_depend below -->
   <!-- gesture node, model and tools -->
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <!-- torch: training and evaluation tools only; the nodes load .npz weights with numpy -->
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-yaml</test_depend>
+  <test_depend>ament_index_python</test_depend>
+  <test_depend>builtin_interfaces</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
+    <pip_depend>mediapipe</pip_depend>
+    <pip_depend>rosbags</pip_depend>
   </export>
 </package>
