@@ -7,6 +7,7 @@
   <maintainer email="rov-teleop@example.com">ROV Teleop Team</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>rov_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
@@ -18,12 +19,14 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- torch has no rosdep key in the base rules: it comes from requirements.txt (pip). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
+    <!-- torch (map_solver, optimal_map) has no rosdep key: pip-installed from
+         requirements-ros.txt (torch==2.13.0, the CPU build). -->
+    <pip_depend>torch</pip_depend>
   </export>
 </package>
