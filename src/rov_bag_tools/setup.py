@@ -21,6 +21,7 @@ setup(
         'console_scripts': [
             'bag_record = rov_bag_tools.bag_record:main',
             'bag_play = rov_bag_tools.bag_play:main',
+            'bag_info = rov_bag_tools.bag_info:main',
         ],
     },
 )

@@ -3,6 +3,12 @@
 Like `ros2 bag play`: each topic is published with its recorded type and QoS, at the
 recorded pace times --rate, optionally from --start-offset, looped, remapped, filtered,
 with /clock for use_sim_time. Prints a summary; bad bags end with a named error (exit 2).
+
+Exit status: 0 when every message of the played topics went out (or the only losses are
+those of a damaged bag that --recover accepted, named with counts); 2 when nothing was
+played (bad bag, bad options, no topic whose type is installed); 3 when it played but
+not everything: topics skipped because their message type has no Python module here
+(choose the others with --topics to accept that), or the storage failed mid-way.
 """
 from __future__ import annotations
 
@@ -54,13 +60,24 @@ class PlayOptions:
 
 @dataclass
 class PlaySummary:
-    """What a whole replay (all loops) published."""
+    """What a whole replay (all loops) published, and what it could not."""
 
     counts: dict[str, int] = field(default_factory=dict)
     bag_seconds: float = 0.0
     wall_seconds: float = 0.0
     loops: int = 0
     stopped: bool = False
+    # topic -> (type, messages in the bag, why it was not played)
+    skipped: dict[str, tuple[str, int, str]] = field(default_factory=dict)
+    # topic -> messages the storage holds that the first pass did not publish
+    shortfall: dict[str, int] = field(default_factory=dict)
+    salvage: str = ''  # what --recover accepted as lost
+
+    @property
+    def complete(self) -> bool:
+        """Whether every message of the chosen topics was published (none skipped)."""
+        return not self.stopped and not self.shortfall and not any(
+            count for _, count, _ in self.skipped.values())
 
     @property
     def total(self) -> int:
@@ -76,6 +93,12 @@ class PlaySummary:
                  f', {self.loops} pass{"es" if self.loops != 1 else ""}'
                  f'{", stopped early" if self.stopped else ""})']
         lines += [f'  {topic}: {count}' for topic, count in sorted(self.counts.items())]
+        for topic, (msgtype, count, why) in sorted(self.skipped.items()):
+            lines.append(f'  {topic}: skipped {count} messages [{msgtype}]: {why}')
+        for topic, count in sorted(self.shortfall.items()):
+            lines.append(f'  {topic}: {count} messages of the storage were not published')
+        if self.salvage:
+            lines.append(f'  damaged bag, accepted with --recover: {self.salvage}')
         return '\n'.join(lines)
 
 
@@ -140,25 +163,29 @@ class BagPlayer(Node):
             self.topics = wanted
         else:
             self.topics = sorted(topics)
-        unknown = []
         self._bag_pubs = {}
         self._header_types = {}
         self._stamp_offset_ns = 0
+        # topic -> (type, count, reason): types without an importable Python class are
+        # not published (rclpy publishes raw CDR only through the type's own support).
+        self.skipped: dict[str, tuple[str, int, str]] = {}
         for name in self.topics:
             info = topics[name]
             try:
                 cls = import_message_type(info.msgtype)
             except BagError:
-                unknown.append(f'{info.msgtype} (topic {name})')
+                self.skipped[name] = (info.msgtype, info.count, _why_not(reader, info.msgtype))
                 continue
             target = opts.remap.get(name, name)
             self._bag_pubs[name] = self.create_publisher(cls, target,
                                                            publisher_qos(info.qos))
             if cls.get_fields_and_field_types().get('header') == 'std_msgs/Header':
                 self._header_types[name] = cls
-        if unknown:
-            raise BagError('unknown message type(s), no installed Python module: '
-                           + ', '.join(unknown))
+        if not self._bag_pubs and any(count for _, count, _ in self.skipped.values()):
+            raise BagError('no topic can be played: ' + '; '.join(
+                f'{topic} [{msgtype}] {count} messages skipped: {why}'
+                for topic, (msgtype, count, why) in sorted(self.skipped.items())))
+        self.topics = [t for t in self.topics if t in self._bag_pubs]
         self._clock_pub = None
         if opts.clock_hz > 0:
             from rosgraph_msgs.msg import Clock
@@ -167,6 +194,7 @@ class BagPlayer(Node):
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.summary: PlaySummary | None = None
+        self.published = 0
         self.error: BagError | None = None
 
     # -- helpers --------------------------------------------------------------------------
@@ -178,6 +206,7 @@ class BagPlayer(Node):
         return self._stop.wait(min(seconds, 0.2)) or not self.context.ok()
 
     def _publish(self, msg: Message) -> None:
+        self.published += 1
         cls = self._header_types.get(msg.topic) if self.options.restamp else None
         if cls is None:
             self._bag_pubs[msg.topic].publish(msg.data)
@@ -228,7 +257,10 @@ class BagPlayer(Node):
         self.wait_for_subscribers()
         origin = reader.start_ns + int(opts.start_offset * 1e9)
         self._stamp_offset_ns = self.get_clock().now().nanoseconds - origin
-        summary = PlaySummary()
+        summary = PlaySummary(skipped=dict(self.skipped))
+        if reader.recovered and (reader.problems or reader.lost):
+            summary.salvage = f'{sum(reader.lost.values())} messages lost' if reader.lost \
+                else 'the loss is not known'
         span = max(reader.end_ns - origin, 0) / 1e9
         bar = None
         if opts.progress:
@@ -247,6 +279,13 @@ class BagPlayer(Node):
                                wait=self._wait,
                                on_progress=progress if bar is not None else None)
                 summary.loops += 1
+                if summary.loops == 1 and not stats.stopped and opts.start_offset == 0:
+                    # The last guard against a silent loss: the pass published what the
+                    # storage counted.
+                    summary.shortfall = {
+                        t: reader.topics[t].count - stats.counts.get(t, 0)
+                        for t in self.topics
+                        if stats.counts.get(t, 0) < reader.topics[t].count}
                 summary.bag_seconds += stats.bag_seconds
                 for topic, count in stats.counts.items():
                     summary.counts[topic] = summary.counts.get(topic, 0) + count
@@ -291,6 +330,14 @@ class BagPlayer(Node):
         return self._thread
 
 
+def _why_not(reader: BagReader, msgtype: str) -> str:
+    pkg = msgtype.split('/')[0]
+    store, _ = reader.typestore()
+    where = ('its definition is known (bag_info --decode reads it)'
+             if msgtype in store.fielddefs else 'and the bag carries no definition of it')
+    return f'no Python module {pkg} is installed to publish it; {where}'
+
+
 class _Progress:
     """Advance a tqdm bar in bag seconds, updating it at most every 0.1 s of bag time."""
 
@@ -333,7 +380,8 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
                         help='exit when the bag ends (default); --no-exit-on-end keeps the '
                         'node (and its publishers) alive until Ctrl-C')
     parser.add_argument('--recover', action='store_true',
-                        help='salvage the complete records of a truncated mcap file')
+                        help='play what a truncated or damaged bag still holds, accepting '
+                        'the loss (named with counts); without it such a bag is refused')
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=True,
                         help='show a progress bar on stderr (default on)')
     parser.add_argument('--restamp', action='store_true',
@@ -366,18 +414,32 @@ def main(args: list[str] | None = None) -> int:
         return 2
     if reader.recovered:
         print(f'bag_play: warning: {reader.recovered}', file=sys.stderr)
+    for note in reader.notes:
+        print(f'bag_play: note: {note}', file=sys.stderr)
     rclpy.init(args=ros_argv)
     node = None
     code = 0
     try:
         node = BagPlayer(reader, options)
+        for topic, (msgtype, count, why) in sorted(node.skipped.items()):
+            if count:
+                print(f'bag_play: warning: skipping {topic} [{msgtype}], {count} messages: '
+                      f'{why}', file=sys.stderr)
         summary = node.play()
         print(summary.text(), flush=True)
+        if not summary.complete and not summary.stopped:
+            missing = sum(c for _, c, _ in summary.skipped.values()) + sum(
+                summary.shortfall.values())
+            print(f'bag_play: incomplete: {missing} messages of the bag were not published '
+                  '(listed above)', file=sys.stderr)
+            code = 3
         if not cli.exit_on_end:
             rclpy.spin(node)
     except BagError as err:
-        print(f'bag_play: error: {err}', file=sys.stderr)
-        code = 2
+        published = node.published if node is not None else 0
+        print(f'bag_play: error: {err}' + (f' (after publishing {published} messages)'
+                                           if published else ''), file=sys.stderr)
+        code = 3 if published else 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

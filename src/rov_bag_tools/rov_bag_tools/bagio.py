@@ -1,18 +1,19 @@
-"""ROS-free rosbag2 input and output on top of the `rosbags` library.
+"""ROS-free rosbag2 input and output: the writer, the replay schedule, the shared names.
 
-Writes rosbag2 version 9 (what `ros2 bag` writes on Jazzy) in mcap or sqlite3, flushes
-regularly so that a killed writer leaves readable data, and reads bags written by
-`ros2 bag record` or by us. Every expected failure (missing, truncated, corrupt bag,
-metadata that promises absent messages) is raised as `BagError` with a message naming it.
+Writes rosbag2 version 9 (what `ros2 bag` writes on Jazzy) in mcap or sqlite3 with the
+`rosbags` writer, flushing regularly so that a killed writer leaves readable data. Reading
+is `BagReader` (bag_reader.py: sqlite3 through the stdlib, MCAP through the `mcap`
+package), which reads bags of every rosbag2 version written by `ros2 bag record` or by
+us. Every expected failure (missing, truncated, corrupt bag, metadata that promises
+absent messages) is raised as `BagError` with a message naming it.
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 import os
 from pathlib import Path
-import struct
 import time
 
 from rosbags.interfaces import (
@@ -23,35 +24,27 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import Reader, Writer
+from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
-from rosbags.rosbag2.errors import ReaderError, WriterError
+from rosbags.rosbag2.errors import WriterError
+
+from rov_bag_tools.bag_reader import BagReader
+from rov_bag_tools.bagtypes import (
+    BagError,
+    INFINITE_NS,
+    Message,
+    QosSpec,
+    RELIABLE_QOS,
+    SENSOR_QOS,
+    TopicInfo,
+)
+from rov_bag_tools.mcap_storage import McapFile, McapFormatError
+
+__all__ = ['BagError', 'BagReader', 'BagWriter', 'import_message_type', 'INFINITE_NS',
+           'jazzy_typestore', 'Message', 'QosSpec', 'RELIABLE_QOS', 'replay',
+           'salvage_mcap', 'SENSOR_QOS', 'split_ros_args', 'TopicInfo']
 
 STORAGES = ('mcap', 'sqlite3')
-INFINITE_NS = 2**63 - 1
-MCAP_MAGIC = b'\x89MCAP0\r\n'
-
-
-class BagError(Exception):
-    """An expected problem with a bag; the message names it for the user."""
-
-
-@dataclass(frozen=True)
-class QosSpec:
-    """The QoS policies a publisher offered, in rosbag2's vocabulary (all durations ns)."""
-
-    reliability: str = 'reliable'
-    durability: str = 'volatile'
-    history: str = 'keep_last'
-    depth: int = 10
-    deadline_ns: int = INFINITE_NS
-    lifespan_ns: int = INFINITE_NS
-    liveliness: str = 'automatic'
-    liveliness_lease_ns: int = INFINITE_NS
-
-
-SENSOR_QOS = QosSpec(reliability='best_effort', depth=5)
-RELIABLE_QOS = QosSpec()
 
 
 def _qos_time(nanoseconds: int) -> QosTime:
@@ -98,16 +91,6 @@ def from_rosbags_qos(qos: Qos) -> QosSpec:
         liveliness=qos.liveliness.name.lower(),
         liveliness_lease_ns=_time_ns(qos.liveliness_lease_duration),
     )
-
-
-@dataclass
-class TopicInfo:
-    """One topic of a bag."""
-
-    name: str
-    msgtype: str
-    qos: list[QosSpec] = field(default_factory=list)
-    count: int = 0
 
 
 @lru_cache(maxsize=1)
@@ -278,256 +261,27 @@ class BagWriter:
         self.close()
 
 
-@dataclass
-class Message:
-    """One recorded message."""
-
-    topic: str
-    msgtype: str
-    stamp_ns: int
-    data: bytes
-
-
-def _storage_files(path: Path) -> list[Path]:
-    return sorted([*path.glob('*.mcap'), *path.glob('*.db3')])
-
-
-class BagReader:
-    """Open and validate a rosbag2 bag (directory, or a bare .mcap / .db3 file).
-
-    A directory without metadata.yaml (a recorder killed hard) is recovered by reading
-    the storage file itself; `recovered` then says how. With `recover=True` a truncated
-    mcap is salvaged record by record even when metadata.yaml exists.
-    """
-
-    def __init__(self, path: str | Path, recover: bool = False) -> None:
-        self.path = Path(path)
-        self.recovered: str | None = None
-        self.topics: dict[str, TopicInfo] = {}
-        self.start_ns = 0
-        self.end_ns = 0
-        self._salvaged: list[Message] | None = None
-        self._reader: Reader | None = None
-        if not self.path.exists():
-            raise BagError(f'no bag at {self.path}: the path does not exist')
-        target = self.path
-        if self.path.is_dir() and not (self.path / 'metadata.yaml').exists():
-            files = _storage_files(self.path)
-            if not files:
-                raise BagError(f'{self.path} is not a bag: no metadata.yaml and no .mcap or '
-                               '.db3 storage file in it')
-            target = files[0]
-            self.recovered = (f'{self.path} has no metadata.yaml (recorder killed?): '
-                              f'read {target.name} directly')
-        try:
-            self._open(target, recover)
-        except BagError:
-            raise
-        except (ReaderError, OSError, KeyError, ValueError, TypeError, struct.error,
-                IndexError) as err:
-            raise BagError(f'cannot read bag {self.path}: {describe_error(err)}') from None
-        self._validate()
-
-    # -- opening --------------------------------------------------------------------------
-    def _open(self, target: Path, recover: bool) -> None:
-        try:
-            reader = Reader(target)
-            reader.open()
-        except ReaderError as err:
-            mcap = self._mcap_file(target)
-            if mcap is None or not (recover or self.recovered):
-                hint = (' (pass --recover to salvage its complete records)'
-                        if mcap is not None else '')
-                raise BagError(f'cannot read bag {self.path}: {describe_error(err)}{hint}'
-                               ) from None
-            self._salvage(mcap, describe_error(err))
-            return
-        self._reader = reader
-        for conn in reader.connections:
-            info = self.topics.setdefault(conn.topic, TopicInfo(conn.topic, conn.msgtype))
-            info.count += conn.msgcount
-            if not info.qos:
-                info.qos = [from_rosbags_qos(q) for q in conn.ext.offered_qos_profiles]
-        self.start_ns = reader.start_time if reader.message_count else 0
-        self.end_ns = reader.end_time - 1 if reader.message_count else 0
-
-    def _mcap_file(self, target: Path) -> Path | None:
-        if target.suffix == '.mcap':
-            return target
-        if target.is_dir():
-            files = [f for f in _storage_files(target) if f.suffix == '.mcap']
-            return files[0] if files else None
-        return None
-
-    def _salvage(self, mcap: Path, reason: str) -> None:
-        messages, topics, complete = salvage_mcap(mcap)
-        self._salvaged = messages
-        self.topics = topics
-        note = f'salvaged {len(messages)} complete messages from {mcap.name} ({reason}'
-        note += ')' if complete else '; the writer never finished the file)'
-        self.recovered = f'{self.recovered}; {note}' if self.recovered else note
-        if messages:
-            self.start_ns = messages[0].stamp_ns
-            self.end_ns = messages[-1].stamp_ns
-
-    def _validate(self) -> None:
-        if self._reader is None:
-            return
-        storages = getattr(self._reader.storage, 'storages', None)
-        if storages is None:
-            return
-        # metadata.yaml is what `ros2 bag info` shows; the storage is what replays.
-        held: dict[str, int] = {}
-        for storage in storages:
-            for conn in storage.connections:
-                held[conn.topic] = held.get(conn.topic, 0) + conn.msgcount
-        short = [f'{name} promises {info.count}, storage holds {held.get(name, 0)}'
-                 for name, info in self.topics.items() if held.get(name, 0) < info.count]
-        if short:
-            raise BagError(f'bag {self.path}: metadata.yaml promises messages that are absent '
-                           f'from the storage file ({"; ".join(short)})')
-
-    # -- reading --------------------------------------------------------------------------
-    @property
-    def message_count(self) -> int:
-        return sum(t.count for t in self.topics.values())
-
-    @property
-    def duration_ns(self) -> int:
-        return max(0, self.end_ns - self.start_ns)
-
-    def messages(self, topics: Sequence[str] | None = None,
-                 start_ns: int | None = None) -> Iterator[Message]:
-        """Yield messages in timestamp order, optionally only some topics, from start_ns."""
-        wanted = set(topics) if topics is not None else None
-        if self._salvaged is not None:
-            for msg in self._salvaged:
-                if (wanted is None or msg.topic in wanted) and (
-                        start_ns is None or msg.stamp_ns >= start_ns):
-                    yield msg
-            return
-        assert self._reader is not None
-        conns = [c for c in self._reader.connections if wanted is None or c.topic in wanted]
-        if not conns:
-            return
-        try:
-            for conn, stamp, data in self._reader.messages(conns, start=start_ns):
-                yield Message(conn.topic, conn.msgtype, stamp, data)
-        except (ReaderError, OSError, struct.error, ValueError, KeyError, IndexError) as err:
-            raise BagError(f'bag {self.path} is corrupt while reading: {describe_error(err)}'
-                           ) from None
-
-    def close(self) -> None:
-        if self._reader is not None:
-            self._reader.close()
-            self._reader = None
-
-    def __enter__(self) -> BagReader:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
-def describe_error(err: BaseException) -> str:
-    """Turn a reader exception into words; a bare struct or key error says little."""
-    text = str(err) or type(err).__name__
-    if isinstance(err, struct.error) or 'Truncated' in text or 'end magic' in text:
-        return f'storage file is truncated or corrupt ({text})'
-    if 'magic' in text.lower():
-        return f'not an mcap file or corrupt header ({text})'
-    if 'file is not a database' in text or 'malformed' in text:
-        return f'sqlite3 storage is corrupt ({text})'
-    return text
-
-
-def _u16(buf: bytes, at: int) -> int:
-    return struct.unpack_from('<H', buf, at)[0]
-
-
-def _u32(buf: bytes, at: int) -> int:
-    return struct.unpack_from('<I', buf, at)[0]
-
-
-def _u64(buf: bytes, at: int) -> int:
-    return struct.unpack_from('<Q', buf, at)[0]
-
-
-def _string(buf: bytes, at: int) -> tuple[str, int]:
-    size = _u32(buf, at)
-    return buf[at + 4:at + 4 + size].decode(), at + 4 + size
-
-
-def _records(buf: bytes, at: int, end: int) -> Iterator[tuple[int, bytes]]:
-    """Yield complete (opcode, body) records; stop quietly at a cut-off one."""
-    while at + 9 <= end:
-        opcode = buf[at]
-        size = _u64(buf, at + 1)
-        if at + 9 + size > end:
-            raise EOFError
-        yield opcode, buf[at + 9:at + 9 + size]
-        at += 9 + size
-
-
 def salvage_mcap(path: Path) -> tuple[list[Message], dict[str, TopicInfo], bool]:
-    """Read every complete record of an mcap file, even one cut off mid-write.
+    """Read every readable message of an mcap file, even one cut off or damaged.
 
-    Returns (messages in timestamp order, topics, whether the file ended cleanly).
+    Returns (messages in timestamp order, topics, whether the writer finished the file).
     """
-    from rosbags.rosbag2.storage_mcap import decompress, get_qos
-    buf = path.read_bytes()
-    if buf[:8] != MCAP_MAGIC:
-        raise BagError(f'{path} is not an mcap file (bad magic bytes)')
-    schemas: dict[int, str] = {}
-    channels: dict[int, tuple[str, str]] = {}
-    topics: dict[str, TopicInfo] = {}
-    messages: list[Message] = []
-
-    def handle(opcode: int, body: bytes) -> None:
-        if opcode == 0x03:
-            schemas[_u16(body, 0)] = _string(body, 2)[0]
-        elif opcode == 0x04:
-            cid, sid = _u16(body, 0), _u16(body, 2)
-            topic, at = _string(body, 4)
-            _, at = _string(body, at)
-            meta = body[at:at + 4 + _u32(body, at)]
-            msgtype = schemas.get(sid, '')
-            channels[cid] = (topic, msgtype)
-            info = topics.setdefault(topic, TopicInfo(topic, msgtype))
-            try:
-                info.qos = [from_rosbags_qos(q) for q in get_qos(meta)]
-            except Exception:  # noqa: BLE001 - QoS metadata is optional for replay
-                info.qos = []
-        elif opcode == 0x05:
-            cid = _u16(body, 0)
-            if cid in channels:
-                topic, msgtype = channels[cid]
-                messages.append(Message(topic, msgtype, _u64(body, 6), bytes(body[22:])))
-                topics[topic].count += 1
-        elif opcode == 0x06:
-            size, crc = _u64(body, 16), _u32(body, 24)
-            compression, at = _string(body, 28)
-            length = _u64(body, at)
-            inner = decompress(body[at + 8:at + 8 + length], compression, size, crc)
-            for sub in _records(inner, 0, len(inner)):
-                handle(*sub)
-
-    complete = True
     try:
-        for opcode, body in _records(buf, 8, len(buf)):
-            if opcode in (0x02, 0x0F):  # data end or footer: the summary follows
-                break
-            handle(opcode, body)
-        else:
-            complete = False
-    except EOFError:
-        complete = False
-    except (struct.error, UnicodeDecodeError, ReaderError, ValueError) as err:
-        complete = False
-        if not messages:
-            raise BagError(f'{path} is corrupt: {err}') from None
-    messages.sort(key=lambda m: m.stamp_ns)
-    return messages, topics, complete
+        handle = McapFile(Path(path))
+    except McapFormatError as err:
+        raise BagError(f'{path}: {err}') from None
+    content = handle.content
+    topics: dict[str, TopicInfo] = {}
+    for cid, channel in content.channels.items():
+        schema = content.schemas.get(channel.schema_id)
+        info = topics.setdefault(channel.topic, TopicInfo(
+            channel.topic, schema.name if schema is not None else ''))
+        info.count += content.counts.get(cid, 0)
+    names = {cid: (c.topic, topics[c.topic].msgtype) for cid, c in content.channels.items()}
+    messages = [Message(*names[cid], stamp, data)
+                for stamp, cid, data in handle.messages(list(names))]
+    handle.close()
+    return messages, topics, content.complete and not content.problems
 
 
 @dataclass

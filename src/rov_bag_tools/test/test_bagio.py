@@ -110,8 +110,15 @@ def test_salvage_of_a_cut_chunk_keeps_the_complete_ones(tmp_path):
     mcap.write_bytes(mcap.read_bytes()[:(first + second) // 2])  # cut the second chunk
     messages, topics, complete = salvage_mcap(mcap)
     assert not complete
-    assert len(messages) == 60
-    assert topics['/a'].count == 30
+    # The complete chunk whole, then the whole messages at the start of the cut one
+    # (its second half is gone): a30, a31, ... in order, each one intact.
+    assert [m.data for m in messages[:60]] == [
+        string_cdr(f'{t}{i}') for i in range(30) for t in 'ab']
+    tail = [m.data for m in messages[60:]]
+    assert 0 < len(tail) < 10
+    assert tail == [string_cdr(f'a{i}') for i in range(30, 30 + len(tail))]
+    assert topics['/a'].count == 30 + len(tail)
+    assert topics['/b'].count == 30
 
 
 def test_garbage_bytes_are_named(tmp_path):

@@ -1,0 +1,308 @@
+"""Read, verify and salvage MCAP storage files with the `mcap` package.
+
+Opening a file reads every record once, top level by top level, checking each chunk's
+CRC, and counts the messages per channel: those are the counts of the storage, compared
+with what the summary section and metadata.yaml claim. A clean, finished file is then
+played through mcap's SeekingReader (chunk by chunk, in log-time order). A file that is
+cut or damaged keeps what could be read:
+- a record cut by the end of the file: a cut chunk is decompressed as far as its bytes
+  go, and its whole messages are kept (they cannot be CRC-checked);
+- a chunk that fails its CRC or does not decompress is dropped;
+- bytes that are not a record (e.g. overwritten): reading resumes at the next chunk,
+  found through the summary's chunk index or, without one, by looking for a chunk
+  record that parses and passes its CRC.
+Every such loss is described in `problems`.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from io import BytesIO
+import mmap
+from pathlib import Path
+import struct
+import zlib
+
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, Footer, Message, Schema, Statistics
+from mcap.stream_reader import breakup_chunk, StreamReader
+
+MAGIC = b'\x89MCAP0\r\n'
+_OPCODES = {int(op) for op in Opcode}
+_COMPRESSIONS = {'', 'zstd', 'lz4'}
+_CHUNK_FIXED = 8 + 8 + 8 + 4  # start, end, uncompressed size, crc (then the strings)
+
+
+@dataclass
+class McapContent:
+    """What one MCAP file holds and what could not be read."""
+
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    counts: dict[int, int] = field(default_factory=dict)
+    claimed: dict[int, int] | None = None  # the summary's Statistics, where readable
+    complete: bool = False  # the footer was reached: the writer finished the file
+    problems: list[str] = field(default_factory=list)
+    start_ns: int = 0
+    end_ns: int = 0
+
+    @property
+    def message_count(self) -> int:
+        return sum(self.counts.values())
+
+
+def _read_record(data: bytes | memoryview, at: int):
+    """Parse the record at `at` with mcap's record classes; returns (record, next offset)."""
+    length = struct.unpack_from('<Q', data, at + 1)[0]
+    end = at + 9 + length
+    stream = StreamReader(BytesIO(bytes(data[at:end])), skip_magic=True, emit_chunks=True,
+                          record_size_limit=None)
+    for record in stream.records:
+        return record, end
+    return None, end  # a record type this reader skips (opcode known, body ignored)
+
+
+def _cut_chunk_records(body: bytes) -> list:
+    """Whole records from the start of a chunk whose end was cut off."""
+    if len(body) < _CHUNK_FIXED + 4:
+        return []
+    size = struct.unpack_from('<I', body, _CHUNK_FIXED)[0]
+    at = _CHUNK_FIXED + 4
+    compression = bytes(body[at:at + size]).decode(errors='replace')
+    data = bytes(body[at + size + 8:])
+    try:
+        if compression == 'zstd':
+            import zstandard
+            data = zstandard.ZstdDecompressor().decompressobj().decompress(data)
+        elif compression == 'lz4':
+            import lz4.frame
+            data = lz4.frame.LZ4FrameDecompressor().decompress(data)
+        elif compression:
+            return []
+    except Exception:  # noqa: BLE001 - a cut frame may still fail early; keep nothing
+        return []
+    records = []
+    stream = ReadDataStream(BytesIO(data))
+    at = 0
+    while at + 9 <= len(data):
+        opcode = data[at]
+        length = struct.unpack_from('<Q', data, at + 1)[0]
+        if at + 9 + length > len(data):
+            break
+        stream = ReadDataStream(BytesIO(data[at + 9:at + 9 + length]))
+        try:
+            if opcode == Opcode.MESSAGE:
+                records.append(Message.read(stream, length))
+            elif opcode == Opcode.CHANNEL:
+                records.append(Channel.read(stream))
+            elif opcode == Opcode.SCHEMA:
+                records.append(Schema.read(stream))
+        except (McapError, struct.error, UnicodeDecodeError, ValueError):
+            break
+        at += 9 + length
+    return records
+
+
+def _looks_like_chunk(data: bytes, at: int) -> bool:
+    """Whether a chunk record that parses and passes its CRC starts at `at`."""
+    if at + 9 + _CHUNK_FIXED + 4 > len(data) or data[at] != Opcode.CHUNK:
+        return False
+    length = struct.unpack_from('<Q', data, at + 1)[0]
+    body = at + 9
+    if body + length > len(data):
+        return False
+    size = struct.unpack_from('<I', data, body + _CHUNK_FIXED)[0]
+    if size > 8 or body + _CHUNK_FIXED + 4 + size + 8 > len(data):
+        return False
+    compression = data[body + _CHUNK_FIXED + 4:body + _CHUNK_FIXED + 4 + size]
+    if compression.decode(errors='replace') not in _COMPRESSIONS:
+        return False
+    inner = struct.unpack_from('<Q', data, body + _CHUNK_FIXED + 4 + size)[0]
+    if _CHUNK_FIXED + 4 + size + 8 + inner != length:
+        return False
+    try:
+        chunk, _ = _read_record(data, at)
+        breakup_chunk(chunk, validate_crc=True)
+    except Exception:  # noqa: BLE001 - any failure means: not a chunk here
+        return False
+    return chunk.uncompressed_crc != 0
+
+
+class McapFile:
+    """One MCAP file: verified on opening, then read in log-time order."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.content = McapContent()
+        # Where salvaging: the offsets of the good chunks, and the messages read outside
+        # of them (top-level messages, the whole ones of a cut chunk).
+        self._good_chunks: list[int] = []
+        self._loose: list[Message] = []
+        self._salvaged: list[Message] | None = None
+        self._summary = None
+        self._times: list[int] = []
+        with path.open('rb') as stream:
+            if stream.read(8) != MAGIC:
+                raise McapFormatError('not an mcap file or corrupt header (File magic is '
+                                      'invalid.)')
+            stream.seek(0)
+            # Mapped, not read: a bag can be larger than the memory.
+            with mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ) as data:
+                self._read_summary()
+                self._scan(data)
+        if self._times:
+            self.content.start_ns, self.content.end_ns = min(self._times), max(self._times)
+
+    # -- verification -----------------------------------------------------------------------
+    def _read_summary(self) -> None:
+        try:
+            with self.path.open('rb') as stream:
+                summary = SeekingReader(stream, record_size_limit=2**32).get_summary()
+        except Exception:  # noqa: BLE001 - no footer, or a damaged summary: none to use
+            return
+        if summary is not None and summary.statistics is not None:
+            self._summary = summary
+            self.content.claimed = dict(summary.statistics.channel_message_counts)
+
+    def _keep(self, records: Sequence, loose: bool) -> int:
+        kept = 0
+        for record in records:
+            if isinstance(record, Schema):
+                self.content.schemas.setdefault(record.id, record)
+            elif isinstance(record, Channel):
+                self.content.channels.setdefault(record.id, record)
+                self.content.counts.setdefault(record.id, 0)
+            elif isinstance(record, Message):
+                if record.channel_id not in self.content.channels:
+                    continue
+                self.content.counts[record.channel_id] += 1
+                if not self._times:
+                    self._times = [record.log_time, record.log_time]
+                elif record.log_time < self._times[0]:
+                    self._times[0] = record.log_time
+                elif record.log_time > self._times[1]:
+                    self._times[1] = record.log_time
+                if loose:
+                    self._loose.append(record)
+                kept += 1
+        return kept
+
+    def _scan(self, data: bytes) -> None:
+        content = self.content
+        at, end = 8, len(data)
+        chunk_offsets = sorted(ci.chunk_start_offset
+                               for ci in (self._summary.chunk_indexes if self._summary
+                                          else []))
+        while at < end:
+            if end - at < 9:
+                content.problems.append(
+                    f'truncated: the last {end - at} bytes are a cut record header')
+                break
+            opcode = data[at]
+            length = struct.unpack_from('<Q', data, at + 1)[0]
+            if opcode in _OPCODES and at + 9 + length > end:
+                if opcode == Opcode.CHUNK:
+                    got = self._keep(_cut_chunk_records(data[at + 9:]), True)
+                    content.problems.append(
+                        f'truncated inside a chunk at offset {at}: kept its first '
+                        f'{got} whole messages (not CRC-checked)')
+                else:
+                    content.problems.append(f'truncated inside a record at offset {at}')
+                break
+            record = None
+            if opcode in _OPCODES:
+                try:
+                    record, _ = _read_record(data, at)
+                except Exception:  # noqa: BLE001 - a damaged record: resynchronise below
+                    record = False
+            if opcode not in _OPCODES or record is False:
+                resume = self._resync(data, at, chunk_offsets)
+                content.problems.append(
+                    f'{(resume or end) - at} bytes at offset {at} are not mcap records '
+                    f'(overwritten?); ' + (f'reading resumed at the chunk at {resume}'
+                                           if resume else 'no chunk after them'))
+                if resume is None:
+                    break
+                at = resume
+                continue
+            if isinstance(record, Chunk):
+                try:
+                    records = breakup_chunk(record, validate_crc=True)
+                except Exception as err:  # noqa: BLE001 - CRC, zstd or record errors
+                    content.problems.append(f'the chunk at offset {at} is damaged ({err})')
+                else:
+                    self._keep(records, False)
+                    self._good_chunks.append(at)
+            elif isinstance(record, Footer):
+                content.complete = True
+                break
+            elif isinstance(record, Statistics) and content.claimed is None:
+                content.claimed = dict(record.channel_message_counts)
+            elif isinstance(record, (Schema, Channel, Message)):
+                self._keep([record], True)
+            at += 9 + length
+        # The seeking reader serves a finished, undamaged file that is wholly chunked.
+        self.salvaging = bool(content.problems or self._loose) or self._summary is None or (
+            len(self._good_chunks) != len(self._summary.chunk_indexes))
+
+    @staticmethod
+    def _resync(data: bytes, at: int, chunk_offsets: Sequence[int]) -> int | None:
+        for offset in chunk_offsets:
+            if offset > at and _looks_like_chunk(data, offset):
+                return offset
+        probe = data.find(b'\x06', at + 1)
+        while probe != -1:
+            if _looks_like_chunk(data, probe):
+                return probe
+            probe = data.find(b'\x06', probe + 1)
+        return None
+
+    # -- reading ------------------------------------------------------------------------------
+    def _salvage(self) -> list[Message]:
+        """Every readable message of a damaged or unfinished file, in log-time order."""
+        if self._salvaged is None:
+            messages = list(self._loose)
+            with self.path.open('rb') as stream, mmap.mmap(
+                    stream.fileno(), 0, access=mmap.ACCESS_READ) as data:
+                for offset in self._good_chunks:
+                    chunk, _ = _read_record(data, offset)
+                    messages += [r for r in breakup_chunk(chunk, validate_crc=True)
+                                 if isinstance(r, Message)
+                                 and r.channel_id in self.content.channels]
+            messages.sort(key=lambda m: m.log_time)
+            self._salvaged = messages
+        return self._salvaged
+
+    def messages(self, channel_ids: Sequence[int],
+                 start_ns: int | None = None) -> Iterator[tuple[int, int, bytes]]:
+        """Yield (log time, channel id, CDR bytes) in log-time order."""
+        wanted = set(channel_ids)
+        if not wanted:
+            return
+        if self.salvaging:
+            for msg in self._salvage():
+                if msg.channel_id in wanted and (start_ns is None or msg.log_time >= start_ns):
+                    yield msg.log_time, msg.channel_id, msg.data
+            return
+        topics = sorted({self.content.channels[c].topic for c in wanted})
+        with self.path.open('rb') as stream:
+            reader = SeekingReader(stream, validate_crcs=True)
+            try:
+                for _, channel, msg in reader.iter_messages(topics=topics,
+                                                            start_time=start_ns):
+                    if channel.id in wanted:
+                        yield msg.log_time, channel.id, msg.data
+            except (McapError, zlib.error, ValueError, struct.error) as err:
+                raise McapFormatError(f'{self.path.name} changed or broke while being read '
+                                      f'({err})') from None
+
+    def close(self) -> None:
+        self._loose = []
+        self._salvaged = None
+
+
+class McapFormatError(Exception):
+    """An MCAP file that cannot be read at all."""
