@@ -247,24 +247,25 @@ class BagReader:
             return
         read = self.message_count
         lost = sum(self.lost.values())
-        detail = '; '.join(self.problems)
+        storage = [p for p in self.problems if ' promises ' not in p]
+        detail = '; '.join(storage or self.problems)
         per_topic = ', '.join(f'{t} {n}' for t, n in sorted(self.lost.items()))
         if lost:
-            lost_text = f'{lost} messages lost ({per_topic})'
+            lost_text = f'{read} of {read + lost} messages readable, {lost} lost ({per_topic})'
         else:
-            lost_text = 'no message lost' if self.metadata else 'the loss is not known'
+            lost_text = f'{read} messages readable, ' + (
+                'none lost' if self.metadata else 'the loss is not known (no metadata.yaml)')
         killed = self.metadata is None and self.path.is_dir() and _tail_cut_only(self.problems)
         if not self.recover and not killed:
             hint = (f'; pass --recover to play the {read} readable messages' if read
                     else '; nothing in it can be read')
-            shortfall = [p for p in self.problems if ' promises ' in p]
-            if shortfall and len(shortfall) == len(self.problems):
+            if not storage:
                 raise BagError(f'bag {self.path}: metadata.yaml promises messages that are '
                                f'absent from the storage ({detail}){hint}')
-            raise BagError(f'bag {self.path}: storage is truncated or damaged ({detail}); '
-                           f'{read} messages readable, {lost_text}{hint}')
+            raise BagError(f'bag {self.path}: storage is truncated or damaged: {detail}; '
+                           f'{lost_text}{hint}')
         if read == 0:
-            raise BagError(f'bag {self.path}: nothing could be salvaged ({detail})')
+            raise BagError(f'bag {self.path}: nothing could be salvaged: {detail}; {lost_text}')
         note = f'salvaged {read} complete messages ({detail}); {lost_text}'
         self.recovered = f'{self.recovered}; {note}' if self.recovered else note
 

@@ -131,6 +131,66 @@ def _looks_like_chunk(data: bytes, at: int) -> bool:
     return chunk.uncompressed_crc != 0
 
 
+def _indexed_count(indexes: Sequence) -> str:
+    if not indexes or any(index is None for index in indexes):
+        return 'unknown number of'
+    return str(sum(len(index.records) for index in indexes))
+
+
+def _chunk_damage(chunk: Chunk, indexes: Sequence) -> str:
+    """Say why a chunk cannot be trusted, or return '' for a sound one.
+
+    Writers may leave the CRC at 0 (rosbags does), and zstd then decodes overwritten
+    bytes into garbage of the right length without an error. So beyond the CRC, every
+    record must parse, end exactly at the chunk's end, lie within the chunk's time range
+    and match the message index that follows the chunk, offset for offset.
+    """
+    try:
+        if chunk.compression == 'zstd':
+            import zstandard
+            raw = zstandard.ZstdDecompressor().decompress(
+                chunk.data, max_output_size=chunk.uncompressed_size)
+        elif chunk.compression == 'lz4':
+            import lz4.frame
+            raw = lz4.frame.decompress(chunk.data)
+        elif chunk.compression:
+            return f'unknown compression {chunk.compression!r}'
+        else:
+            raw = chunk.data
+    except Exception as err:  # noqa: BLE001 - the codecs raise their own error types
+        return f'{chunk.compression} data does not decompress: {err}'
+    if len(raw) != chunk.uncompressed_size:
+        return f'{len(raw)} bytes where {chunk.uncompressed_size} were written'
+    if chunk.uncompressed_crc and zlib.crc32(raw) != chunk.uncompressed_crc:
+        return 'CRC mismatch'
+    found, at = set(), 0
+    while at < len(raw):
+        if at + 9 > len(raw):
+            return f'a record header cut at byte {at}'
+        opcode = raw[at]
+        length = struct.unpack_from('<Q', raw, at + 1)[0]
+        if at + 9 + length > len(raw):
+            return f'a record at byte {at} runs past the chunk end'
+        if opcode == Opcode.MESSAGE:
+            if length < 22:
+                return f'a message record at byte {at} is too short'
+            channel, _, log_time = struct.unpack_from('<HIQ', raw, at + 9)
+            if not chunk.message_start_time <= log_time <= chunk.message_end_time:
+                return f'a message at byte {at} is stamped outside the chunk time range'
+            found.add((channel, log_time, at))
+        elif opcode not in (Opcode.SCHEMA, Opcode.CHANNEL):
+            return f'an unexpected record (opcode {opcode:#04x}) at byte {at}'
+        at += 9 + length
+    if any(index is None for index in indexes):
+        return 'its message index is damaged'
+    if indexes:
+        indexed = {(index.channel_id, stamp, offset)
+                   for index in indexes for stamp, offset in index.records}
+        if indexed != found:
+            return (f'{len(indexed ^ found)} messages disagree with its message index')
+    return ''
+
+
 class McapFile:
     """One MCAP file: verified on opening, then read in log-time order."""
 
@@ -166,6 +226,10 @@ class McapFile:
         if summary is not None and summary.statistics is not None:
             self._summary = summary
             self.content.claimed = dict(summary.statistics.channel_message_counts)
+            # Channels are known even where the chunk that first declared them is lost.
+            self.content.schemas.update(summary.schemas)
+            self.content.channels.update(summary.channels)
+            self.content.counts.update(dict.fromkeys(summary.channels, 0))
 
     def _keep(self, records: Sequence, loose: bool) -> int:
         kept = 0
@@ -229,13 +293,28 @@ class McapFile:
                 at = resume
                 continue
             if isinstance(record, Chunk):
-                try:
-                    records = breakup_chunk(record, validate_crc=True)
-                except Exception as err:  # noqa: BLE001 - CRC, zstd or record errors
-                    content.problems.append(f'the chunk at offset {at} is damaged ({err})')
+                start = at
+                at += 9 + length
+                # The message index records that follow a chunk are part of its check.
+                indexes = []
+                while at + 9 <= end and data[at] == Opcode.MESSAGE_INDEX:
+                    size = struct.unpack_from('<Q', data, at + 1)[0]
+                    if at + 9 + size > end:
+                        break
+                    try:
+                        indexes.append(_read_record(data, at)[0])
+                    except Exception:  # noqa: BLE001 - a damaged index damages the chunk
+                        indexes.append(None)
+                    at += 9 + size
+                why = _chunk_damage(record, indexes)
+                if why:
+                    content.problems.append(
+                        f'the chunk at offset {start} is damaged ({why}): its '
+                        f'{_indexed_count(indexes)} messages are dropped')
                 else:
-                    self._keep(records, False)
-                    self._good_chunks.append(at)
+                    self._keep(breakup_chunk(record), False)
+                    self._good_chunks.append(start)
+                continue
             elif isinstance(record, Footer):
                 content.complete = True
                 break
