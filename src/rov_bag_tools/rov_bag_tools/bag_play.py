@@ -36,6 +36,9 @@ from rov_bag_tools.bagio import (
     split_ros_args,
 )
 
+# History depth of a replayed reliable volatile topic, at least (see BagPlayer).
+RELIABLE_BURST = 1000
+
 
 @dataclass
 class PlayOptions:
@@ -154,16 +157,20 @@ class BagPlayer(Node):
         if opts.start_offset < 0:
             raise BagError(f'--start-offset must be >= 0, got {opts.start_offset}')
         topics = reader.topics
+        # Early bags store relative names ('chatter'); options name topics either way.
+        by_name = {_absolute(t): t for t in topics}
         if opts.topics is not None:
             wanted = [_absolute(t) for t in opts.topics]
-            absent = [t for t in wanted if t not in topics]
+            absent = [t for t in wanted if t not in by_name]
             if absent:
                 raise BagError(f'topics not in the bag: {", ".join(absent)} (it holds '
                                f'{", ".join(sorted(topics)) or "nothing"})')
-            self.topics = wanted
+            self.topics = [by_name[t] for t in wanted]
         else:
             self.topics = sorted(topics)
         self._bag_pubs = {}
+        # Reliable topics: [published since all were acknowledged, history depth].
+        self._unacked: dict[str, list[int]] = {}
         self._header_types = {}
         self._stamp_offset_ns = 0
         # topic -> (type, count, reason): types without an importable Python class are
@@ -176,12 +183,21 @@ class BagPlayer(Node):
             except BagError:
                 self.skipped[name] = (info.msgtype, info.count, _why_not(reader, info.msgtype))
                 continue
-            target = opts.remap.get(name, name)
-            self._bag_pubs[name] = self.create_publisher(cls, target,
-                                                           publisher_qos(info.qos))
+            target = opts.remap.get(_absolute(name), name)
+            qos = publisher_qos(info.qos)
+            if (qos.reliability == ReliabilityPolicy.RELIABLE
+                    and qos.durability == DurabilityPolicy.VOLATILE):
+                # The writer's history is what a reliable reader's lost samples are
+                # resent from: a burst deeper than it loses them (a dense bag, a high
+                # rate). For a volatile topic a deeper history changes nothing else.
+                qos.depth = max(qos.depth, RELIABLE_BURST)
+            self._bag_pubs[name] = self.create_publisher(cls, target, qos)
+            if qos.reliability == ReliabilityPolicy.RELIABLE:
+                self._unacked[name] = [0, qos.depth]
             if cls.get_fields_and_field_types().get('header') == 'std_msgs/Header':
                 self._header_types[name] = cls
-        if not self._bag_pubs and any(count for _, count, _ in self.skipped.values()):
+        if not any(topics[t].count for t in self._bag_pubs) and any(
+                count for _, count, _ in self.skipped.values()):
             raise BagError('no topic can be played: ' + '; '.join(
                 f'{topic} [{msgtype}] {count} messages skipped: {why}'
                 for topic, (msgtype, count, why) in sorted(self.skipped.items())))
@@ -207,15 +223,26 @@ class BagPlayer(Node):
 
     def _publish(self, msg: Message) -> None:
         self.published += 1
+        pub = self._bag_pubs[msg.topic]
+        unacked = self._unacked.get(msg.topic)
+        if unacked is not None:
+            # A keep-last writer drops its oldest sample when its history is full, acked
+            # or not: a burst longer than the history on a reliable topic would lose
+            # messages. Once `depth` went out since the last check, wait for the
+            # acknowledgements; a reader that is gone holds the replay 1 s at most.
+            if unacked[0] >= unacked[1]:
+                pub.wait_for_all_acked(Duration(seconds=1.0))
+                unacked[0] = 0
+            unacked[0] += 1
         cls = self._header_types.get(msg.topic) if self.options.restamp else None
         if cls is None:
-            self._bag_pubs[msg.topic].publish(msg.data)
+            pub.publish(msg.data)
             return
         decoded = deserialize_message(msg.data, cls)
         stamp = decoded.header.stamp
         ns = stamp.sec * 10**9 + stamp.nanosec + self._stamp_offset_ns
         stamp.sec, stamp.nanosec = divmod(ns, 10**9)
-        self._bag_pubs[msg.topic].publish(decoded)
+        pub.publish(decoded)
 
     def _publish_clock(self, stamp_ns: int) -> None:
         clock = self._clock_cls()

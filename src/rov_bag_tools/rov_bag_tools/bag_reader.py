@@ -172,6 +172,7 @@ class BagReader:
                     self.definitions.setdefault(msgtype, Definition(
                         msgtype, schema.encoding, schema.data.decode(errors='replace')))
             self.problems += [f'{path.name}: {p}' for p in content.problems]
+            self.notes += [f'{path.name}: {n}' for n in content.notes]
             for cid, claimed in (content.claimed or {}).items():
                 channel = content.channels.get(cid)
                 got = content.counts.get(cid, 0)

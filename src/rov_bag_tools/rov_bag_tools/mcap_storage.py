@@ -27,7 +27,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Footer, Message, Schema, Statistics
+from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Schema, Statistics
 from mcap.stream_reader import breakup_chunk, StreamReader
 
 MAGIC = b'\x89MCAP0\r\n'
@@ -46,6 +46,8 @@ class McapContent:
     claimed: dict[int, int] | None = None  # the summary's Statistics, where readable
     complete: bool = False  # the footer was reached: the writer finished the file
     problems: list[str] = field(default_factory=list)
+    # Damage past the data section (summary, footer): no message is lost by it.
+    notes: list[str] = field(default_factory=list)
     start_ns: int = 0
     end_ns: int = 0
 
@@ -257,6 +259,7 @@ class McapFile:
     def _scan(self, data: bytes) -> None:
         content = self.content
         at, end = 8, len(data)
+        data_end = False
         chunk_offsets = sorted(ci.chunk_start_offset
                                for ci in (self._summary.chunk_indexes if self._summary
                                           else []))
@@ -282,6 +285,10 @@ class McapFile:
                     record, _ = _read_record(data, at)
                 except Exception:  # noqa: BLE001 - a damaged record: resynchronise below
                     record = False
+            if (opcode not in _OPCODES or record is False) and data_end:
+                content.notes.append(f'the summary section is damaged at offset {at}; every '
+                                     'message was read from the data section before it')
+                break
             if opcode not in _OPCODES or record is False:
                 resume = self._resync(data, at, chunk_offsets)
                 content.problems.append(
@@ -315,6 +322,8 @@ class McapFile:
                     self._keep(breakup_chunk(record), False)
                     self._good_chunks.append(start)
                 continue
+            elif isinstance(record, DataEnd):
+                data_end = True
             elif isinstance(record, Footer):
                 content.complete = True
                 break
