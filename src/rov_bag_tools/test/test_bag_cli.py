@@ -9,6 +9,8 @@ from rosbags.rosbag2.enums import StoragePlugin
 from rov_bag_tools.bagio import BagWriter, jazzy_typestore, RELIABLE_QOS, to_rosbags_qos
 import yaml
 
+pytestmark = pytest.mark.e2e
+
 
 def run(executable: str, *args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
     exe = Path(get_package_prefix('rov_bag_tools')) / 'lib' / 'rov_bag_tools' / executable
@@ -26,7 +28,7 @@ def good_bag(path: Path, count: int = 50) -> Path:
     return path
 
 
-@pytest.mark.parametrize('executable', ['bag_record', 'bag_play'])
+@pytest.mark.parametrize('executable', ['bag_record', 'bag_play', 'bag_info'])
 def test_help_answers_quickly(executable):
     done = run(executable, '--help', timeout=60.0)
     assert done.returncode == 0, done.stderr

@@ -13,6 +13,8 @@ from rov_bag_tools.bagio import BagReader, BagWriter, RELIABLE_QOS
 from sensor_msgs.msg import Joy
 from std_msgs.msg import String
 
+pytestmark = pytest.mark.e2e
+
 # Reliable delivery still keeps only `depth` samples the executor has not taken: a
 # replay at --rate 20 bursts 20 messages in 50 ms, and a depth of 10 once lost eight
 # of them while this process was busy. The probe keeps room for every burst.

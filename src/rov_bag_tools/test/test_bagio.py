@@ -17,6 +17,8 @@ from rov_bag_tools.bagio import (
 )
 import yaml
 
+pytestmark = pytest.mark.unit
+
 
 def string_cdr(text: str) -> bytes:
     store = jazzy_typestore()
