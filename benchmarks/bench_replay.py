@@ -103,6 +103,7 @@ def bench_in_process(bag: Path, rate: float, topics: dict[str, str], total: int)
 
 
 def bench_read(bag: Path) -> None:
+    """Open (which verifies every chunk) and iterate every message."""
     from rov_bag_tools.bagio import BagReader
     start = time.perf_counter()
     with BagReader(bag) as reader:
@@ -111,6 +112,17 @@ def bench_read(bag: Path) -> None:
     wall = time.perf_counter() - start
     print(f'reading alone (open + iterate, no DDS): {count} msgs in {wall:.3f} s = '
           f'{count / wall:,.0f} msg/s, {seconds / wall:.0f}x real time')
+
+
+def bench_read_rosbags(bag: Path) -> None:
+    """Time the rosbags Reader alone, which bag_play used before it read the storage."""
+    from rosbags.rosbag2 import Reader
+    start = time.perf_counter()
+    with Reader(bag) as reader:
+        count = sum(1 for _ in reader.messages())
+    wall = time.perf_counter() - start
+    print(f'rosbags Reader alone (for comparison): {count} msgs in {wall:.3f} s = '
+          f'{count / wall:,.0f} msg/s')
 
 
 def main() -> None:
@@ -130,6 +142,7 @@ def main() -> None:
     print(f'bag {args.bag}: {total} messages on {len(topics)} topics over '
           f'{bag_seconds:.1f} s (goal: >= 50x real time)')
     bench_read(args.bag)
+    bench_read_rosbags(args.bag)
     rclpy.init()
     try:
         for rate in args.rates:

@@ -1,13 +1,15 @@
 """Read, verify and salvage MCAP storage files with the `mcap` package.
 
-Opening a file reads every record once, top level by top level, checking each chunk's
-CRC, and counts the messages per channel: those are the counts of the storage, compared
+Opening a file reads every record once, top level by top level, verifies each chunk and
+counts the messages per channel: those are the counts of the storage, compared
 with what the summary section and metadata.yaml claim. A clean, finished file is then
-played through mcap's SeekingReader (chunk by chunk, in log-time order). A file that is
+played chunk by chunk through the summary's chunk index, in log-time order. A file that is
 cut or damaged keeps what could be read:
 - a record cut by the end of the file: a cut chunk is decompressed as far as its bytes
   go, and its whole messages are kept (they cannot be CRC-checked);
-- a chunk that fails its CRC or does not decompress is dropped;
+- a chunk that does not decompress, fails its CRC, or whose records disagree with its
+  size, its time range or the message index after it is dropped whole (writers may
+  leave the CRC at 0, and zstd then turns overwritten bytes into garbage silently);
 - bytes that are not a record (e.g. overwritten): reading resumes at the next chunk,
   found through the summary's chunk index or, without one, by looking for a chunk
   record that parses and passes its CRC.
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+import heapq
 from io import BytesIO
 import mmap
 from pathlib import Path
@@ -139,8 +142,11 @@ def _indexed_count(indexes: Sequence) -> str:
     return str(sum(len(index.records) for index in indexes))
 
 
-def _chunk_damage(chunk: Chunk, indexes: Sequence) -> str:
-    """Say why a chunk cannot be trusted, or return '' for a sound one.
+def _inspect_chunk(chunk: Chunk, indexes: Sequence) -> tuple[str, list, list]:
+    """Return (why the chunk cannot be trusted or '', its messages, its declarations).
+
+    Messages are (channel id, log time, offset); declarations the Schema and Channel
+    records.
 
     Writers may leave the CRC at 0 (rosbags does), and zstd then decodes overwritten
     bytes into garbage of the right length without an error. So beyond the CRC, every
@@ -156,41 +162,55 @@ def _chunk_damage(chunk: Chunk, indexes: Sequence) -> str:
             import lz4.frame
             raw = lz4.frame.decompress(chunk.data)
         elif chunk.compression:
-            return f'unknown compression {chunk.compression!r}'
+            return f'unknown compression {chunk.compression!r}', [], []
         else:
             raw = chunk.data
     except Exception as err:  # noqa: BLE001 - the codecs raise their own error types
-        return f'{chunk.compression} data does not decompress: {err}'
-    if len(raw) != chunk.uncompressed_size:
-        return f'{len(raw)} bytes where {chunk.uncompressed_size} were written'
-    if chunk.uncompressed_crc and zlib.crc32(raw) != chunk.uncompressed_crc:
-        return 'CRC mismatch'
-    found, at = set(), 0
-    while at < len(raw):
-        if at + 9 > len(raw):
-            return f'a record header cut at byte {at}'
-        opcode = raw[at]
-        length = struct.unpack_from('<Q', raw, at + 1)[0]
-        if at + 9 + length > len(raw):
-            return f'a record at byte {at} runs past the chunk end'
-        if opcode == Opcode.MESSAGE:
-            if length < 22:
-                return f'a message record at byte {at} is too short'
-            channel, _, log_time = struct.unpack_from('<HIQ', raw, at + 9)
-            if not chunk.message_start_time <= log_time <= chunk.message_end_time:
-                return f'a message at byte {at} is stamped outside the chunk time range'
-            found.add((channel, log_time, at))
-        elif opcode not in (Opcode.SCHEMA, Opcode.CHANNEL):
-            return f'an unexpected record (opcode {opcode:#04x}) at byte {at}'
-        at += 9 + length
+        return f'{chunk.compression} data does not decompress: {err}', [], []
+    why, found, declared = _check_records(chunk, raw)
+    if why:
+        return why, [], []
     if any(index is None for index in indexes):
-        return 'its message index is damaged'
+        return 'its message index is damaged', [], []
     if indexes:
         indexed = {(index.channel_id, stamp, offset)
                    for index in indexes for stamp, offset in index.records}
-        if indexed != found:
-            return (f'{len(indexed ^ found)} messages disagree with its message index')
-    return ''
+        if indexed != set(found):
+            return (f'{len(indexed ^ set(found))} messages disagree with its message index',
+                    [], [])
+    return '', found, declared
+
+
+def _check_records(chunk: Chunk, raw: bytes) -> tuple[str, list, list]:
+    if len(raw) != chunk.uncompressed_size:
+        return f'{len(raw)} bytes where {chunk.uncompressed_size} were written', [], []
+    if chunk.uncompressed_crc and zlib.crc32(raw) != chunk.uncompressed_crc:
+        return 'CRC mismatch', [], []
+    found, declared, at = [], [], 0
+    while at < len(raw):
+        if at + 9 > len(raw):
+            return f'a record header cut at byte {at}', [], []
+        opcode = raw[at]
+        length = struct.unpack_from('<Q', raw, at + 1)[0]
+        if at + 9 + length > len(raw):
+            return f'a record at byte {at} runs past the chunk end', [], []
+        if opcode == Opcode.MESSAGE:
+            if length < 22:
+                return f'a message record at byte {at} is too short', [], []
+            channel, _, log_time = struct.unpack_from('<HIQ', raw, at + 9)
+            if not chunk.message_start_time <= log_time <= chunk.message_end_time:
+                return (f'a message at byte {at} is stamped outside the chunk time range',
+                        [], [])
+            found.append((channel, log_time, at))
+        elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+            try:
+                declared.append(_read_record(raw, at)[0])
+            except Exception:  # noqa: BLE001 - any parse failure damages the chunk
+                return f'a damaged declaration record at byte {at}', [], []
+        else:
+            return f'an unexpected record (opcode {opcode:#04x}) at byte {at}', [], []
+        at += 9 + length
+    return '', found, declared
 
 
 class McapFile:
@@ -241,20 +261,24 @@ class McapFile:
             elif isinstance(record, Channel):
                 self.content.channels.setdefault(record.id, record)
                 self.content.counts.setdefault(record.id, 0)
-            elif isinstance(record, Message):
-                if record.channel_id not in self.content.channels:
-                    continue
-                self.content.counts[record.channel_id] += 1
-                if not self._times:
-                    self._times = [record.log_time, record.log_time]
-                elif record.log_time < self._times[0]:
-                    self._times[0] = record.log_time
-                elif record.log_time > self._times[1]:
-                    self._times[1] = record.log_time
+            elif isinstance(record, Message) and self._count(record.channel_id,
+                                                              record.log_time):
                 if loose:
                     self._loose.append(record)
                 kept += 1
         return kept
+
+    def _count(self, channel: int, log_time: int) -> bool:
+        if channel not in self.content.channels:
+            return False
+        self.content.counts[channel] += 1
+        if not self._times:
+            self._times = [log_time, log_time]
+        elif log_time < self._times[0]:
+            self._times[0] = log_time
+        elif log_time > self._times[1]:
+            self._times[1] = log_time
+        return True
 
     def _scan(self, data: bytes) -> None:
         content = self.content
@@ -313,13 +337,15 @@ class McapFile:
                     except Exception:  # noqa: BLE001 - a damaged index damages the chunk
                         indexes.append(None)
                     at += 9 + size
-                why = _chunk_damage(record, indexes)
+                why, found, declared = _inspect_chunk(record, indexes)
                 if why:
                     content.problems.append(
                         f'the chunk at offset {start} is damaged ({why}): its '
                         f'{_indexed_count(indexes)} messages are dropped')
                 else:
-                    self._keep(breakup_chunk(record), False)
+                    self._keep(declared, False)
+                    for channel, log_time, _ in found:
+                        self._count(channel, log_time)
                     self._good_chunks.append(start)
                 continue
             elif isinstance(record, DataEnd):
@@ -375,17 +401,45 @@ class McapFile:
                 if msg.channel_id in wanted and (start_ns is None or msg.log_time >= start_ns):
                     yield msg.log_time, msg.channel_id, msg.data
             return
-        topics = sorted({self.content.channels[c].topic for c in wanted})
-        with self.path.open('rb') as stream:
-            reader = SeekingReader(stream, validate_crcs=True)
-            try:
-                for _, channel, msg in reader.iter_messages(topics=topics,
-                                                            start_time=start_ns):
-                    if channel.id in wanted:
-                        yield msg.log_time, channel.id, msg.data
-            except (McapError, zlib.error, ValueError, struct.error) as err:
-                raise McapFormatError(f'{self.path.name} changed or broke while being read '
-                                      f'({err})') from None
+        # Chunk by chunk through the summary's chunk index (mcap's own reader orders
+        # every message through a priority queue, which costs 3 times the reading):
+        # chunks that do not overlap in time are played one after the other, each sorted;
+        # overlapping ones are merged.
+        chunks = sorted((c for c in self._summary.chunk_indexes
+                         if start_ns is None or c.message_end_time >= start_ns),
+                        key=lambda c: (c.message_start_time, c.chunk_start_offset))
+        try:
+            with self.path.open('rb') as stream, mmap.mmap(
+                    stream.fileno(), 0, access=mmap.ACCESS_READ) as data:
+                def read(index) -> list[tuple[int, int, bytes]]:
+                    chunk, _ = _read_record(data, index.chunk_start_offset)
+                    found = [(r.log_time, r.channel_id, r.data) for r in breakup_chunk(
+                        chunk, validate_crc=True) if isinstance(r, Message)
+                        and r.channel_id in wanted
+                        and (start_ns is None or r.log_time >= start_ns)]
+                    found.sort(key=lambda item: item[0])
+                    return found
+
+                if all(b.message_start_time >= a.message_end_time
+                       for a, b in zip(chunks, chunks[1:])):
+                    for index in chunks:
+                        yield from read(index)
+                    return
+                heap: list = []
+                order = 0
+                for index in chunks:
+                    while heap and heap[0][0] < index.message_start_time:
+                        item = heapq.heappop(heap)
+                        yield item[0], item[2], item[3]
+                    for stamp, channel, payload in read(index):
+                        heapq.heappush(heap, (stamp, order, channel, payload))
+                        order += 1
+                while heap:
+                    item = heapq.heappop(heap)
+                    yield item[0], item[2], item[3]
+        except (McapError, zlib.error, ValueError, struct.error) as err:
+            raise McapFormatError(f'{self.path.name} changed or broke while being read '
+                                  f'({err})') from None
 
     def close(self) -> None:
         self._loose = []
