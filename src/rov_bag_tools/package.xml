@@ -12,7 +12,8 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- rosbags and mcap have no rosdep key: they come from requirements-ros.txt. -->
+  <!-- rosbags and mcap (which brings zstandard and lz4) have no rosdep key: they come
+       from requirements-ros.txt. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>std_msgs</test_depend>
