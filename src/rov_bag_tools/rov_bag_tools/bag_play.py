@@ -75,6 +75,8 @@ class PlaySummary:
     # topic -> messages the storage holds that the first pass did not publish
     shortfall: dict[str, int] = field(default_factory=dict)
     salvage: str = ''  # what --recover accepted as lost
+    # Reliable topics whose subscribers had not acknowledged everything at the end.
+    unacked: list[str] = field(default_factory=list)
 
     @property
     def complete(self) -> bool:
@@ -102,6 +104,9 @@ class PlaySummary:
             lines.append(f'  {topic}: {count} messages of the storage were not published')
         if self.salvage:
             lines.append(f'  damaged bag, accepted with --recover: {self.salvage}')
+        if self.unacked:
+            lines.append('  not acknowledged by every reliable subscriber at the end: '
+                         + ', '.join(self.unacked))
         return '\n'.join(lines)
 
 
@@ -333,17 +338,23 @@ class BagPlayer(Node):
                 bar.close()
         summary.wall_seconds = time.monotonic() - started
         self.summary = summary
-        self.wait_for_acks()
+        summary.unacked = self.wait_for_acks()
         return summary
 
-    def wait_for_acks(self, timeout: float = 2.0) -> bool:
-        """Wait until reliable subscribers acknowledged everything (so exiting loses none)."""
+    def wait_for_acks(self, timeout: float = 10.0) -> list[str]:
+        """Wait until reliable subscribers acknowledged everything (so exiting loses none).
+
+        A loaded subscriber may still be taking a burst when the bag ends; the samples it
+        has not acknowledged die with the publisher. Returns the topics still not
+        acknowledged after `timeout` s (a subscriber that hangs, or went away).
+        """
         deadline = time.monotonic() + timeout
-        acked = True
+        late = []
         for pub in self._bag_pubs.values():
             left = max(0.0, deadline - time.monotonic())
-            acked &= pub.wait_for_all_acked(Duration(seconds=left))
-        return acked
+            if not pub.wait_for_all_acked(Duration(seconds=left)):
+                late.append(pub.topic_name)
+        return late
 
     def start(self) -> threading.Thread:
         """Play on a background thread (for in-process use); join it or call stop()."""
