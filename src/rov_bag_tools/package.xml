@@ -12,8 +12,7 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- rosbags and mcap (which brings zstandard and lz4) have no rosdep key: they come
-       from requirements-ros.txt. -->
+  <exec_depend>python3-zstandard</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>std_msgs</test_depend>
@@ -22,5 +21,9 @@
 
   <export>
     <build_type>ament_python</build_type>
+    <!-- No rosdep key: pip-installed from requirements-ros.txt (a test checks both). -->
+    <pip_depend>rosbags</pip_depend>
+    <!-- mcap brings lz4 (used through mcap) and zstandard. -->
+    <pip_depend>mcap</pip_depend>
   </export>
 </package>

@@ -59,6 +59,14 @@ class McapContent:
         return sum(self.counts.values())
 
 
+def _lz4():
+    """Return the lz4.frame module the mcap package decodes lz4 chunks with."""
+    from mcap import stream_reader
+    if stream_reader.lz4 is None:
+        raise McapError('lz4 chunks need the lz4 package')
+    return stream_reader.lz4
+
+
 def _read_record(data: bytes | memoryview, at: int):
     """Parse the record at `at` with mcap's record classes; returns (record, next offset)."""
     length = struct.unpack_from('<Q', data, at + 1)[0]
@@ -83,8 +91,7 @@ def _cut_chunk_records(body: bytes) -> list:
             import zstandard
             data = zstandard.ZstdDecompressor().decompressobj().decompress(data)
         elif compression == 'lz4':
-            import lz4.frame
-            data = lz4.frame.LZ4FrameDecompressor().decompress(data)
+            data = _lz4().LZ4FrameDecompressor().decompress(data)
         elif compression:
             return []
     except Exception:  # noqa: BLE001 - a cut frame may still fail early; keep nothing
@@ -159,8 +166,7 @@ def _inspect_chunk(chunk: Chunk, indexes: Sequence) -> tuple[str, list, list]:
             raw = zstandard.ZstdDecompressor().decompress(
                 chunk.data, max_output_size=chunk.uncompressed_size)
         elif chunk.compression == 'lz4':
-            import lz4.frame
-            raw = lz4.frame.decompress(chunk.data)
+            raw = _lz4().decompress(chunk.data)
         elif chunk.compression:
             return f'unknown compression {chunk.compression!r}', [], []
         else:

@@ -142,6 +142,11 @@ class NodeParameters:
                 overrides[param.name] = Parameter(param.name, Parameter.Type.DOUBLE,
                                                   float(given.value))
                 given = overrides[param.name]
+            elif (param.kind is list and param.default and isinstance(param.default[0], float)
+                  and given is not None and given.type_ == Parameter.Type.INTEGER_ARRAY):
+                overrides[param.name] = Parameter(param.name, Parameter.Type.DOUBLE_ARRAY,
+                                                  [float(v) for v in given.value])
+                given = overrides[param.name]
             try:
                 value = node.declare_parameter(param.name, param.default,
                                                param.descriptor()).value
@@ -202,7 +207,7 @@ class NodeParameters:
 
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
              spin: Callable[[Node], None] | None = None) -> None:
-    """Run one node the Jazzy way; a bad parameter or argument exits 2 with one line.
+    """Run one node the Jazzy way; a bad parameter or argument exits 1 with one line.
 
     init, build the node, spin until Ctrl-C or an external shutdown, then destroy the node
     and shut down. `spin` replaces rclpy.spin(node) where a node needs its own executor.
