@@ -3,6 +3,12 @@
 Like `ros2 bag play`: each topic is published with its recorded type and QoS, at the
 recorded pace times --rate, optionally from --start-offset, looped, remapped, filtered,
 with /clock for use_sim_time. Prints a summary; bad bags end with a named error (exit 2).
+
+Exit status: 0 when every message of the played topics went out (or the only losses are
+those of a damaged bag that --recover accepted, named with counts); 2 when nothing was
+played (bad bag, bad options, no topic whose type is installed); 3 when it played but
+not everything: topics skipped because their message type has no Python module here
+(choose the others with --topics to accept that), or the storage failed mid-way.
 """
 from __future__ import annotations
 
@@ -30,6 +36,9 @@ from rov_bag_tools.bagio import (
     split_ros_args,
 )
 
+# History depth of a replayed reliable volatile topic, at least (see BagPlayer).
+RELIABLE_BURST = 1000
+
 
 @dataclass
 class PlayOptions:
@@ -54,13 +63,26 @@ class PlayOptions:
 
 @dataclass
 class PlaySummary:
-    """What a whole replay (all loops) published."""
+    """What a whole replay (all loops) published, and what it could not."""
 
     counts: dict[str, int] = field(default_factory=dict)
     bag_seconds: float = 0.0
     wall_seconds: float = 0.0
     loops: int = 0
     stopped: bool = False
+    # topic -> (type, messages in the bag, why it was not played)
+    skipped: dict[str, tuple[str, int, str]] = field(default_factory=dict)
+    # topic -> messages the storage holds that the first pass did not publish
+    shortfall: dict[str, int] = field(default_factory=dict)
+    salvage: str = ''  # what --recover accepted as lost
+    # Reliable topics whose subscribers had not acknowledged everything at the end.
+    unacked: list[str] = field(default_factory=list)
+
+    @property
+    def complete(self) -> bool:
+        """Whether every message of the chosen topics was published (none skipped)."""
+        return not self.stopped and not self.shortfall and not any(
+            count for _, count, _ in self.skipped.values())
 
     @property
     def total(self) -> int:
@@ -76,6 +98,15 @@ class PlaySummary:
                  f', {self.loops} pass{"es" if self.loops != 1 else ""}'
                  f'{", stopped early" if self.stopped else ""})']
         lines += [f'  {topic}: {count}' for topic, count in sorted(self.counts.items())]
+        for topic, (msgtype, count, why) in sorted(self.skipped.items()):
+            lines.append(f'  {topic}: skipped {count} messages [{msgtype}]: {why}')
+        for topic, count in sorted(self.shortfall.items()):
+            lines.append(f'  {topic}: {count} messages of the storage were not published')
+        if self.salvage:
+            lines.append(f'  damaged bag, accepted with --recover: {self.salvage}')
+        if self.unacked:
+            lines.append('  not acknowledged by every reliable subscriber at the end: '
+                         + ', '.join(self.unacked))
         return '\n'.join(lines)
 
 
@@ -131,34 +162,51 @@ class BagPlayer(Node):
         if opts.start_offset < 0:
             raise BagError(f'--start-offset must be >= 0, got {opts.start_offset}')
         topics = reader.topics
+        # Early bags store relative names ('chatter'); options name topics either way.
+        by_name = {_absolute(t): t for t in topics}
         if opts.topics is not None:
             wanted = [_absolute(t) for t in opts.topics]
-            absent = [t for t in wanted if t not in topics]
+            absent = [t for t in wanted if t not in by_name]
             if absent:
                 raise BagError(f'topics not in the bag: {", ".join(absent)} (it holds '
                                f'{", ".join(sorted(topics)) or "nothing"})')
-            self.topics = wanted
+            self.topics = [by_name[t] for t in wanted]
         else:
             self.topics = sorted(topics)
-        unknown = []
         self._bag_pubs = {}
+        # Reliable topics: [published since all were acknowledged, history depth].
+        self._unacked: dict[str, list[int]] = {}
         self._header_types = {}
         self._stamp_offset_ns = 0
+        # topic -> (type, count, reason): types without an importable Python class are
+        # not published (rclpy publishes raw CDR only through the type's own support).
+        self.skipped: dict[str, tuple[str, int, str]] = {}
         for name in self.topics:
             info = topics[name]
             try:
                 cls = import_message_type(info.msgtype)
             except BagError:
-                unknown.append(f'{info.msgtype} (topic {name})')
+                self.skipped[name] = (info.msgtype, info.count, _why_not(reader, info.msgtype))
                 continue
-            target = opts.remap.get(name, name)
-            self._bag_pubs[name] = self.create_publisher(cls, target,
-                                                           publisher_qos(info.qos))
+            target = opts.remap.get(_absolute(name), name)
+            qos = publisher_qos(info.qos)
+            if (qos.reliability == ReliabilityPolicy.RELIABLE
+                    and qos.durability == DurabilityPolicy.VOLATILE):
+                # The writer's history is what a reliable reader's lost samples are
+                # resent from: a burst deeper than it loses them (a dense bag, a high
+                # rate). For a volatile topic a deeper history changes nothing else.
+                qos.depth = max(qos.depth, RELIABLE_BURST)
+            self._bag_pubs[name] = self.create_publisher(cls, target, qos)
+            if qos.reliability == ReliabilityPolicy.RELIABLE:
+                self._unacked[name] = [0, qos.depth]
             if cls.get_fields_and_field_types().get('header') == 'std_msgs/Header':
                 self._header_types[name] = cls
-        if unknown:
-            raise BagError('unknown message type(s), no installed Python module: '
-                           + ', '.join(unknown))
+        if not any(topics[t].count for t in self._bag_pubs) and any(
+                count for _, count, _ in self.skipped.values()):
+            raise BagError('no topic can be played: ' + '; '.join(
+                f'{topic} [{msgtype}] {count} messages skipped: {why}'
+                for topic, (msgtype, count, why) in sorted(self.skipped.items())))
+        self.topics = [t for t in self.topics if t in self._bag_pubs]
         self._clock_pub = None
         if opts.clock_hz > 0:
             from rosgraph_msgs.msg import Clock
@@ -167,6 +215,7 @@ class BagPlayer(Node):
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.summary: PlaySummary | None = None
+        self.published = 0
         self.error: BagError | None = None
 
     # -- helpers --------------------------------------------------------------------------
@@ -178,15 +227,27 @@ class BagPlayer(Node):
         return self._stop.wait(min(seconds, 0.2)) or not self.context.ok()
 
     def _publish(self, msg: Message) -> None:
+        self.published += 1
+        pub = self._bag_pubs[msg.topic]
+        unacked = self._unacked.get(msg.topic)
+        if unacked is not None:
+            # A keep-last writer drops its oldest sample when its history is full, acked
+            # or not: a burst longer than the history on a reliable topic would lose
+            # messages. Once `depth` went out since the last check, wait for the
+            # acknowledgements; a reader that is gone holds the replay 1 s at most.
+            if unacked[0] >= unacked[1]:
+                pub.wait_for_all_acked(Duration(seconds=1.0))
+                unacked[0] = 0
+            unacked[0] += 1
         cls = self._header_types.get(msg.topic) if self.options.restamp else None
         if cls is None:
-            self._bag_pubs[msg.topic].publish(msg.data)
+            pub.publish(msg.data)
             return
         decoded = deserialize_message(msg.data, cls)
         stamp = decoded.header.stamp
         ns = stamp.sec * 10**9 + stamp.nanosec + self._stamp_offset_ns
         stamp.sec, stamp.nanosec = divmod(ns, 10**9)
-        self._bag_pubs[msg.topic].publish(decoded)
+        pub.publish(decoded)
 
     def _publish_clock(self, stamp_ns: int) -> None:
         clock = self._clock_cls()
@@ -228,7 +289,10 @@ class BagPlayer(Node):
         self.wait_for_subscribers()
         origin = reader.start_ns + int(opts.start_offset * 1e9)
         self._stamp_offset_ns = self.get_clock().now().nanoseconds - origin
-        summary = PlaySummary()
+        summary = PlaySummary(skipped=dict(self.skipped))
+        if reader.recovered and (reader.problems or reader.lost):
+            summary.salvage = f'{sum(reader.lost.values())} messages lost' if reader.lost \
+                else 'the loss is not known'
         span = max(reader.end_ns - origin, 0) / 1e9
         bar = None
         if opts.progress:
@@ -247,6 +311,13 @@ class BagPlayer(Node):
                                wait=self._wait,
                                on_progress=progress if bar is not None else None)
                 summary.loops += 1
+                if summary.loops == 1 and not stats.stopped and opts.start_offset == 0:
+                    # The last guard against a silent loss: the pass published what the
+                    # storage counted.
+                    summary.shortfall = {
+                        t: reader.topics[t].count - stats.counts.get(t, 0)
+                        for t in self.topics
+                        if stats.counts.get(t, 0) < reader.topics[t].count}
                 summary.bag_seconds += stats.bag_seconds
                 for topic, count in stats.counts.items():
                     summary.counts[topic] = summary.counts.get(topic, 0) + count
@@ -267,17 +338,23 @@ class BagPlayer(Node):
                 bar.close()
         summary.wall_seconds = time.monotonic() - started
         self.summary = summary
-        self.wait_for_acks()
+        summary.unacked = self.wait_for_acks()
         return summary
 
-    def wait_for_acks(self, timeout: float = 2.0) -> bool:
-        """Wait until reliable subscribers acknowledged everything (so exiting loses none)."""
+    def wait_for_acks(self, timeout: float = 10.0) -> list[str]:
+        """Wait until reliable subscribers acknowledged everything (so exiting loses none).
+
+        A loaded subscriber may still be taking a burst when the bag ends; the samples it
+        has not acknowledged die with the publisher. Returns the topics still not
+        acknowledged after `timeout` s (a subscriber that hangs, or went away).
+        """
         deadline = time.monotonic() + timeout
-        acked = True
+        late = []
         for pub in self._bag_pubs.values():
             left = max(0.0, deadline - time.monotonic())
-            acked &= pub.wait_for_all_acked(Duration(seconds=left))
-        return acked
+            if not pub.wait_for_all_acked(Duration(seconds=left)):
+                late.append(pub.topic_name)
+        return late
 
     def start(self) -> threading.Thread:
         """Play on a background thread (for in-process use); join it or call stop()."""
@@ -289,6 +366,14 @@ class BagPlayer(Node):
         self._thread = threading.Thread(target=run, name='bag_play', daemon=True)
         self._thread.start()
         return self._thread
+
+
+def _why_not(reader: BagReader, msgtype: str) -> str:
+    pkg = msgtype.split('/')[0]
+    store, _ = reader.typestore()
+    where = ('its definition is known (bag_info --decode reads it)'
+             if msgtype in store.fielddefs else 'and the bag carries no definition of it')
+    return f'no Python module {pkg} is installed to publish it; {where}'
 
 
 class _Progress:
@@ -333,7 +418,8 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
                         help='exit when the bag ends (default); --no-exit-on-end keeps the '
                         'node (and its publishers) alive until Ctrl-C')
     parser.add_argument('--recover', action='store_true',
-                        help='salvage the complete records of a truncated mcap file')
+                        help='play what a truncated or damaged bag still holds, accepting '
+                        'the loss (named with counts); without it such a bag is refused')
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=True,
                         help='show a progress bar on stderr (default on)')
     parser.add_argument('--restamp', action='store_true',
@@ -366,18 +452,32 @@ def main(args: list[str] | None = None) -> int:
         return 2
     if reader.recovered:
         print(f'bag_play: warning: {reader.recovered}', file=sys.stderr)
+    for note in reader.notes:
+        print(f'bag_play: note: {note}', file=sys.stderr)
     rclpy.init(args=ros_argv)
     node = None
     code = 0
     try:
         node = BagPlayer(reader, options)
+        for topic, (msgtype, count, why) in sorted(node.skipped.items()):
+            if count:
+                print(f'bag_play: warning: skipping {topic} [{msgtype}], {count} messages: '
+                      f'{why}', file=sys.stderr)
         summary = node.play()
         print(summary.text(), flush=True)
+        if not summary.complete and not summary.stopped:
+            missing = sum(c for _, c, _ in summary.skipped.values()) + sum(
+                summary.shortfall.values())
+            print(f'bag_play: incomplete: {missing} messages of the bag were not published '
+                  '(listed above)', file=sys.stderr)
+            code = 3
         if not cli.exit_on_end:
             rclpy.spin(node)
     except BagError as err:
-        print(f'bag_play: error: {err}', file=sys.stderr)
-        code = 2
+        published = node.published if node is not None else 0
+        print(f'bag_play: error: {err}' + (f' (after publishing {published} messages)'
+                                           if published else ''), file=sys.stderr)
+        code = 3 if published else 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
