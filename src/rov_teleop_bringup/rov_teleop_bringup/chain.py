@@ -106,7 +106,7 @@ def check_session(session: Path) -> int:
     except BagError as err:
         # bagio's hint names bag_play's --recover, which the runner does not offer: a
         # session is played whole or not at all.
-        reason = re.sub(r' \(pass --recover[^)]*\)', '', str(err))
+        reason = re.sub(r'; pass --recover[^;]*', '', str(err))
         raise ChainError(f'the session bag cannot be played: {reason}; {remedy}') from None
     if read < promised:
         raise ChainError(f'the session bag {session} is incomplete: {read} of {promised} '
