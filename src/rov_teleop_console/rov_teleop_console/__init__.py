@@ -1,0 +1,1 @@
+"""The operator console: what the pilot sees, in a browser."""

@@ -1,0 +1,67 @@
+"""Per-client outboxes that keep only the newest item of each kind (ROS-free, asyncio).
+
+A browser that reads slowly must never build a backlog, and one that stops reading must
+never slow anything else down. Each client has one slot per kind of message (a camera
+frame, a telemetry update): a new item replaces the one still waiting, and the count of
+replaced items says how many that client skipped. The producer never waits. The
+client's sender task takes whatever is waiting, oldest slot first, so a steady stream
+of frames cannot starve telemetry, and the other way round.
+"""
+from __future__ import annotations
+
+import asyncio
+from typing import Any
+
+
+class ClientQueue:
+    """Newest-only slots for one client; put() never blocks, get() waits for an item."""
+
+    def __init__(self, kinds: tuple[str, ...] = ('telemetry', 'frame')) -> None:
+        self._slots: dict[str, tuple[int, Any] | None] = {k: None for k in kinds}
+        self._order = 0
+        self._ready = asyncio.Event()
+        self.put_count = {k: 0 for k in kinds}
+        self.skipped = {k: 0 for k in kinds}
+        self.closed = False
+
+    def put(self, kind: str, item: Any) -> bool:
+        """Leave an item for the client; returns False where it replaced an unsent one."""
+        if self.closed:
+            return True
+        replaced = self._slots[kind] is not None
+        if replaced:
+            self.skipped[kind] += 1
+        self._order += 1
+        self._slots[kind] = (self._order, item)
+        self.put_count[kind] += 1
+        self._ready.set()
+        return not replaced
+
+    def pending(self, kind: str) -> bool:
+        return self._slots[kind] is not None
+
+    def take(self) -> tuple[str, Any] | None:
+        """Return the item waiting longest, or None."""
+        waiting = [(slot[0], kind) for kind, slot in self._slots.items() if slot is not None]
+        if not waiting:
+            self._ready.clear()
+            return None
+        _, kind = min(waiting)
+        _, item = self._slots[kind]
+        self._slots[kind] = None
+        if not any(slot is not None for slot in self._slots.values()):
+            self._ready.clear()
+        return kind, item
+
+    async def get(self) -> tuple[str, Any] | None:
+        """Wait for an item; None once the queue is closed."""
+        while not self.closed:
+            found = self.take()
+            if found is not None:
+                return found
+            await self._ready.wait()
+        return None
+
+    def close(self) -> None:
+        self.closed = True
+        self._ready.set()

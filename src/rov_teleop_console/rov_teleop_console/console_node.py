@@ -1,0 +1,382 @@
+"""ROS 2 node of the operator console: subscribes to the chain, serves the page.
+
+The node only listens and calls services. Its subscriptions fill the ROS-free
+TelemetryModel; the ConsoleServer (aiohttp, its own thread and asyncio loop) serves the
+page, the WebSocket and the actions. Actions come back to the ROS thread through a guard
+condition and go out as asynchronous service calls: nothing ever waits in a callback.
+The console has no publisher of any command: motion stays with the operator's dead-man.
+
+Every subscription is best effort and volatile: that matches every publisher profile
+the chain uses (reliable or not, latched or not), and an observer never adds
+acknowledgement traffic to the chain. The vehicle's log arrives on /rosout, where the
+bridge logs every STATUSTEXT as `vehicle: <text>`.
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import math
+import os
+from pathlib import Path
+import queue
+import sys
+from typing import Any
+
+from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import Log
+import rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import BatteryState, CompressedImage, Image, Imu, JointState
+from std_msgs.msg import Bool, Float64, String
+from std_srvs.srv import SetBool, Trigger
+
+from rov_common.angles import euler_from_quaternion, unit_quaternion
+from rov_common.params import NodeParameters, Param, ParameterError, run_node
+from rov_common.qos import EVENTS, SENSOR
+from rov_teleop_console.frames import RawFrame
+from rov_teleop_console.security import AccessPolicy
+from rov_teleop_console.server import ConsoleServer, ServerSettings
+from rov_teleop_console.telemetry import FailsafeTracker, TelemetryModel
+
+MODES = ('manual', 'stabilize', 'alt_hold', 'surface')
+SEVERITY = {Log.DEBUG: 'debug', Log.INFO: 'info', Log.WARN: 'warning', Log.ERROR: 'error',
+            Log.FATAL: 'fatal'}
+LEVEL = {DiagnosticStatus.OK: 'ok', DiagnosticStatus.WARN: 'warn',
+         DiagnosticStatus.ERROR: 'error', DiagnosticStatus.STALE: 'stale'}
+
+
+def _no_spaces(value: Any) -> str | None:
+    return None if value and ' ' not in value else 'must be a non-empty name without spaces'
+
+
+PARAMS = [
+    Param('bind_address', '127.0.0.1', 'address the HTTP server listens on; any address '
+          'but loopback needs an access token', read_only=True),
+    Param('port', 8080, 'TCP port of the HTTP server (0: any free port)', low=0,
+          high=65535, read_only=True),
+    Param('token', '', 'access token (at least 16 URL-safe characters); empty: taken from '
+          'the environment variable ROV_CONSOLE_TOKEN, else none on loopback and a '
+          'generated one elsewhere', read_only=True),
+    Param('static_dir', '', 'folder the page is served from (empty: share/'
+          'rov_teleop_console/static)', read_only=True),
+    Param('image_topic', 'landmark_node/debug_image', 'camera shown on the page: the '
+          "landmark node's annotated image", rule=_no_spaces, read_only=True),
+    Param('image_transport', 'raw', 'raw: sensor_msgs/Image; compressed: '
+          'sensor_msgs/CompressedImage (JPEG passes through)', choices=('raw', 'compressed'),
+          read_only=True),
+    Param('max_fps', 15.0, 'most camera frames per second sent to each browser', 'Hz',
+          low=1.0, high=60.0),
+    Param('jpeg_quality', 75, 'JPEG quality of the frames sent', low=10, high=95),
+    Param('max_width', 0, 'frames wider than this are scaled down (0: never)', 'px',
+          low=0, high=4096),
+    Param('telemetry_rate', 25.0, 'most telemetry messages per second to each browser',
+          'Hz', low=1.0, high=60.0),
+    Param('max_clients', 8, 'browsers connected at once', low=1, high=64, read_only=True),
+    Param('send_timeout', 2.0, 'a browser that takes longer than this to take one message '
+          'is dropped', 's', low=0.1, high=30.0, read_only=True),
+    Param('bridge_name', 'mavlink_bridge', "the bridge node's name (its services and log)",
+          rule=_no_spaces, read_only=True),
+    Param('mapping_name', 'mapping_node', "the mapping node's name (recalibrate)",
+          rule=_no_spaces, read_only=True),
+    Param('sim_name', 'sim_node', "the simulator node's name (its ground-truth topics)",
+          rule=_no_spaces, read_only=True),
+]
+LIVE = ('max_fps', 'jpeg_quality', 'max_width', 'telemetry_rate')
+
+
+def _stamp(header) -> float:
+    return header.stamp.sec + header.stamp.nanosec * 1e-9
+
+
+def _deg(rad: float) -> float:
+    return math.degrees(rad) if math.isfinite(rad) else math.nan
+
+
+def default_static_dir() -> Path:
+    try:
+        return Path(get_package_share_directory('rov_teleop_console')) / 'static'
+    except PackageNotFoundError:
+        return Path(__file__).resolve().parent.parent / 'static'
+
+
+class ConsoleNode(Node):
+    """The operator console: telemetry in, page and actions out, never motion."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('console', **kwargs)
+        self.params = NodeParameters(self, PARAMS, on_change=self._on_change)
+        p = self.params
+        token = p['token'] or os.environ.get('ROV_CONSOLE_TOKEN', '')
+        try:
+            policy = AccessPolicy.create(p['bind_address'], p['port'], token)
+        except ValueError as err:
+            raise self.params.error('token', '***', str(err)) from None
+        static = Path(p['static_dir']) if p['static_dir'] else default_static_dir()
+        if not (static / 'index.html').is_file():
+            raise self.params.error('static_dir', str(static), 'must hold index.html')
+        self.model = TelemetryModel()
+        self.failsafes = FailsafeTracker()
+        self._requests: queue.SimpleQueue = queue.SimpleQueue()
+        self._wake = self.create_guard_condition(self._serve_actions)
+        self._service_clients = {
+            'arm': self.create_client(SetBool, f'{p["bridge_name"]}/arm'),
+            'recalibrate': self.create_client(Trigger, f'{p["mapping_name"]}/recalibrate'),
+            **{f'mode:{m}': self.create_client(Trigger, f'{p["bridge_name"]}/set_mode/{m}')
+               for m in MODES},
+        }
+        self._frame_times: list[float] = []
+        self._subscribe()
+        self.server = ConsoleServer(self.model, policy, static, self._request_action,
+                                    self._settings())
+        try:
+            self.server.start()
+        except OSError as err:
+            raise ParameterError(f'console: cannot listen on {p["bind_address"]}:'
+                                 f'{p["port"]}: {err}') from None
+        self.get_logger().info(f'console: open {self.server.url()}')
+        print(f'console: {self.server.url()}', flush=True)
+
+    def _settings(self) -> ServerSettings:
+        p = self.params
+        return ServerSettings(max_fps=p['max_fps'], telemetry_rate=p['telemetry_rate'],
+                              jpeg_quality=p['jpeg_quality'], max_width=p['max_width'],
+                              max_clients=p['max_clients'], send_timeout=p['send_timeout'],
+                              modes=MODES)
+
+    def _on_change(self, changed: dict[str, Any]) -> None:
+        if any(name in LIVE for name in changed):
+            self.server.settings = self._settings()
+
+    # ----- subscriptions ---------------------------------------------------------------
+    def _subscribe(self) -> None:
+        p = self.params
+        sim, bridge = p['sim_name'], p['bridge_name']
+        subs = [
+            (JointState, 'hand/state', self._on_hand),
+            (PoseStamped, 'head/pose', self._on_head),
+            (Bool, 'engaged', lambda m: self._set('engaged', engaged=bool(m.data))),
+            (TwistStamped, 'cmd_vel', self._on_cmd_vel),
+            (PointStamped, 'cmd_depth', lambda m: self._set('cmd_depth', depth=-m.point.z)),
+            (JointState, 'cmd_camera_tilt', self._on_cmd_tilt),
+            (JointState, 'cmd_gripper', self._on_cmd_gripper),
+            (DiagnosticStatus, 'vehicle/state', self._on_vehicle),
+            (PointStamped, 'depth', lambda m: self._set('depth', depth=-m.point.z)),
+            (Odometry, 'odom', self._on_odom),
+            (Imu, 'imu/data', self._on_imu),
+            (BatteryState, 'battery', self._on_battery),
+            (JointState, 'joint_states', self._on_joints),
+            (DiagnosticArray, '/diagnostics', self._on_diagnostics),
+            (Float64, f'{bridge}/command_latency',
+             lambda m: self._set('latency', last_ms=m.data * 1e3)),
+            (Odometry, f'{sim}/odom', self._on_sim_odom),
+            (PoseArray, f'{sim}/objects', self._on_sim_objects),
+            (String, f'{sim}/grasped', lambda m: self._set('sim_grasped', held=m.data)),
+            (JointState, f'{sim}/joint_states', self._on_sim_joints),
+        ]
+        for kind, topic, callback in subs:
+            self.create_subscription(kind, topic, callback, SENSOR)
+        self.create_subscription(Log, '/rosout', self._on_log, EVENTS)
+        if p['image_transport'] == 'compressed':
+            self.create_subscription(CompressedImage, p['image_topic'], self._on_compressed,
+                                     SENSOR)
+        else:
+            self.create_subscription(Image, p['image_topic'], self._on_image, SENSOR)
+
+    def _set(self, group: str, **values: Any) -> None:
+        self.model.set(group, values)
+        self.server.notify()
+
+    def _on_hand(self, msg: JointState) -> None:
+        named = dict(zip(msg.name, msg.position))
+        if not named:
+            self._set('gesture', hand=False)
+            return
+        self._set('gesture', hand=True, hand_open=named.get('hand_open'),
+                  probability=named.get('hand_open_probability'),
+                  openness=named.get('hand_openness'))
+
+    def _on_head(self, msg: PoseStamped) -> None:
+        o = msg.pose.orientation
+        q = unit_quaternion((o.x, o.y, o.z, o.w))
+        if q is None:
+            self._set('head', face=False)
+            return
+        roll, pitch, yaw = euler_from_quaternion(*q)
+        self._set('head', face=True, roll_deg=_deg(roll), pitch_deg=_deg(pitch),
+                  yaw_deg=_deg(yaw))
+
+    def _on_cmd_vel(self, msg: TwistStamped) -> None:
+        t = msg.twist
+        self._set('cmd_vel', forward=t.linear.x, lateral=t.linear.y, yaw_rate=t.angular.z)
+
+    def _on_cmd_tilt(self, msg: JointState) -> None:
+        named = dict(zip(msg.name, msg.position))
+        if 'camera_tilt' in named:
+            self._set('cmd_tilt', tilt_deg=_deg(named['camera_tilt']))
+
+    def _on_cmd_gripper(self, msg: JointState) -> None:
+        named = dict(zip(msg.name, msg.velocity))
+        if 'gripper' in named:
+            self._set('cmd_gripper', speed=named['gripper'])
+
+    def _on_vehicle(self, msg: DiagnosticStatus) -> None:
+        values = {kv.key: kv.value for kv in msg.values}
+
+        def number(key: str) -> float:
+            try:
+                return float(values.get(key, 'nan'))
+            except ValueError:
+                return math.nan
+        self._set('vehicle', connected=values.get('connected') == 'true',
+                  armed=values.get('armed') == 'true', mode=values.get('mode', 'unknown'),
+                  heartbeat_age=number('heartbeat_age'), level=LEVEL.get(msg.level, '?'),
+                  message=msg.message)
+
+    def _on_odom(self, msg: Odometry) -> None:
+        o = msg.pose.pose.orientation
+        q = unit_quaternion((o.x, o.y, o.z, o.w))
+        yaw = euler_from_quaternion(*q)[2] if q else math.nan
+        # ENU yaw (0 east, counter-clockwise) to a compass heading (0 north, clockwise).
+        heading = (90.0 - math.degrees(yaw)) % 360.0 if q else math.nan
+        self._set('odom', heading_deg=heading, x=msg.pose.pose.position.x,
+                  y=msg.pose.pose.position.y)
+
+    def _on_imu(self, msg: Imu) -> None:
+        o = msg.orientation
+        q = unit_quaternion((o.x, o.y, o.z, o.w))
+        if q is None:
+            return
+        roll, pitch, yaw = euler_from_quaternion(*q)
+        self._set('imu', roll_deg=_deg(roll), pitch_deg=_deg(pitch), yaw_deg=_deg(yaw))
+
+    def _on_battery(self, msg: BatteryState) -> None:
+        self._set('battery', voltage=msg.voltage, current=msg.current,
+                  percentage=msg.percentage * 100.0 if math.isfinite(msg.percentage)
+                  else math.nan)
+
+    def _on_joints(self, msg: JointState) -> None:
+        named = dict(zip(msg.name, msg.position))
+        self._set('joints', camera_tilt_deg=_deg(named.get('camera_tilt', math.nan)),
+                  gripper=named.get('gripper', math.nan))
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        bridge = self.params['bridge_name']
+        for status in msg.status:
+            if status.name.lstrip('/').split(':')[0].split('/')[-1] != bridge \
+                    or not status.name.endswith(': link'):
+                continue
+            values = {kv.key: kv.value for kv in status.values}
+
+            def number(key: str) -> float:
+                try:
+                    return float(values.get(key, 'nan'))
+                except ValueError:
+                    return math.nan
+            self._set('link', heartbeat_age=number('heartbeat_age'),
+                      bytes_in=number('bytes_per_s_in'), bytes_out=number('bytes_per_s_out'),
+                      loss_percent=number('packet_loss_percent'),
+                      latency_p50_ms=number('command_latency_p50_ms'),
+                      latency_p99_ms=number('command_latency_p99_ms'),
+                      level=LEVEL.get(status.level, '?'), message=status.message)
+
+    def _on_log(self, msg: Log) -> None:
+        name = msg.name.split('.')[-1]
+        bridge = self.params['bridge_name']
+        if name == bridge and msg.msg.startswith('vehicle: '):
+            text = msg.msg[len('vehicle: '):]
+            self.model.add_log(SEVERITY.get(msg.level, 'info'), text, 'vehicle')
+            if self.failsafes.feed(text):
+                self._set('failsafes', active=sorted(self.failsafes.active))
+            self.server.notify()
+        elif msg.level >= Log.WARN and name in (bridge, self.params['mapping_name']):
+            self.model.add_log(SEVERITY.get(msg.level, 'warning'), msg.msg, name)
+            self.server.notify()
+
+    def _on_sim_odom(self, msg: Odometry) -> None:
+        pos = msg.pose.pose.position
+        o = msg.pose.pose.orientation
+        q = unit_quaternion((o.x, o.y, o.z, o.w))
+        yaw = euler_from_quaternion(*q)[2] if q else math.nan
+        self.model.add_track_point(pos.x, pos.y)
+        self._set('sim_odom', x=pos.x, y=pos.y, depth=-pos.z, yaw_deg=_deg(yaw))
+
+    def _on_sim_objects(self, msg: PoseArray) -> None:
+        self._set('sim_objects', objects=[[round(p.position.x, 3), round(p.position.y, 3),
+                                           round(-p.position.z, 3)] for p in msg.poses])
+
+    def _on_sim_joints(self, msg: JointState) -> None:
+        named = dict(zip(msg.name, msg.position))
+        self._set('sim_joints', camera_tilt_deg=_deg(named.get('camera_tilt', math.nan)),
+                  gripper_opening=named.get('gripper', math.nan))
+
+    # ----- camera ----------------------------------------------------------------------
+    def _camera(self, stamp: float, width: int, height: int, encoding: str) -> None:
+        now = self.get_clock().now().nanoseconds * 1e-9
+        times = self._frame_times
+        times.append(now)
+        while times and now - times[0] > 2.0:
+            times.pop(0)
+        fps = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 and \
+            times[-1] > times[0] else math.nan
+        self._set('camera', width=width, height=height, encoding=encoding, fps=fps,
+                  frame_age=now - stamp if stamp > 0 else math.nan)
+
+    def _on_image(self, msg: Image) -> None:
+        stamp = _stamp(msg.header)
+        self._camera(stamp, msg.width, msg.height, msg.encoding)
+        if self.server.has_clients:  # no client: no copy, no encoding
+            self.server.offer_frame(RawFrame(stamp, memoryview(msg.data), msg.encoding,
+                                             msg.width, msg.height, msg.step))
+
+    def _on_compressed(self, msg: CompressedImage) -> None:
+        stamp = _stamp(msg.header)
+        kind = 'png' if 'png' in msg.format.lower() else 'jpeg'
+        self._camera(stamp, 0, 0, kind)
+        if self.server.has_clients:
+            self.server.offer_frame(RawFrame(stamp, bytes(msg.data), kind))
+
+    # ----- actions (the server thread asks, the ROS thread calls) ----------------------
+    def _request_action(self, action: str, args: dict[str, Any]) -> concurrent.futures.Future:
+        answer: concurrent.futures.Future = concurrent.futures.Future()
+        self._requests.put((action, args, answer))
+        self._wake.trigger()
+        return answer
+
+    def _serve_actions(self) -> None:
+        while True:
+            try:
+                action, args, answer = self._requests.get_nowait()
+            except queue.Empty:
+                return
+            if action in ('arm', 'disarm'):
+                client = self._service_clients['arm']
+                request = SetBool.Request(data=action == 'arm')
+            elif action == 'mode':
+                client = self._service_clients[f'mode:{args["mode"]}']
+                request = Trigger.Request()
+            else:
+                client, request = self._service_clients['recalibrate'], Trigger.Request()
+            if not client.service_is_ready():
+                answer.set_result((False, f'service {client.srv_name} is not available'))
+                continue
+            self.get_logger().info(f'console: {action} {args or ""}'.rstrip())
+            future = client.call_async(request)
+            future.add_done_callback(lambda f, a=answer: a.set_result(
+                (bool(f.result().success), f.result().message) if f.result() is not None
+                else (False, 'the service call failed')))
+
+    def destroy_node(self) -> None:
+        self.server.stop()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    argv = sys.argv if args is None else args
+    if any(a in ('-h', '--help') for a in rclpy.utilities.remove_ros_args(argv)[1:]):
+        print('console_node: the operator console, a web page served by this node. '
+              'Parameters after --ros-args (e.g. -p port:=8080 -p bind_address:=0.0.0.0); '
+              'see docs/console.md.')
+        return
+    run_node(ConsoleNode, args)

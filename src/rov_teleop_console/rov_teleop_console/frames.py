@@ -1,0 +1,91 @@
+"""Camera frames for the page: raw image bytes to JPEG, and the binary message (ROS-free).
+
+A frame goes to the browser as one binary WebSocket message: a 16-byte header, then the
+JPEG. The header is `RVF1`, the console's frame number (uint32, little-endian) and the
+frame's own stamp (float64 s, the camera frame's header stamp), so the page can show
+how old the picture is and a benchmark can time it from the camera to the screen.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import struct
+
+import cv2
+import numpy as np
+
+MAGIC = b'RVF1'
+HEADER = struct.Struct('<4sId')
+# Encodings of sensor_msgs/Image the console shows, with their channel counts.
+CHANNELS = {'rgb8': 3, 'bgr8': 3, 'mono8': 1, 'rgba8': 4, 'bgra8': 4}
+
+
+class FrameError(ValueError):
+    """A frame that cannot be shown (unknown encoding, wrong size)."""
+
+
+@dataclass(frozen=True)
+class RawFrame:
+    """One camera frame as it came: raw pixels (sensor_msgs/Image) or compressed bytes."""
+
+    stamp: float
+    data: bytes | memoryview
+    encoding: str            # an Image encoding, or 'jpeg' / 'png' for a CompressedImage
+    width: int = 0
+    height: int = 0
+    step: int = 0
+
+
+def to_bgr(frame: RawFrame) -> np.ndarray:
+    """Return the frame's pixels as a BGR (or grey) array, ready for the JPEG encoder."""
+    channels = CHANNELS.get(frame.encoding)
+    if channels is None:
+        raise FrameError(f'encoding {frame.encoding!r} is not one of {", ".join(CHANNELS)}')
+    h, w = frame.height, frame.width
+    step = frame.step or w * channels
+    if h <= 0 or w <= 0 or step < w * channels or len(frame.data) < step * h:
+        raise FrameError(f'{w}x{h} {frame.encoding} does not fit {len(frame.data)} bytes '
+                         f'with step {step}')
+    rows = np.frombuffer(frame.data, dtype=np.uint8, count=step * h).reshape(h, step)
+    pixels = rows[:, :w * channels].reshape(h, w, channels) if channels > 1 else rows[:, :w]
+    if frame.encoding == 'rgb8':
+        return cv2.cvtColor(pixels, cv2.COLOR_RGB2BGR)
+    if frame.encoding == 'rgba8':
+        return cv2.cvtColor(pixels, cv2.COLOR_RGBA2BGR)
+    if frame.encoding == 'bgra8':
+        return cv2.cvtColor(pixels, cv2.COLOR_BGRA2BGR)
+    return pixels
+
+
+def to_jpeg(frame: RawFrame, quality: int = 75, max_width: int = 0) -> bytes:
+    """Return the frame as JPEG; a JPEG that needs no scaling is passed through as it is."""
+    if frame.encoding == 'jpeg' and not max_width:
+        return bytes(frame.data)
+    if frame.encoding in ('jpeg', 'png'):
+        pixels = cv2.imdecode(np.frombuffer(frame.data, dtype=np.uint8), cv2.IMREAD_COLOR)
+        if pixels is None:
+            raise FrameError(f'a {frame.encoding} frame that does not decode')
+    else:
+        pixels = to_bgr(frame)
+    if max_width and pixels.shape[1] > max_width:
+        scale = max_width / pixels.shape[1]
+        pixels = cv2.resize(pixels, (max_width, max(1, round(pixels.shape[0] * scale))),
+                            interpolation=cv2.INTER_AREA)
+    ok, jpeg = cv2.imencode('.jpg', pixels, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise FrameError('the JPEG encoder refused the frame')
+    return jpeg.tobytes()
+
+
+def pack(seq: int, stamp: float, jpeg: bytes) -> bytes:
+    """Return the binary WebSocket message of one frame."""
+    return HEADER.pack(MAGIC, seq & 0xFFFFFFFF, stamp) + jpeg
+
+
+def unpack(message: bytes) -> tuple[int, float, bytes]:
+    """Return (frame number, stamp, JPEG) of a binary frame message."""
+    if len(message) < HEADER.size:
+        raise FrameError('a frame message shorter than its header')
+    magic, seq, stamp = HEADER.unpack_from(message)
+    if magic != MAGIC:
+        raise FrameError('not a console frame message')
+    return seq, stamp, message[HEADER.size:]

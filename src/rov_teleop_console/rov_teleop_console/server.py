@@ -1,0 +1,449 @@
+"""The console's HTTP and WebSocket server: aiohttp on its own asyncio loop and thread.
+
+Nothing here waits on ROS, and ROS never waits on it. The node hands over camera frames
+(offer_frame) and says when telemetry changed (notify); both only store a reference and
+wake the loop. On the loop:
+- one encoder task turns the newest frame into JPEG (in a worker thread, at most
+  max_fps, and only while a client is connected) and leaves it in every client's queue;
+- one telemetry task takes a snapshot of the model at most telemetry_rate times a second
+  (and at least once a second, as a heartbeat) and leaves it in every client's queue;
+- each client has a sender task that sends what its queue holds. A client whose send
+  does not finish within send_timeout is dropped. Newer frames replace unsent ones, so
+  a slow client sees fewer frames, never older ones.
+Actions (arm, disarm, mode, recalibrate) arrive as POSTs and go to the node's
+`actions` callable, which returns a concurrent future answered from the ROS thread.
+"""
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+import concurrent.futures
+from dataclasses import dataclass
+import json
+import logging
+from pathlib import Path
+import threading
+import time
+from typing import Any
+
+from aiohttp import web, WSCloseCode, WSMsgType
+
+from rov_teleop_console.clients import ClientQueue
+from rov_teleop_console.frames import FrameError, pack, RawFrame, to_jpeg
+from rov_teleop_console.security import (
+    AccessPolicy,
+    bearer,
+    COOKIE_NAME,
+    RateLimiter,
+    resolve_static,
+)
+from rov_teleop_console.telemetry import TelemetryModel
+
+# What the page may ask for. 'mode' takes one of the bridge's mode services.
+ACTIONS = ('arm', 'disarm', 'mode', 'recalibrate')
+CONTENT_TYPES = {'.html': 'text/html', '.js': 'text/javascript', '.css': 'text/css',
+                 '.png': 'image/png', '.svg': 'image/svg+xml', '.ico': 'image/x-icon'}
+SECURITY_HEADERS = {
+    'Content-Security-Policy': "default-src 'self'; img-src 'self' blob: data:; "
+                               "connect-src 'self'; style-src 'self'; script-src 'self'; "
+                               "frame-ancestors 'none'; base-uri 'none'; form-action 'self'",
+    'X-Content-Type-Options': 'nosniff',
+    'X-Frame-Options': 'DENY',
+    'Referrer-Policy': 'no-referrer',
+    'Cache-Control': 'no-store',
+}
+# Action answer: (success, message). The future is resolved from the ROS thread.
+ActionHandler = Callable[[str, dict[str, Any]], concurrent.futures.Future]
+
+log = logging.getLogger('rov_teleop_console.server')
+
+
+@dataclass(frozen=True)
+class ServerSettings:
+    """Limits and rates of the server (the node's parameters)."""
+
+    max_fps: float = 15.0
+    telemetry_rate: float = 25.0
+    jpeg_quality: int = 75
+    max_width: int = 0
+    max_clients: int = 8
+    send_timeout: float = 2.0
+    max_request_bytes: int = 4096
+    max_ws_message_bytes: int = 1024
+    request_rate: float = 20.0
+    request_burst: float = 60.0
+    action_rate: float = 1.0
+    action_burst: float = 5.0
+    action_timeout: float = 15.0
+    modes: tuple[str, ...] = ('manual', 'stabilize', 'alt_hold', 'surface')
+
+
+class Client:
+    """One connected browser: its queue, its cursors into the model's series, its stats."""
+
+    def __init__(self, ws: web.WebSocketResponse, request: web.Request, number: int) -> None:
+        self.ws = ws
+        self.request = request
+        self.number = number
+        self.queue = ClientQueue()
+        self.cursors: dict[str, int] = {}
+        self.sent = {'telemetry': 0, 'frame': 0}
+        self.dropped_reason = ''
+
+
+class ConsoleServer:
+    """Serve the page, the WebSocket and the actions; start() runs it in its own thread."""
+
+    def __init__(self, model: TelemetryModel, policy: AccessPolicy, static_dir: Path,
+                 actions: ActionHandler, settings: ServerSettings | None = None) -> None:
+        self.model = model
+        self.policy = policy
+        self.static_dir = Path(static_dir)
+        self.actions = actions
+        self.settings = settings or ServerSettings()
+        self.port = 0
+        self.clients: set[Client] = set()
+        self.dropped = 0
+        self.frames_encoded = 0
+        self.frame_errors = 0
+        self.last_frame_error = ''
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._thread: threading.Thread | None = None
+        self._runner: web.AppRunner | None = None
+        self._ready = threading.Event()
+        self._start_error: BaseException | None = None
+        self._frame: RawFrame | None = None
+        self._frame_lock = threading.Lock()
+        self._frame_event: asyncio.Event | None = None
+        self._dirty: asyncio.Event | None = None
+        self._dirty_pending = False
+        self._tasks: list[asyncio.Task] = []
+        self._encoder = concurrent.futures.ThreadPoolExecutor(1, 'console_jpeg')
+        self._requests = RateLimiter(self.settings.request_rate, self.settings.request_burst)
+        self._action_limit = RateLimiter(self.settings.action_rate, self.settings.action_burst)
+        self._numbers = 0
+
+    # ----- life cycle (any thread) -----------------------------------------------------
+    def start(self, timeout: float = 10.0) -> int:
+        """Start the server thread; returns the bound port. Raises OSError where it cannot."""
+        self._thread = threading.Thread(target=self._run, name='console_server', daemon=True)
+        self._thread.start()
+        if not self._ready.wait(timeout):
+            raise OSError('the console server did not start in time')
+        if self._start_error is not None:
+            raise self._start_error
+        return self.port
+
+    def stop(self, timeout: float = 5.0) -> None:
+        loop = self._loop
+        if loop is not None and loop.is_running():
+            asyncio.run_coroutine_threadsafe(self._shutdown(), loop)
+        if self._thread is not None:
+            self._thread.join(timeout)
+        self._encoder.shutdown(wait=False, cancel_futures=True)
+
+    def url(self) -> str:
+        return self.policy.url(self.port)
+
+    # ----- from the ROS thread: never blocks -------------------------------------------
+    @property
+    def has_clients(self) -> bool:
+        return bool(self.clients)
+
+    def offer_frame(self, frame: RawFrame) -> None:
+        """Keep this frame as the newest one; the encoder takes it when it is due."""
+        with self._frame_lock:
+            self._frame = frame
+        self._wake(self._frame_event)
+
+    def notify(self) -> None:
+        """Say that the model changed; wakes the telemetry task once per change burst."""
+        if self._dirty_pending:
+            return
+        self._dirty_pending = True
+        self._wake(self._dirty)
+
+    def _wake(self, event: asyncio.Event | None) -> None:
+        loop = self._loop
+        if event is not None and loop is not None and not loop.is_closed():
+            try:
+                loop.call_soon_threadsafe(event.set)
+            except RuntimeError:  # the loop closed between the check and the call
+                pass
+
+    # ----- the loop --------------------------------------------------------------------
+    def _run(self) -> None:
+        loop = asyncio.new_event_loop()
+        self._loop = loop
+        asyncio.set_event_loop(loop)
+        try:
+            loop.run_until_complete(self._startup())
+        except BaseException as err:  # noqa: BLE001 - handed to start() in the caller
+            self._start_error = err if isinstance(err, OSError) else OSError(str(err))
+            self._ready.set()
+            loop.close()
+            return
+        self._ready.set()
+        try:
+            loop.run_forever()
+        finally:
+            loop.run_until_complete(loop.shutdown_asyncgens())
+            loop.close()
+
+    async def _startup(self) -> None:
+        self._frame_event = asyncio.Event()
+        self._dirty = asyncio.Event()
+        app = web.Application(client_max_size=self.settings.max_request_bytes,
+                              middlewares=[self._guard])
+        app.router.add_get('/', self._index)
+        app.router.add_get('/ws', self._websocket)
+        app.router.add_get('/static/{name:.*}', self._static)
+        app.router.add_post('/api/action', self._action)
+        app.router.add_get('/api/status', self._status)
+        self._runner = web.AppRunner(app, access_log=None, handle_signals=False,
+                                     shutdown_timeout=1.0)
+        await self._runner.setup()
+        site = web.TCPSite(self._runner, self.policy.bind, self.policy.port,
+                           reuse_address=True)
+        await site.start()
+        server = site._server  # noqa: SLF001 - the only way to learn an ephemeral port
+        self.port = server.sockets[0].getsockname()[1] if server and server.sockets \
+            else self.policy.port
+        self._tasks = [asyncio.ensure_future(self._encode_frames()),
+                       asyncio.ensure_future(self._send_telemetry())]
+
+    async def _shutdown(self) -> None:
+        for task in self._tasks:
+            task.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+        for client in list(self.clients):
+            client.queue.close()
+            await client.ws.close(code=WSCloseCode.GOING_AWAY, message=b'console stopping')
+        if self._runner is not None:
+            await self._runner.cleanup()
+        asyncio.get_running_loop().stop()
+
+    # ----- producers -------------------------------------------------------------------
+    async def _encode_frames(self) -> None:
+        loop = asyncio.get_running_loop()
+        period = 1.0 / self.settings.max_fps
+        seq = 0
+        last = 0.0
+        while True:
+            await self._frame_event.wait()
+            self._frame_event.clear()
+            wait = last + period - time.monotonic()
+            if wait > 0:
+                await asyncio.sleep(wait)  # a newer frame may arrive meanwhile: it wins
+                self._frame_event.clear()
+            if not self.clients:
+                continue
+            with self._frame_lock:
+                frame, self._frame = self._frame, None
+            if frame is None:
+                continue
+            last = time.monotonic()
+            try:
+                jpeg = await loop.run_in_executor(self._encoder, to_jpeg, frame,
+                                                  self.settings.jpeg_quality,
+                                                  self.settings.max_width)
+            except FrameError as err:
+                self.frame_errors += 1
+                self.last_frame_error = str(err)
+                continue
+            seq += 1
+            self.frames_encoded += 1
+            message = pack(seq, frame.stamp, jpeg)
+            for client in list(self.clients):
+                client.queue.put('frame', message)
+
+    async def _send_telemetry(self) -> None:
+        period = 1.0 / self.settings.telemetry_rate
+        while True:
+            try:
+                await asyncio.wait_for(self._dirty.wait(), timeout=1.0)
+            except asyncio.TimeoutError:
+                pass  # a heartbeat: the ages still move, and the page sees the server live
+            self._dirty.clear()
+            self._dirty_pending = False
+            if self.clients:
+                snapshot = self.model.snapshot()
+                snapshot['server'] = self.stats()
+                for client in list(self.clients):
+                    client.queue.put('telemetry', snapshot)
+            await asyncio.sleep(period)
+
+    def stats(self) -> dict[str, Any]:
+        return {'clients': len(self.clients), 'dropped': self.dropped,
+                'frames_encoded': self.frames_encoded, 'frame_errors': self.frame_errors,
+                'last_frame_error': self.last_frame_error}
+
+    # ----- per-client sender -----------------------------------------------------------
+    async def _sender(self, client: Client) -> None:
+        timeout = self.settings.send_timeout
+        while True:
+            item = await client.queue.get()
+            if item is None:
+                return
+            kind, payload = item
+            try:
+                if kind == 'telemetry':
+                    series = self.model.since(client.cursors)
+                    client.cursors = {name: part['next'] for name, part in series.items()}
+                    message = json.dumps({**payload, 'series': series}, separators=(',', ':'))
+                    await asyncio.wait_for(client.ws.send_str(message), timeout)
+                else:
+                    await asyncio.wait_for(client.ws.send_bytes(payload), timeout)
+                client.sent[kind] += 1
+            except asyncio.TimeoutError:
+                self._drop(client, f'did not read for {timeout:g} s')
+                return
+            except (ConnectionError, RuntimeError) as err:
+                self._drop(client, f'connection lost: {err}')
+                return
+
+    def _drop(self, client: Client, reason: str) -> None:
+        if client not in self.clients:
+            return
+        self.clients.discard(client)
+        client.queue.close()
+        client.dropped_reason = reason
+        self.dropped += 1
+        log.info('client %d dropped: %s', client.number, reason)
+        transport = client.request.transport
+        if transport is not None:
+            transport.abort()  # its socket buffer is full: closing politely would wait
+
+    # ----- HTTP ------------------------------------------------------------------------
+    @web.middleware
+    async def _guard(self, request: web.Request, handler):
+        """Every request: Host check, rate limit, token; then the security headers."""
+        if not self.policy.host_ok(request.host):
+            return self._refuse(403, 'this console answers only to its own address')
+        if not self._requests.allow(request.remote or '?'):
+            return self._refuse(429, 'too many requests')
+        if request.path != '/' and not self._authorised(request):
+            return self._refuse(401, 'an access token is needed: open the URL the console '
+                                     'printed')
+        try:
+            response = await handler(request)
+        except web.HTTPException as err:
+            response = err
+        for key, value in SECURITY_HEADERS.items():
+            response.headers.setdefault(key, value)
+        return response
+
+    def _authorised(self, request: web.Request) -> bool:
+        presented = request.cookies.get(COOKIE_NAME) or bearer(
+            request.headers.get('Authorization'))
+        return self.policy.token_ok(presented)
+
+    @staticmethod
+    def _refuse(status: int, text: str) -> web.Response:
+        response = web.json_response({'ok': False, 'message': text}, status=status)
+        for key, value in SECURITY_HEADERS.items():
+            response.headers[key] = value
+        return response
+
+    async def _index(self, request: web.Request) -> web.StreamResponse:
+        given = request.query.get('token')
+        if given is not None:
+            if not self.policy.token_ok(given):
+                return self._refuse(401, 'wrong access token')
+            # Keep the token in a cookie only, and drop it from the address bar and history.
+            response = web.HTTPSeeOther('/')
+            if self.policy.token is not None:
+                response.set_cookie(COOKIE_NAME, given, httponly=True, samesite='Strict',
+                                    path='/')
+            raise response
+        if not self._authorised(request):
+            return self._refuse(401, 'an access token is needed: open the URL the console '
+                                     'printed')
+        return self._file(self.static_dir / 'index.html')
+
+    async def _static(self, request: web.Request) -> web.StreamResponse:
+        path = resolve_static(self.static_dir, request.match_info['name'])
+        if path is None:
+            return self._refuse(404, 'no such file')
+        return self._file(path)
+
+    @staticmethod
+    def _file(path: Path) -> web.Response:
+        kind = CONTENT_TYPES.get(path.suffix, 'application/octet-stream')
+        return web.Response(body=path.read_bytes(), content_type=kind,
+                            charset='utf-8' if kind.startswith('text') else None)
+
+    async def _status(self, request: web.Request) -> web.Response:
+        return web.json_response({'ok': True, **self.stats()})
+
+    async def _action(self, request: web.Request) -> web.Response:
+        origin = request.headers.get('Origin')
+        # Browsers send Origin on every POST; a script (curl) may not, but then it must
+        # have shown the token in a header, which no other site's page can make it do.
+        if origin is not None and not self.policy.origin_ok(origin, request.host):
+            return self._refuse(403, 'cross-origin request refused')
+        if origin is None and self.policy.token is not None and not bearer(
+                request.headers.get('Authorization')):
+            return self._refuse(403, 'a POST without Origin must carry the token in '
+                                     'an Authorization header')
+        if request.content_type != 'application/json':
+            return self._refuse(415, 'actions are JSON')
+        if not self._action_limit.allow(request.remote or '?'):
+            return self._refuse(429, 'too many actions')
+        try:
+            body = await request.json()
+        except web.HTTPRequestEntityTooLarge:
+            return self._refuse(413, 'request too large')
+        except ValueError:
+            return self._refuse(400, 'the body is not JSON')
+        problem = self._action_problem(body)
+        if problem:
+            return self._refuse(400, problem)
+        action = body['action']
+        args = {'mode': body['mode']} if action == 'mode' else {}
+        label = f'{action} {body["mode"]}' if action == 'mode' else action
+        try:
+            ok, message = await asyncio.wait_for(
+                asyncio.wrap_future(self.actions(action, args)), self.settings.action_timeout)
+        except asyncio.TimeoutError:
+            ok, message = False, f'no answer within {self.settings.action_timeout:g} s'
+        self.model.add_action(label, ok, message)
+        self.notify()
+        return web.json_response({'ok': ok, 'action': label, 'message': message})
+
+    def _action_problem(self, body: Any) -> str | None:
+        if not isinstance(body, dict) or body.get('action') not in ACTIONS:
+            return 'action must be one of ' + ', '.join(ACTIONS)
+        if body['action'] == 'mode' and body.get('mode') not in self.settings.modes:
+            return 'mode must be one of ' + ', '.join(self.settings.modes)
+        return None
+
+    # ----- WebSocket -------------------------------------------------------------------
+    async def _websocket(self, request: web.Request) -> web.StreamResponse:
+        if not self.policy.origin_ok(request.headers.get('Origin'), request.host):
+            return self._refuse(403, 'WebSocket from another origin refused')
+        if len(self.clients) >= self.settings.max_clients:
+            return self._refuse(503, f'at most {self.settings.max_clients} clients at once')
+        ws = web.WebSocketResponse(max_msg_size=self.settings.max_ws_message_bytes,
+                                   heartbeat=10.0, compress=False)
+        await ws.prepare(request)
+        self._numbers += 1
+        client = Client(ws, request, self._numbers)
+        self.clients.add(client)
+        await ws.send_str(json.dumps({
+            'type': 'hello', 'client': client.number, 'modes': list(self.settings.modes),
+            'max_fps': self.settings.max_fps, 'telemetry_rate': self.settings.telemetry_rate}))
+        self.notify()
+        sender = asyncio.ensure_future(self._sender(client))
+        incoming = RateLimiter(5.0, 20.0)
+        try:
+            async for msg in ws:
+                # The page sends nothing that changes state; anything else is bounded.
+                if msg.type == WSMsgType.ERROR or not incoming.allow('ws'):
+                    await ws.close(code=WSCloseCode.POLICY_VIOLATION, message=b'too fast')
+                    break
+        finally:
+            self.clients.discard(client)
+            client.queue.close()
+            sender.cancel()
+        return ws
