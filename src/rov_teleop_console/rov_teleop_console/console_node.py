@@ -28,13 +28,13 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import Log
 import rclpy
 from rclpy.node import Node
+from rov_common.angles import euler_from_quaternion, unit_quaternion
+from rov_common.params import NodeParameters, Param, ParameterError, run_node
+from rov_common.qos import EVENTS, SENSOR
 from sensor_msgs.msg import BatteryState, CompressedImage, Image, Imu, JointState
 from std_msgs.msg import Bool, Float64, String
 from std_srvs.srv import SetBool, Trigger
 
-from rov_common.angles import euler_from_quaternion, unit_quaternion
-from rov_common.params import NodeParameters, Param, ParameterError, run_node
-from rov_common.qos import EVENTS, SENSOR
 from rov_teleop_console.frames import RawFrame
 from rov_teleop_console.security import AccessPolicy
 from rov_teleop_console.server import ConsoleServer, ServerSettings
@@ -88,6 +88,14 @@ LIVE = ('max_fps', 'jpeg_quality', 'max_width', 'telemetry_rate')
 
 def _stamp(header) -> float:
     return header.stamp.sec + header.stamp.nanosec * 1e-9
+
+
+def _number(values: dict[str, str], key: str) -> float:
+    """Return a diagnostic value as a number (NaN where absent or not a number)."""
+    try:
+        return float(values.get(key, 'nan'))
+    except ValueError:
+        return math.nan
 
 
 def _deg(rad: float) -> float:
@@ -223,16 +231,10 @@ class ConsoleNode(Node):
 
     def _on_vehicle(self, msg: DiagnosticStatus) -> None:
         values = {kv.key: kv.value for kv in msg.values}
-
-        def number(key: str) -> float:
-            try:
-                return float(values.get(key, 'nan'))
-            except ValueError:
-                return math.nan
         self._set('vehicle', connected=values.get('connected') == 'true',
                   armed=values.get('armed') == 'true', mode=values.get('mode', 'unknown'),
-                  heartbeat_age=number('heartbeat_age'), level=LEVEL.get(msg.level, '?'),
-                  message=msg.message)
+                  heartbeat_age=_number(values, 'heartbeat_age'),
+                  level=LEVEL.get(msg.level, '?'), message=msg.message)
 
     def _on_odom(self, msg: Odometry) -> None:
         o = msg.pose.pose.orientation
@@ -268,17 +270,12 @@ class ConsoleNode(Node):
                     or not status.name.endswith(': link'):
                 continue
             values = {kv.key: kv.value for kv in status.values}
-
-            def number(key: str) -> float:
-                try:
-                    return float(values.get(key, 'nan'))
-                except ValueError:
-                    return math.nan
-            self._set('link', heartbeat_age=number('heartbeat_age'),
-                      bytes_in=number('bytes_per_s_in'), bytes_out=number('bytes_per_s_out'),
-                      loss_percent=number('packet_loss_percent'),
-                      latency_p50_ms=number('command_latency_p50_ms'),
-                      latency_p99_ms=number('command_latency_p99_ms'),
+            self._set('link', heartbeat_age=_number(values, 'heartbeat_age'),
+                      bytes_in=_number(values, 'bytes_per_s_in'),
+                      bytes_out=_number(values, 'bytes_per_s_out'),
+                      loss_percent=_number(values, 'packet_loss_percent'),
+                      latency_p50_ms=_number(values, 'command_latency_p50_ms'),
+                      latency_p99_ms=_number(values, 'command_latency_p99_ms'),
                       level=LEVEL.get(status.level, '?'), message=status.message)
 
     def _on_log(self, msg: Log) -> None:

@@ -65,7 +65,7 @@ class AccessPolicy:
     token: str | None
 
     @classmethod
-    def create(cls, bind: str, port: int, token: str = '') -> 'AccessPolicy':
+    def create(cls, bind: str, port: int, token: str = '') -> AccessPolicy:
         """Build the policy; off loopback without a token, one is generated."""
         if token:
             problem = token_problem(token)

@@ -262,7 +262,7 @@ class ConsoleServer:
         while True:
             try:
                 await asyncio.wait_for(self._dirty.wait(), timeout=1.0)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 pass  # a heartbeat: the ages still move, and the page sees the server live
             self._dirty.clear()
             self._dirty_pending = False
@@ -295,7 +295,7 @@ class ConsoleServer:
                 else:
                     await asyncio.wait_for(client.ws.send_bytes(payload), timeout)
                 client.sent[kind] += 1
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 self._drop(client, f'did not read for {timeout:g} s')
                 return
             except (ConnectionError, RuntimeError) as err:
@@ -405,7 +405,7 @@ class ConsoleServer:
         try:
             ok, message = await asyncio.wait_for(
                 asyncio.wrap_future(self.actions(action, args)), self.settings.action_timeout)
-        except asyncio.TimeoutError:
+        except TimeoutError:
             ok, message = False, f'no answer within {self.settings.action_timeout:g} s'
         self.model.add_action(label, ok, message)
         self.notify()

@@ -4,7 +4,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from rov_teleop_console.clients import ClientQueue
 from rov_teleop_console.frames import FrameError, pack, RawFrame, to_jpeg, unpack
 from rov_teleop_console.security import (
@@ -104,7 +103,7 @@ def test_client_queue_keeps_only_the_newest_of_each_kind():
 def test_a_thousand_frames_for_a_client_that_never_reads_hold_one():
     async def run():
         queue = ClientQueue()
-        for i in range(1000):
+        for _ in range(1000):
             queue.put('frame', bytes(10_000))
         assert queue.skipped['frame'] == 999
         assert queue.take()[0] == 'frame' and queue.take() is None

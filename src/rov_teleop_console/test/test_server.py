@@ -1,5 +1,7 @@
-"""The console's HTTP and WebSocket server over real sockets (no ROS): access rules,
-limits, newest-only frames and a client that never reads."""
+"""The console's HTTP and WebSocket server over real sockets, without ROS.
+
+Access rules, limits, newest-only frames and a client that never reads.
+"""
 import asyncio
 import base64
 import concurrent.futures
@@ -12,7 +14,6 @@ import time
 import aiohttp
 import numpy as np
 import pytest
-
 from rov_teleop_console.frames import RawFrame, unpack
 from rov_teleop_console.security import AccessPolicy, COOKIE_NAME
 from rov_teleop_console.server import ConsoleServer, ServerSettings
