@@ -1,0 +1,134 @@
+"""The console node with real rclpy: topics fill the page's model, actions call services,
+and the node never publishes a command."""
+import json
+import math
+import threading
+import time
+import urllib.request
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import Image, JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from rov_common.qos import SENSOR
+from rov_teleop_console.browser import wait_for
+from rov_teleop_console.console_node import ConsoleNode
+
+pytestmark = [pytest.mark.node, pytest.mark.timeout(90)]
+
+
+@pytest.fixture
+def console_and_peer(rclpy_init):
+    console = ConsoleNode(parameter_overrides=[
+        rclpy.parameter.Parameter('port', value=0)])
+    peer = Node('mapping_node')  # offers the recalibrate service a mapping node offers
+    calls = []
+
+    def recalibrate(request, response):
+        calls.append(time.monotonic())
+        response.success, response.message = True, 'neutral head pose taken'
+        return response
+    peer.create_service(Trigger, '~/recalibrate', recalibrate)
+    executor = MultiThreadedExecutor(2)
+    executor.add_node(console)
+    executor.add_node(peer)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    yield console, peer, calls
+    executor.shutdown()
+    thread.join(5)
+    console.destroy_node()
+    peer.destroy_node()
+
+
+def post(port: int, body: dict) -> dict:
+    request = urllib.request.Request(
+        f'http://127.0.0.1:{port}/api/action', data=json.dumps(body).encode(),
+        headers={'Content-Type': 'application/json', 'Origin': f'http://127.0.0.1:{port}'},
+        method='POST')
+    with urllib.request.urlopen(request, timeout=20) as answer:
+        return json.loads(answer.read())
+
+
+def test_topics_fill_the_model_with_what_the_page_shows(console_and_peer):
+    console, peer, _ = console_and_peer
+    pubs = {
+        'hand': peer.create_publisher(JointState, 'hand/state', SENSOR),
+        'head': peer.create_publisher(PoseStamped, 'head/pose', SENSOR),
+        'engaged': peer.create_publisher(Bool, 'engaged', 10),
+        'cmd_vel': peer.create_publisher(TwistStamped, 'cmd_vel', 10),
+        'vehicle': peer.create_publisher(DiagnosticStatus, 'vehicle/state', 10),
+        'depth': peer.create_publisher(PointStamped, 'depth', SENSOR),
+        'image': peer.create_publisher(Image, 'landmark_node/debug_image', SENSOR),
+    }
+    hand = JointState(name=['hand_open', 'hand_open_probability', 'hand_openness'],
+                      position=[1.0, 0.93, 0.81])
+    head = PoseStamped()
+    head.pose.orientation.w = 0.0  # all-zero orientation: no face
+    twist = TwistStamped()
+    twist.twist.linear.x, twist.twist.angular.z = 0.3, -0.2
+    state = DiagnosticStatus(level=DiagnosticStatus.OK, message='armed ALT_HOLD', values=[
+        KeyValue(key='connected', value='true'), KeyValue(key='armed', value='true'),
+        KeyValue(key='mode', value='ALT_HOLD'), KeyValue(key='heartbeat_age', value='0.2')])
+    depth = PointStamped()
+    depth.point.z = -1.75
+    image = Image(height=480, width=640, encoding='rgb8', step=1920,
+                  data=np.full(480 * 640 * 3, 90, np.uint8).tobytes())
+
+    def publish_all() -> bool:
+        pubs['hand'].publish(hand)
+        pubs['head'].publish(head)
+        pubs['engaged'].publish(Bool(data=True))
+        pubs['cmd_vel'].publish(twist)
+        pubs['vehicle'].publish(state)
+        pubs['depth'].publish(depth)
+        pubs['image'].publish(image)
+        groups = console.model.snapshot()['groups']
+        return all(g in groups for g in ('gesture', 'head', 'engaged', 'cmd_vel', 'vehicle',
+                                         'depth', 'camera'))
+    wait_for(publish_all, 20, 'every group in the model', period=0.1)
+    m = console.model
+    assert m.get('gesture') == {'hand': True, 'hand_open': 1.0, 'probability': 0.93,
+                                'openness': 0.81}
+    assert m.get('head') == {'face': False}
+    assert m.get('engaged') == {'engaged': True}
+    assert m.get('cmd_vel')['forward'] == pytest.approx(0.3)
+    assert m.get('cmd_vel')['yaw_rate'] == pytest.approx(-0.2)
+    vehicle = m.get('vehicle')
+    assert vehicle['armed'] and vehicle['connected'] and vehicle['mode'] == 'ALT_HOLD'
+    assert m.get('depth')['depth'] == pytest.approx(1.75)
+    assert m.get('camera')['width'] == 640
+    pubs['hand'].publish(JointState())  # nothing seen is a message: no hand
+    wait_for(lambda: m.get('gesture') == {'hand': False}, 10, 'no hand')
+    assert not any(math.isnan(v) for v in m.get('cmd_vel').values())
+
+
+def test_the_console_never_publishes_a_command(console_and_peer):
+    console, _, _ = console_and_peer
+    published = {name for name, _ in console.get_publisher_names_and_types_by_node(
+        'console', console.get_namespace())}
+    assert published <= {'/rosout', '/parameter_events'}, published
+
+
+def test_an_action_goes_through_the_service_and_comes_back_with_its_answer(
+        console_and_peer):
+    console, _, calls = console_and_peer
+    wait_for(lambda: console._service_clients['recalibrate'].service_is_ready(), 20,
+             'the recalibrate service')
+    answer = post(console.server.port, {'action': 'recalibrate'})
+    assert answer == {'ok': True, 'action': 'recalibrate',
+                      'message': 'neutral head pose taken'}
+    assert len(calls) == 1
+    # No bridge runs here: the console says so instead of waiting.
+    answer = post(console.server.port, {'action': 'disarm'})
+    assert not answer['ok'] and 'not available' in answer['message']
+    actions = console.model.since({})['actions']['items']
+    assert [(a['action'], a['ok']) for a in actions] == [('recalibrate', True),
+                                                          ('disarm', False)]
