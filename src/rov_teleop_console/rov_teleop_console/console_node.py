@@ -25,6 +25,7 @@ from ament_index_python.packages import get_package_share_directory, PackageNotF
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
+import numpy as np
 from rcl_interfaces.msg import Log
 import rclpy
 from rclpy.node import Node
@@ -36,6 +37,7 @@ from std_msgs.msg import Bool, Float64, String
 from std_srvs.srv import SetBool, Trigger
 
 from rov_teleop_console.frames import RawFrame
+from rov_teleop_console.overlay import Overlay
 from rov_teleop_console.security import AccessPolicy
 from rov_teleop_console.server import ConsoleServer, ServerSettings
 from rov_teleop_console.telemetry import FailsafeTracker, TelemetryModel
@@ -61,11 +63,17 @@ PARAMS = [
           'generated one elsewhere', read_only=True),
     Param('static_dir', '', 'folder the page is served from (empty: share/'
           'rov_teleop_console/static)', read_only=True),
-    Param('image_topic', 'landmark_node/debug_image', 'camera shown on the page: the '
-          "landmark node's annotated image", rule=_no_spaces, read_only=True),
-    Param('image_transport', 'raw', 'raw: sensor_msgs/Image; compressed: '
-          'sensor_msgs/CompressedImage (JPEG passes through)', choices=('raw', 'compressed'),
-          read_only=True),
+    Param('image_topic', 'image_raw/compressed', 'operator camera shown on the page (the '
+          "landmark node's input)", rule=_no_spaces, read_only=True),
+    Param('image_transport', 'compressed', 'raw: sensor_msgs/Image; compressed: '
+          'sensor_msgs/CompressedImage', choices=('raw', 'compressed'), read_only=True),
+    Param('annotate', True, 'draw hand/landmarks, the gesture and head/pose on the camera '
+          "(false for an image that is annotated already, such as the landmark node's "
+          'debug image)'),
+    Param('mirror', True, 'mirror the camera as the landmark node does (its mirror '
+          'parameter): the landmarks are pixels of the mirrored image'),
+    Param('focal_length_px', 0.0, 'camera focal length for drawing the head axes (0: the '
+          'image width, as the landmark node assumes)', 'px', low=0.0, high=100000.0),
     Param('max_fps', 15.0, 'most camera frames per second sent to each browser', 'Hz',
           low=1.0, high=60.0),
     Param('jpeg_quality', 75, 'JPEG quality of the frames sent', low=10, high=95),
@@ -84,6 +92,8 @@ PARAMS = [
           rule=_no_spaces, read_only=True),
 ]
 LIVE = ('max_fps', 'jpeg_quality', 'max_width', 'telemetry_rate')
+# Landmarks and head pose older than this are not drawn on a frame (s).
+OVERLAY_MAX_AGE = 0.5
 
 
 def _stamp(header) -> float:
@@ -135,6 +145,10 @@ class ConsoleNode(Node):
                for m in MODES},
         }
         self._frame_times: list[float] = []
+        # The newest perception results, drawn on the next frames: (arrival s, value).
+        self._landmarks: tuple[float, np.ndarray | None] | None = None
+        self._head: tuple[float, tuple | None, tuple | None] | None = None
+        self._label = ''
         self._subscribe()
         self.server = ConsoleServer(self.model, policy, static, self._request_action,
                                     self._settings())
@@ -162,6 +176,7 @@ class ConsoleNode(Node):
         p = self.params
         sim, bridge = p['sim_name'], p['bridge_name']
         subs = [
+            (PoseArray, 'hand/landmarks', self._on_landmarks),
             (JointState, 'hand/state', self._on_hand),
             (PoseStamped, 'head/pose', self._on_head),
             (Bool, 'engaged', lambda m: self._set('engaged', engaged=bool(m.data))),
@@ -196,11 +211,26 @@ class ConsoleNode(Node):
         self.model.set(group, values)
         self.server.notify()
 
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_landmarks(self, msg: PoseArray) -> None:
+        points = None
+        if len(msg.poses) == 21:
+            points = np.array([(p.position.x, p.position.y) for p in msg.poses])
+        self._landmarks = (self._now(), points)
+
     def _on_hand(self, msg: JointState) -> None:
         named = dict(zip(msg.name, msg.position))
         if not named:
+            self._label = ''
             self._set('gesture', hand=False)
             return
+        decided = named.get('hand_open')
+        probability = named.get('hand_open_probability')
+        self._label = ('undecided' if decided is None else 'OPEN' if decided >= 0.5
+                       else 'CLOSED') + (f' {probability:.2f}' if probability is not None
+                                         else '')
         self._set('gesture', hand=True, hand_open=named.get('hand_open'),
                   probability=named.get('hand_open_probability'),
                   openness=named.get('hand_openness'))
@@ -208,6 +238,9 @@ class ConsoleNode(Node):
     def _on_head(self, msg: PoseStamped) -> None:
         o = msg.pose.orientation
         q = unit_quaternion((o.x, o.y, o.z, o.w))
+        p = msg.pose.position
+        position = (p.x, p.y, p.z) if (p.x, p.y, p.z) != (0.0, 0.0, 0.0) else None
+        self._head = (self._now(), q, position)
         if q is None:
             self._set('head', face=False)
             return
@@ -320,19 +353,39 @@ class ConsoleNode(Node):
         self._set('camera', width=width, height=height, encoding=encoding, fps=fps,
                   frame_age=now - stamp if stamp > 0 else math.nan)
 
+    def _overlay(self) -> Overlay | None:
+        """Return what to draw on the next frame: the newest perception results."""
+        if not self.params['annotate']:
+            return None
+        now = self._now()
+        landmarks = hand_seen = quaternion = position = face_seen = None
+        if self._landmarks and now - self._landmarks[0] < OVERLAY_MAX_AGE:
+            landmarks = self._landmarks[1]
+            hand_seen = landmarks is not None
+        if self._head and now - self._head[0] < OVERLAY_MAX_AGE:
+            quaternion, position = self._head[1], self._head[2]
+            face_seen = quaternion is not None
+        return Overlay(landmarks=landmarks, hand_seen=hand_seen,
+                       label=self._label if landmarks is not None else '',
+                       head_quaternion=quaternion, head_position=position,
+                       face_seen=face_seen, mirror=self.params['mirror'],
+                       focal_length_px=self.params['focal_length_px'])
+
     def _on_image(self, msg: Image) -> None:
         stamp = _stamp(msg.header)
         self._camera(stamp, msg.width, msg.height, msg.encoding)
         if self.server.has_clients:  # no client: no copy, no encoding
             self.server.offer_frame(RawFrame(stamp, memoryview(msg.data), msg.encoding,
-                                             msg.width, msg.height, msg.step))
+                                             msg.width, msg.height, msg.step,
+                                             self._overlay()))
 
     def _on_compressed(self, msg: CompressedImage) -> None:
         stamp = _stamp(msg.header)
         kind = 'png' if 'png' in msg.format.lower() else 'jpeg'
         self._camera(stamp, 0, 0, kind)
         if self.server.has_clients:
-            self.server.offer_frame(RawFrame(stamp, bytes(msg.data), kind))
+            self.server.offer_frame(RawFrame(stamp, memoryview(msg.data), kind,
+                                             overlay=self._overlay()))
 
     # ----- actions (the server thread asks, the ROS thread calls) ----------------------
     def _request_action(self, action: str, args: dict[str, Any]) -> concurrent.futures.Future:

@@ -13,6 +13,8 @@ import struct
 import cv2
 import numpy as np
 
+from rov_teleop_console.overlay import draw, Overlay
+
 MAGIC = b'RVF1'
 HEADER = struct.Struct('<4sId')
 # Encodings of sensor_msgs/Image the console shows, with their channel counts.
@@ -33,6 +35,7 @@ class RawFrame:
     width: int = 0
     height: int = 0
     step: int = 0
+    overlay: Overlay | None = None   # drawn on the frame before it is encoded
 
 
 def to_bgr(frame: RawFrame) -> np.ndarray:
@@ -57,8 +60,11 @@ def to_bgr(frame: RawFrame) -> np.ndarray:
 
 
 def to_jpeg(frame: RawFrame, quality: int = 75, max_width: int = 0) -> bytes:
-    """Return the frame as JPEG; a JPEG that needs no scaling is passed through as it is."""
-    if frame.encoding == 'jpeg' and not max_width:
+    """Return the frame as JPEG, annotated where it has an overlay.
+
+    A JPEG with nothing to draw and no scaling passes through as it is.
+    """
+    if frame.encoding == 'jpeg' and not max_width and frame.overlay is None:
         return bytes(frame.data)
     if frame.encoding in ('jpeg', 'png'):
         pixels = cv2.imdecode(np.frombuffer(frame.data, dtype=np.uint8), cv2.IMREAD_COLOR)
@@ -66,6 +72,10 @@ def to_jpeg(frame: RawFrame, quality: int = 75, max_width: int = 0) -> bytes:
             raise FrameError(f'a {frame.encoding} frame that does not decode')
     else:
         pixels = to_bgr(frame)
+    if frame.overlay is not None:
+        if pixels.ndim == 2:
+            pixels = cv2.cvtColor(pixels, cv2.COLOR_GRAY2BGR)
+        pixels = draw(pixels, frame.overlay)
     if max_width and pixels.shape[1] > max_width:
         scale = max_width / pixels.shape[1]
         pixels = cv2.resize(pixels, (max_width, max(1, round(pixels.shape[0] * scale))),

@@ -1,11 +1,15 @@
-"""The console node with real rclpy: topics fill the page's model, actions call services,
-and the node never publishes a command."""
+"""The console node with real rclpy.
+
+Topics fill the page's model, actions call services, and the node never publishes a
+command.
+"""
 import json
 import math
 import threading
 import time
 import urllib.request
 
+import cv2
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 import numpy as np
@@ -13,13 +17,12 @@ import pytest
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-from sensor_msgs.msg import Image, JointState
-from std_msgs.msg import Bool
-from std_srvs.srv import Trigger
-
 from rov_common.qos import SENSOR
 from rov_teleop_console.browser import wait_for
 from rov_teleop_console.console_node import ConsoleNode
+from sensor_msgs.msg import CompressedImage, JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
 
 pytestmark = [pytest.mark.node, pytest.mark.timeout(90)]
 
@@ -66,7 +69,7 @@ def test_topics_fill_the_model_with_what_the_page_shows(console_and_peer):
         'cmd_vel': peer.create_publisher(TwistStamped, 'cmd_vel', 10),
         'vehicle': peer.create_publisher(DiagnosticStatus, 'vehicle/state', 10),
         'depth': peer.create_publisher(PointStamped, 'depth', SENSOR),
-        'image': peer.create_publisher(Image, 'landmark_node/debug_image', SENSOR),
+        'image': peer.create_publisher(CompressedImage, 'image_raw/compressed', SENSOR),
     }
     hand = JointState(name=['hand_open', 'hand_open_probability', 'hand_openness'],
                       position=[1.0, 0.93, 0.81])
@@ -79,8 +82,8 @@ def test_topics_fill_the_model_with_what_the_page_shows(console_and_peer):
         KeyValue(key='mode', value='ALT_HOLD'), KeyValue(key='heartbeat_age', value='0.2')])
     depth = PointStamped()
     depth.point.z = -1.75
-    image = Image(height=480, width=640, encoding='rgb8', step=1920,
-                  data=np.full(480 * 640 * 3, 90, np.uint8).tobytes())
+    image = CompressedImage(format='jpeg', data=cv2.imencode(
+        '.jpg', np.full((480, 640, 3), 90, np.uint8))[1].tobytes())
 
     def publish_all() -> bool:
         pubs['hand'].publish(hand)
@@ -104,7 +107,7 @@ def test_topics_fill_the_model_with_what_the_page_shows(console_and_peer):
     vehicle = m.get('vehicle')
     assert vehicle['armed'] and vehicle['connected'] and vehicle['mode'] == 'ALT_HOLD'
     assert m.get('depth')['depth'] == pytest.approx(1.75)
-    assert m.get('camera')['width'] == 640
+    assert m.get('camera')['encoding'] == 'jpeg'
     pubs['hand'].publish(JointState())  # nothing seen is a message: no hand
     wait_for(lambda: m.get('gesture') == {'hand': False}, 10, 'no hand')
     assert not any(math.isnan(v) for v in m.get('cmd_vel').values())

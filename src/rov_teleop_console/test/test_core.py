@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from rov_teleop_console.clients import ClientQueue
 from rov_teleop_console.frames import FrameError, pack, RawFrame, to_jpeg, unpack
+from rov_teleop_console.overlay import draw, head_axes_pixels, Overlay
 from rov_teleop_console.security import (
     AccessPolicy,
     bearer,
@@ -188,3 +189,45 @@ def test_rate_limiter_allows_bursts_then_the_rate():
     clock.t += 0.5
     assert limiter.allow('a') and not limiter.allow('a')
     assert limiter.allow('b') and limiter.allow('c')  # 'a' forgotten: at most 2 keys kept
+
+
+def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    import math
+    return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+
+
+def test_head_axes_point_where_the_operator_looks_in_the_mirrored_view():
+    # Straight into the camera: the face axis points at the camera, so it projects onto
+    # the head's own centre; turned to their left (yaw > 0), the mirrored (selfie) view
+    # shows it going left, as a mirror would; nodding down (pitch > 0), going down.
+    import math
+    ahead = head_axes_pixels(Overlay(head_quaternion=(0.0, 0.0, 0.0, 1.0)), 640, 480)
+    assert ahead[1] == pytest.approx(ahead[0], abs=1e-6)
+    assert ahead[3][1] < ahead[0][1]  # z (up) goes up the image
+    left = head_axes_pixels(Overlay(head_quaternion=yaw_quaternion(0.5)), 640, 480)
+    assert left[1][0] < left[0][0] - 20
+    unmirrored = head_axes_pixels(Overlay(head_quaternion=yaw_quaternion(0.5), mirror=False),
+                                  640, 480)
+    assert unmirrored[1][0] > unmirrored[0][0] + 20
+    s, c = math.sin(0.25), math.cos(0.25)
+    down = head_axes_pixels(Overlay(head_quaternion=(0.0, s, 0.0, c)), 640, 480)
+    assert down[1][1] > down[0][1] + 20
+    assert head_axes_pixels(Overlay(), 640, 480) is None
+
+
+def test_the_overlay_mirrors_the_frame_and_draws_the_hand():
+    frame = np.zeros((480, 640, 3), np.uint8)
+    frame[:, :320] = 200  # left half bright
+    landmarks = np.column_stack([np.linspace(100, 300, 21), np.linspace(100, 300, 21)])
+    out = draw(frame, Overlay(landmarks=landmarks, label='OPEN 0.93'))
+    assert out[240, 600].mean() > 150 and out[10, 10].mean() < 50  # mirrored
+    assert out[205, 205, 1] > 150  # the green skeleton on the diagonal, between points
+    plain = draw(frame, Overlay(mirror=False, hand_seen=False, face_seen=False))
+    assert plain[240, 10].mean() > 150
+    jpeg = to_jpeg(RawFrame(0.0, cv2_jpeg(frame), 'jpeg', overlay=Overlay()))
+    assert jpeg[:2] == b'\xff\xd8'
+
+
+def cv2_jpeg(frame: np.ndarray) -> bytes:
+    import cv2
+    return cv2.imencode('.jpg', frame)[1].tobytes()
