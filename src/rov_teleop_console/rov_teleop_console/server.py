@@ -226,23 +226,30 @@ class ConsoleServer:
     # ----- producers -------------------------------------------------------------------
     async def _encode_frames(self) -> None:
         loop = asyncio.get_running_loop()
-        period = 1.0 / self.settings.max_fps
         seq = 0
-        last = 0.0
+        # A token bucket, not a fixed period: the camera's own jitter must not make a frame
+        # wait for the next slot, yet over a second no more than max_fps go out.
+        allowance, last = 2.0, time.monotonic()
         while True:
             await self._frame_event.wait()
             self._frame_event.clear()
-            wait = last + period - time.monotonic()
-            if wait > 0:
-                await asyncio.sleep(wait)  # a newer frame may arrive meanwhile: it wins
+            rate = self.settings.max_fps
+            now = time.monotonic()
+            allowance = min(2.0, allowance + (now - last) * rate)
+            last = now
+            if allowance < 1.0:
+                await asyncio.sleep((1.0 - allowance) / rate)  # a newer frame may come: it wins
                 self._frame_event.clear()
+                now = time.monotonic()
+                allowance = min(2.0, allowance + (now - last) * rate)
+                last = now
             if not self.clients:
                 continue
             with self._frame_lock:
                 frame, self._frame = self._frame, None
             if frame is None:
                 continue
-            last = time.monotonic()
+            allowance -= 1.0
             try:
                 jpeg = await loop.run_in_executor(self._encoder, to_jpeg, frame,
                                                   self.settings.jpeg_quality,

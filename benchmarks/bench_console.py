@@ -1,0 +1,259 @@
+"""Benchmark: the operator console, from ROS to a real browser's page.
+
+Run: . tools/env.sh && python benchmarks/bench_console.py [--seconds 20] [--fps 15]
+     python benchmarks/bench_console.py --chain      # the chain's command latency,
+                                                     # with and without a stalled client
+
+What runs: console_node as its own process; this process plays the chain's side. It
+publishes a 640x480 camera as image_raw/compressed (JPEG of a real photograph, the
+portrait shipped with matplotlib) at --fps, with hand/landmarks and head/pose beside
+each frame, so the console decodes, draws and encodes every frame it sends; and a depth
+value that changes 10 times a second. One headless Chromium (Debian's) shows the page.
+
+- telemetry: the time from publishing a depth value on ROS to that value's text being in
+  the page's DOM (the page notes the moment it writes it);
+- camera: the time from a frame's stamp (the clock at publication) to the page having
+  decoded and shown it (the image's load event);
+- CPU: the console process's user + system time over the measured window, as a share of
+  one core (from /proc/<pid>/stat).
+
+--chain: the bundled operator session through the real chain (rov_sim.chain: sim, bridge,
+mapping, gesture node as processes) with the console and one reading browser, once
+alone and once with a client that opens the WebSocket and never reads; it prints the
+bridge's command latency (camera stamp to MAVLink on the socket) of both runs.
+"""
+import argparse
+import os
+from pathlib import Path
+import statistics
+import sys
+import tempfile
+import threading
+import time
+
+
+def percentile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    if not ordered:
+        return float('nan')
+    k = min(len(ordered) - 1, max(0, round(q / 100 * (len(ordered) - 1))))
+    return ordered[k]
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def load_average() -> str:
+    return ' '.join(f'{v:.2f}' for v in os.getloadavg())
+
+
+def start_console(port: int, log: Path, extra: list[str] | None = None):
+    from rov_common.processes import executable, Process
+    proc = Process('console_node', [executable('rov_teleop_console', 'console_node'),
+                                    '--ros-args', '-p', f'port:={port}', *(extra or [])], log)
+    deadline = time.monotonic() + 30
+    while 'console: http' not in proc.output():
+        if not proc.alive() or time.monotonic() > deadline:
+            raise SystemExit(f'the console did not start:\n{proc.output()[-2000:]}')
+        time.sleep(0.1)
+    return proc
+
+
+class Camera:
+    """Publishes the camera, the perception results and a changing depth."""
+
+    def __init__(self, fps: float) -> None:
+        import cv2
+        from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, PoseStamped
+        from matplotlib import cbook
+        import numpy as np
+        import rclpy
+        from rov_common.qos import SENSOR
+        from sensor_msgs.msg import CompressedImage
+        rclpy.init()
+        self.node = rclpy.create_node('bench_camera')
+        self.image = self.node.create_publisher(CompressedImage, 'image_raw/compressed', SENSOR)
+        self.landmarks = self.node.create_publisher(PoseArray, 'hand/landmarks', SENSOR)
+        self.head = self.node.create_publisher(PoseStamped, 'head/pose', SENSOR)
+        self.depth = self.node.create_publisher(PointStamped, 'depth', SENSOR)
+        face = cv2.imread(str(cbook.get_sample_data('grace_hopper.jpg', asfileobj=False)))
+        face = cv2.resize(face, (640, 480))
+        self.jpegs = []
+        for shift in range(15):  # a little motion, so no two frames are the same bytes
+            frame = np.roll(face, shift * 4, axis=1)
+            self.jpegs.append(cv2.imencode('.jpg', frame, [cv2.IMWRITE_JPEG_QUALITY, 85])[1]
+                              .tobytes())
+        self.msgs = (CompressedImage, PointStamped, PoseArray, PoseStamped, Pose, Point)
+        self.fps = fps
+        self.published_depth: dict[float, float] = {}
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        compressed, point_stamped, pose_array, pose_stamped, pose, point = self.msgs
+        hand = pose_array(poses=[pose(position=point(x=300.0 + 5 * i, y=350.0 - 7 * i))
+                                 for i in range(21)])
+        head = pose_stamped()
+        head.pose.orientation.z, head.pose.orientation.w = 0.1, 0.995
+        n = 0
+        next_frame = next_depth = time.monotonic()
+        while not self.stop.is_set():
+            now = time.monotonic()
+            if now >= next_frame:
+                msg = compressed(format='jpeg', data=self.jpegs[n % len(self.jpegs)])
+                stamp = self.node.get_clock().now().to_msg()
+                msg.header.stamp = hand.header.stamp = head.header.stamp = stamp
+                self.image.publish(msg)
+                self.landmarks.publish(hand)
+                self.head.publish(head)
+                n += 1
+                next_frame += 1.0 / self.fps
+            if now >= next_depth:
+                value = round(1.0 + (n % 500) * 0.01 + (len(self.published_depth) % 7) * 1e-3,
+                              3)
+                while value in self.published_depth:
+                    value = round(value + 0.1, 3)
+                depth = point_stamped()
+                depth.point.z = -value
+                self.published_depth[value] = time.time()
+                self.depth.publish(depth)
+                next_depth += 0.1
+            time.sleep(max(0.0, min(next_frame, next_depth) - time.monotonic()))
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(5)
+        self.node.destroy_node()
+
+
+def bench_page(seconds: float, fps: float) -> None:
+    from rov_common.processes import free_port
+    from rov_teleop_console.browser import ensure_chromium, open_chromium, wait_for
+    reason = ensure_chromium()
+    if reason:
+        raise SystemExit(f'no browser: {reason}')
+    port = free_port()
+    logs = Path(tempfile.mkdtemp(prefix='bench_console_'))
+    console = start_console(port, logs / 'console.log')
+    camera = Camera(fps)
+    driver, profile = open_chromium()
+    try:
+        camera.start()
+        driver.get(f'http://127.0.0.1:{port}/')
+        wait_for(lambda: driver.execute_script('return window.consoleStats.frames.length') > 10,
+                 30, 'frames in the page')
+        time.sleep(3.0)  # warm-up
+        driver.execute_script('window.consoleStats.frames = []; window.consoleStats.values = [];')
+        start_depths = len(camera.published_depth)
+        cpu0, wall0 = cpu_seconds(console.pid), time.monotonic()
+        load = load_average()
+        time.sleep(seconds)
+        cpu1, wall1 = cpu_seconds(console.pid), time.monotonic()
+        # Values published in the last moment may not have reached the page yet.
+        cutoff = time.time() - 0.5
+        published = {v: t for v, t in list(camera.published_depth.items())[start_depths:]
+                     if t < cutoff}
+        time.sleep(0.5)
+        stats = driver.execute_script('return window.consoleStats')
+    finally:
+        camera.close()
+        driver.quit()
+        console.stop()
+    frames = [f['shown'] / 1000.0 - f['stamp'] for f in stats['frames']]
+    first_seen: dict[float, float] = {}
+    for entry in stats['values']:
+        first_seen.setdefault(round(entry['value'], 3), entry['t'] / 1000.0)
+    telemetry = [first_seen[v] - t for v, t in published.items() if v in first_seen]
+    missed = sum(v not in first_seen for v in published)
+    cpu = (cpu1 - cpu0) / (wall1 - wall0) * 100.0
+    print(f'load average at start: {load}')
+    print(f'camera {fps:g} fps 640x480 JPEG, annotated by the console; one Chromium; '
+          f'{seconds:g} s measured')
+    print(f'telemetry ROS -> DOM: n={len(telemetry)} (missed {missed}) '
+          f'p50={percentile(telemetry, 50) * 1e3:.1f} ms '
+          f'p99={percentile(telemetry, 99) * 1e3:.1f} ms '
+          f'max={max(telemetry, default=float("nan")) * 1e3:.1f} ms')
+    print(f'camera stamp -> shown: n={len(frames)} '
+          f'({len(frames) / seconds:.1f} fps shown) '
+          f'p50={percentile(frames, 50) * 1e3:.1f} ms p99={percentile(frames, 99) * 1e3:.1f} '
+          f'ms max={max(frames, default=float("nan")) * 1e3:.1f} ms')
+    print(f'console_node CPU: {cpu:.1f} % of one core')
+    print(f'load average at end: {load_average()}')
+
+
+def chain_latency(stalled: bool, out: Path) -> dict[str, float]:
+    """Run the bundled session through the chain with the console; return latency figures."""
+    import base64
+    import socket
+    try:
+        from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
+    except ImportError:  # before the split of the runner into its own package
+        from rov_sim.chain import ChainConfig, ChainRun, default_session
+    from rov_common.processes import free_port
+    from rov_teleop_console.browser import open_chromium, wait_for
+    port = free_port()
+    console = start_console(port, out / 'console.log')
+    driver, _ = open_chromium()
+    sock = None
+    try:
+        driver.get(f'http://127.0.0.1:{port}/')
+        wait_for(lambda: driver.execute_script('return window.consoleStats.telemetry') > 0,
+                 30, 'the page')
+        if stalled:
+            sock = socket.create_connection(('127.0.0.1', port))
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+            key = base64.b64encode(os.urandom(16)).decode()
+            sock.sendall(f'GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n'
+                         f'Origin: http://127.0.0.1:{port}\r\nUpgrade: websocket\r\n'
+                         f'Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n'
+                         'Sec-WebSocket-Version: 13\r\n\r\n'.encode())
+        run = ChainRun(ChainConfig(session=default_session(), out_dir=out))
+        bag = run.run()
+    finally:
+        if sock is not None:
+            sock.close()
+        driver.quit()
+        console.stop()
+    from rosbags.highlevel import AnyReader
+    values = []
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic.startswith(
+            '/mavlink_bridge/command_latency/')]
+        for conn, _, raw in reader.messages(connections=conns):
+            values.append(reader.deserialize(raw, conn.msgtype).data * 1e3)
+    return {'n': len(values), 'p50': percentile(values, 50), 'p99': percentile(values, 99),
+            'max': max(values, default=float('nan')),
+            'mean': statistics.fmean(values) if values else float('nan')}
+
+
+def bench_chain() -> None:
+    out = Path(tempfile.mkdtemp(prefix='bench_console_chain_'))
+    for stalled in (False, True):
+        load = load_average()
+        figures = chain_latency(stalled, out / ('stalled' if stalled else 'alone'))
+        print(f'chain with console + 1 browser{" + a client that never reads" if stalled else ""}'
+              f': command latency n={figures["n"]} p50={figures["p50"]:.1f} ms '
+              f'p99={figures["p99"]:.1f} ms max={figures["max"]:.1f} ms '
+              f'(load average at start {load})')
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seconds', type=float, default=20.0)
+    parser.add_argument('--fps', type=float, default=15.0)
+    parser.add_argument('--chain', action='store_true',
+                        help="the chain's command latency with and without a stalled client")
+    args = parser.parse_args()
+    if args.chain:
+        bench_chain()
+    else:
+        bench_page(args.seconds, args.fps)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
