@@ -205,8 +205,9 @@ def chain_latency(stalled: bool, out: Path) -> dict[str, float]:
         wait_for(lambda: driver.execute_script('return window.consoleStats.telemetry') > 0,
                  30, 'the page')
         if stalled:
-            sock = socket.create_connection(('127.0.0.1', port))
+            sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+            sock.connect(('127.0.0.1', port))
             key = base64.b64encode(os.urandom(16)).decode()
             sock.sendall(f'GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n'
                          f'Origin: http://127.0.0.1:{port}\r\nUpgrade: websocket\r\n'

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import json
 import logging
 from pathlib import Path
+import socket
 import threading
 import time
 from typing import Any
@@ -68,6 +69,10 @@ class ServerSettings:
     max_width: int = 0
     max_clients: int = 8
     send_timeout: float = 2.0
+    # The kernel's send buffer per client. Small on purpose: a large one (Linux grows it
+    # to megabytes) would hold seconds of old frames for a slow browser, and hide a
+    # client that stopped reading for as long.
+    send_buffer_bytes: int = 128 * 1024
     max_request_bytes: int = 4096
     max_ws_message_bytes: int = 1024
     request_rate: float = 20.0
@@ -283,7 +288,9 @@ class ConsoleServer:
     def stats(self) -> dict[str, Any]:
         return {'clients': len(self.clients), 'dropped': self.dropped,
                 'frames_encoded': self.frames_encoded, 'frame_errors': self.frame_errors,
-                'last_frame_error': self.last_frame_error}
+                'last_frame_error': self.last_frame_error,
+                'per_client': [{'client': c.number, 'sent': dict(c.sent),
+                                'skipped': dict(c.queue.skipped)} for c in self.clients]}
 
     # ----- per-client sender -----------------------------------------------------------
     async def _sender(self, client: Client) -> None:
@@ -433,6 +440,10 @@ class ConsoleServer:
             return self._refuse(503, f'at most {self.settings.max_clients} clients at once')
         ws = web.WebSocketResponse(max_msg_size=self.settings.max_ws_message_bytes,
                                    heartbeat=10.0, compress=False)
+        sock = request.transport.get_extra_info('socket') if request.transport else None
+        if sock is not None:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF,
+                            self.settings.send_buffer_bytes)
         await ws.prepare(request)
         self._numbers += 1
         client = Client(ws, request, self._numbers)

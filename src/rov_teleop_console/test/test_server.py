@@ -246,8 +246,10 @@ def noise_frames(server: ConsoleServer, stop: threading.Event, fps: float = 15.0
 
 def stalled_client(port: int) -> socket.socket:
     """Open a WebSocket and never read from it."""
-    sock = socket.create_connection(('127.0.0.1', port), timeout=5)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # before connect: a tiny window
+    sock.settimeout(5)
+    sock.connect(('127.0.0.1', port))
     key = base64.b64encode(os.urandom(16)).decode()
     sock.sendall(f'GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n'
                  f'Origin: http://127.0.0.1:{port}\r\nCookie: {COOKIE_NAME}={TOKEN}\r\n'

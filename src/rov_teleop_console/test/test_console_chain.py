@@ -1,0 +1,267 @@
+"""The console on the whole chain: real nodes, real MAVLink, a recorded session, Chromium.
+
+While a session replays through the chain and the simulator (the chain runner: sim,
+bridge, mapping and gesture node as processes, the landmark node too for a session of
+camera images), two headless Chromium pages show the console. The test checks that what
+the pages show is what the ROS topics say, that 'disarm' from the page disarms the
+simulator, and that a client which connects and never reads is dropped; the run's
+command latency is printed for the benchmark's comparison (bench_console.py --chain).
+"""
+import base64
+from collections import deque
+from collections.abc import Callable
+import os
+import socket
+import subprocess
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PointStamped
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rov_common.processes import executable
+from rov_common.qos import SENSOR
+from rov_teleop_console.browser import wait_for
+from selenium.webdriver.common.by import By
+from sensor_msgs.msg import JointState
+
+try:
+    from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
+except ImportError:  # before the runner moved into its own package
+    from rov_sim.chain import ChainConfig, ChainRun, default_session
+
+pytestmark = [pytest.mark.chain, pytest.mark.timeout(600)]
+
+
+class Topics:
+    """The chain's topics as the test sees them, with a short history of each value."""
+
+    def __init__(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = Node('console_chain_test', context=self.context)
+        self.history: dict[str, deque] = {k: deque(maxlen=400) for k in (
+            'depth', 'armed', 'mode', 'gripper', 'jaws')}
+        self.node.create_subscription(PointStamped, 'depth', lambda m: self._keep(
+            'depth', -m.point.z), SENSOR)
+        self.node.create_subscription(DiagnosticStatus, 'vehicle/state', self._on_state, 10)
+        self.node.create_subscription(JointState, 'joint_states', lambda m: self._joint(
+            'gripper', m), SENSOR)
+        self.node.create_subscription(JointState, 'sim_node/joint_states', lambda m: self._joint(
+            'jaws', m), SENSOR)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _keep(self, key: str, value) -> None:
+        self.history[key].append((time.monotonic(), value))
+
+    def _on_state(self, msg: DiagnosticStatus) -> None:
+        values = {kv.key: kv.value for kv in msg.values}
+        self._keep('armed', values.get('armed') == 'true')
+        self._keep('mode', values.get('mode'))
+
+    def _joint(self, key: str, msg: JointState) -> None:
+        named = dict(zip(msg.name, msg.position))
+        if 'gripper' in named:
+            self._keep(key, named['gripper'])
+
+    def _spin(self) -> None:
+        while not self.stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def latest(self, key: str):
+        return self.history[key][-1][1] if self.history[key] else None
+
+    def had(self, key: str, match: Callable[[object], bool], window: float = 1.5) -> bool:
+        """Return True where the topic held a matching value within the last window s."""
+        now = time.monotonic()
+        return any(match(v) for t, v in self.history[key] if now - t <= window)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def stalled_client(port: int) -> socket.socket:
+    """Open the console's WebSocket and never read from it."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # before connect: a tiny window
+    sock.settimeout(5)
+    sock.connect(('127.0.0.1', port))
+    key = base64.b64encode(os.urandom(16)).decode()
+    sock.sendall(f'GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nOrigin: http://127.0.0.1:'
+                 f'{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n'
+                 f'Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n'.encode())
+    assert b'101' in sock.recv(200)
+    return sock
+
+
+def number(text: str) -> float | None:
+    try:
+        return float(text.split()[0])
+    except (ValueError, IndexError):
+        return None
+
+
+def text(page, element_id: str) -> str:
+    return page.find_element(By.ID, element_id).text
+
+
+def check_pages(pages, topics: Topics, samples: int) -> dict[str, int]:
+    """Compare what the pages show with the topics, `samples` times; returns the counts."""
+    counts = {'depth': 0, 'armed': 0, 'mode': 0, 'gripper': 0}
+    for _ in range(samples):
+        for page in pages:
+            depth = number(text(page, 'depth'))
+            if depth is not None and topics.had('depth', lambda v, d=depth: abs(v - d) < 0.011):
+                counts['depth'] += 1
+            armed = text(page, 'armed')
+            if topics.had('armed', lambda v, a=armed: (a == 'ARMED') == v):
+                counts['armed'] += 1
+            mode = text(page, 'mode')
+            if topics.had('mode', lambda v, m=mode: v == m):
+                counts['mode'] += 1
+            grip = number(text(page, 'gripper'))
+            if grip is not None and topics.had('gripper', lambda v, g=grip: abs(v - g) < 0.011):
+                counts['gripper'] += 1
+        time.sleep(0.3)
+    return counts
+
+
+def command_latency(bag) -> list[float]:
+    from rosbags.highlevel import AnyReader
+    values = []
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections
+                 if c.topic.startswith('/mavlink_bridge/command_latency/')]
+        for conn, _, raw in reader.messages(connections=conns):
+            values.append(reader.deserialize(raw, conn.msgtype).data * 1e3)
+    return sorted(values)
+
+
+def run_with_console(session, tmp_path, browser, start_console, free_port, checks,
+                     extra_params=None):
+    """Start the console, run the chain on a session, and run `checks` beside it."""
+    port = free_port()
+    start_console(port)
+    pages = [browser(), browser()]
+    for page in pages:
+        page.get(f'http://127.0.0.1:{port}/')
+    topics = Topics()
+    result: dict[str, object] = {}
+    failure: list[BaseException] = []
+    playing = threading.Event()
+
+    def progress(line: str) -> None:
+        if line.startswith('playing'):
+            playing.set()
+
+    def checker() -> None:
+        try:
+            playing.wait(120)
+            result.update(checks(pages, topics, port))
+        except BaseException as err:  # noqa: BLE001 - handed to the test's thread
+            failure.append(err)
+    thread = threading.Thread(target=checker, daemon=True)
+    thread.start()
+    try:
+        run = ChainRun(ChainConfig(session=session, out_dir=tmp_path / 'chain',
+                                   extra_params=extra_params or {}), progress=progress)
+        bag = run.run()
+        thread.join(120)
+    finally:
+        topics.close()
+    if failure:
+        raise failure[0]
+    result['latency'] = command_latency(bag)
+    return result
+
+
+def test_the_console_follows_the_operator_session_and_disarms_the_simulator(
+        tmp_path, browser, start_console, free_port, out_dir):
+    def checks(pages, topics, port):
+        stalled = stalled_client(port)
+        try:
+            wait_for(lambda: topics.latest('armed') is True, 60, 'the chain to arm')
+            # Until the operator has dived and grasped: 40 s of the session.
+            deadline = time.monotonic() + 40
+            counts = {'depth': 0, 'armed': 0, 'mode': 0, 'gripper': 0}
+            rounds = 0
+            while time.monotonic() < deadline:
+                for key, n in check_pages(pages, topics, 5).items():
+                    counts[key] += n
+                rounds += 5 * len(pages)
+            frames = [p.execute_script('return window.consoleStats.telemetry') for p in pages]
+            pages[0].save_screenshot(str(out_dir / 'console_chain.png'))
+            # Disarm from the page: the simulator disarms (the bridge reports its heartbeat).
+            pages[0].find_element(By.ID, 'btn-disarm').click()
+            wait_for(lambda: pages[0].find_element(By.ID, 'confirm').is_displayed(), 5,
+                     'the confirmation')
+            pages[0].find_element(By.ID, 'confirm-yes').click()
+            wait_for(lambda: topics.latest('armed') is False, 20, 'the simulator to disarm')
+            wait_for(lambda: all(text(p, 'armed') == 'disarmed' for p in pages), 10,
+                     'both pages to show it')
+            acked = text(pages[0], 'actions-log')
+            import urllib.request
+            status = urllib.request.urlopen(f'http://127.0.0.1:{port}/api/status', timeout=5)
+            import json
+            dropped = json.loads(status.read())['dropped']
+            return {'counts': counts, 'rounds': rounds, 'telemetry': frames,
+                    'acked': acked, 'dropped': dropped}
+        finally:
+            stalled.close()
+
+    result = run_with_console(default_session(), tmp_path, browser, start_console,
+                              free_port, checks)
+    rounds = result['rounds']
+    for key, n in result['counts'].items():
+        # Each sample shows a value the topic had in the last 1.5 s (a few samples fall
+        # between a change on ROS and the next telemetry message).
+        assert n >= 0.9 * rounds, (key, n, rounds)
+    assert all(n > 100 for n in result['telemetry']), 'both pages kept updating'
+    assert 'disarm: acknowledged' in result['acked']
+    assert result['dropped'] >= 1, 'the client that never read was not dropped'
+    latency = result['latency']
+    assert latency, 'the bridge measured no command latency'
+    print(f'command latency with the console, 2 pages and a stalled client: n={len(latency)} '
+          f'p50={latency[len(latency) // 2]:.1f} ms p99={latency[int(len(latency) * 0.99)]:.1f} '
+          'ms')
+
+
+def test_the_console_shows_the_annotated_camera_of_a_video_session(
+        tmp_path, browser, start_console, free_port, shared_data, out_dir):
+    video = shared_data / 'hand_videos' / 'coderenko007_hand.mp4'
+    session = tmp_path / 'video_session'
+    made = subprocess.run([executable('rov_sim', 'session_generate'), '--from-video',
+                           str(video), '--out', str(session)],
+                          capture_output=True, text=True, timeout=180)
+    assert made.returncode == 0, made.stderr
+
+    def checks(pages, topics, port):
+        wait_for(lambda: all(p.execute_script('return window.consoleStats.frames.length') > 5
+                             for p in pages), 60, 'camera frames in both pages')
+        seen = set()
+        counts = []
+        deadline = time.monotonic() + 12
+        while time.monotonic() < deadline:
+            seen.add(text(pages[0], 'hand-open'))
+            time.sleep(0.2)
+        counts = [p.execute_script('return window.consoleStats.frames.length') for p in pages]
+        time.sleep(2.0)
+        later = [p.execute_script('return window.consoleStats.frames.length') for p in pages]
+        pages[0].save_screenshot(str(out_dir / 'console_video.png'))
+        return {'seen': seen, 'counts': counts, 'later': later}
+
+    result = run_with_console(session, tmp_path, browser, start_console, free_port, checks)
+    assert all(b - a >= 5 for a, b in zip(result['counts'], result['later'])), result
+    assert {'OPEN', 'CLOSED'} & result['seen'], result['seen']
