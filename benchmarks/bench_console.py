@@ -25,7 +25,6 @@ bridge's command latency (camera stamp to MAVLink on the socket) of both runs.
 import argparse
 import os
 from pathlib import Path
-import statistics
 import sys
 import tempfile
 import threading
@@ -190,11 +189,9 @@ def chain_latency(stalled: bool, out: Path) -> dict[str, float]:
     """Run the bundled session through the chain with the console; return latency figures."""
     import base64
     import socket
-    try:
-        from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
-    except ImportError:  # before the split of the runner into its own package
-        from rov_sim.chain import ChainConfig, ChainRun, default_session
+
     from rov_common.processes import free_port
+    from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
     from rov_teleop_console.browser import open_chromium, wait_for
     port = free_port()
     console = start_console(port, out / 'console.log')
@@ -220,16 +217,8 @@ def chain_latency(stalled: bool, out: Path) -> dict[str, float]:
             sock.close()
         driver.quit()
         console.stop()
-    from rosbags.highlevel import AnyReader
-    values = []
-    with AnyReader([bag]) as reader:
-        conns = [c for c in reader.connections if c.topic.startswith(
-            '/mavlink_bridge/command_latency/')]
-        for conn, _, raw in reader.messages(connections=conns):
-            values.append(reader.deserialize(raw, conn.msgtype).data * 1e3)
-    return {'n': len(values), 'p50': percentile(values, 50), 'p99': percentile(values, 99),
-            'max': max(values, default=float('nan')),
-            'mean': statistics.fmean(values) if values else float('nan')}
+    from rov_teleop_bringup.session_report import summarise
+    return summarise(bag)[0].latency_ms
 
 
 def bench_chain() -> None:
@@ -238,7 +227,7 @@ def bench_chain() -> None:
         load = load_average()
         figures = chain_latency(stalled, out / ('stalled' if stalled else 'alone'))
         print(f'chain with console + 1 browser{" + a client that never reads" if stalled else ""}'
-              f': command latency n={figures["n"]} p50={figures["p50"]:.1f} ms '
+              f': command latency n={figures["n"]:.0f} p50={figures["p50"]:.1f} ms '
               f'p99={figures["p99"]:.1f} ms max={figures["max"]:.1f} ms '
               f'(load average at start {load})')
 

@@ -25,6 +25,7 @@
   <exec_depend>rov_mavlink_bridge</exec_depend>
   <exec_depend>rov_teleop_mapping</exec_depend>
   <exec_depend>rov_teleop_perception</exec_depend>
+  <exec_depend>rov_teleop_console</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

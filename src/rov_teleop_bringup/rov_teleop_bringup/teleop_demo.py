@@ -3,12 +3,14 @@
 Starts the simulator (or connects to another MAVLink vehicle), the bridge, the mapping
 and gesture nodes (and the landmark node for a video or a camera), arms the vehicle,
 replays the operator session through the chain, then prints what the vehicle did and
-writes plots of the run.
+writes plots of the run. With --console the operator console (rov_teleop_console) runs
+beside the chain for the whole run, and its URL is printed before the session starts.
 """
 import argparse
 import json
 from pathlib import Path
 import sys
+import time
 
 from rov_teleop_bringup.chain import (
     ChainConfig,
@@ -42,7 +44,28 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                         help='folder for the run bag, logs, summary and plots')
     parser.add_argument('--no-arm', action='store_true',
                         help='do not arm the vehicle (commands then move nothing)')
+    parser.add_argument('--console', action='store_true',
+                        help='run the operator console beside the chain and print its URL')
+    parser.add_argument('--console-port', type=int, default=8080,
+                        help='TCP port of the console (default 8080; 0: any free port)')
     return parser.parse_args(argv)
+
+
+def start_console(port: int, log_dir: Path):
+    """Start console_node (loopback only) and return (process, URL)."""
+    from rov_common.processes import executable, Process
+    log_dir.mkdir(parents=True, exist_ok=True)
+    proc = Process('console_node', [executable('rov_teleop_console', 'console_node'),
+                                    '--ros-args', '-p', f'port:={port}'],
+                   log_dir / 'console_node.log')
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline and proc.alive():
+        for line in proc.output().splitlines():
+            if line.startswith('console: http'):
+                return proc, line.split(' ', 1)[1]
+        time.sleep(0.1)
+    proc.stop()
+    sys.exit(f'teleop_demo: the console did not start:\n{proc.output()[-2000:]}')
 
 
 def main(args: list[str] | None = None) -> None:
@@ -55,11 +78,18 @@ def main(args: list[str] | None = None) -> None:
                          connection=opts.connection, rate=opts.rate, arm=not opts.no_arm,
                          video=video, quiet=False,
                          play_topics=['/joy'] if video else None)
+    console = None
+    if opts.console:
+        console, url = start_console(opts.console_port, opts.out / 'logs')
+        print(f'operator console: {url}', flush=True)
     try:
         run = ChainRun(config, progress=stderr_progress)
         bag = run.run()
     except ChainError as err:
         sys.exit(f'teleop_demo: {err}')
+    finally:
+        if console is not None:
+            console.stop()
     world = World.from_params(*run.sim_param_files())
     summary, series = summarise(bag, world)
     png = plot(series, opts.out / 'run.png', title=f'teleoperation run: {session.name}',

@@ -17,7 +17,7 @@ CHROMEDRIVER = '/usr/bin/chromedriver'
 CHROMIUM_FLAGS = ('--headless', '--no-sandbox', '--disable-gpu', '--disable-quic',
                   '--no-first-run', '--disable-background-networking',
                   '--disable-component-update', '--disable-sync',
-                  '--disable-dev-shm-usage', '--window-size=1500,1250')
+                  '--disable-dev-shm-usage', '--window-size=1920,1200')
 _INSTALL_ATTEMPTED: list[str] = []
 
 

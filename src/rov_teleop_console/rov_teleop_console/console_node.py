@@ -31,7 +31,7 @@ import rclpy
 from rclpy.node import Node
 from rov_common.angles import euler_from_quaternion, unit_quaternion
 from rov_common.params import NodeParameters, Param, ParameterError, run_node
-from rov_common.qos import EVENTS, SENSOR
+from rov_common.qos import EVENTS, LATCHED, SENSOR
 from sensor_msgs.msg import BatteryState, CompressedImage, Image, Imu, JointState
 from std_msgs.msg import Bool, Float64, String
 from std_srvs.srv import SetBool, Trigger
@@ -198,14 +198,30 @@ class ConsoleNode(Node):
             (String, f'{sim}/grasped', lambda m: self._set('sim_grasped', held=m.data)),
             (JointState, f'{sim}/joint_states', self._on_sim_joints),
         ]
+        latched = {'engaged': 'engaged', 'vehicle/state': 'vehicle',
+                   f'{sim}/grasped': 'sim_grasped', f'{sim}/objects': 'sim_objects'}
         for kind, topic, callback in subs:
             self.create_subscription(kind, topic, callback, SENSOR)
+            if topic in latched:
+                # Published latched (transient local) or not, by the node's version: the
+                # best-effort subscription above matches either, this one gets the value
+                # a latched publisher holds for a late subscriber. Duplicates are harmless.
+                self.create_subscription(kind, topic, callback, LATCHED)
+        self._latched = latched
+        self.create_timer(1.0, self._check_publishers)
         self.create_subscription(Log, '/rosout', self._on_log, EVENTS)
         if p['image_transport'] == 'compressed':
             self.create_subscription(CompressedImage, p['image_topic'], self._on_compressed,
                                      SENSOR)
         else:
             self.create_subscription(Image, p['image_topic'], self._on_image, SENSOR)
+
+    def _check_publishers(self) -> None:
+        for topic, group in self._latched.items():
+            self.model.set_alive(group, self.count_publishers(topic) > 0)
+        # Failsafes come from the bridge's log: known while the bridge is there.
+        self.model.set_alive('failsafes', self.count_publishers('vehicle/state') > 0)
+        self.server.notify()
 
     def _set(self, group: str, **values: Any) -> None:
         self.model.set(group, values)

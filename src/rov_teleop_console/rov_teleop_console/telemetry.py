@@ -20,10 +20,11 @@ from typing import Any
 # How long each group may go without a message before it is stale (s). Streams at 10 Hz
 # or more get 1 s; what is republished once a second gets 3 s.
 DEFAULT_STALE_AFTER = 1.0
-STALE_AFTER: dict[str, float] = {
-    'vehicle': 3.0, 'link': 3.0, 'battery': 5.0, 'sim_grasped': 3.0, 'sim_objects': 3.0,
-    'latency': 3.0,
-}
+STALE_AFTER: dict[str, float] = {'link': 3.0, 'battery': 5.0, 'latency': 3.0}
+# State published on change (latched, rov_common.qos.LATCHED): an unchanged value is not
+# old, so these are stale only while no publisher is there; the age still says how long
+# the value has held.
+LATCHED_GROUPS = frozenset({'engaged', 'vehicle', 'sim_grasped', 'sim_objects', 'failsafes'})
 
 
 def json_safe(value: Any) -> Any:
@@ -94,6 +95,7 @@ class TelemetryModel:
         self._wall = wall_clock
         self._stale_after = {**STALE_AFTER, **(stale_after or {})}
         self._groups: dict[str, Group] = {}
+        self._alive: dict[str, bool] = {}
         self._lock = threading.Lock()
         self.version = 0
         self.log = Series(log_length)
@@ -112,6 +114,13 @@ class TelemetryModel:
             old = self._groups.get(group)
             self._groups[group] = Group(dict(values), now, (old.count + 1) if old else 1)
             self.version += 1
+
+    def set_alive(self, group: str, alive: bool) -> None:
+        """Say whether a latched group's publisher is there (it is stale while not)."""
+        with self._lock:
+            if self._alive.get(group) != alive:
+                self._alive[group] = alive
+                self.version += 1
 
     def get(self, group: str) -> dict[str, Any] | None:
         with self._lock:
@@ -149,12 +158,18 @@ class TelemetryModel:
         """Return every group with its age (s) and staleness, JSON-safe."""
         now = self._clock()
         with self._lock:
-            groups = {
-                name: {'v': json_safe(g.values), 'age': round(now - g.received, 3),
-                       'stale_after': self.stale_after(name),
-                       'stale': now - g.received > self.stale_after(name), 'n': g.count}
-                for name, g in self._groups.items()}
+            groups = {name: self._describe(name, g, now) for name, g in self._groups.items()}
         return {'type': 'telemetry', 'now': self._wall(), 'groups': groups}
+
+    def _describe(self, name: str, group: Group, now: float) -> dict[str, Any]:
+        age = now - group.received
+        if name in LATCHED_GROUPS:
+            stale_after, stale = None, not self._alive.get(name, True)
+        else:
+            stale_after = self.stale_after(name)
+            stale = age > stale_after
+        return {'v': json_safe(group.values), 'age': round(age, 3),
+                'stale_after': stale_after, 'stale': stale, 'n': group.count}
 
     def since(self, cursors: Mapping[str, int]) -> dict[str, Any]:
         """Return what each series gained since a client's cursors, and the new cursors."""

@@ -30,9 +30,16 @@ function ageOf(name) {
   return g.age + (now() - g.received) / 1000;
 }
 
+function silent() {
+  return now() - state.lastMessage > 2500;   // the server sends at least once a second
+}
+
 function isStale(name) {
   const g = state.groups[name];
-  return !g || !state.connected || ageOf(name) > g.stale_after;
+  if (!g || !state.connected || silent()) return true;
+  // Latched state (published on change) is stale only while its publisher is gone.
+  if (g.stale_after === null) return g.stale;
+  return ageOf(name) > g.stale_after;
 }
 
 function value(name, key) {
@@ -104,15 +111,16 @@ function renderAges() {
     setText(el, Number.isFinite(age) ? age.toFixed(1) + ' s' : 'never');
     el.classList.toggle('stale', isStale(el.dataset.age));
   }
-  const silent = now() - state.lastMessage > 2500;
+  const quiet = silent();
   const ls = $('link-state');
   if (!state.connected) setText(ls, 'console disconnected');
-  else if (silent) setText(ls, 'console silent');
+  else if (quiet) setText(ls, 'console silent');
   else setText(ls, 'console live');
-  ls.classList.toggle('bad', !state.connected || silent);
+  ls.classList.toggle('bad', !state.connected || quiet);
   const frameAge = state.lastFrameStamp ? Date.now() / 1000 - state.lastFrameStamp : NaN;
   setText($('frame-age'), Number.isFinite(frameAge) ? frameAge.toFixed(2) + ' s' : '–');
   $('camera').classList.toggle('stale', !(frameAge < 1.0));
+  $('no-camera').classList.toggle('hidden', frameAge < 1.0);
   const t = now();
   state.shownTimes = state.shownTimes.filter((s) => t - s < 2000);
   setText($('frame-fps'), (state.shownTimes.length / 2).toFixed(1));

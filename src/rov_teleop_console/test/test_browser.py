@@ -183,13 +183,15 @@ def test_values_grey_out_when_their_topic_stops_and_when_the_console_goes(chain,
              5, 'the gesture to grey out')
     wait_for(lambda: 'stale' in page.find_element(By.ID, 'camera').get_attribute('class'),
              5, 'the camera to grey out')
-    assert text(page, 'engaged') == 'ENGAGED: NO DATA'
+    # Engaged is state published on change: it holds while its publisher is there.
+    assert text(page, 'engaged') == 'ENGAGED'
     assert 'stale' not in page.find_element(By.ID, 'mode').get_attribute('class')
     console.stop()
     wait_for(lambda: text(page, 'link-state') == 'console disconnected', 10,
              'the page to say the console is gone')
     wait_for(lambda: 'stale' in page.find_element(By.ID, 'mode').get_attribute('class'), 5,
              'every value to grey out')
+    assert text(page, 'engaged') == 'ENGAGED: NO DATA'
 
 
 def test_a_token_is_taken_once_from_the_url_and_kept_out_of_the_script(

@@ -43,6 +43,17 @@ def test_groups_age_and_go_stale():
     assert not snap['stale'] and snap['n'] == 2
 
 
+def test_latched_state_is_stale_only_without_a_publisher():
+    clock = FakeClock()
+    model = TelemetryModel(clock=clock, wall_clock=lambda: 0.0)
+    model.set('engaged', {'engaged': True})
+    clock.t += 60.0  # published on change: a minute without a change is not stale
+    snap = model.snapshot()['groups']['engaged']
+    assert not snap['stale'] and snap['stale_after'] is None and snap['age'] == 60.0
+    model.set_alive('engaged', False)
+    assert model.snapshot()['groups']['engaged']['stale']
+
+
 def test_non_finite_values_become_null():
     assert json_safe({'a': float('nan'), 'b': [1.0, float('inf')], 'c': 'x'}) == {
         'a': None, 'b': [1.0, None], 'c': 'x'}

@@ -11,6 +11,8 @@ import base64
 from collections import deque
 from collections.abc import Callable
 import os
+from pathlib import Path
+import shutil
 import socket
 import subprocess
 import threading
@@ -25,16 +27,51 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rov_common.processes import executable
 from rov_common.qos import SENSOR
-from rov_teleop_console.browser import wait_for
+from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
+from rov_teleop_console.browser import ensure_chromium, open_chromium, wait_for
 from selenium.webdriver.common.by import By
 from sensor_msgs.msg import JointState
 
-try:
-    from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
-except ImportError:  # before the runner moved into its own package
-    from rov_sim.chain import ChainConfig, ChainRun, default_session
-
 pytestmark = [pytest.mark.chain, pytest.mark.timeout(600)]
+REPO = Path(__file__).resolve().parents[3]
+
+
+@pytest.fixture
+def browser():
+    """Give a function that opens a fresh headless Chromium (Debian's, via selenium)."""
+    reason = ensure_chromium()
+    if reason:
+        pytest.skip(reason)
+    opened = []
+
+    def open_browser():
+        driver, profile = open_chromium()
+        opened.append((driver, profile))
+        return driver
+    yield open_browser
+    for driver, profile in opened:
+        driver.quit()
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+@pytest.fixture
+def start_console(ros_process):
+    """Give start(port): console_node as a process, once it printed its URL."""
+    def start(port: int):
+        proc = ros_process('rov_teleop_console', 'console_node', params={'port': port})
+        wait_for(lambda: 'console: http' in proc.output() or not proc.alive(), 30,
+                 'the console to print its URL')
+        assert proc.alive(), proc.output()
+        return proc
+    return start
+
+
+@pytest.fixture
+def out_dir() -> Path:
+    """Return the repository's out/console folder (screenshots for the README)."""
+    path = REPO / 'out' / 'console'
+    path.mkdir(parents=True, exist_ok=True)
+    return path
 
 
 class Topics:
@@ -138,15 +175,10 @@ def check_pages(pages, topics: Topics, samples: int) -> dict[str, int]:
     return counts
 
 
-def command_latency(bag) -> list[float]:
-    from rosbags.highlevel import AnyReader
-    values = []
-    with AnyReader([bag]) as reader:
-        conns = [c for c in reader.connections
-                 if c.topic.startswith('/mavlink_bridge/command_latency/')]
-        for conn, _, raw in reader.messages(connections=conns):
-            values.append(reader.deserialize(raw, conn.msgtype).data * 1e3)
-    return sorted(values)
+def command_latency(bag) -> dict[str, float]:
+    """Return the run's command latency (ms), as the main job's summary gives it."""
+    from rov_teleop_bringup.session_report import summarise
+    return summarise(bag)[0].latency_ms
 
 
 def run_with_console(session, tmp_path, browser, start_console, free_port, checks,
@@ -232,17 +264,16 @@ def test_the_console_follows_the_operator_session_and_disarms_the_simulator(
     assert 'disarm: acknowledged' in result['acked']
     assert result['dropped'] >= 1, 'the client that never read was not dropped'
     latency = result['latency']
-    assert latency, 'the bridge measured no command latency'
-    print(f'command latency with the console, 2 pages and a stalled client: n={len(latency)} '
-          f'p50={latency[len(latency) // 2]:.1f} ms p99={latency[int(len(latency) * 0.99)]:.1f} '
-          'ms')
+    assert latency and latency['n'] > 100, 'the bridge measured no command latency'
+    print('command latency with the console, 2 pages and a stalled client: '
+          f'n={latency["n"]:.0f} p50={latency["p50"]:.1f} ms p99={latency["p99"]:.1f} ms')
 
 
 def test_the_console_shows_the_annotated_camera_of_a_video_session(
         tmp_path, browser, start_console, free_port, shared_data, out_dir):
     video = shared_data / 'hand_videos' / 'coderenko007_hand.mp4'
     session = tmp_path / 'video_session'
-    made = subprocess.run([executable('rov_sim', 'session_generate'), '--from-video',
+    made = subprocess.run([executable('rov_teleop_bringup', 'session_generate'), '--from-video',
                            str(video), '--out', str(session)],
                           capture_output=True, text=True, timeout=180)
     assert made.returncode == 0, made.stderr
