@@ -28,6 +28,8 @@
   <exec_depend>rov_teleop_console</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <!-- the console's whole-chain test drives Debian's chromium with selenium -->
+  <test_depend>python3-selenium</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -279,18 +279,18 @@ def test_the_console_shows_the_annotated_camera_of_a_video_session(
     assert made.returncode == 0, made.stderr
 
     def checks(pages, topics, port):
+        # The session's camera runs for about 16 s: check the frames while they come.
         wait_for(lambda: all(p.execute_script('return window.consoleStats.frames.length') > 5
                              for p in pages), 60, 'camera frames in both pages')
+        counts = [p.execute_script('return window.consoleStats.frames.length') for p in pages]
+        time.sleep(1.5)
+        later = [p.execute_script('return window.consoleStats.frames.length') for p in pages]
+        pages[0].save_screenshot(str(out_dir / 'console_video.png'))
         seen = set()
-        counts = []
-        deadline = time.monotonic() + 12
+        deadline = time.monotonic() + 8
         while time.monotonic() < deadline:
             seen.add(text(pages[0], 'hand-open'))
             time.sleep(0.2)
-        counts = [p.execute_script('return window.consoleStats.frames.length') for p in pages]
-        time.sleep(2.0)
-        later = [p.execute_script('return window.consoleStats.frames.length') for p in pages]
-        pages[0].save_screenshot(str(out_dir / 'console_video.png'))
         return {'seen': seen, 'counts': counts, 'later': later}
 
     result = run_with_console(session, tmp_path, browser, start_console, free_port, checks)

@@ -13,6 +13,7 @@ bridge logs every STATUSTEXT as `vehicle: <text>`.
 """
 from __future__ import annotations
 
+import argparse
 import concurrent.futures
 import math
 import os
@@ -440,9 +441,11 @@ class ConsoleNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     argv = sys.argv if args is None else args
-    if any(a in ('-h', '--help') for a in rclpy.utilities.remove_ros_args(argv)[1:]):
-        print('console_node: the operator console, a web page served by this node. '
-              'Parameters after --ros-args (e.g. -p port:=8080 -p bind_address:=0.0.0.0); '
-              'see docs/console.md.')
-        return
+    parser = argparse.ArgumentParser(
+        prog='console_node',
+        description='The operator console: a web page served by this node (open the URL it '
+                    'prints). Parameters go after --ros-args, e.g. console_node --ros-args '
+                    '-p port:=8080 -p bind_address:=0.0.0.0 --params-file console.yaml. See '
+                    'docs/console.md.')
+    parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     run_node(ConsoleNode, args)
