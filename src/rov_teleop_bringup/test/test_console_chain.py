@@ -285,12 +285,14 @@ def test_the_console_shows_the_annotated_camera_of_a_video_session(
         counts = [p.execute_script('return window.consoleStats.frames.length') for p in pages]
         time.sleep(1.5)
         later = [p.execute_script('return window.consoleStats.frames.length') for p in pages]
-        pages[0].save_screenshot(str(out_dir / 'console_video.png'))
         seen = set()
-        deadline = time.monotonic() + 8
+        deadline = time.monotonic() + 12
         while time.monotonic() < deadline:
             seen.add(text(pages[0], 'hand-open'))
-            time.sleep(0.2)
+            if seen & {'OPEN', 'CLOSED'}:
+                pages[0].save_screenshot(str(out_dir / 'console_video.png'))
+                break
+            time.sleep(0.1)
         return {'seen': seen, 'counts': counts, 'later': later}
 
     result = run_with_console(session, tmp_path, browser, start_console, free_port, checks)

@@ -30,9 +30,10 @@ import numpy as np
 from rcl_interfaces.msg import Log
 import rclpy
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rov_common.angles import euler_from_quaternion, unit_quaternion
 from rov_common.params import NodeParameters, Param, ParameterError, run_node
-from rov_common.qos import EVENTS, LATCHED, SENSOR
+from rov_common.qos import LATCHED, SENSOR
 from sensor_msgs.msg import BatteryState, CompressedImage, Image, Imu, JointState
 from std_msgs.msg import Bool, Float64, String
 from std_srvs.srv import SetBool, Trigger
@@ -44,6 +45,11 @@ from rov_teleop_console.server import ConsoleServer, ServerSettings
 from rov_teleop_console.telemetry import FailsafeTracker, TelemetryModel
 
 MODES = ('manual', 'stabilize', 'alt_hold', 'surface')
+# /rosout as rcl publishes it (reliable, transient local): the lines of the last seconds
+# reach a console started later.
+ROSOUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SEVERITY = {Log.DEBUG: 'debug', Log.INFO: 'info', Log.WARN: 'warning', Log.ERROR: 'error',
             Log.FATAL: 'fatal'}
 LEVEL = {DiagnosticStatus.OK: 'ok', DiagnosticStatus.WARN: 'warn',
@@ -199,18 +205,21 @@ class ConsoleNode(Node):
             (String, f'{sim}/grasped', lambda m: self._set('sim_grasped', held=m.data)),
             (JointState, f'{sim}/joint_states', self._on_sim_joints),
         ]
-        latched = {'engaged': 'engaged', 'vehicle/state': 'vehicle',
-                   f'{sim}/grasped': 'sim_grasped', f'{sim}/objects': 'sim_objects'}
+        subs_by_topic = {topic: callback for _, topic, callback in subs}
+        latched = {'engaged': ('engaged', Bool, subs_by_topic['engaged']),
+                   'vehicle/state': ('vehicle', DiagnosticStatus,
+                                     subs_by_topic['vehicle/state']),
+                   f'{sim}/grasped': ('sim_grasped', String, subs_by_topic[f'{sim}/grasped']),
+                   f'{sim}/objects': ('sim_objects', PoseArray,
+                                      subs_by_topic[f'{sim}/objects'])}
         for kind, topic, callback in subs:
             self.create_subscription(kind, topic, callback, SENSOR)
-            if topic in latched:
-                # Published latched (transient local) or not, by the node's version: the
-                # best-effort subscription above matches either, this one gets the value
-                # a latched publisher holds for a late subscriber. Duplicates are harmless.
-                self.create_subscription(kind, topic, callback, LATCHED)
         self._latched = latched
+        self._latched_subscribed: set[str] = set()
         self.create_timer(1.0, self._check_publishers)
-        self.create_subscription(Log, '/rosout', self._on_log, EVENTS)
+        # rosout is published transient local (the last 10 s of lines): a console that
+        # starts after the bridge still gets its first STATUSTEXTs.
+        self.create_subscription(Log, '/rosout', self._on_log, ROSOUT)
         if p['image_transport'] == 'compressed':
             self.create_subscription(CompressedImage, p['image_topic'], self._on_compressed,
                                      SENSOR)
@@ -218,8 +227,17 @@ class ConsoleNode(Node):
             self.create_subscription(Image, p['image_topic'], self._on_image, SENSOR)
 
     def _check_publishers(self) -> None:
-        for topic, group in self._latched.items():
-            self.model.set_alive(group, self.count_publishers(topic) > 0)
+        for topic, (group, kind, callback) in self._latched.items():
+            infos = self.get_publishers_info_by_topic(topic)
+            self.model.set_alive(group, bool(infos))
+            # A latched publisher keeps its value for a late subscriber, but only for a
+            # transient-local one, and a transient-local subscription is refused by a
+            # volatile publisher (with a warning in its log): subscribe so once one is seen.
+            if topic not in self._latched_subscribed and any(
+                    i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                    for i in infos):
+                self.create_subscription(kind, topic, callback, LATCHED)
+                self._latched_subscribed.add(topic)
         # Failsafes come from the bridge's log: known while the bridge is there.
         self.model.set_alive('failsafes', self.count_publishers('vehicle/state') > 0)
         self.server.notify()
