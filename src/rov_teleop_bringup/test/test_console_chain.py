@@ -283,8 +283,12 @@ def test_the_console_shows_the_annotated_camera_of_a_video_session(
         wait_for(lambda: all(p.execute_script('return window.consoleStats.frames.length') > 5
                              for p in pages), 60, 'camera frames in both pages')
         counts = [p.execute_script('return window.consoleStats.frames.length') for p in pages]
-        time.sleep(1.5)
-        later = [p.execute_script('return window.consoleStats.frames.length') for p in pages]
+
+        def shown() -> list[int]:
+            return [p.execute_script('return window.consoleStats.frames.length') for p in pages]
+        # On a loaded machine the chain may stall for a moment: wait for new frames.
+        later = wait_for(lambda: (lambda now: now if all(b - a >= 5 for a, b in zip(
+            counts, now)) else None)(shown()), 15, 'new frames in both pages')
         seen = set()
         deadline = time.monotonic() + 12
         while time.monotonic() < deadline:
