@@ -194,6 +194,7 @@ def chain_latency(stalled: bool, out: Path) -> dict[str, float]:
     from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
     from rov_teleop_console.browser import open_chromium, wait_for
     port = free_port()
+    out.mkdir(parents=True, exist_ok=True)
     console = start_console(port, out / 'console.log')
     driver, _ = open_chromium()
     sock = None
@@ -221,11 +222,11 @@ def chain_latency(stalled: bool, out: Path) -> dict[str, float]:
     return summarise(bag)[0].latency_ms
 
 
-def bench_chain() -> None:
+def bench_chain(order: list[str]) -> None:
     out = Path(tempfile.mkdtemp(prefix='bench_console_chain_'))
-    for stalled in (False, True):
+    for n, stalled in enumerate(kind == 'stalled' for kind in order):
         load = load_average()
-        figures = chain_latency(stalled, out / ('stalled' if stalled else 'alone'))
+        figures = chain_latency(stalled, out / f'{n}_{"stalled" if stalled else "alone"}')
         print(f'chain with console + 1 browser{" + a client that never reads" if stalled else ""}'
               f': command latency n={figures["n"]:.0f} p50={figures["p50"]:.1f} ms '
               f'p99={figures["p99"]:.1f} ms max={figures["max"]:.1f} ms '
@@ -238,9 +239,13 @@ def main() -> None:
     parser.add_argument('--fps', type=float, default=15.0)
     parser.add_argument('--chain', action='store_true',
                         help="the chain's command latency with and without a stalled client")
+    parser.add_argument('--order', default='alone,stalled',
+                        help='--chain runs in this order (comma-separated alone/stalled; '
+                        'alternate them, e.g. alone,stalled,stalled,alone, where the '
+                        "machine's load drifts)")
     args = parser.parse_args()
     if args.chain:
-        bench_chain()
+        bench_chain(args.order.split(','))
     else:
         bench_page(args.seconds, args.fps)
 

@@ -28,6 +28,7 @@ import time
 from typing import Any
 
 from aiohttp import web, WSCloseCode, WSMsgType
+import cv2
 
 from rov_teleop_console.clients import ClientQueue
 from rov_teleop_console.frames import FrameError, pack, RawFrame, to_jpeg
@@ -123,7 +124,10 @@ class ConsoleServer:
         self._dirty: asyncio.Event | None = None
         self._dirty_pending = False
         self._tasks: list[asyncio.Task] = []
-        self._encoder = concurrent.futures.ThreadPoolExecutor(1, 'console_jpeg')
+        # One worker, and OpenCV without its own thread pool: on a machine shared with
+        # the chain, a JPEG is cheaper encoded on one thread than handed to many.
+        self._encoder = concurrent.futures.ThreadPoolExecutor(
+            1, 'console_jpeg', initializer=cv2.setNumThreads, initargs=(1,))
         self._requests = RateLimiter(self.settings.request_rate, self.settings.request_burst)
         self._action_limit = RateLimiter(self.settings.action_rate, self.settings.action_burst)
         self._numbers = 0
