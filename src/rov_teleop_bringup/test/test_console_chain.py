@@ -26,7 +26,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rov_common.processes import executable
-from rov_common.qos import SENSOR
+from rov_common.qos import LATCHED, SENSOR
 from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
 from rov_teleop_console.browser import ensure_chromium, open_chromium, wait_for
 from selenium.webdriver.common.by import By
@@ -85,7 +85,8 @@ class Topics:
             'depth', 'armed', 'mode', 'gripper', 'jaws')}
         self.node.create_subscription(PointStamped, 'depth', lambda m: self._keep(
             'depth', -m.point.z), SENSOR)
-        self.node.create_subscription(DiagnosticStatus, 'vehicle/state', self._on_state, 10)
+        self.node.create_subscription(DiagnosticStatus, 'vehicle/state', self._on_state,
+                                      LATCHED)
         self.node.create_subscription(JointState, 'joint_states', lambda m: self._joint(
             'gripper', m), SENSOR)
         self.node.create_subscription(JointState, 'sim_node/joint_states', lambda m: self._joint(
@@ -117,9 +118,16 @@ class Topics:
         return self.history[key][-1][1] if self.history[key] else None
 
     def had(self, key: str, match: Callable[[object], bool], window: float = 1.5) -> bool:
-        """Return True where the topic held a matching value within the last window s."""
+        """Return True where the topic held a matching value within the last window s.
+
+        The value that held when the window began counts too: state published on change
+        (vehicle/state is latched) may not have been sent within the window at all.
+        """
         now = time.monotonic()
-        return any(match(v) for t, v in self.history[key] if now - t <= window)
+        items = list(self.history[key])
+        held = [v for t, v in items if now - t <= window]
+        before = [v for t, v in items if now - t > window]
+        return any(match(v) for v in held + before[-1:])
 
     def close(self) -> None:
         self.stop.set()
@@ -243,7 +251,8 @@ def test_the_console_follows_the_operator_session_and_disarms_the_simulator(
             wait_for(lambda: topics.latest('armed') is False, 20, 'the simulator to disarm')
             wait_for(lambda: all(text(p, 'armed') == 'disarmed' for p in pages), 10,
                      'both pages to show it')
-            acked = text(pages[0], 'actions-log')
+            acked = wait_for(lambda: 'disarm: acknowledged' in text(pages[0], 'actions-log')
+                             and text(pages[0], 'actions-log'), 20, "the vehicle's answer")
             import urllib.request
             status = urllib.request.urlopen(f'http://127.0.0.1:{port}/api/status', timeout=5)
             import json
@@ -279,26 +288,27 @@ def test_the_console_shows_the_annotated_camera_of_a_video_session(
     assert made.returncode == 0, made.stderr
 
     def checks(pages, topics, port):
-        # The session's camera runs for about 16 s: check the frames while they come.
-        wait_for(lambda: all(p.execute_script('return window.consoleStats.frames.length') > 5
-                             for p in pages), 60, 'camera frames in both pages')
-        counts = [p.execute_script('return window.consoleStats.frames.length') for p in pages]
+        # The session's camera runs for about 16 s. Each page notes every frame it shows
+        # (number, stamp): the picture must change over seconds of the session, in both.
+        def frames(page) -> list[dict]:
+            return page.execute_script('return window.consoleStats.frames')
 
-        def shown() -> list[int]:
-            return [p.execute_script('return window.consoleStats.frames.length') for p in pages]
-        # On a loaded machine the chain may stall for a moment: wait for new frames.
-        later = wait_for(lambda: (lambda now: now if all(b - a >= 5 for a, b in zip(
-            counts, now)) else None)(shown()), 15, 'new frames in both pages')
+        def updating() -> bool:
+            for page in pages:
+                shown = frames(page)
+                if len(shown) < 20 or shown[-1]['stamp'] - shown[0]['stamp'] < 3.0 or len(
+                        {f['seq'] for f in shown}) < 20:
+                    return False
+            return True
         seen = set()
-        deadline = time.monotonic() + 12
-        while time.monotonic() < deadline:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not seen & {'OPEN', 'CLOSED'}:
             seen.add(text(pages[0], 'hand-open'))
-            if seen & {'OPEN', 'CLOSED'}:
-                pages[0].save_screenshot(str(out_dir / 'console_video.png'))
-                break
             time.sleep(0.1)
-        return {'seen': seen, 'counts': counts, 'later': later}
+        if seen & {'OPEN', 'CLOSED'}:
+            pages[0].save_screenshot(str(out_dir / 'console_video.png'))
+        wait_for(updating, 60, 'camera frames over seconds of the session in both pages')
+        return {'seen': seen, 'frames': [len(frames(p)) for p in pages]}
 
     result = run_with_console(session, tmp_path, browser, start_console, free_port, checks)
-    assert all(b - a >= 5 for a, b in zip(result['counts'], result['later'])), result
     assert {'OPEN', 'CLOSED'} & result['seen'], result['seen']

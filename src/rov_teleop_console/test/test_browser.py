@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rov_common.qos import SENSOR
+from rov_common.qos import LATCHED, SENSOR
 from rov_teleop_console.browser import wait_for
 from selenium.webdriver.common.by import By
 from sensor_msgs.msg import CompressedImage, JointState
@@ -36,7 +36,7 @@ class Operator:
         self.engaged = node.create_publisher(Bool, 'engaged', 10)
         self.state: dict[str, str] = {}
         self.depth = None
-        node.create_subscription(DiagnosticStatus, 'vehicle/state', self._on_state, 10)
+        node.create_subscription(DiagnosticStatus, 'vehicle/state', self._on_state, LATCHED)
         node.create_subscription(PointStamped, 'depth', self._on_depth, SENSOR)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(node)
@@ -106,10 +106,13 @@ def chain(ros_process, start_console, free_port, rclpy_init):
     console = start_console(port)
     node = Node('test_operator')
     operator = Operator(node)
-    wait_for(lambda: operator.state.get('connected') == 'true', 60, 'the bridge to connect')
-    yield operator, f'http://127.0.0.1:{port}/', console
-    operator.close()
-    node.destroy_node()
+    try:
+        wait_for(lambda: operator.state.get('connected') == 'true', 60,
+                 'the bridge to connect')
+        yield operator, f'http://127.0.0.1:{port}/', console
+    finally:
+        operator.close()
+        node.destroy_node()
 
 
 def text(driver, element_id: str) -> str:
