@@ -18,7 +18,8 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ['rov_teleop_perception', 'rov_teleop_mapping', 'rov_mavlink_bridge', 'rov_sim',
-            'rov_common', 'rov_bag_tools', 'rov_teleop_bringup', 'rov_teleop_console']
+            'rov_common', 'rov_bag_tools', 'rov_teleop_bringup', 'rov_teleop_console',
+            'rov_tether']
 SUBST = re.compile(r'\$\(find-pkg-share ([A-Za-z0-9_]+)\)')
 VAR = re.compile(r'\$\(var ([A-Za-z0-9_]+)\)')
 
