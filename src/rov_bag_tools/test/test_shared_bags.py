@@ -115,7 +115,7 @@ def test_service_events_decode_from_the_srv_definition(rosbag2):
             assert [(len(e.request), len(e.response)) for e in events] == [(1, 0), (0, 1)] * 2
 
 
-@pytest.mark.unit
+@pytest.mark.e2e  # runs the bag_info executable
 @pytest.mark.shared_data
 @pytest.mark.parametrize('name', BAGS)
 def test_bag_info_describes_every_bag(rosbag2, name):
