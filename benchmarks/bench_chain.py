@@ -1,88 +1,208 @@
-"""Benchmark: end-to-end latency from a camera frame's stamp to the MAVLink message it caused.
+"""Benchmark: camera stamp -> MAVLink send, stage by stage, beside MediaPipe alone.
 
-Run: . tools/env.sh && python benchmarks/bench_chain.py [--seconds 20] [--fps 30]
+Run: . tools/env.sh && python benchmarks/bench_chain.py [--quick]
 
-The whole chain runs as real processes with the models loaded: rov_sim (the vehicle),
-the bridge, the mapping node, the gesture node and the landmark node (MediaPipe hands and
-face mesh). This process plays the camera: it publishes frames that hold a real face (the portrait
-shipped with matplotlib) beside the real hand video of ../shared/data, as
-sensor_msgs/Image stamped with the clock at publication, and a gamepad holding the
-dead-man button. Face and hand must both be seen: a command whose input is lost is
-stamped by the mapping node with its own clock, and would measure nothing. The bridge measures,
-for every MAVLink command it writes to the socket, (send time) - (stamp of the command
-that caused it); the mapping node stamps each command with its newest contributing input,
-so the figures are camera stamp to socket.
+One run, the same frames for every phase (640x480 composites of real pictures: the
+portrait shipped with matplotlib beside the real hand video of ../shared/data):
 
-The gamepad is left unstamped (stamp 0, as many joystick drivers publish it): the
-mapping node judges freshness by arrival time, so the Joy still holds the dead-man
-button, but an unstamped input never stamps a command, so every sample measured is a
-camera frame's latency.
+1. MediaPipe alone: the perception core (hands and Face Mesh, landmark_node's defaults)
+   in this process, fed the frames at the camera rate. With --legacy also MediaPipe's
+   legacy Hands + Face Mesh solutions as the landmark node ran them before.
+2. The chain, every node in its own process: rov_sim, the bridge, the mapping node, the
+   gesture node and the landmark node. This process is the camera (it publishes the
+   frames, stamped when published, at --fps) and the gamepad (dead-man held, unstamped
+   so that only camera frames stamp commands). The bridge reports, for every MAVLink
+   command it writes to the socket, send time minus the stamp of the frame that caused
+   it; this process sees every stamped message on the way (arrival minus stamp), and
+   the landmark node's /diagnostics gives its own stages.
 
---landmark-param name=value (repeatable) sets landmark_node parameters, e.g. the faster
-configuration `--landmark-param max_num_hands=1 --landmark-param model_complexity=0`.
---composed runs the five nodes in one process (teleop_composed --landmarks) instead.
+--transport: `shm` (default) publishes raw bgr8 with the Fast DDS profile
+config/fastdds_large_images.xml in every process; `default` with Fast DDS's defaults
+(which lose large frames); `jpeg` publishes CompressedImage (JPEG encoded beforehand, as
+an MJPEG camera gives it) on image_raw/compressed with the defaults.
+Prints figures and the load average; asserts nothing.
 """
 import argparse
 import os
 from pathlib import Path
-import statistics
 import sys
-import tempfile
 import threading
 import time
 
+import numpy as np
+
 REPO = Path(__file__).resolve().parents[1]
-VIDEO = REPO.parent / 'shared' / 'data' / 'hand_videos' / 'coderenko007_hand.mp4'
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_perception import composite_frames, load, Samples  # noqa: E402
+
+XML = REPO / 'src' / 'rov_teleop_perception' / 'config' / 'fastdds_large_images.xml'
+STAGE_ROWS = (('capture', 'camera stamp -> landmark_node callback'),
+              ('queue', 'callback -> worker'),
+              ('decode', 'image message -> RGB'),
+              ('hands', 'hand landmarks (tracking)'),
+              ('face', 'Face Mesh + head pose (parallel to hands)'),
+              ('models', 'both models, wall time'),
+              ('publish', 'landmarks + head pose messages'),
+              ('total', 'camera stamp -> published (in the node)'))
 
 
-def operator_frames(width: int, height: int):
-    """Yield BGR frames with a face and a hand, as an operator in front of the camera.
+def pace(period: float, start: float, index: int) -> None:
+    delay = start + index * period - time.monotonic()
+    if delay > 0.0:
+        time.sleep(delay)
 
-    The hand is the real video in ../shared/data (looped); the face is the portrait that
-    ships with matplotlib (a real photograph). Without the video the hand side is blank.
-    """
+
+def alone(frames_rgb: list[np.ndarray], fps: float, warmup: int, legacy: bool) -> dict:
+    """Time the perception core on the frames at the camera rate, without ROS."""
+    from rov_teleop_perception.hands import Perceiver, PerceptionConfig
+    result = {}
+    with Perceiver(PerceptionConfig()) as perceiver:
+        wall, hands, face = Samples(), Samples(), Samples()
+        found = [0, 0]
+        start = time.monotonic()
+        for i, rgb in enumerate(frames_rgb):
+            pace(1.0 / fps, start, i)
+            t0 = time.perf_counter()
+            out = perceiver.process(rgb)
+            ms = (time.perf_counter() - t0) * 1e3
+            if i >= warmup:
+                wall.add(ms)
+                hands.add(out.hands_ms)
+                face.add(out.face_ms)
+                found[0] += out.hand is not None
+                found[1] += out.head is not None
+        result['core'] = (wall, hands, face, found)
+    if legacy:
+        result['legacy'] = legacy_alone(frames_rgb, fps, warmup)
+    return result
+
+
+def legacy_alone(frames_rgb: list[np.ndarray], fps: float, warmup: int) -> Samples:
+    """MediaPipe's legacy solutions at the old defaults (2 hands), face on a second thread."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import mediapipe as mp
+    wall = Samples()
+    with mp.solutions.hands.Hands(max_num_hands=2) as hands, \
+            mp.solutions.face_mesh.FaceMesh(max_num_faces=1) as face, \
+            ThreadPoolExecutor(1) as pool:
+        start = time.monotonic()
+        for i, rgb in enumerate(frames_rgb):
+            pace(1.0 / fps, start, i)
+            t0 = time.perf_counter()
+            image = np.ascontiguousarray(rgb[:, ::-1])
+            job = pool.submit(face.process, image)
+            hands.process(image)
+            job.result()
+            if i >= warmup:
+                wall.add((time.perf_counter() - t0) * 1e3)
+    return wall
+
+
+class Observer:
+    """Arrival minus stamp of every stamped message of the chain, first arrival per stamp."""
+
+    def __init__(self, node, bridge: str) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseArray, PoseStamped, TwistStamped
+        from rclpy.qos import qos_profile_sensor_data
+        from rov_common.qos import COMMANDS
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64
+        self.node = node
+        self.measuring = False
+        self.first: dict[str, dict[int, int]] = {}
+        self.counts: dict[str, int] = {}
+        self.send = Samples()
+        self.diags: list[dict[str, str]] = []
+        self.cpu: dict[str, float] = {}
+        self.hand_seen = 0
+        self.face_seen = 0
+        sd = qos_profile_sensor_data
+        for topic, kind, qos in (('hand/landmarks', PoseArray, sd), ('head/pose', PoseStamped, sd),
+                                 ('hand/state', JointState, sd),
+                                 ('cmd_vel', TwistStamped, COMMANDS),
+                                 ('cmd_camera_tilt', JointState, COMMANDS),
+                                 ('cmd_gripper', JointState, COMMANDS)):
+            self.first[topic] = {}
+            node.create_subscription(kind, topic, self._stamped(topic), qos)
+        for kind in ('velocity', 'tilt', 'gripper'):
+            node.create_subscription(Float64, f'/{bridge}/command_latency/{kind}',
+                                     self._on_send, 100)
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
+
+    def _stamped(self, topic: str):
+        table = self.first[topic]
+
+        def callback(msg) -> None:
+            if not self.measuring:
+                return
+            now = self.node.get_clock().now().nanoseconds
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if stamp and stamp not in table:
+                table[stamp] = now - stamp
+                if topic == 'hand/landmarks':
+                    self.hand_seen += len(msg.poses) == 21
+                elif topic == 'head/pose':
+                    self.face_seen += msg.pose.orientation.w != 0.0
+        return callback
+
+    def _on_send(self, msg) -> None:
+        if self.measuring:
+            self.send.add(msg.data * 1e3)
+
+    def _on_diag(self, msg) -> None:
+        for status in msg.status:
+            if status.name.startswith('landmark_node'):
+                values = {kv.key: kv.value for kv in status.values}
+                values['_measuring'] = '1' if self.measuring else '0'
+                self.diags.append(values)
+
+    def milestone(self, topic: str) -> Samples:
+        return Samples([ns * 1e-6 for ns in self.first[topic].values()])
+
+    def between(self, a: str, b: str) -> Samples:
+        """Per frame: (arrival on b) - (arrival on a), for stamps seen on both."""
+        ta, tb = self.first[a], self.first[b]
+        return Samples([(tb[s] - ta[s]) * 1e-6 for s in ta if s in tb])
+
+
+def diag_stages(diags: list[dict[str, str]]) -> dict[str, tuple[int, float, float]]:
+    """n, median of the windows' p50 and worst window p99 of each landmark_node stage."""
+    windows = [d for d in diags if d.get('_measuring') == '1' and 'latency_samples' in d]
+    out = {}
+    for stage, _ in STAGE_ROWS:
+        p50 = [float(d[f'{stage}_ms_p50']) for d in windows if f'{stage}_ms_p50' in d]
+        p99 = [float(d[f'{stage}_ms_p99']) for d in windows if f'{stage}_ms_p99' in d]
+        n = sum(int(d['latency_samples']) for d in windows if f'{stage}_ms_p50' in d)
+        if p50:
+            out[stage] = (n, float(np.median(p50)), max(p99))
+    return out
+
+
+def counter_delta(diags: list[dict[str, str]], key: str) -> int:
+    """Change of a landmark_node counter over the measured windows."""
+    first = next((i for i, d in enumerate(diags) if d.get('_measuring') == '1'), None)
+    last = max((i for i, d in enumerate(diags) if d.get('_measuring') == '1'), default=None)
+    if first is None or key not in diags[last]:
+        return -1
+    base = int(diags[first - 1][key]) if first > 0 else 0
+    return int(diags[last][key]) - base
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process and its threads so far (s)."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except OSError:
+        return float('nan')
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer, int, int]:
+    import tempfile
+
     import cv2
-    from matplotlib import cbook
-    import numpy as np
-    face = cv2.imread(str(cbook.get_sample_data('grace_hopper.jpg', asfileobj=False)))
-    face_w = width // 2
-    face = cv2.resize(face, (face_w, height))
-    cap = cv2.VideoCapture(str(VIDEO)) if VIDEO.is_file() else None
-    if cap is None:
-        print('note: real hand video absent, frames hold a face only')
-    blank = np.full((height, width - face_w, 3), 90, np.uint8)
-    while True:
-        hand = blank
-        if cap is not None:
-            ok, frame = cap.read()
-            if not ok:
-                cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
-                continue
-            hand = cv2.resize(frame, (width - face_w, height))
-        yield np.ascontiguousarray(np.hstack([hand, face]))
-
-
-def percentile(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
-
-
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--seconds', type=float, default=20.0)
-    parser.add_argument('--fps', type=float, default=30.0)
-    parser.add_argument('--width', type=int, default=640)
-    parser.add_argument('--height', type=int, default=480)
-    parser.add_argument('--landmark-param', action='append', default=[], metavar='NAME=VALUE',
-                        help='a landmark_node parameter (repeatable)')
-    parser.add_argument('--composed', action='store_true',
-                        help='all five nodes in one process on one executor')
-    opts = parser.parse_args()
-    landmark_params = {}
-    for item in opts.landmark_param:
-        name, _, value = item.partition('=')
-        landmark_params[name] = int(value) if value.lstrip('-').isdigit() else value
-
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import qos_profile_sensor_data
@@ -96,36 +216,37 @@ def main() -> None:
         Process,
         SIM,
     )
-    from sensor_msgs.msg import Image, Joy
-    from std_msgs.msg import Float64
+    from sensor_msgs.msg import CompressedImage, Image, Joy
 
     out = Path(tempfile.mkdtemp(prefix='bench_chain_'))
     run = ChainRun(ChainConfig(session=out, out_dir=out, video='topic'))
     run.log_dir.mkdir(parents=True, exist_ok=True)
     params = run.node_params(free_port())
-    params['landmark_node'] = landmark_params
+    params['landmark_node'] = {'diagnostics_period': 1.0, **opts.landmark_params}
     ros = ['--ros-args', '--params-file', str(run.write_params(params))]
     if opts.composed:
         run.processes.append(Process(
             'teleop_composed', [executable('rov_sim', 'teleop_composed'), '--landmarks', *ros],
             run.log_dir / 'teleop_composed.log'))
-    for node in [] if opts.composed else [SIM, BRIDGE, 'mapping_node', 'gesture_node',
-                                          'landmark_node']:
-        package, exe, _ = EXECUTABLES[node]
-        run.processes.append(Process(node, [executable(package, exe), *ros],
-                                     run.log_dir / f'{node}.log'))
+    else:
+        for name in (SIM, BRIDGE, 'mapping_node', 'gesture_node', 'landmark_node'):
+            package, exe, _ = EXECUTABLES[name]
+            run.processes.append(Process(name, [executable(package, exe), *ros],
+                                         run.log_dir / f'{name}.log'))
+    if opts.transport == 'jpeg':
+        msgs = [CompressedImage(format='jpeg', data=cv2.imencode(
+            '.jpg', f, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes()) for f in frames_bgr]
+    else:
+        msgs = [Image(height=f.shape[0], width=f.shape[1], encoding='bgr8',
+                      step=f.shape[1] * 3, data=f.tobytes()) for f in frames_bgr]
     try:
         run.prepare_vehicle()
         rclpy.init()
         node = rclpy.create_node('bench_chain_camera')
-        image_pub = node.create_publisher(Image, 'image_raw', qos_profile_sensor_data)
+        topic = 'image_raw/compressed' if opts.transport == 'jpeg' else 'image_raw'
+        image_pub = node.create_publisher(type(msgs[0]), topic, qos_profile_sensor_data)
         joy_pub = node.create_publisher(Joy, 'joy', qos_profile_sensor_data)
-        latencies: list[float] = []
-        # Velocity (head yaw), tilt (head pitch) and gripper (hand) commands carry the
-        # frame's stamp; depth setpoints follow depth telemetry and are left out.
-        for kind in ('velocity', 'tilt', 'gripper'):
-            node.create_subscription(Float64, f'/{BRIDGE}/command_latency/{kind}',
-                                     lambda m: latencies.append(m.data), 100)
+        observer = Observer(node, BRIDGE)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         spinning = threading.Event()
@@ -136,50 +257,163 @@ def main() -> None:
                 executor.spin_once(timeout_sec=0.05)
         thread = threading.Thread(target=spin, daemon=True)
         thread.start()
-
-        # Dead-man held (mapping.yaml's enable_button 4), sticks centred.
+        deadline = time.monotonic() + 30.0
+        while image_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
         joy = Joy(axes=[0.0] * 8, buttons=[0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0])
-        source = operator_frames(opts.width, opts.height)
-        period = 1.0 / opts.fps
+        pids = {p.name: p.proc.pid for p in run.processes}
+        pids['bench (camera + observer)'] = os.getpid()
+        cpu0: dict[str, float] = {}
+        t_cpu0 = 0.0
         start = time.monotonic()
-        warmup = 5.0
-        sent = 0
-        next_t = start
-        while time.monotonic() - start < opts.seconds + warmup:
-            frame = next(source)
-            msg = Image(height=opts.height, width=opts.width, encoding='bgr8',
-                        step=opts.width * 3, data=frame.tobytes())
+        for i, msg in enumerate(msgs):
+            pace(1.0 / opts.fps, start, i)
+            if i == warmup:
+                observer.measuring = True
+                cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+                t_cpu0 = time.monotonic()
             msg.header.stamp = node.get_clock().now().to_msg()
             msg.header.frame_id = 'operator_camera'
             image_pub.publish(msg)
             joy_pub.publish(joy)
-            sent += 1
-            if time.monotonic() - start < warmup:
-                latencies.clear()
-            next_t += period
-            time.sleep(max(0.0, next_t - time.monotonic()))
-        time.sleep(0.5)
+        observer.cpu = {name: (cpu_seconds(pid) - cpu0[name]) / (time.monotonic() - t_cpu0)
+                        for name, pid in pids.items()}
+        time.sleep(1.5)     # the last frames' commands and one more diagnostics period
+        observer.measuring = False
+        time.sleep(0.2)
         spinning.clear()
         thread.join()
-        samples = list(latencies)
-        print(f'frames published: {sent} at {opts.fps:.0f} fps, {opts.width}x{opts.height}; '
-              f'measured {opts.seconds:.0f} s after {warmup:.0f} s warm-up; landmark_node '
-              f'parameters: {landmark_params or "defaults"}; '
-              f'{"composed in one process" if opts.composed else "one process per node"}')
-        if not samples:
-            print('no latency samples: the bridge sent nothing caused by a frame', file=sys.stderr)
-            sys.exit(1)
-        ms = [s * 1e3 for s in samples]
-        print(f'camera stamp -> MAVLink on the socket: n={len(ms)} p50 {percentile(ms, 0.5):.2f} '
-              f'ms, p99 {percentile(ms, 0.99):.2f} ms, mean {statistics.fmean(ms):.2f} ms, '
-              f'max {max(ms):.2f} ms (goal p99 < 20 ms)')
         node.destroy_node()
         rclpy.try_shutdown()
+        return observer, len(msgs), len(msgs) - warmup
     finally:
         run.stop()
         if os.environ.get('BENCH_KEEP_LOGS'):
             print(f'logs: {run.log_dir}')
 
 
+def row(name: str, s: Samples, note: str = '') -> str:
+    if not s.n:
+        return f'| {name} | 0 | - | - | - | {note} |'
+    return (f'| {name} | {s.n} | {s.p(50):.1f} | {s.p(99):.1f} | {s.max():.1f} | {note} |')
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--quick', action='store_true',
+                        help='8 s measured after 3 s warm-up, no legacy reference')
+    parser.add_argument('--seconds', type=float, default=20.0, help='measured time (s)')
+    parser.add_argument('--warmup', type=float, default=5.0, help='warm-up time (s)')
+    parser.add_argument('--fps', type=float, default=30.0)
+    parser.add_argument('--transport', choices=('shm', 'default', 'jpeg'), default='shm')
+    parser.add_argument('--legacy', action=argparse.BooleanOptionalAction, default=None,
+                        help='also time the legacy MediaPipe solutions alone '
+                             '(default: yes unless --quick)')
+    parser.add_argument('--no-alone', action='store_true', help='skip MediaPipe alone')
+    parser.add_argument('--landmark-param', action='append', default=[], metavar='NAME=VALUE',
+                        help='a landmark_node parameter (repeatable)')
+    parser.add_argument('--composed', action='store_true',
+                        help='all five nodes in one process (teleop_composed --landmarks)')
+    opts = parser.parse_args()
+    if opts.quick:
+        opts.seconds, opts.warmup = 8.0, 3.0
+    if opts.legacy is None:
+        opts.legacy = not opts.quick
+    opts.landmark_params = {}
+    for item in opts.landmark_param:
+        name, _, value = item.partition('=')
+        opts.landmark_params[name] = (int(value) if value.lstrip('-').isdigit() else
+                                      {'true': True, 'false': False}.get(value, value))
+    if opts.transport == 'shm':
+        os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(XML)
+    else:
+        os.environ.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+
+    warmup = int(opts.warmup * opts.fps)
+    count = warmup + int(opts.seconds * opts.fps)
+    print(f'bench_chain {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}: '
+          f'{os.cpu_count()} cores, {load()}; {count} frames 640x480 at {opts.fps:.0f} fps '
+          f'({opts.warmup:.0f} s warm-up, {opts.seconds:.0f} s measured); transport '
+          f'{opts.transport}; landmark_node {opts.landmark_params or "defaults"}; '
+          f'{"composed in one process" if opts.composed else "one process per node"}')
+    frames_rgb = composite_frames(count)
+    import cv2
+    frames_bgr = [cv2.cvtColor(f, cv2.COLOR_RGB2BGR) for f in frames_rgb]
+
+    alone_result = {}
+    if not opts.no_alone:
+        alone_result = alone(frames_rgb, opts.fps, warmup, opts.legacy)
+        print(f'MediaPipe alone done; {load()}')
+    observer, sent, measured = run_chain(opts, frames_bgr, warmup)
+    print(f'chain done; {load()}')
+
+    end_to_end = observer.send
+    print()
+    print('| camera stamp -> (ms) | n | p50 | p99 | max | |')
+    print('| --- | --- | --- | --- | --- | --- |')
+    if alone_result:
+        wall, hands, face, found = alone_result['core']
+        print(row('MediaPipe alone: perception core, both models', wall,
+                  f'hand in {found[0]}, face in {found[1]} of {wall.n}'))
+        print(row('  of it hands', hands))
+        print(row('  of it face', face))
+        if 'legacy' in alone_result:
+            print(row('MediaPipe legacy solutions alone (before)', alone_result['legacy'],
+                      'Hands max 2 + Face Mesh in parallel'))
+    print(row('chain: hand/landmarks out', observer.milestone('hand/landmarks'),
+              f'hand in {observer.hand_seen}'))
+    print(row('chain: head/pose out', observer.milestone('head/pose'),
+              f'face in {observer.face_seen}'))
+    print(row('chain: hand/state out', observer.milestone('hand/state')))
+    print(row('chain: cmd_vel out', observer.milestone('cmd_vel')))
+    print(row('chain: cmd_gripper out', observer.milestone('cmd_gripper')))
+    print(row('chain: MAVLink on the socket (goal p99 <= 33)', end_to_end,
+              'bridge command_latency: velocity, tilt, gripper'))
+    print()
+    print('| stage | n | p50 (ms) | p99 (ms) | |')
+    print('| --- | --- | --- | --- | --- |')
+    stages = diag_stages(observer.diags)
+    for stage, meaning in STAGE_ROWS:
+        if stage in stages:
+            n, p50, p99 = stages[stage]
+            print(f'| {stage} | {n} | {p50:.1f} | {p99:.1f} | {meaning} (landmark_node '
+                  f'/diagnostics: median window p50, worst 1 s window p99) |')
+    for name, a, b, meaning in (
+            ('classify', 'hand/landmarks', 'hand/state', 'gesture node'),
+            ('map (hand)', 'hand/state', 'cmd_gripper', 'mapping node'),
+            ('map (head)', 'head/pose', 'cmd_vel', 'mapping node')):
+        s = observer.between(a, b)
+        if s.n:
+            print(f'| {name} | {s.n} | {s.p(50):.1f} | {s.p(99):.1f} | {meaning}: arrival '
+                  f'of {b} - arrival of {a}, per frame |')
+    cmd = observer.milestone('cmd_vel')
+    if cmd.n and end_to_end.n:
+        print(f'| send | - | {end_to_end.p(50) - cmd.p(50):.1f} | - | bridge: socket p50 - '
+              f'cmd_vel p50 |')
+    print()
+    received = counter_delta(observer.diags, 'frames_received')
+    processed = counter_delta(observer.diags, 'frames_processed')
+    dropped = counter_delta(observer.diags, 'frames_dropped')
+    print(f'frames: {sent} published ({measured} measured); landmark_node while measuring: '
+          f'received {received}, processed {processed}, dropped {dropped} (newest-frame '
+          f'drops); hand/landmarks for {len(observer.first["hand/landmarks"])} measured '
+          f'frames')
+    if observer.cpu:
+        print('CPU while measuring (share of one core): ' + ', '.join(
+            f'{name} {share:.0%}' for name, share in observer.cpu.items())
+            + f'; sum {sum(observer.cpu.values()):.0%} of {os.cpu_count()} cores')
+    if alone_result and end_to_end.n:
+        wall = alone_result['core'][0]
+        print(f'chain / MediaPipe alone: p50 {end_to_end.p(50) / wall.p(50):.2f}x, p99 '
+              f'{end_to_end.p(99) / wall.p(99):.2f}x; overhead beyond the models: p50 '
+              f'{end_to_end.p(50) - wall.p(50):+.1f} ms, p99 {end_to_end.p(99) - wall.p(99):+.1f}'
+              f' ms (goal <= 3 ms)')
+    print(f'end: {load()}')
+    if not end_to_end.n:
+        print('no latency samples: the bridge sent nothing caused by a frame', file=sys.stderr)
+        return 1
+    return 0
+
+
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -1,9 +1,12 @@
-"""Perception figures: MediaPipe latency at 640x480, classifier time, drops at 60 fps.
+"""Perception figures: model latency at 640x480, classifier time, the node fed at 30 fps.
 
-Run: . tools/env.sh && python benchmarks/bench_perception.py [--frames N] [--seconds S]
+Run: . tools/env.sh && python benchmarks/bench_perception.py [--quick] [--frames N]
 Frames are 640x480 composites of real pictures: the hand video
 (../shared/data/hand_videos, when present) beside matplotlib's Grace Hopper portrait,
-so that both models have something real to find. Prints figures; asserts nothing.
+so that both models have something real to find. Each case is timed on the same frames:
+the perception core as the landmark node runs it (HandTracker + Face Mesh) and MediaPipe's
+legacy solutions as it ran them before. Prints figures and the load average; asserts
+nothing. The whole chain is bench_chain.py.
 """
 import argparse
 import os
@@ -45,24 +48,47 @@ def composite_frames(count: int) -> list[np.ndarray]:
     return frames
 
 
+def load() -> str:
+    one, five, _ = os.getloadavg()
+    return f'load average {one:.2f} (5 min {five:.2f})'
+
+
+class Samples:
+    """Latency samples in ms, with numpy percentiles."""
+
+    def __init__(self, values: list[float] | None = None) -> None:
+        self.values = list(values or [])
+
+    def add(self, value: float) -> None:
+        self.values.append(value)
+
+    @property
+    def n(self) -> int:
+        return len(self.values)
+
+    def p(self, q: float) -> float:
+        return float(np.percentile(self.values, q)) if self.values else float('nan')
+
+    def max(self) -> float:
+        return max(self.values) if self.values else float('nan')
+
+
 def percentiles(ms: list[float]) -> str:
     a = np.asarray(ms)
     return (f'p50 {np.percentile(a, 50):6.1f} ms  p99 {np.percentile(a, 99):6.1f} ms  '
             f'mean {a.mean():6.1f} ms  (n={a.size})')
 
 
-def bench_models(frames: list[np.ndarray]) -> None:
+def bench_models(frames: list[np.ndarray], quick: bool) -> None:
     from rov_teleop_perception.hands import Perceiver, PerceptionConfig
-    print('== MediaPipe per-frame latency, 640x480, video (tracking) mode ==')
-    cases = [('hands (complexity 1)', dict(enable_face=False)),
-             ('hands (complexity 0)', dict(enable_face=False, model_complexity=0)),
+    print(f'== per-frame latency, 640x480, video (tracking) mode, back to back; {load()} ==')
+    cases = [('both (defaults)', dict()),
+             ('hands (defaults)', dict(enable_face=False)),
              ('face mesh', dict(enable_hands=False)),
-             ('both (complexity 1)', dict()),
-             ('both (complexity 0)', dict(model_complexity=0)),
-             ('hands, max 1 hand', dict(enable_face=False, max_num_hands=1)),
+             ('both, complexity 0', dict(model_complexity=0)),
              ('both, max 1 hand', dict(max_num_hands=1)),
-             ('both, max 1, compl. 0', dict(max_num_hands=1, model_complexity=0))]
-    for name, kwargs in cases:
+             ('both, search every frame', dict(hand_search_interval=1))]
+    for name, kwargs in cases[:3] if quick else cases:
         with Perceiver(PerceptionConfig(**kwargs)) as perceiver:
             for frame in frames[:5]:       # warm-up: graph start and first detection
                 perceiver.process(frame)
@@ -73,7 +99,61 @@ def bench_models(frames: list[np.ndarray]) -> None:
                 ms.append((time.perf_counter() - t0) * 1e3)
                 hands_found += result.hand is not None
                 faces_found += result.head is not None
-        print(f'{name:22s} {percentiles(ms)}  hand in {hands_found}, face in {faces_found}')
+        print(f'{name:26s} {percentiles(ms)}  hand in {hands_found}, face in {faces_found}')
+    bench_legacy(frames, quick)
+
+
+def bench_legacy(frames: list[np.ndarray], quick: bool) -> None:
+    """MediaPipe's legacy solutions on the same frames, as landmark_node ran them before."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import mediapipe as mp
+    cases = [('legacy both (old defaults)', 2, True), ('legacy hands, max 2', 2, False),
+             ('legacy both, max 1 hand', 1, True)]
+    for name, max_hands, with_face in cases[:1] if quick else cases:
+        with mp.solutions.hands.Hands(max_num_hands=max_hands) as hands, \
+                mp.solutions.face_mesh.FaceMesh(max_num_faces=1) as face, \
+                ThreadPoolExecutor(1) as pool:
+            ms, hands_found = [], 0
+            for i, frame in enumerate(frames[:5] + frames):
+                t0 = time.perf_counter()
+                image = np.ascontiguousarray(frame[:, ::-1])
+                job = pool.submit(face.process, image) if with_face else None
+                result = hands.process(image)
+                if job is not None:
+                    job.result()
+                if i >= 5:
+                    ms.append((time.perf_counter() - t0) * 1e3)
+                    hands_found += bool(result.multi_hand_landmarks)
+        print(f'{name:26s} {percentiles(ms)}  hand in {hands_found}')
+
+
+def bench_agreement(frames: list[np.ndarray]) -> None:
+    """How far HandTracker's landmarks are from the legacy Hands graph's, frame by frame."""
+    import mediapipe as mp
+    from rov_teleop_perception.hand_tracker import HandTracker
+    diffs, counts = [], {'legacy': [], 'tracker': []}
+    tracker = HandTracker(max_num_hands=2)
+    with mp.solutions.hands.Hands(max_num_hands=2) as legacy:
+        for frame in frames:
+            image = np.ascontiguousarray(frame[:, ::-1])
+            old = legacy.process(image).multi_hand_landmarks or []
+            new = tracker.process(image)
+            counts['legacy'].append(len(old))
+            counts['tracker'].append(len(new))
+            if old and new:
+                size = np.array([image.shape[1], image.shape[0]])
+                a = np.array([(p.x, p.y) for p in old[0].landmark]) * size
+                b = np.array([(p.x, p.y) for p in new[0][0].landmark]) * size
+                diffs.append(float(np.abs(a - b).max()))
+    tracker.close()
+    d = np.asarray(diffs)
+    print(f'== HandTracker vs legacy Hands (max 2 hands), {len(frames)} frames ==')
+    print(f'hands per frame: legacy {np.bincount(counts["legacy"]).tolist()}, tracker '
+          f'{np.bincount(counts["tracker"]).tolist()} (index = number of hands); first hand\'s '
+          f'largest landmark difference p50 {np.percentile(d, 50):.2f} px, p99 '
+          f'{np.percentile(d, 99):.2f} px; identical (< 0.01 px) in {int((d < 0.01).sum())} '
+          f'of {d.size} frames')
 
 
 def bench_classifier() -> None:
@@ -109,7 +189,9 @@ def bench_drops(frames: list[np.ndarray], seconds: float, rate: float) -> None:
     from sensor_msgs.msg import Image
     exe = Path(get_package_prefix('rov_teleop_perception')) / 'lib' / \
         'rov_teleop_perception' / 'landmark_node'
-    print(f'== landmark_node (own process) fed {rate:.0f} fps 640x480 bgr8 for {seconds:.0f} s ==')
+    print(f'== landmark_node (own process) fed {rate:.0f} fps 640x480 bgr8 for {seconds:.0f} s, '
+          f'Fast DDS profile {os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE", "default")}; '
+          f'{load()} ==')
     env = dict(os.environ)
     proc = subprocess.Popen([str(exe), '--ros-args', '-p', 'diagnostics_period:=0.5'],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
@@ -182,15 +264,29 @@ def bench_drops(frames: list[np.ndarray], seconds: float, rate: float) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--frames', type=int, default=200, help='frames per latency case')
-    parser.add_argument('--seconds', type=float, default=5.0, help='duration of the 60 fps feed')
-    parser.add_argument('--rate', type=float, default=60.0, help='feed rate (fps)')
+    parser.add_argument('--seconds', type=float, default=5.0, help='duration of the feed')
+    parser.add_argument('--rate', type=float, default=30.0, help='feed rate (fps)')
+    parser.add_argument('--quick', action='store_true', help='fewer cases and frames')
+    parser.add_argument('--transport', choices=('shm', 'default'), default='shm',
+                        help='Fast DDS profile of the feed: config/fastdds_large_images.xml '
+                             'or the defaults')
     opts = parser.parse_args()
-    print(f'machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}'
+    if opts.quick:
+        opts.frames = min(opts.frames, 100)
+    if opts.transport == 'shm':
+        os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(
+            REPO / 'src' / 'rov_teleop_perception' / 'config' / 'fastdds_large_images.xml')
+    else:
+        os.environ.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+    print(f'machine: {os.cpu_count()} cores, {load()}'
           + ('' if VIDEO.is_file() else '; hand video absent: portrait-only frames'))
     frames = composite_frames(opts.frames)
-    bench_models(frames)
+    bench_models(frames, opts.quick)
+    if not opts.quick:
+        bench_agreement(frames)
     bench_classifier()
     bench_drops(frames, opts.seconds, opts.rate)
+    print(f'end: {load()}')
     return 0
 
 

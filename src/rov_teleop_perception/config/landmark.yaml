@@ -12,6 +12,7 @@ landmark_node:
     min_tracking_confidence: 0.5
     static_image_mode: false    # true for unrelated photos, false for a video stream
     max_num_hands: 2
+    hand_search_interval: 5     # frames between background searches for more hands
     enable_hands: true
     enable_face: true
     pad_fraction: 0.0           # ~0.25 for tightly cropped hand images

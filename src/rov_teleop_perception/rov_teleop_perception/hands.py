@@ -1,13 +1,16 @@
-"""MediaPipe Hands and Face Mesh behind one ROS-free class: RGB frame in, pixels out.
+"""MediaPipe hands and Face Mesh behind one ROS-free class: RGB frame in, pixels out.
 
-Uses the legacy solutions API (mp.solutions.hands / face_mesh) whose models ship in the
-mediapipe 0.10.14 wheel, so nothing is downloaded at run time.
+The models ship in the mediapipe 0.10.14 wheel, so nothing is downloaded at run time.
+Hands run through HandTracker (MediaPipe's hand subgraphs driven so that the palm
+detector stays off the critical path); Face Mesh is the legacy solution, which already
+detects only when it has lost the face.
 """
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 import time
 from typing import Any
 
+import cv2
 import numpy as np
 
 from rov_teleop_perception.head_pose import head_pose_from_face, HeadPose
@@ -28,6 +31,7 @@ class PerceptionConfig:
     min_tracking_confidence: float = 0.5
     static_image_mode: bool = False
     max_num_hands: int = 2
+    hand_search_interval: int = 5
     enable_hands: bool = True
     enable_face: bool = True
     pad_fraction: float = 0.0
@@ -46,6 +50,8 @@ class PerceptionConfig:
                 raise ValueError(f'{name} must be in [0, 1], not {value}')
         if not 1 <= self.max_num_hands <= 4:
             raise ValueError('max_num_hands must be in [1, 4]')
+        if not 1 <= self.hand_search_interval <= 300:
+            raise ValueError('hand_search_interval must be in [1, 300] frames')
         if not 0.0 <= self.pad_fraction <= 1.0:
             raise ValueError('pad_fraction must be in [0, 1]')
         if self.focal_length_px < 0.0:
@@ -97,17 +103,19 @@ class Perceiver:
 
     def __init__(self, config: PerceptionConfig | None = None) -> None:
         import mediapipe as mp
+
+        from rov_teleop_perception.hand_tracker import HandTracker
         self.config = config or PerceptionConfig()
         self.config.validate()
         c = self.config
         self._hands = None
         self._face = None
         if c.enable_hands:
-            self._hands = mp.solutions.hands.Hands(
-                static_image_mode=c.static_image_mode, max_num_hands=c.max_num_hands,
-                model_complexity=c.model_complexity,
+            self._hands = HandTracker(
+                max_num_hands=c.max_num_hands, model_complexity=c.model_complexity,
                 min_detection_confidence=c.min_detection_confidence,
-                min_tracking_confidence=c.min_tracking_confidence)
+                min_tracking_confidence=c.min_tracking_confidence,
+                static_image_mode=c.static_image_mode, search_interval=c.hand_search_interval)
         self._pool: ThreadPoolExecutor | None = None
         if c.enable_face:
             self._face = mp.solutions.face_mesh.FaceMesh(
@@ -137,7 +145,8 @@ class Perceiver:
 
     def prepare(self, rgb: np.ndarray) -> np.ndarray:
         """Return the processed image: mirrored when configured (what pixels refer to)."""
-        return np.ascontiguousarray(rgb[:, ::-1]) if self.config.mirror else rgb
+        # cv2.flip: numpy's reversed-stride copy took 8-12 ms per 640x480 frame here.
+        return cv2.flip(rgb, 1) if self.config.mirror else rgb
 
     def process(self, rgb: np.ndarray) -> Perception:
         """Run the models on one RGB uint8 frame (H, W, 3) of the camera, unmirrored."""
@@ -156,10 +165,9 @@ class Perceiver:
             face_job = self._pool.submit(self._run_face, padded)
         if self._hands is not None:
             t0 = time.perf_counter()
-            result = self._hands.process(padded)
+            found = self._hands.process(padded)
             out.hands_ms = (time.perf_counter() - t0) * 1e3
-            for lms, handed in zip(result.multi_hand_landmarks or [],
-                                   result.multi_handedness or [], strict=False):
+            for lms, handed in found:
                 pts = np.array([(lm.x * pw - off_x, lm.y * ph - off_y, lm.z * pw)
                                 for lm in lms.landmark], dtype=np.float64)
                 cls = handed.classification[0]

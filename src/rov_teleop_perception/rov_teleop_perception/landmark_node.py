@@ -1,7 +1,9 @@
 """Landmark node: camera frames in, hand landmarks and head pose out (docs/perception.md).
 
 The subscription callbacks only keep the newest frame; one worker thread runs MediaPipe
-on it, so a slow model drops old frames (counted) instead of building a queue.
+on it, so a slow model drops old frames (counted) instead of building a queue. Every
+frame's time in each stage (capture, queue, decode, hands, face, publish) is measured
+and summarised on /diagnostics.
 """
 import argparse
 from dataclasses import asdict, fields, replace
@@ -36,6 +38,26 @@ from rov_teleop_perception.images import (
 )
 
 CONFIG_FIELDS = tuple(f.name for f in fields(PerceptionConfig))
+# Per-frame stages, in ms: camera stamp -> callback, callback -> worker, image decoding,
+# the hand and face models (they run in parallel: `models` is their wall time), building
+# and publishing the messages, and camera stamp -> last message published.
+STAGES = ('capture', 'queue', 'decode', 'hands', 'face', 'models', 'publish', 'total')
+
+
+def stage_summary(samples: dict[str, list[float]]) -> dict[str, str]:
+    """p50, p99 and max of every stage's samples (ms), as diagnostic values."""
+    out: dict[str, str] = {}
+    for stage in STAGES:
+        values = sorted(samples.get(stage, ()))
+        if not values:
+            continue
+        last = len(values) - 1
+        for name, q in (('p50', 0.5), ('p99', 0.99)):
+            out[f'{stage}_ms_{name}'] = f'{values[min(last, round(q * last))]:.2f}'
+        out[f'{stage}_ms_max'] = f'{values[-1]:.2f}'
+    if samples.get('total'):
+        out['latency_samples'] = str(len(samples['total']))
+    return out
 
 
 def _float_range(lo: float, hi: float) -> list[FloatingPointRange]:
@@ -104,6 +126,11 @@ class LandmarkNode(Node):
                       'frame independently (photos) instead of tracking (video streams)')
         self._declare('max_num_hands', defaults.max_num_hands, 'most hands MediaPipe looks '
                       'for (1..4)', integer=_int_range(1, 4))
+        self._declare('hand_search_interval', defaults.hand_search_interval, 'while fewer '
+                      'than max_num_hands hands are tracked, look for the others with the '
+                      'palm detector every this many frames, on a background thread '
+                      '(frames); with no hand tracked the detector runs on every frame',
+                      integer=_int_range(1, 300))
         self._declare('enable_hands', defaults.enable_hands, 'run MediaPipe Hands')
         self._declare('enable_face', defaults.enable_face, 'run Face Mesh and publish '
                       'head/pose')
@@ -137,7 +164,7 @@ class LandmarkNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._cv = threading.Condition()
-        self._pending: tuple[str, object, Header] | None = None
+        self._pending: tuple[str, object, Header, int] | None = None
         self._stop = False
         self._stats = {'frames_received': 0, 'frames_processed': 0, 'frames_dropped': 0,
                        'bad_images': 0, 'hands_found': 0, 'faces_found': 0}
@@ -145,6 +172,7 @@ class LandmarkNode(Node):
         self._last_bad_log = (0.0, '')
         self._period_start = dict(self._stats)
         self._proc_ms: list[float] = []
+        self._stage_ms: dict[str, list[float]] = {stage: [] for stage in STAGES}
         self._source_error = ''
         self._classifier = None
         self._classifier_failed = False
@@ -213,11 +241,12 @@ class LandmarkNode(Node):
 
     # --- input ------------------------------------------------------------------
     def _offer(self, kind: str, payload: object, header: Header) -> None:
+        received_ns = self.get_clock().now().nanoseconds
         with self._cv:
             self._stats['frames_received'] += 1
             if self._pending is not None:
                 self._stats['frames_dropped'] += 1
-            self._pending = (kind, payload, header)
+            self._pending = (kind, payload, header, received_ns)
             self._cv.notify()
 
     def _on_image(self, msg: Image) -> None:
@@ -316,7 +345,9 @@ class LandmarkNode(Node):
             self.get_logger().warning(f'bad image skipped: {reason}')
             self._last_bad_log = (now, reason)
 
-    def _process(self, perceiver: Perceiver, kind: str, payload, header: Header) -> None:
+    def _process(self, perceiver: Perceiver, kind: str, payload, header: Header,
+                 received_ns: int) -> None:
+        start_ns = self.get_clock().now().nanoseconds
         t0 = time.perf_counter()
         try:
             if kind == 'raw':
@@ -328,17 +359,33 @@ class LandmarkNode(Node):
         except ImageError as exc:
             self._bad_image(str(exc))
             return
+        t1 = time.perf_counter()
         perception = perceiver.process(rgb)
+        t2 = time.perf_counter()
         self._pub_hand.publish(hand_to_pose_array(perception, header))
         if perceiver.config.enable_face:
             self._pub_head.publish(head_to_pose(perception, header))
+        done_ns = self.get_clock().now().nanoseconds
+        t3 = time.perf_counter()
         if self._debug:
             self._publish_debug(perceiver, rgb, perception, header)
+        stamp_ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+        # The stamp is the camera's clock: on another machine capture/total show its offset.
+        stages = {'capture': (received_ns - stamp_ns) * 1e-6,
+                  'queue': (start_ns - received_ns) * 1e-6,
+                  'decode': (t1 - t0) * 1e3, 'models': (t2 - t1) * 1e3,
+                  'publish': (t3 - t2) * 1e3, 'total': (done_ns - stamp_ns) * 1e-6}
+        if perceiver.config.enable_hands:
+            stages['hands'] = perception.hands_ms
+        if perceiver.config.enable_face:
+            stages['face'] = perception.face_ms
         with self._cv:
             self._stats['frames_processed'] += 1
             self._stats['hands_found'] += perception.hand is not None
             self._stats['faces_found'] += perception.head is not None
             self._proc_ms.append((time.perf_counter() - t0) * 1e3)
+            for stage, ms in stages.items():
+                self._stage_ms[stage].append(ms)
 
     def _publish_debug(self, perceiver: Perceiver, rgb, perception: Perception,
                        header: Header) -> None:
@@ -377,6 +424,7 @@ class LandmarkNode(Node):
             recent = {k: stats[k] - self._period_start[k] for k in stats}
             self._period_start = dict(stats)
             proc_ms, self._proc_ms = self._proc_ms, []
+            stage_ms, self._stage_ms = self._stage_ms, {stage: [] for stage in STAGES}
             last_bad = self._last_bad
         mean_ms = sum(proc_ms) / len(proc_ms) if proc_ms else 0.0
         if recent['frames_dropped']:
@@ -401,7 +449,8 @@ class LandmarkNode(Node):
             status.level, status.message = DiagnosticStatus.OK, 'ok'
         values = {**stats, 'frames_dropped_recent': recent['frames_dropped'],
                   'bad_images_recent': recent['bad_images'],
-                  'processing_ms_mean': round(mean_ms, 2), 'last_bad_image': last_bad}
+                  'processing_ms_mean': round(mean_ms, 2), 'last_bad_image': last_bad,
+                  **stage_summary(stage_ms)}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         diag = DiagnosticArray(status=[status])
         diag.header.stamp = self.get_clock().now().to_msg()

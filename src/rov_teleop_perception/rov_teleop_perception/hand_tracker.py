@@ -1,0 +1,269 @@
+"""Hand tracking with the palm detector off the critical path (docs/perception.md).
+
+MediaPipe's legacy Hands graph runs its palm detector on every frame while it tracks fewer
+hands than `max_num_hands`. The operator shows one hand and keeps the other on the
+gamepad, so with the default of two hands the detector ran on every frame and doubled the
+cost. This tracker drives MediaPipe's own subgraphs (the same models, ROI rules and
+thresholds as the legacy graph) from Python instead:
+
+- every frame, the hand landmark model runs on the region of each tracked hand, taken
+  from that hand's landmarks in the previous frame (HandLandmarkCpu and
+  HandLandmarkLandmarksToRoi, exactly as in the legacy graph);
+- when no hand is tracked, the palm detector runs on the frame itself before the
+  landmarks, as the legacy graph does, so a hand is found in the first frame it shows;
+- while at least one but fewer than `max_num_hands` hands are tracked, the lite palm
+  detector runs on a background thread on every `search_interval`-th frame. A palm it
+  finds where no hand is tracked is checked there too, with the landmark model (a false
+  palm, e.g. in a face, is dropped off the critical path), and a confirmed hand joins the
+  tracking in the next frame. So a second hand (the one on the gamepad) is tracked, and
+  `hand_choice` can choose between the two, at most `search_interval` frames plus one
+  detection later than in the legacy graph.
+"""
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any
+
+import numpy as np
+
+_LANDMARK_GRAPH = '''
+input_stream: "image"
+input_stream: "roi"
+output_stream: "landmarks"
+output_stream: "handedness"
+output_stream: "next_roi"
+input_side_packet: "model_complexity"
+node {
+  calculator: "HandLandmarkCpu"
+  name: "handlandmarkcpu"
+  input_stream: "IMAGE:image"
+  input_stream: "ROI:roi"
+  output_stream: "LANDMARKS:landmarks"
+  output_stream: "HANDEDNESS:handedness"
+  input_side_packet: "MODEL_COMPLEXITY:model_complexity"
+}
+node {
+  calculator: "ImagePropertiesCalculator"
+  input_stream: "IMAGE:image"
+  output_stream: "SIZE:image_size"
+}
+node {
+  calculator: "HandLandmarkLandmarksToRoi"
+  input_stream: "IMAGE_SIZE:image_size"
+  input_stream: "LANDMARKS:landmarks"
+  output_stream: "ROI:next_roi"
+}
+'''
+
+_DETECTION_GRAPH = '''
+input_stream: "image"
+output_stream: "rois"
+input_side_packet: "model_complexity"
+input_side_packet: "num_hands"
+node {
+  calculator: "PalmDetectionCpu"
+  name: "palmdetectioncpu"
+  input_stream: "IMAGE:image"
+  output_stream: "DETECTIONS:all_palms"
+  input_side_packet: "MODEL_COMPLEXITY:model_complexity"
+}
+node {
+  calculator: "ClipDetectionVectorSizeCalculator"
+  input_stream: "all_palms"
+  output_stream: "palms"
+  input_side_packet: "num_hands"
+}
+node {
+  calculator: "ImagePropertiesCalculator"
+  input_stream: "IMAGE:image"
+  output_stream: "SIZE:image_size"
+}
+node {
+  calculator: "BeginLoopDetectionCalculator"
+  input_stream: "ITERABLE:palms"
+  input_stream: "CLONE:image_size"
+  output_stream: "ITEM:palm"
+  output_stream: "CLONE:palm_image_size"
+  output_stream: "BATCH_END:palms_timestamp"
+}
+node {
+  calculator: "PalmDetectionDetectionToRoi"
+  input_stream: "DETECTION:palm"
+  input_stream: "IMAGE_SIZE:palm_image_size"
+  output_stream: "ROI:roi"
+}
+node {
+  calculator: "EndLoopNormalizedRectCalculator"
+  input_stream: "ITEM:roi"
+  input_stream: "BATCH_END:palms_timestamp"
+  output_stream: "ITERABLE:rois"
+}
+'''
+
+# The legacy graph's AssociationNormRectCalculator treats rectangles that overlap this
+# much (intersection over union) as the same hand (min_similarity_threshold 0.5).
+SAME_HAND_IOU = 0.5
+# A palm found by the search is a tracked hand when its region covers more than this
+# share of the smaller box: palm regions are drawn larger than landmark regions, so
+# IoU alone let about one search in fifteen add the tracked hand a second time.
+SAME_HAND_COVER = 0.5
+
+
+def _graph(text: str) -> Any:
+    from google.protobuf import text_format
+    from mediapipe.framework import calculator_pb2
+    config = calculator_pb2.CalculatorGraphConfig()
+    text_format.Parse(text, config)
+    return config
+
+
+def rect_iou(a: Any, b: Any, width: int, height: int) -> float:
+    """Intersection over union of two NormalizedRects' upright boxes, in pixels."""
+    inter, aa, ba = _overlap(a, b, width, height)
+    union = aa + ba - inter
+    return inter / union if union > 0.0 else 0.0
+
+
+def rect_cover(a: Any, b: Any, width: int, height: int) -> float:
+    """Intersection of two NormalizedRects' upright boxes over the smaller box's area."""
+    inter, aa, ba = _overlap(a, b, width, height)
+    smaller = min(aa, ba)
+    return inter / smaller if smaller > 0.0 else 0.0
+
+
+def _overlap(a: Any, b: Any, width: int, height: int) -> tuple[float, float, float]:
+    boxes = []
+    for r in (a, b):
+        w, h = r.width * width, r.height * height
+        cx, cy = r.x_center * width, r.y_center * height
+        boxes.append((cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2, w * h))
+    (ax0, ay0, ax1, ay1, aa), (bx0, by0, bx1, by1, ba) = boxes
+    iw = max(0.0, min(ax1, bx1) - max(ax0, bx0))
+    ih = max(0.0, min(ay1, by1) - max(ay0, by0))
+    return iw * ih, aa, ba
+
+
+class HandTracker:
+    """Hand landmarks per frame, palm detection only to find hands; one thread calls it."""
+
+    def __init__(self, max_num_hands: int = 2, model_complexity: int = 1,
+                 min_detection_confidence: float = 0.5, min_tracking_confidence: float = 0.5,
+                 static_image_mode: bool = False, search_interval: int = 5) -> None:
+        from mediapipe.python.solution_base import SolutionBase
+        self.max_num_hands = max_num_hands
+        self.static_image_mode = static_image_mode
+        self.search_interval = max(1, int(search_interval))
+        def landmarks() -> Any:
+            return SolutionBase(
+                graph_config=_graph(_LANDMARK_GRAPH),
+                side_inputs={'model_complexity': model_complexity},
+                calculator_params={
+                    'handlandmarkcpu__ThresholdingCalculator.threshold':
+                        min_tracking_confidence})
+        self._landmarks = landmarks()
+
+        def detector(complexity: int) -> Any:
+            return SolutionBase(
+                graph_config=_graph(_DETECTION_GRAPH),
+                side_inputs={'model_complexity': complexity, 'num_hands': max_num_hands},
+                calculator_params={
+                    'palmdetectioncpu__TensorsToDetectionsCalculator.min_score_thresh':
+                        min_detection_confidence})
+        self._detect = detector(model_complexity)
+        self._search = self._search_landmarks = None
+        self._pool: ThreadPoolExecutor | None = None
+        if not static_image_mode and max_num_hands > 1:
+            # Its own graph, since it may run while the frame itself needs a detection
+            # (every tracked hand lost); the lite palm model (11 ms of CPU here, the full
+            # one 17 ms): it only has to find a hand, the landmark model then tracks it.
+            self._search = detector(0)
+            self._search_landmarks = landmarks()
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix='palm_search')
+        self._rois: list[Any] = []
+        self._pending: Future | None = None
+        self._frames_since_search = 0
+        self.detections_inline = 0      # frames whose detection was on the critical path
+        self.searches = 0               # background searches started
+        self.hands_joined = 0           # hands the background search added
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+        for graph in (self._landmarks, self._detect, self._search, self._search_landmarks):
+            if graph is not None:
+                graph.close()
+        self._landmarks = self._detect = self._search = self._search_landmarks = None
+
+    @property
+    def tracked(self) -> int:
+        """Hands tracked into the next frame."""
+        return len(self._rois)
+
+    def process(self, image: np.ndarray) -> list[tuple[Any, Any]]:
+        """Return (NormalizedLandmarkList, ClassificationList) per hand in an RGB frame.
+
+        The landmarks are normalised to the frame, as the legacy Hands solution gives them.
+        """
+        size = image.shape[1], image.shape[0]
+        if self.static_image_mode:
+            rois = self._detect_now(image)
+        else:
+            rois = list(self._rois)
+            rois += self._joined(rois, size)
+            if not rois:
+                rois = self._detect_now(image)
+        found: list[tuple[Any, Any]] = []
+        next_rois: list[Any] = []
+        for roi in rois:
+            out = self._landmarks.process({'image': image, 'roi': roi})
+            if out.landmarks is None or out.next_roi is None:
+                continue            # hand presence below min_tracking_confidence: lost
+            # Two regions that converged on one hand: keep the first (the older track).
+            if any(rect_iou(out.next_roi, r, *size) > SAME_HAND_IOU for r in next_rois):
+                continue
+            found.append((out.landmarks, out.handedness))
+            next_rois.append(out.next_roi)
+        if not self.static_image_mode:
+            self._rois = next_rois[:self.max_num_hands]
+            self._maybe_search(image)
+        return found[:self.max_num_hands]
+
+    def _detect_now(self, image: np.ndarray) -> list[Any]:
+        self.detections_inline += 1
+        self._frames_since_search = 0
+        return list(self._detect.process({'image': image}).rois or [])
+
+    def _joined(self, tracked: list[Any], size: tuple[int, int]) -> list[Any]:
+        """Return new hands from a finished background search that no tracked one covers."""
+        if self._pending is None or not self._pending.done():
+            return []
+        future, self._pending = self._pending, None
+        new = []
+        for roi in future.result():
+            if len(tracked) + len(new) >= self.max_num_hands:
+                break
+            if all(rect_cover(roi, r, *size) <= SAME_HAND_COVER for r in tracked + new):
+                new.append(roi)
+        self.hands_joined += len(new)
+        return new
+
+    def _maybe_search(self, image: np.ndarray) -> None:
+        self._frames_since_search += 1
+        if (self._pool is None or self._pending is not None or not self._rois
+                or len(self._rois) >= self.max_num_hands
+                or self._frames_since_search < self.search_interval):
+            return
+        self._frames_since_search = 0
+        self.searches += 1
+        self._pending = self._pool.submit(self._run_search, image, list(self._rois))
+
+    def _run_search(self, image: np.ndarray, tracked: list[Any]) -> list[Any]:
+        """Palms not yet tracked, confirmed by the landmark model: their next regions."""
+        size = image.shape[1], image.shape[0]
+        confirmed: list[Any] = []
+        for roi in self._search.process({'image': image}).rois or []:
+            if any(rect_cover(roi, r, *size) > SAME_HAND_COVER for r in tracked + confirmed):
+                continue
+            out = self._search_landmarks.process({'image': image, 'roi': roi})
+            if out.landmarks is not None and out.next_roi is not None:
+                confirmed.append(out.next_roi)
+        return confirmed
