@@ -111,6 +111,8 @@ class Observer:
         from std_msgs.msg import Float64
         self.node = node
         self.measuring = False
+        self.published: set[int] = set()    # stamps of the measured frames
+        self.started = threading.Event()    # the landmark node answered a frame
         self.first: dict[str, dict[int, int]] = {}
         self.counts: dict[str, int] = {}
         self.send = Samples()
@@ -135,11 +137,15 @@ class Observer:
         table = self.first[topic]
 
         def callback(msg) -> None:
+            if topic == 'hand/landmarks':
+                self.started.set()
             if not self.measuring:
                 return
             now = self.node.get_clock().now().nanoseconds
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            if stamp and stamp not in table:
+            # Only camera frames: the mapping node stamps a command with its own clock
+            # while an input is missing.
+            if stamp in self.published and stamp not in table:
                 table[stamp] = now - stamp
                 if topic == 'hand/landmarks':
                     self.hand_seen += len(msg.poses) == 21
@@ -265,6 +271,21 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
         pids['bench (camera + observer)'] = os.getpid()
         cpu0: dict[str, float] = {}
         t_cpu0 = 0.0
+        def send(i: int, msg) -> int:
+            msg.header.stamp = node.get_clock().now().to_msg()
+            msg.header.frame_id = 'operator_camera'
+            image_pub.publish(msg)
+            joy_pub.publish(joy)
+            return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+        # Until the node has loaded its models and answers, frames go round the warm-up
+        # part of the list; then the whole list is played once, the same frames as alone.
+        start = time.monotonic()
+        i = 0
+        while not observer.started.is_set() and time.monotonic() - start < 120.0:
+            pace(1.0 / opts.fps, start, i)
+            send(i, msgs[i % max(1, warmup)])
+            i += 1
         start = time.monotonic()
         for i, msg in enumerate(msgs):
             pace(1.0 / opts.fps, start, i)
@@ -272,10 +293,9 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
                 observer.measuring = True
                 cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
                 t_cpu0 = time.monotonic()
-            msg.header.stamp = node.get_clock().now().to_msg()
-            msg.header.frame_id = 'operator_camera'
-            image_pub.publish(msg)
-            joy_pub.publish(joy)
+            stamp = send(i, msg)
+            if observer.measuring:
+                observer.published.add(stamp)
         observer.cpu = {name: (cpu_seconds(pid) - cpu0[name]) / (time.monotonic() - t_cpu0)
                         for name, pid in pids.items()}
         time.sleep(1.5)     # the last frames' commands and one more diagnostics period

@@ -9,8 +9,9 @@ thresholds as the legacy graph) from Python instead:
 - every frame, the hand landmark model runs on the region of each tracked hand, taken
   from that hand's landmarks in the previous frame (HandLandmarkCpu and
   HandLandmarkLandmarksToRoi, exactly as in the legacy graph);
-- when no hand is tracked, the palm detector runs on the frame itself before the
-  landmarks, as the legacy graph does, so a hand is found in the first frame it shows;
+- when no hand is tracked, or every tracked hand was just lost, the palm detector runs
+  on the frame itself before the landmarks, as the legacy graph does, so a hand is found
+  in the first frame it shows (or again in the frame its track was lost);
 - while at least one but fewer than `max_num_hands` hands are tracked, the lite palm
   detector runs on a background thread on every `search_interval`-th frame. A palm it
   finds where no hand is tracked is checked there too, with the landmark model (a false
@@ -181,6 +182,7 @@ class HandTracker:
         self._pending: Future | None = None
         self._frames_since_search = 0
         self.detections_inline = 0      # frames whose detection was on the critical path
+        self.detections_now = False     # this frame's detection ran inline
         self.searches = 0               # background searches started
         self.hands_joined = 0           # hands the background search added
 
@@ -204,6 +206,7 @@ class HandTracker:
         The landmarks are normalised to the frame, as the legacy Hands solution gives them.
         """
         size = image.shape[1], image.shape[0]
+        self.detections_now = False
         if self.static_image_mode:
             rois = self._detect_now(image)
         else:
@@ -211,6 +214,18 @@ class HandTracker:
             rois += self._joined(rois, size)
             if not rois:
                 rois = self._detect_now(image)
+        found, next_rois = self._track(image, rois)
+        if not found and rois and not self.static_image_mode and not self.detections_now:
+            # Every tracked hand lost (a fast move): look for it in this very frame.
+            found, next_rois = self._track(image, self._detect_now(image))
+        if not self.static_image_mode:
+            self._rois = next_rois[:self.max_num_hands]
+            self._maybe_search(image)
+        return found[:self.max_num_hands]
+
+    def _track(self, image: np.ndarray, rois: list[Any]) -> tuple[list[Any], list[Any]]:
+        """Landmarks in each region: (landmarks, handedness) per hand, and next regions."""
+        size = image.shape[1], image.shape[0]
         found: list[tuple[Any, Any]] = []
         next_rois: list[Any] = []
         for roi in rois:
@@ -222,12 +237,10 @@ class HandTracker:
                 continue
             found.append((out.landmarks, out.handedness))
             next_rois.append(out.next_roi)
-        if not self.static_image_mode:
-            self._rois = next_rois[:self.max_num_hands]
-            self._maybe_search(image)
-        return found[:self.max_num_hands]
+        return found, next_rois
 
     def _detect_now(self, image: np.ndarray) -> list[Any]:
+        self.detections_now = True
         self.detections_inline += 1
         self._frames_since_search = 0
         return list(self._detect.process({'image': image}).rois or [])

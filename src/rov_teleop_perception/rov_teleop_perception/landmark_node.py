@@ -312,6 +312,15 @@ class LandmarkNode(Node):
     def _work(self) -> None:
         perceiver: Perceiver | None = None
         version = -1
+        try:
+            # Load the models before the first frame: that takes seconds, which the
+            # first frame would otherwise wait for.
+            with self._cv:
+                config, version = self._config, self._config_version
+            perceiver = Perceiver(replace(config))
+        except Exception as exc:  # noqa: BLE001 - retried with the first frame
+            self.get_logger().error(f'models could not be loaded: {exc}')
+            version = -1
         while True:
             with self._cv:
                 while self._pending is None and not self._stop:

@@ -183,3 +183,33 @@ def test_bad_start_up_parameters_fall_back_to_defaults(harness):
     assert node.get_parameter('pad_fraction').value == 0.0
     img = h.publish_rgb(grey(), sec=77)
     assert h.hand_for(77, resend=img) is not None
+
+
+def test_per_stage_latency_is_on_diagnostics(harness):
+    """capture, queue, decode, hands, face, models, publish and total: p50, p99, max (ms)."""
+    from rov_teleop_perception.landmark_node import STAGES
+    h = harness(diagnostics_period=0.2)
+    # Stamped with the clock, as a camera driver does, so capture and total are real.
+    now = h.node.get_clock().now().to_msg()
+    img = h.publish_rgb(grey(), sec=now.sec, nanosec=now.nanosec)
+    assert h.hand_for(now.sec, now.nanosec, resend=img) is not None
+    assert h.spin(lambda: 'total_ms_p50' in h.latest_diag_values(), 10)
+    values = h.latest_diag_values()
+    assert int(values['latency_samples']) >= 1
+    for stage in STAGES:
+        p50, p99, peak = (float(values[f'{stage}_ms_{q}']) for q in ('p50', 'p99', 'max'))
+        assert 0.0 <= p50 <= p99 <= peak, stage
+    total = float(values['total_ms_max'])
+    parts = sum(float(values[f'{s}_ms_max']) for s in ('capture', 'queue', 'decode',
+                                                        'models', 'publish'))
+    # One frame: the parts add up to the total (each is measured on its own clock read).
+    assert total == pytest.approx(parts, abs=2.0)
+    assert float(values['models_ms_max']) >= float(values['hands_ms_max']) - 0.5
+
+
+def test_stage_summary_percentiles():
+    from rov_teleop_perception.landmark_node import stage_summary
+    values = stage_summary({'hands': [float(i) for i in range(1, 101)], 'total': [5.0]})
+    assert values['hands_ms_p50'] == '51.00' and values['hands_ms_p99'] == '99.00'
+    assert values['hands_ms_max'] == '100.00' and values['latency_samples'] == '1'
+    assert 'face_ms_p50' not in values
