@@ -212,7 +212,7 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import qos_profile_sensor_data
-    from rov_sim.chain import (
+    from rov_teleop_bringup.chain import (
         BRIDGE,
         ChainConfig,
         ChainRun,
@@ -232,7 +232,8 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
     ros = ['--ros-args', '--params-file', str(run.write_params(params))]
     if opts.composed:
         run.processes.append(Process(
-            'teleop_composed', [executable('rov_sim', 'teleop_composed'), '--landmarks', *ros],
+            'teleop_composed',
+            [executable('rov_teleop_bringup', 'teleop_composed'), '--landmarks', *ros],
             run.log_dir / 'teleop_composed.log'))
     else:
         for name in (SIM, BRIDGE, 'mapping_node', 'gesture_node', 'landmark_node'):
