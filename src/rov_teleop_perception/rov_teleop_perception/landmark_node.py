@@ -13,19 +13,11 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
 import rclpy
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
 from rclpy.utilities import remove_ros_args
+from rov_common.params import NodeParameters, Param, run_node
+from rov_common.qos import SENSOR
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Header
 
@@ -60,14 +52,6 @@ def stage_summary(samples: dict[str, list[float]]) -> dict[str, str]:
     return out
 
 
-def _float_range(lo: float, hi: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-
-
-def _int_range(lo: int, hi: int) -> list[IntegerRange]:
-    return [IntegerRange(from_value=lo, to_value=hi, step=1)]
-
-
 def hand_to_pose_array(perception: Perception, header: Header) -> PoseArray:
     """hand/landmarks for one frame: 21 poses, or none when no hand was followed."""
     msg = PoseArray(header=header)
@@ -92,76 +76,73 @@ def head_to_pose(perception: Perception, header: Header) -> PoseStamped:
     return msg
 
 
+def landmark_params() -> list[Param]:
+    """Every landmark_node parameter, with the perception core's defaults."""
+    d = PerceptionConfig()
+    return [
+        Param('source', '', 'where frames come from: empty = the image_raw and '
+              'image_raw/compressed topics; camera:N = OpenCV camera N; otherwise a video '
+              'file path', read_only=True),
+        Param('source_rate', 0.0, "frames per second read from `source`; 0 uses the video "
+              "file's own rate, or the camera's", unit='Hz', low=0.0, high=240.0,
+              read_only=True),
+        Param('source_loop', False, 'restart a video file source at its end', read_only=True),
+        Param('frame_id', 'camera', 'header.frame_id of frames read from `source`',
+              read_only=True),
+        Param('hand_choice', d.hand_choice, 'hand followed when several are seen: largest '
+              '(bounding box area), most_confident (handedness score), left or right (the '
+              "operator's own hand; only that hand is followed)", choices=HAND_CHOICES),
+        Param('mirror', d.mirror, 'mirror each frame horizontally before MediaPipe, as the '
+              'gesture training data was made (a selfie view)'),
+        Param('model_complexity', d.model_complexity, 'hand landmark and palm models: 0 lite '
+              '(faster; 20 of the 24 real photos right instead of 24), 1 full', low=0, high=1),
+        Param('min_detection_confidence', d.min_detection_confidence, 'palm and face '
+              'detection threshold', low=0.0, high=1.0),
+        Param('min_tracking_confidence', d.min_tracking_confidence, 'landmark tracking '
+              'threshold; below it the hand or face is lost and looked for again',
+              low=0.0, high=1.0),
+        Param('static_image_mode', d.static_image_mode, 'detect in every frame independently '
+              '(photos) instead of tracking (video streams)'),
+        Param('max_num_hands', d.max_num_hands, 'most hands tracked; 2 keeps the hand on the '
+              'gamepad tracked too, so that hand_choice can leave it alone', low=1, high=4),
+        Param('hand_search_interval', d.hand_search_interval, 'while fewer than '
+              'max_num_hands hands are tracked, look for the others every this many frames, '
+              'on a background thread; with no hand tracked the palm detector runs on every '
+              'frame', unit='frames', low=1, high=300),
+        Param('enable_hands', d.enable_hands, 'run the hand models'),
+        Param('enable_face', d.enable_face, 'run Face Mesh and publish head/pose'),
+        Param('pad_fraction', d.pad_fraction, 'black border added on each side before '
+              'MediaPipe, as a fraction of the image height/width; ~0.25 lets the palm '
+              'detector find fists in tight crops. Published pixels stay in the unpadded '
+              'image', low=0.0, high=1.0),
+        Param('focal_length_px', d.focal_length_px, 'camera focal length for the head pose '
+              'solver; 0 assumes the image width', unit='px', low=0.0, high=100000.0),
+        Param('publish_debug_image', False, 'publish an annotated image on ~/debug_image '
+              '(landmarks, label, head axes)'),
+        Param('diagnostics_period', 1.0, 'period of /diagnostics and of the dropped-frames '
+              'log', unit='s', low=0.1, high=60.0, read_only=True),
+    ]
+
+
+def _check_config(values) -> str | None:
+    """Return what breaks the perception core's own rules over the whole set, or None."""
+    try:
+        PerceptionConfig(**{k: values[k] for k in CONFIG_FIELDS}).validate()
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
 class LandmarkNode(Node):
     """MediaPipe Hands + Face Mesh on the newest camera frame."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('landmark_node', **kwargs)
-        defaults = PerceptionConfig()
-        self._declare('source', '', 'where frames come from: empty = the image_raw and '
-                      'image_raw/compressed topics; camera:N = OpenCV camera N; otherwise '
-                      'a video file path', read_only=True)
-        self._declare('source_rate', 0.0, 'frames per second read from `source` (Hz); 0 '
-                      "uses the video file's own rate, or the camera's", read_only=True,
-                      floating=_float_range(0.0, 240.0))
-        self._declare('source_loop', False, 'restart a video file source at its end',
-                      read_only=True)
-        self._declare('frame_id', 'camera', 'header.frame_id of frames read from `source`',
-                      read_only=True)
-        self._declare('hand_choice', defaults.hand_choice, 'hand followed when several are '
-                      'seen: largest (bounding box area), most_confident (handedness score), '
-                      "left or right (the operator's own hand; only that hand is followed)",
-                      constraints=f'one of {", ".join(HAND_CHOICES)}')
-        self._declare('mirror', defaults.mirror, 'mirror each frame horizontally before '
-                      'MediaPipe, as the gesture training data was made (a selfie view)')
-        self._declare('model_complexity', defaults.model_complexity, 'MediaPipe Hands model: '
-                      '0 lite (faster), 1 full', integer=_int_range(0, 1))
-        self._declare('min_detection_confidence', defaults.min_detection_confidence,
-                      'MediaPipe palm/face detection threshold (0..1)',
-                      floating=_float_range(0.0, 1.0))
-        self._declare('min_tracking_confidence', defaults.min_tracking_confidence,
-                      'MediaPipe landmark tracking threshold (0..1); below it the detector '
-                      'runs again', floating=_float_range(0.0, 1.0))
-        self._declare('static_image_mode', defaults.static_image_mode, 'detect in every '
-                      'frame independently (photos) instead of tracking (video streams)')
-        self._declare('max_num_hands', defaults.max_num_hands, 'most hands MediaPipe looks '
-                      'for (1..4)', integer=_int_range(1, 4))
-        self._declare('hand_search_interval', defaults.hand_search_interval, 'while fewer '
-                      'than max_num_hands hands are tracked, look for the others with the '
-                      'palm detector every this many frames, on a background thread '
-                      '(frames); with no hand tracked the detector runs on every frame',
-                      integer=_int_range(1, 300))
-        self._declare('enable_hands', defaults.enable_hands, 'run MediaPipe Hands')
-        self._declare('enable_face', defaults.enable_face, 'run Face Mesh and publish '
-                      'head/pose')
-        self._declare('pad_fraction', defaults.pad_fraction, 'black border added on each '
-                      'side before MediaPipe, as a fraction of the image height/width '
-                      '(0..1); ~0.25 lets the palm detector find fists in tight crops. '
-                      'Published pixels stay in the unpadded image',
-                      floating=_float_range(0.0, 1.0))
-        self._declare('focal_length_px', defaults.focal_length_px, 'camera focal length for '
-                      'the head pose solver (px); 0 assumes the image width',
-                      floating=_float_range(0.0, 100000.0))
-        self._declare('publish_debug_image', False, 'publish an annotated image on '
-                      '~/debug_image (landmarks, label, head axes)')
-        self._declare('diagnostics_period', 1.0, 'period of /diagnostics and of the '
-                      'dropped-frames log (s)', read_only=True,
-                      floating=_float_range(0.1, 60.0))
-
-        values = {}
-        for name in CONFIG_FIELDS:
-            value = self.get_parameter(name).value
-            try:
-                replace(defaults, **{name: value}).validate()
-            except ValueError as exc:
-                self.get_logger().error(f'parameter {name}: {exc}; using the default')
-                value = getattr(defaults, name)
-                self.set_parameters([Parameter(name, value=value)])
-            values[name] = value
-        self._config = PerceptionConfig(**values)
+        self._params = NodeParameters(self, landmark_params(), check=_check_config,
+                                      on_change=self._on_params_changed)
+        self._config = PerceptionConfig(**{k: self._params[k] for k in CONFIG_FIELDS})
         self._config_version = 0
-        self._debug = bool(self.get_parameter('publish_debug_image').value)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._debug = bool(self._params['publish_debug_image'])
 
         self._cv = threading.Condition()
         self._pending: tuple[str, object, Header, int] | None = None
@@ -178,29 +159,29 @@ class LandmarkNode(Node):
         self._classifier_failed = False
 
         self._pub_hand = self.create_publisher(PoseArray, 'hand/landmarks',
-                                               qos_profile_sensor_data)
+                                               SENSOR)
         self._pub_head = self.create_publisher(PoseStamped, 'head/pose',
-                                               qos_profile_sensor_data)
+                                               SENSOR)
         self._pub_debug = self.create_publisher(Image, '~/debug_image',
-                                                qos_profile_sensor_data)
+                                                SENSOR)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
 
-        self._source = str(self.get_parameter('source').value).strip()
+        self._source = str(self._params['source']).strip()
         self._source_thread: threading.Thread | None = None
         if self._source:
             self._source_thread = threading.Thread(target=self._read_source, daemon=True,
                                                    name='landmark_source')
         else:
             self.create_subscription(Image, 'image_raw', self._on_image,
-                                     qos_profile_sensor_data)
+                                     SENSOR)
             self.create_subscription(CompressedImage, 'image_raw/compressed',
-                                     self._on_compressed, qos_profile_sensor_data)
+                                     self._on_compressed, SENSOR)
         self._worker = threading.Thread(target=self._work, daemon=True,
                                         name='landmark_worker')
         self._worker.start()
         if self._source_thread is not None:
             self._source_thread.start()
-        period = float(self.get_parameter('diagnostics_period').value)
+        period = float(self._params['diagnostics_period'])
         self._diag_timer = self.create_timer(period, self._publish_diagnostics)
         self.get_logger().info(
             f'landmark node: frames from {self._source or "image_raw(/compressed)"}, '
@@ -208,36 +189,17 @@ class LandmarkNode(Node):
             f'face={self._config.enable_face}')
 
     # --- parameters -------------------------------------------------------------
-    def _declare(self, name: str, default, description: str, read_only: bool = False,
-                 floating=None, integer=None, constraints: str = '') -> None:
-        desc = ParameterDescriptor(description=description, read_only=read_only,
-                                   additional_constraints=constraints)
-        if floating is not None:
-            desc.floating_point_range = floating
-        if integer is not None:
-            desc.integer_range = integer
-        try:
-            self.declare_parameter(name, default, desc)
-        except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-            # A bad value given at start-up: say so and run with the default.
-            self.get_logger().error(f'parameter {name}: {exc}; using the default {default!r}')
-            self.declare_parameter(name, default, desc, ignore_override=True)
-
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        changes = {p.name: p.value for p in params}
-        config_changes = {k: v for k, v in changes.items() if k in CONFIG_FIELDS}
-        try:
+    def _on_params_changed(self, changed: dict) -> None:
+        """Apply accepted live changes: model settings rebuild MediaPipe before a frame."""
+        config_changes = {k: v for k, v in changed.items() if k in CONFIG_FIELDS}
+        if config_changes:
             candidate = replace(self._config, **config_changes)
-            candidate.validate()
-        except (TypeError, ValueError) as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        if config_changes and asdict(candidate) != asdict(self._config):
-            with self._cv:
-                self._config = candidate
-                self._config_version += 1
-        if 'publish_debug_image' in changes:
-            self._debug = bool(changes['publish_debug_image'])
-        return SetParametersResult(successful=True)
+            if asdict(candidate) != asdict(self._config):
+                with self._cv:
+                    self._config = candidate
+                    self._config_version += 1
+        if 'publish_debug_image' in changed:
+            self._debug = bool(changed['publish_debug_image'])
 
     # --- input ------------------------------------------------------------------
     def _offer(self, kind: str, payload: object, header: Header) -> None:
@@ -257,9 +219,9 @@ class LandmarkNode(Node):
 
     def _read_source(self) -> None:
         from rov_teleop_perception.sources import FrameSource, is_camera, SourceError
-        frame_id = str(self.get_parameter('frame_id').value)
-        rate = float(self.get_parameter('source_rate').value)
-        loop = bool(self.get_parameter('source_loop').value)
+        frame_id = str(self._params['frame_id'])
+        rate = float(self._params['source_rate'])
+        loop = bool(self._params['source_loop'])
         while not self._stop:
             try:
                 source = FrameSource(self._source)
@@ -485,19 +447,14 @@ def main(args=None) -> None:
                     '~/debug_image, /diagnostics. Parameters: see docs/perception.md; '
                     f'hand_choice one of {", ".join(HAND_CHOICES)}.')
     parser.parse_args(argv)
-    rclpy.init(args=args)
-    node = LandmarkNode()
-    # MediaPipe and OpenCV leave a large start-up heap; keep it out of full GC passes,
-    # which would otherwise pause the node for tens of milliseconds (docs/chain.md).
-    gc.collect()
-    gc.freeze()
-    try:
+
+    def spin(node: Node) -> None:
+        # MediaPipe and OpenCV leave a large start-up heap; keep it out of full GC passes,
+        # which would otherwise pause the node for tens of milliseconds (docs/chain.md).
+        gc.collect()
+        gc.freeze()
         rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(LandmarkNode, args=args, spin=spin)
 
 
 if __name__ == '__main__':

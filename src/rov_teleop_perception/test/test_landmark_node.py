@@ -175,14 +175,29 @@ def test_unreadable_source_is_reported_not_fatal(harness, tmp_path):
     assert h.node.count_subscribers('hand/landmarks') >= 1     # the node is still up
 
 
-def test_bad_start_up_parameters_fall_back_to_defaults(harness):
-    h = harness(hand_choice='middle', max_num_hands=9, pad_fraction=2.0, enable_face=False)
-    node = h.node
-    assert node.get_parameter('hand_choice').value == 'largest'
-    assert node.get_parameter('max_num_hands').value == 2
-    assert node.get_parameter('pad_fraction').value == 0.0
-    img = h.publish_rgb(grey(), sec=77)
-    assert h.hand_for(77, resend=img) is not None
+@pytest.mark.parametrize('name, value, rule', [
+    ('hand_choice', 'middle', 'must be one of'),
+    ('max_num_hands', 9, 'must be in [1, 4]'),
+    ('pad_fraction', 2.0, 'must be in [0, 1]'),
+    ('hand_search_interval', 0, 'must be in [1, 300] frames'),
+])
+def test_bad_start_up_parameter_is_one_line_naming_it(rclpy_init, name, value, rule):
+    from rov_common.params import ParameterError
+    from rov_teleop_perception.landmark_node import LandmarkNode
+    with pytest.raises(ParameterError) as err:
+        LandmarkNode(parameter_overrides=[Parameter(name, value=value)])
+    text = str(err.value)
+    assert '\n' not in text and name in text and repr(value) in text and rule in text
+
+
+@pytest.mark.e2e
+def test_bad_start_up_parameter_exits_non_zero(ros_process):
+    proc = ros_process('rov_teleop_perception', 'landmark_node',
+                       params={'hand_choice': 'middle'})
+    proc.proc.wait(timeout=60)
+    assert proc.proc.returncode not in (0, None)
+    lines = [line for line in proc.output().splitlines() if 'hand_choice' in line]
+    assert lines and "'middle'" in lines[-1], proc.output()[-2000:]
 
 
 def test_per_stage_latency_is_on_diagnostics(harness):
