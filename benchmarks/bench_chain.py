@@ -29,6 +29,7 @@ import sys
 import threading
 import time
 
+import cv2
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
@@ -53,56 +54,65 @@ def pace(period: float, start: float, index: int) -> None:
 
 
 def alone(frames_rgb: list[np.ndarray], fps: float, warmup: int, legacy: bool) -> dict:
-    """Time the perception core on the frames at the camera rate, without ROS."""
+    """Time the perception core on the frames at the camera rate, without ROS.
+
+    With `legacy`, MediaPipe's legacy solutions (Hands with 2 hands, Face Mesh on a second
+    thread, as landmark_node ran them before) take the same frame right after the core,
+    in alternating order, so that both see the same moment of a shared machine's load.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    import mediapipe as mp
     from rov_teleop_perception.hands import Perceiver, PerceptionConfig
-    result = {}
-    with Perceiver(PerceptionConfig()) as perceiver:
-        wall, hands, face = Samples(), Samples(), Samples()
-        found = [0, 0]
+    wall, hands, face, old = Samples(), Samples(), Samples(), Samples()
+    found = [0, 0]
+    perceiver = Perceiver(PerceptionConfig())
+    old_hands = mp.solutions.hands.Hands(max_num_hands=2) if legacy else None
+    old_face = mp.solutions.face_mesh.FaceMesh(max_num_faces=1) if legacy else None
+    pool = ThreadPoolExecutor(1)
+
+    def run_legacy(rgb: np.ndarray) -> float:
+        t0 = time.perf_counter()
+        image = cv2.flip(rgb, 1)
+        job = pool.submit(old_face.process, image)
+        old_hands.process(image)
+        job.result()
+        return (time.perf_counter() - t0) * 1e3
+    try:
         start = time.monotonic()
         for i, rgb in enumerate(frames_rgb):
             pace(1.0 / fps, start, i)
+            if legacy and i % 2:
+                old_ms = run_legacy(rgb)
             t0 = time.perf_counter()
             out = perceiver.process(rgb)
             ms = (time.perf_counter() - t0) * 1e3
+            if legacy and not i % 2:
+                old_ms = run_legacy(rgb)
             if i >= warmup:
                 wall.add(ms)
                 hands.add(out.hands_ms)
                 face.add(out.face_ms)
                 found[0] += out.hand is not None
                 found[1] += out.head is not None
-        result['core'] = (wall, hands, face, found)
+                if legacy:
+                    old.add(old_ms)
+    finally:
+        perceiver.close()
+        pool.shutdown()
+        for model in (old_hands, old_face):
+            if model is not None:
+                model.close()
+    result = {'core': (wall, hands, face, found)}
     if legacy:
-        result['legacy'] = legacy_alone(frames_rgb, fps, warmup)
+        result['legacy'] = old
     return result
-
-
-def legacy_alone(frames_rgb: list[np.ndarray], fps: float, warmup: int) -> Samples:
-    """MediaPipe's legacy solutions at the old defaults (2 hands), face on a second thread."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    import mediapipe as mp
-    wall = Samples()
-    with mp.solutions.hands.Hands(max_num_hands=2) as hands, \
-            mp.solutions.face_mesh.FaceMesh(max_num_faces=1) as face, \
-            ThreadPoolExecutor(1) as pool:
-        start = time.monotonic()
-        for i, rgb in enumerate(frames_rgb):
-            pace(1.0 / fps, start, i)
-            t0 = time.perf_counter()
-            image = np.ascontiguousarray(rgb[:, ::-1])
-            job = pool.submit(face.process, image)
-            hands.process(image)
-            job.result()
-            if i >= warmup:
-                wall.add((time.perf_counter() - t0) * 1e3)
-    return wall
 
 
 class Observer:
     """Arrival minus stamp of every stamped message of the chain, first arrival per stamp."""
 
-    def __init__(self, node, bridge: str) -> None:
+    def __init__(self, node, bridge: str, stages: bool = True) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseArray, PoseStamped, TwistStamped
         from rclpy.qos import qos_profile_sensor_data
@@ -116,18 +126,21 @@ class Observer:
         self.first: dict[str, dict[int, int]] = {}
         self.counts: dict[str, int] = {}
         self.send = Samples()
+        self.sends: list[tuple[int, float]] = []
         self.diags: list[dict[str, str]] = []
         self.cpu: dict[str, float] = {}
         self.hand_seen = 0
         self.face_seen = 0
         sd = qos_profile_sensor_data
-        for topic, kind, qos in (('hand/landmarks', PoseArray, sd), ('head/pose', PoseStamped, sd),
-                                 ('hand/state', JointState, sd),
-                                 ('cmd_vel', TwistStamped, COMMANDS),
-                                 ('cmd_camera_tilt', JointState, COMMANDS),
-                                 ('cmd_gripper', JointState, COMMANDS)):
+        topics = (('hand/landmarks', PoseArray, sd), ('head/pose', PoseStamped, sd),
+                  ('hand/state', JointState, sd), ('cmd_vel', TwistStamped, COMMANDS),
+                  ('cmd_camera_tilt', JointState, COMMANDS),
+                  ('cmd_gripper', JointState, COMMANDS))
+        for topic, kind, qos in topics if stages else topics[:1]:
             self.first[topic] = {}
             node.create_subscription(kind, topic, self._stamped(topic), qos)
+        for topic, *_ in topics:
+            self.first.setdefault(topic, {})
         for kind in ('velocity', 'tilt', 'gripper'):
             node.create_subscription(Float64, f'/{bridge}/command_latency/{kind}',
                                      self._on_send, 100)
@@ -156,6 +169,26 @@ class Observer:
     def _on_send(self, msg) -> None:
         if self.measuring:
             self.send.add(msg.data * 1e3)
+            self.sends.append((self.node.get_clock().now().nanoseconds, msg.data))
+
+    def camera_sends(self) -> tuple[Samples, int]:
+        """Bridge samples caused by a measured frame, and how many were not.
+
+        A bridge sample is send time - stamp, without the stamp. The stamp it implies
+        (arrival here - latency) is a frame's stamp plus this sample's delivery time:
+        it is matched to the newest frame published at most 10 ms before. The mapping
+        node stamps a command with its own clock while an input is stale (a loaded
+        machine); those samples match no frame and are left out.
+        """
+        import bisect
+        stamps = sorted(self.published)
+        matched = Samples()
+        for arrival_ns, seconds in self.sends:
+            implied = arrival_ns - int(seconds * 1e9)
+            i = bisect.bisect_right(stamps, implied + 1_000_000) - 1
+            if i >= 0 and implied - stamps[i] <= 10_000_000:
+                matched.add(seconds * 1e3)
+        return matched, len(self.sends) - matched.n
 
     def _on_diag(self, msg) -> None:
         for status in msg.status:
@@ -253,7 +286,7 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
         topic = 'image_raw/compressed' if opts.transport == 'jpeg' else 'image_raw'
         image_pub = node.create_publisher(type(msgs[0]), topic, qos_profile_sensor_data)
         joy_pub = node.create_publisher(Joy, 'joy', qos_profile_sensor_data)
-        observer = Observer(node, BRIDGE)
+        observer = Observer(node, BRIDGE, opts.stages)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         spinning = threading.Event()
@@ -331,6 +364,9 @@ def main() -> int:
                         help='also time the legacy MediaPipe solutions alone '
                              '(default: yes unless --quick)')
     parser.add_argument('--no-alone', action='store_true', help='skip MediaPipe alone')
+    parser.add_argument('--stages', action=argparse.BooleanOptionalAction, default=True,
+                        help='subscribe to every stamped topic of the chain for the stage '
+                             'table (--no-stages: only hand/landmarks and the bridge)')
     parser.add_argument('--landmark-param', action='append', default=[], metavar='NAME=VALUE',
                         help='a landmark_node parameter (repeatable)')
     parser.add_argument('--composed', action='store_true',
@@ -358,7 +394,6 @@ def main() -> int:
           f'{opts.transport}; landmark_node {opts.landmark_params or "defaults"}; '
           f'{"composed in one process" if opts.composed else "one process per node"}')
     frames_rgb = composite_frames(count)
-    import cv2
     frames_bgr = [cv2.cvtColor(f, cv2.COLOR_RGB2BGR) for f in frames_rgb]
 
     alone_result = {}
@@ -368,7 +403,7 @@ def main() -> int:
     observer, sent, measured = run_chain(opts, frames_bgr, warmup)
     print(f'chain done; {load()}')
 
-    end_to_end = observer.send
+    end_to_end, unmatched = observer.camera_sends()
     print()
     print('| camera stamp -> (ms) | n | p50 | p99 | max | |')
     print('| --- | --- | --- | --- | --- | --- |')
@@ -380,7 +415,7 @@ def main() -> int:
         print(row('  of it face', face))
         if 'legacy' in alone_result:
             print(row('MediaPipe legacy solutions alone (before)', alone_result['legacy'],
-                      'Hands max 2 + Face Mesh in parallel'))
+                      'Hands max 2 + Face Mesh in parallel, same frames, interleaved'))
     print(row('chain: hand/landmarks out', observer.milestone('hand/landmarks'),
               f'hand in {observer.hand_seen}'))
     print(row('chain: head/pose out', observer.milestone('head/pose'),
@@ -389,7 +424,9 @@ def main() -> int:
     print(row('chain: cmd_vel out', observer.milestone('cmd_vel')))
     print(row('chain: cmd_gripper out', observer.milestone('cmd_gripper')))
     print(row('chain: MAVLink on the socket (goal p99 <= 33)', end_to_end,
-              'bridge command_latency: velocity, tilt, gripper'))
+              'bridge command_latency (velocity, tilt, gripper) of the measured frames'))
+    print(row('  every bridge sample', observer.send,
+              f'{unmatched} stamped by the mapping node itself (stale input)'))
     print()
     print('| stage | n | p50 (ms) | p99 (ms) | |')
     print('| --- | --- | --- | --- | --- |')

@@ -133,12 +133,18 @@ def bench_agreement(frames: list[np.ndarray]) -> None:
     import mediapipe as mp
     from rov_teleop_perception.hand_tracker import HandTracker
     diffs, counts = [], {'legacy': [], 'tracker': []}
+    times = {'legacy': [], 'tracker': []}
     tracker = HandTracker(max_num_hands=2)
     with mp.solutions.hands.Hands(max_num_hands=2) as legacy:
         for frame in frames:
-            image = np.ascontiguousarray(frame[:, ::-1])
+            image = cv2.flip(frame, 1)
+            t0 = time.perf_counter()
             old = legacy.process(image).multi_hand_landmarks or []
+            t1 = time.perf_counter()
             new = tracker.process(image)
+            t2 = time.perf_counter()
+            times['legacy'].append((t1 - t0) * 1e3)
+            times['tracker'].append((t2 - t1) * 1e3)
             counts['legacy'].append(len(old))
             counts['tracker'].append(len(new))
             if old and new:
@@ -148,7 +154,10 @@ def bench_agreement(frames: list[np.ndarray]) -> None:
                 diffs.append(float(np.abs(a - b).max()))
     tracker.close()
     d = np.asarray(diffs)
-    print(f'== HandTracker vs legacy Hands (max 2 hands), {len(frames)} frames ==')
+    print(f'== HandTracker vs legacy Hands (max 2 hands), {len(frames)} frames, each frame '
+          f'through both; {load()} ==')
+    for name in ('legacy', 'tracker'):
+        print(f'{name + " hands":26s} {percentiles(times[name][5:])}')
     print(f'hands per frame: legacy {np.bincount(counts["legacy"]).tolist()}, tracker '
           f'{np.bincount(counts["tracker"]).tolist()} (index = number of hands); first hand\'s '
           f'largest landmark difference p50 {np.percentile(d, 50):.2f} px, p99 '
