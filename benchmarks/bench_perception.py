@@ -231,6 +231,19 @@ def bench_drops(frames: list[np.ndarray], seconds: float, rate: float) -> None:
         if not diags:
             print('landmark_node did not come up')
             return
+        # The node loads its models before it answers: wait for its first answer.
+        while time.monotonic() < deadline + 60.0 and not latencies:
+            msg = msgs[0]
+            msg.header.stamp = node.get_clock().now().to_msg()
+            sent[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = time.monotonic()
+            pub.publish(msg)
+            end = time.monotonic() + 0.2
+            while time.monotonic() < end:
+                rclpy.spin_once(node, timeout_sec=0.05)
+        latencies.clear()
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:      # one more diagnostics period as the base
+            rclpy.spin_once(node, timeout_sec=0.05)
         base = dict(diags[-1])
         period = 1.0 / rate
         start = time.monotonic()
