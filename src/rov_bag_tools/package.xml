@@ -12,6 +12,7 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-zstandard</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>std_msgs</test_depend>
@@ -22,5 +23,7 @@
     <build_type>ament_python</build_type>
     <!-- No rosdep key: pip-installed from requirements-ros.txt (a test checks both). -->
     <pip_depend>rosbags</pip_depend>
+    <!-- mcap brings lz4 (used through mcap) and zstandard. -->
+    <pip_depend>mcap</pip_depend>
   </export>
 </package>

@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rov_common</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -19,6 +20,10 @@
   <exec_depend>python3-serial</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <test_depend>ament_index_python</test_depend>
+  <!-- the end-to-end tests drive the simulator (a test dependency only: no cycle) -->
+  <test_depend>rov_sim</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
