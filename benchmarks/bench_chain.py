@@ -249,30 +249,43 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
         BRIDGE,
         ChainConfig,
         ChainRun,
+        config_file,
         executable,
         EXECUTABLES,
         free_port,
         Process,
         SIM,
     )
+    from rov_teleop_bringup.chain_client import VehicleClient
     from sensor_msgs.msg import CompressedImage, Image, Joy
 
     out = Path(tempfile.mkdtemp(prefix='bench_chain_'))
+    # The chain as ChainRun.start_nodes starts it, with this process as the camera.
     run = ChainRun(ChainConfig(session=out, out_dir=out, video='topic'))
+    run.relay = None
+    run.tether_counters = None
     run.log_dir.mkdir(parents=True, exist_ok=True)
+    run.take_domain()
+    os.environ['ROS_DOMAIN_ID'] = str(run.domain_id)
     params = run.node_params(free_port())
     params['landmark_node'] = {'diagnostics_period': 1.0, **opts.landmark_params}
-    ros = ['--ros-args', '--params-file', str(run.write_params(params))]
+    files = [config_file(name) for name in params if name != SIM]
+    files += run.sim_param_files()
+    files.append(run.write_params(params))
+    ros = ['--ros-args']
+    for path in files:
+        ros += ['--params-file', str(path)]
     if opts.composed:
         run.processes.append(Process(
             'teleop_composed',
             [executable('rov_teleop_bringup', 'teleop_composed'), '--landmarks', *ros],
-            run.log_dir / 'teleop_composed.log'))
+            run.log_dir / 'teleop_composed.log', run.env))
     else:
-        for name in (SIM, BRIDGE, 'mapping_node', 'gesture_node', 'landmark_node'):
-            package, exe, _ = EXECUTABLES[name]
-            run.processes.append(Process(name, [executable(package, exe), *ros],
-                                         run.log_dir / f'{name}.log'))
+        for name in EXECUTABLES:
+            if name in params:
+                package, exe, _ = EXECUTABLES[name]
+                run.processes.append(Process(name, [executable(package, exe), *ros],
+                                             run.log_dir / f'{name}.log', run.env))
     if opts.transport == 'jpeg':
         msgs = [CompressedImage(format='jpeg', data=cv2.imencode(
             '.jpg', f, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes()) for f in frames_bgr]
@@ -280,6 +293,8 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
         msgs = [Image(height=f.shape[0], width=f.shape[1], encoding='bgr8',
                       step=f.shape[1] * 3, data=f.tobytes()) for f in frames_bgr]
     try:
+        run._client = VehicleClient(BRIDGE, domain_id=run.domain_id,
+                                    watch_source='landmark_node')
         run.prepare_vehicle()
         rclpy.init()
         node = rclpy.create_node('bench_chain_camera')
@@ -341,7 +356,10 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
         rclpy.try_shutdown()
         return observer, len(msgs), len(msgs) - warmup
     finally:
+        if run._client is not None:
+            run._client.close()
         run.stop()
+        run.release_domain()
         if os.environ.get('BENCH_KEEP_LOGS'):
             print(f'logs: {run.log_dir}')
 
