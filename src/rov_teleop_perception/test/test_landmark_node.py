@@ -175,11 +175,56 @@ def test_unreadable_source_is_reported_not_fatal(harness, tmp_path):
     assert h.node.count_subscribers('hand/landmarks') >= 1     # the node is still up
 
 
-def test_bad_start_up_parameters_fall_back_to_defaults(harness):
-    h = harness(hand_choice='middle', max_num_hands=9, pad_fraction=2.0, enable_face=False)
-    node = h.node
-    assert node.get_parameter('hand_choice').value == 'largest'
-    assert node.get_parameter('max_num_hands').value == 2
-    assert node.get_parameter('pad_fraction').value == 0.0
-    img = h.publish_rgb(grey(), sec=77)
-    assert h.hand_for(77, resend=img) is not None
+@pytest.mark.parametrize('name, value, rule', [
+    ('hand_choice', 'middle', 'must be one of'),
+    ('max_num_hands', 9, 'must be in [1, 4]'),
+    ('pad_fraction', 2.0, 'must be in [0, 1]'),
+    ('hand_search_interval', 0, 'must be in [1, 300] frames'),
+])
+def test_bad_start_up_parameter_is_one_line_naming_it(rclpy_init, name, value, rule):
+    from rov_common.params import ParameterError
+    from rov_teleop_perception.landmark_node import LandmarkNode
+    with pytest.raises(ParameterError) as err:
+        LandmarkNode(parameter_overrides=[Parameter(name, value=value)])
+    text = str(err.value)
+    assert '\n' not in text and name in text and repr(value) in text and rule in text
+
+
+@pytest.mark.e2e
+def test_bad_start_up_parameter_exits_non_zero(ros_process):
+    proc = ros_process('rov_teleop_perception', 'landmark_node',
+                       params={'hand_choice': 'middle'})
+    proc.proc.wait(timeout=60)
+    assert proc.proc.returncode not in (0, None)
+    lines = [line for line in proc.output().splitlines() if 'hand_choice' in line]
+    assert lines and "'middle'" in lines[-1], proc.output()[-2000:]
+
+
+def test_per_stage_latency_is_on_diagnostics(harness):
+    """capture, queue, decode, hands, face, models, publish and total: p50, p99, max (ms)."""
+    from rov_teleop_perception.landmark_node import STAGES
+    h = harness(diagnostics_period=0.2)
+    # Stamped with the clock, as a camera driver does, so capture and total are real.
+    now = h.node.get_clock().now().to_msg()
+    img = h.publish_rgb(grey(), sec=now.sec, nanosec=now.nanosec)
+    assert h.hand_for(now.sec, now.nanosec, resend=img) is not None
+    assert h.spin(lambda: 'total_ms_p50' in h.latest_diag_values(), 10)
+    values = h.latest_diag_values()
+    assert int(values['latency_samples']) >= 1
+    for stage in STAGES:
+        p50, p99, peak = (float(values[f'{stage}_ms_{q}']) for q in ('p50', 'p99', 'max'))
+        assert 0.0 <= p50 <= p99 <= peak, stage
+    total = float(values['total_ms_max'])
+    parts = sum(float(values[f'{s}_ms_max']) for s in ('capture', 'queue', 'decode',
+                                                        'models', 'publish'))
+    # One frame: the parts add up to the total (each is measured on its own clock read).
+    assert total == pytest.approx(parts, abs=2.0)
+    assert float(values['models_ms_max']) >= float(values['hands_ms_max']) - 0.5
+
+
+def test_stage_summary_percentiles():
+    from rov_teleop_perception.landmark_node import stage_summary
+    values = stage_summary({'hands': [float(i) for i in range(1, 101)], 'total': [5.0]})
+    assert values['hands_ms_p50'] == '51.00' and values['hands_ms_p99'] == '99.00'
+    assert values['hands_ms_max'] == '100.00' and values['latency_samples'] == '1'
+    assert 'face_ms_p50' not in values
