@@ -229,6 +229,20 @@ class ChainRun:
         self._rearm = False
 
     @property
+    def player_env(self) -> dict[str, str]:
+        """Return what the player needs beyond the run's environment.
+
+        Played camera frames (0.9 MB for 640x480 bgr8) do not fit Fast DDS's default
+        shared-memory segment: fragmented over best effort, more than half were lost
+        between two processes (docs/perception.md). The publisher's segment is where the
+        frames are written, so the player takes the large-image profile.
+        """
+        if not self.images or 'FASTRTPS_DEFAULT_PROFILES_FILE' in os.environ:
+            return {}
+        profile = Path(get_package_share_directory('rov_teleop_perception')) / 'config' / \
+            'fastdds_large_images.xml'
+        return {'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile)} if profile.is_file() else {}
+
     def env(self) -> dict[str, str]:
         """Environment every process of the run gets on top of the runner's own."""
         env = {'ROS_DOMAIN_ID': str(self.domain_id)}
@@ -450,7 +464,8 @@ class ChainRun:
                      *(['--topics', *cfg.play_topics] if cfg.play_topics else [])],
                     stdout=log if cfg.quiet else None,
                     stderr=subprocess.STDOUT if cfg.quiet else None,
-                    stdin=subprocess.DEVNULL, env={**os.environ, **self.env})
+                    stdin=subprocess.DEVNULL, env={**os.environ, **self.env,
+                                                   **self.player_env()})
                 while player.poll() is None:
                     self.supervise()
                     self._client.spin(SUPERVISE_PERIOD)

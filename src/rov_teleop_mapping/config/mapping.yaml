@@ -2,10 +2,11 @@
 mapping_node:
   ros__parameters:
     # Commands go out at rate; a new head pose at once, but never two commands closer
-    # than min_interval (a neutral one never waits). min_interval = 1 / rate keeps the
-    # stream at the rate; 0.02 lets a 30 Hz camera's poses all go out at once.
+    # than min_interval (a neutral one never waits). 0.02 s lets every pose of a 30 Hz
+    # camera go out at once (0.04 held every other one for up to a frame); the bridge
+    # still holds MANUAL_CONTROL on the link to its own control_rate.
     rate: 25.0
-    min_interval: 0.04
+    min_interval: 0.02
     twist_stamped: true
     base_frame: base_link
     depth_frame: odom

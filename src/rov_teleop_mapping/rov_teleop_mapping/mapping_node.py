@@ -108,7 +108,7 @@ PARAMS: tuple[Param, ...] = (
            'this is "no face"', low=0.001, high=0.5),
     _param('max_dt', 'longest filter step', 's', low=0.001, high=1.0),
     Param('rate', 25.0, 'steady command rate', 'Hz', low=1.0, high=200.0, read_only=True),
-    Param('min_interval', 0.04, 'shortest time between two commands; a head pose inside it '
+    Param('min_interval', 0.02, 'shortest time between two commands; a head pose inside it '
           'waits for the next command (a neutral command never waits)', 's', low=0.0,
           high=1.0),
     Param('twist_stamped', True, 'cmd_vel as TwistStamped (true) or Twist (false)',
