@@ -228,7 +228,6 @@ class ChainRun:
         self._client = None
         self._rearm = False
 
-    @property
     def player_env(self) -> dict[str, str]:
         """Return what the player needs beyond the run's environment.
 
@@ -243,6 +242,7 @@ class ChainRun:
             'fastdds_large_images.xml'
         return {'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile)} if profile.is_file() else {}
 
+    @property
     def env(self) -> dict[str, str]:
         """Environment every process of the run gets on top of the runner's own."""
         env = {'ROS_DOMAIN_ID': str(self.domain_id)}
