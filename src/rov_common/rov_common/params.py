@@ -30,6 +30,7 @@ from rclpy.exceptions import (
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+import rclpy.utilities
 
 Value = bool | int | float | str | list
 # A rule returns what is wrong with a value (a short phrase), or None where it is fine.
@@ -263,6 +264,18 @@ def params_file_problem(argv: Sequence[str]) -> str | None:
             if content is not None and not isinstance(content, dict):
                 return f'parameter file {path} must hold a mapping of node names'
     return None
+
+
+def user_args(argv: Sequence[str], prog: str) -> list[str]:
+    """Return the arguments outside --ros-args; a bad ROS argument exits with one line."""
+    problem = params_file_problem(argv)
+    if problem:
+        sys.exit(f'{prog}: {problem}')
+    try:
+        return rclpy.utilities.remove_ros_args(list(argv))[1:]
+    except Exception as err:  # noqa: BLE001 - rcl's argument parser errors
+        text = str(err).strip().splitlines()[0] if str(err).strip() else repr(err)
+        sys.exit(f'{prog}: invalid ROS arguments: {text.split(", at /")[0]}')
 
 
 def _program() -> str:

@@ -9,12 +9,11 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
-from rov_common.params import NodeParameters, Param, params_file_problem, run_node
+from rov_common.params import NodeParameters, Param, run_node, user_args
 from rov_common.qos import COMMANDS, EVENTS, LATCHED, SENSOR
 from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_msgs.msg import Float64
@@ -705,16 +704,6 @@ def _spin(node: Node) -> None:
         executor.shutdown()
 
 
-def user_args(argv: list[str], prog: str) -> list[str]:
-    """Return the arguments outside --ros-args; a bad ROS argument exits with one line."""
-    problem = params_file_problem(argv)
-    if problem:
-        sys.exit(f'{prog}: {problem}')
-    try:
-        return rclpy.utilities.remove_ros_args(argv)[1:]
-    except Exception as err:  # noqa: BLE001 - rcl's argument parser errors
-        text = str(err).strip().splitlines()[0] if str(err).strip() else repr(err)
-        sys.exit(f'{prog}: invalid ROS arguments: {text.split(", at /")[0]}')
 
 
 def main(args: list[str] | None = None) -> None:

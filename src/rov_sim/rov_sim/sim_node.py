@@ -13,15 +13,14 @@ from typing import Any
 
 from geometry_msgs.msg import Pose, PoseArray
 from nav_msgs.msg import Odometry
-import rclpy
 from rclpy.node import Node
 from rov_common.angles import quaternion_from_euler
 from rov_common.params import (
     NodeParameters,
     Param,
     ParameterError,
-    params_file_problem,
     run_node,
+    user_args,
 )
 from rov_common.qos import LATCHED, SENSOR
 from sensor_msgs.msg import JointState
@@ -150,16 +149,6 @@ class SimNode(Node):
         super().destroy_node()
 
 
-def user_args(argv: list[str], prog: str) -> list[str]:
-    """Return the arguments outside --ros-args; a bad ROS argument exits with one line."""
-    problem = params_file_problem(argv)
-    if problem:
-        sys.exit(f'{prog}: {problem}')
-    try:
-        return rclpy.utilities.remove_ros_args(argv)[1:]
-    except Exception as err:  # noqa: BLE001 - rcl's argument parser errors
-        text = str(err).strip().splitlines()[0] if str(err).strip() else repr(err)
-        sys.exit(f'{prog}: invalid ROS arguments: {text.split(", at /")[0]}')
 
 
 def main(args: list[str] | None = None) -> None:
