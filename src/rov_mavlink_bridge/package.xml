@@ -20,6 +20,10 @@
   <exec_depend>python3-serial</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <test_depend>ament_index_python</test_depend>
+  <!-- the end-to-end tests drive the simulator (a test dependency only: no cycle) -->
+  <test_depend>rov_sim</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
