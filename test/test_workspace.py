@@ -154,6 +154,7 @@ ROSDEP_KEYS = {
     'catkin_pkg': 'python3-catkin-pkg', 'pytest': 'python3-pytest',
     'hypothesis': 'python3-hypothesis', 'aiohttp': 'python3-aiohttp',
     'selenium': 'python3-selenium', 'zstandard': 'python3-zstandard',
+    'google': 'python3-protobuf',
 }
 
 

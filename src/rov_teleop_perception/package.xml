@@ -15,6 +15,8 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
+  <!-- hand_tracker reads MediaPipe's graph configs (protobuf text format) -->
+  <exec_depend>python3-protobuf</exec_depend>
   <!-- mediapipe 0.10.14 and rosbags come from PyPI (requirements-ros.txt): no rosdep
        keys, declared as pip_depend below -->
   <!-- gesture node, model and tools -->
