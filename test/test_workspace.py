@@ -210,3 +210,25 @@ def test_package_xml_declares_every_import(package):
                 continue
             missing.append(f'{scope}: import {name}')
     assert not missing, f'{package}/package.xml does not declare: {missing}'
+
+
+@pytest.mark.unit
+def test_no_absolute_path_of_a_machine_in_the_repository():
+    """Paths are relative to the repository; the shared data is ../shared/data."""
+    tracked = subprocess.run(['git', 'ls-files'], cwd=REPO, capture_output=True, text=True,
+                             check=True).stdout.split()
+    pattern = re.compile(r'(?<![\w.])/(work|root|home|tmp/pytest)/[\w.-]')
+    found = []
+    for name in tracked:
+        path = REPO / name
+        if '/test/' in f'/{name}' or path.suffix not in (
+                '.py', '.md', '.yaml', '.yml', '.xml', '.json', '.sh', '.txt', '.cfg', '.toml',
+                '.html', '.js', '.css', ''):
+            continue  # tests may name such paths to assert their absence
+        try:
+            text = path.read_text()
+        except (UnicodeDecodeError, IsADirectoryError, FileNotFoundError):
+            continue
+        found += [f'{name}:{n}' for n, line in enumerate(text.splitlines(), 1)
+                  if pattern.search(line)]
+    assert not found, f'absolute machine paths: {found}'
