@@ -18,8 +18,7 @@ value that changes 10 times a second. One headless Chromium (Debian's) shows the
   one core (from /proc/<pid>/stat).
 
 --chain: the bundled operator session through the real chain (rov_teleop_bringup.chain:
-sim, bridge,
-mapping, gesture node as processes) with the console and one reading browser, once
+sim, bridge, mapping, gesture node as processes) with the console and one reading browser, once
 alone and once with a client that opens the WebSocket and never reads; it prints the
 bridge's command latency (camera stamp to MAVLink on the socket) of both runs.
 """
