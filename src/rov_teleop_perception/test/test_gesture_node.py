@@ -246,6 +246,8 @@ def test_bad_startup_parameters_are_refused(rclpy_init, tmp_path):
         GestureNode(parameter_overrides=[Parameter('open_threshold', value=1.5)])
     with pytest.raises(ParameterError, match='veto_threshold'):
         GestureNode(parameter_overrides=[Parameter('veto_threshold', value=0.2)])
+    with pytest.raises(ParameterError, match="open_threshold='high': must be of type float"):
+        GestureNode(parameter_overrides=[Parameter('open_threshold', value='high')])
 
 
 @pytest.mark.e2e

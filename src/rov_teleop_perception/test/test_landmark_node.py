@@ -180,6 +180,7 @@ def test_unreadable_source_is_reported_not_fatal(harness, tmp_path):
     ('max_num_hands', 9, 'must be in [1, 4]'),
     ('pad_fraction', 2.0, 'must be in [0, 1]'),
     ('hand_search_interval', 0, 'must be in [1, 300] frames'),
+    ('max_num_hands', 'two', 'must be of type int'),
 ])
 def test_bad_start_up_parameter_is_one_line_naming_it(rclpy_init, name, value, rule):
     from rov_common.params import ParameterError
