@@ -27,6 +27,7 @@ from typing import Any
 
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
+from rov_common.angles import yaw_from_quaternion
 
 Signals = dict[str, float]
 
@@ -46,7 +47,7 @@ def _pose(msg: Any) -> Signals:
 
 
 def _yaw(q: Any) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return yaw_from_quaternion(q.x, q.y, q.z, q.w)
 
 
 # topic suffix -> (mode, extractor). Topics are matched by their last path elements, so a

@@ -29,6 +29,7 @@ import sys
 
 import numpy as np
 from rov_bag_tools.bagio import BagError, BagReader, BagWriter, jazzy_typestore, SENSOR_QOS
+from rov_common.angles import quaternion_from_euler
 
 # 2026-01-01T12:00:00Z: a fixed epoch keeps the bag byte for byte reproducible.
 EPOCH_NS = 1_767_268_800 * 10**9
@@ -119,12 +120,8 @@ def hand_model(openness: float) -> np.ndarray:
 
 
 def quaternion(yaw: float, pitch: float, roll: float = 0.0) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of Rz(yaw) Ry(pitch) Rx(roll)."""
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+    """(x, y, z, w) of Rz(yaw) Ry(pitch) Rx(roll), in the session's argument order."""
+    return quaternion_from_euler(roll, pitch, yaw)
 
 
 @dataclass
