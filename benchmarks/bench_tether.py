@@ -17,7 +17,9 @@ the vehicle and when:
 The outage profile here has its 10 s outage at 14 s of the drive (the preset's is at
 30 s). The thin profile uses config/bridge_thin.yaml with the stream rates of
 docs/tether.md, reached over a clean tether first (see test_impairment_e2e.py).
-With --dds: reliable against best-effort QoS across the lossy tether (dds_rig).
+With --dds: best effort, reliable keep-last 5 and reliable keep-last 40 side by side
+across the lossy tether (dds_rig), once with Fast DDS's defaults (3 s writer heartbeat)
+and once with config/fastdds_tether.xml (100 ms).
 Prints a table and writes out/bench_tether/results.json.
 """
 import argparse
@@ -33,7 +35,7 @@ from rov_tether.analysis import (
     mavlink_packets,
     percentiles,
 )
-from rov_tether.dds_rig import dds_run
+from rov_tether.dds_rig import dds_run, tether_fastdds_profile
 from rov_tether.rig import ros_env, TetherRig
 
 from rov_tether import netns
@@ -42,6 +44,7 @@ VEHICLE = {'fs_pilot_input': 1, 'fs_gcs_enable': 3}
 BRIDGE = {'pilot_timeout': 0.5}  # FS_PILOT_TIMEOUT, set by the bridge on connect
 DRIVE = (10.0, 32.0)  # plan seconds of the command ramp
 OUTAGE_AT = 14.0
+DDS_STREAMS = ('best_effort:5', 'reliable:5', 'reliable:40')
 
 
 def ramp() -> list[dict]:
@@ -155,13 +158,14 @@ def main() -> None:
         results['profiles'].append(result)
         print(json.dumps({k: v for k, v in result.items() if k != 'relay'}), flush=True)
     if args.dds:
-        for qos in ('best_effort', 'reliable'):
-            r = dds_run(args.out / f'dds_{qos}', 'lossy', qos, domain,
-                        seconds=args.dds_seconds, warmup=8)
+        for label, xml in (('fastdds_defaults', None), ('fastdds_tether', 'tether')):
+            r = dds_run(args.out / f'dds_{label}', 'lossy', DDS_STREAMS, domain,
+                        seconds=args.dds_seconds, warmup=8, settle=4.0,
+                        fastdds_profile=xml and tether_fastdds_profile())
             r['load'] = [round(v, 2) for v in os.getloadavg()]
-            results['dds'][qos] = r
-            print(qos, json.dumps({'rov': r['rov'], 'topside': r['topside'],
-                                   'load': r['load']}), flush=True)
+            results['dds'][label] = r
+            print(label, json.dumps({'rov': r['rov'], 'topside': r['topside'],
+                                     'load': r['load']}), flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / 'results.json').write_text(json.dumps(results, indent=1))
     print('\n| profile | latency p50 / p99 (ms) | MANUAL_CONTROL Hz | command B/s | '
@@ -175,6 +179,19 @@ def main() -> None:
         print(f"| {r['profile']} | {r['latency_ms_p50']} / {r['latency_ms_p99']} | "
               f"{r['manual_control_hz']} | {r['command_bytes_per_s']} | {neutral} | {back} | "
               f"{r['load'][0]} |")
+    if results['dds']:
+        print('\n| Fast DDS | stream | telemetry delivered (settled) | latency p50 / p99 / max '
+              '(ms) | command freshness p50 / p99 (ms) | load |')
+        print('| --- | --- | --- | --- | --- | --- |')
+    for label, r in results['dds'].items():
+        if not (r['rov'] and r['topside']):
+            print(f'| {label} | the probes wrote no summary | | | | |')
+            continue
+        for name, t in r['topside']['streams'].items():
+            c = r['rov']['streams'][name]
+            print(f"| {label} | {name} | {t['delivered']} ({t.get('settled_delivered')}) | "
+                  f"{t['latency_ms_p50']} / {t['latency_ms_p99']} / {t['latency_ms_max']} | "
+                  f"{c['freshness_ms_p50']} / {c['freshness_ms_p99']} | {r['load'][0]} |")
 
 
 if __name__ == '__main__':

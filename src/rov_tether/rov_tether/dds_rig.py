@@ -11,6 +11,7 @@ otherwise take the shortcut around the tether.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 import json
 from pathlib import Path
 import sys
@@ -27,24 +28,42 @@ def dds_env(domain_id: int | str) -> dict[str, str]:
             'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}
 
 
-def dds_run(workdir: Path, profile: str, qos: str, domain_id: int | str,
-            seconds: float = 20.0, warmup: float = 6.0, tag: str | None = None
+def tether_fastdds_profile() -> str:
+    """Return the installed config/fastdds_tether.xml (100 ms writer heartbeat)."""
+    from ament_index_python.packages import get_package_share_directory
+    return f'{get_package_share_directory("rov_tether")}/config/fastdds_tether.xml'
+
+
+def dds_run(workdir: Path, profile: str, streams: Sequence[str], domain_id: int | str,
+            seconds: float = 20.0, warmup: float = 6.0, tag: str | None = None,
+            settle: float = 1.5, trace: bool = False, fastdds_profile: str | None = None
             ) -> dict[str, Any]:
-    """Measure one QoS across one tether profile; returns both probes' summaries + relay."""
+    """Measure QoS streams ('reliable:30', ...) side by side across one tether profile.
+
+    Returns {'rov': summary, 'topside': summary, 'relay': counters per direction} (a
+    summary None where a probe wrote none); see dds_probe for the figures. trace=True
+    keeps the relay's packet trace (payloads too) in workdir/relay_trace.jsonl.
+    fastdds_profile: a Fast DDS XML file for both probes (FASTRTPS_DEFAULT_PROFILES_FILE),
+    e.g. tether_fastdds_profile(); None leaves Fast DDS at its defaults.
+    """
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     env = dds_env(domain_id)
+    if fastdds_profile:
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(fastdds_profile)
     hosts = netns.TwoHosts(tag, middle=True).create()
     processes: list[Process] = []
     relay = None
     try:
         relay = start_relay(profile, f'{netns.PORTS[0]}:0', f'{netns.PORTS[1]}:0', workdir,
                             mode='ether', names=('commands', 'telemetry'),
-                            netns=hosts.middle, duration=warmup + seconds + 60, env=env)
+                            netns=hosts.middle, duration=warmup + seconds + 60, env=env,
+                            trace=trace, trace_payload=trace)
+        stream_args = [a for s in streams for a in ('--stream', s)]
         for role, ns in (('rov', hosts.rov), ('topside', hosts.topside)):
             processes.append(Process(role, hosts.exec_argv(ns, [
-                sys.executable, '-m', 'rov_tether.dds_probe', '--role', role, '--qos', qos,
-                '--seconds', str(seconds), '--warmup', str(warmup),
+                sys.executable, '-m', 'rov_tether.dds_probe', '--role', role, *stream_args,
+                '--seconds', str(seconds), '--warmup', str(warmup), '--settle', str(settle),
                 '--out', str(workdir / f'{role}.json')]), workdir / f'{role}.log', env))
         for process in processes:
             if process.wait(warmup + seconds + 45) is None:

@@ -1,13 +1,14 @@
 """ROS discovery and data across the tether (issue 12, item 5).
 
 rov and topside in their own namespaces, every frame between them through the relay
-(--mode ether) in a third.
+(--mode ether) in a third. Several QoS settings cross the same tether at once (the same
+loss, the same load), one pair of topics each.
 """
 import json
 import os
 
 import pytest
-from rov_tether.dds_rig import dds_run
+from rov_tether.dds_rig import dds_run, tether_fastdds_profile
 
 from rov_tether import netns
 
@@ -26,10 +27,11 @@ def domain():
 
 
 def test_discovery_and_data_cross_a_clean_tether(can_netns, tmp_path):
-    result = dds_run(tmp_path, 'clean', 'reliable', domain(), seconds=6, warmup=6)
+    result = dds_run(tmp_path, 'clean', ['reliable:5'], domain(), seconds=6, warmup=6)
     print(json.dumps(result, indent=1))
-    rov, topside = result['rov'], result['topside']
-    assert rov and topside, result
+    assert result['rov'] and result['topside'], result
+    rov = result['rov']['streams']['reliable_5']
+    topside = result['topside']['streams']['reliable_5']
     assert topside['delivered'] >= 0.95 and topside['received'] > 30  # telemetry
     assert rov['delivered'] >= 0.95 and rov['received'] > 80  # commands
     # Everything went through the relay: it forwarded the probes' frames both ways.
@@ -37,17 +39,29 @@ def test_discovery_and_data_cross_a_clean_tether(can_netns, tmp_path):
     assert result['relay']['telemetry']['forwarded'] > 100
 
 
-def test_best_effort_under_loss_is_fresh_and_reliable_still_arrives(can_netns, tmp_path):
-    results = {q: dds_run(tmp_path / q, 'lossy', q, domain(), seconds=12, warmup=8)
-               for q in ('best_effort', 'reliable')}
-    print(json.dumps(results, indent=1))
-    be, rel = results['best_effort'], results['reliable']
-    for r in (be, rel):
-        assert r['rov'] and r['topside'], r
-        assert r['topside']['latency_ms_p50'] >= 150  # the 200 +- 50 ms one way
-    # Best effort loses about 5 % (a sample is one frame), and what arrives is at most
-    # one delay old.
-    assert 0.85 <= be['topside']['delivered'] < 1.0
-    assert be['topside']['latency_ms_p99'] < 400
-    # Reliable repairs the losses, at the cost of the repair's round trips.
-    assert rel['topside']['delivered'] >= 0.97
+def test_best_effort_under_loss_is_fresh_and_deep_reliable_repairs_everything(
+        can_netns, tmp_path):
+    # The shipped tether profile (100 ms writer heartbeat) makes a repair one round trip,
+    # about 0.5-1 s here; 40 samples of history (4 s at 10 Hz) outlast several of them.
+    # Samples newer than `settle` may still be under repair when the window closes.
+    result = dds_run(tmp_path, 'lossy', ['best_effort:5', 'reliable:5', 'reliable:40'],
+                     domain(), seconds=20, warmup=8, settle=2.5,
+                     fastdds_profile=tether_fastdds_profile())
+    print(json.dumps(result, indent=1))
+    assert result['rov'] and result['topside'], result
+    streams = result['topside']['streams']
+    for name, s in streams.items():
+        assert s['received'] > 100, (name, s)
+        assert s['latency_ms_p50'] >= 150, (name, s)  # the 200 +- 50 ms one way
+        assert result['rov']['streams'][name]['received'] > 100, name  # commands arrive
+    be, deep = streams['best_effort_5'], streams['reliable_40']
+    # Best effort loses about 5 % (a sample is one frame; no loss at all in 200 samples
+    # has a chance of 0.95 ** 200 = 4e-5), and what arrives is one delay old (at most
+    # 250 ms, plus the loaded relay's scheduling), never a repair's three (600 ms and up).
+    assert 0.85 <= be['delivered'] < 1.0, be
+    assert be['latency_ms_p99'] < 500, be
+    # Reliable with a history that outlasts the repair delivers every settled sample
+    # (expected: all of them; one miss in ~170 would still pass).
+    assert deep['settled_delivered'] >= 0.99, deep
+    # reliable:5 is not asserted: its 0.5 s of history is shorter than a repair's round
+    # trip, so it repairs few losses (docs/tether.md).
