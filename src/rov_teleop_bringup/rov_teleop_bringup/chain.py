@@ -202,9 +202,13 @@ class ChainConfig:
     # Start the bridge again when it dies mid-run (separate processes only).
     respawn_bridge: bool = True
     # A tether profile (preset name or YAML file, docs/tether.md): the simulator's MAVLink
-    # then goes through tether_relay on loopback (UDP, as BlueOS sends it to the topside),
-    # and the profile's outages count from the start of the session.
+    # then goes through tether_relay (UDP, as BlueOS sends it to the topside), the vehicle
+    # in a namespace of its own and the rest of the run in another where namespaces can be
+    # made (rov_tether.main_job), else on loopback; the profile's outages count from the
+    # start of the session.
     tether: str | None = None
+    # A reason to keep the tether on loopback even where namespaces can be made.
+    tether_loopback: str | None = None
 
 
 class ChainError(RuntimeError):
@@ -246,6 +250,8 @@ class ChainRun:
     def env(self) -> dict[str, str]:
         """Environment every process of the run gets on top of the runner's own."""
         env = {'ROS_DOMAIN_ID': str(self.domain_id)}
+        if getattr(self, 'tether', None) is not None:
+            env.update(self.tether.process_env())
         # MediaPipe, TensorFlow Lite and absl log to stderr from C++; only real errors
         # are worth a line in the node logs (warnings there carry nothing for a run).
         env.update({key: os.environ.get(key, value) for key, value in (
@@ -274,6 +280,7 @@ class ChainRun:
         if self.config.video:
             check_video_source(self.config.video)
         self.relay = None  # rov_tether.launch.RelayHandle with a tether
+        self.tether = None  # rov_tether.main_job.MainJobTether
         self.tether_counters: dict[str, object] | None = None
 
     @functools.cached_property
@@ -295,8 +302,8 @@ class ChainRun:
     def node_params(self, port: int) -> dict[str, dict[str, object]]:
         """Parameters per node name, as one ROS parameter file serves them all."""
         connection = self.config.connection or f'tcp:127.0.0.1:{port}'
-        if self.relay is not None:
-            connection = f'udpin:127.0.0.1:{self.gcs_port}'
+        if self.tether is not None:
+            connection = self.tether.bridge_connection
         params: dict[str, dict[str, object]] = {
             BRIDGE: {'connection': connection},
             'mapping_node': {},
@@ -304,8 +311,8 @@ class ChainRun:
         }
         if self.config.connection is None:
             params[SIM] = {'tcp_port': port, 'udp_port': 0}
-            if self.relay is not None:
-                params[SIM]['udp_out'] = self.relay.listen_text
+            if self.tether is not None:
+                params[SIM]['udp_out'] = self.tether.sim_udp_out
         if self.config.video:
             # A clip shorter than the session keeps the operator in view by looping.
             params['landmark_node'] = {'source': self.config.video,
@@ -350,8 +357,11 @@ class ChainRun:
         for node in EXECUTABLES:  # vehicle side first, so there is a vehicle to talk to
             if node in params:
                 package, exe, _ = EXECUTABLES[node]
-                self.processes.append(Process(node, [executable(package, exe), *ros],
-                                              self.log_dir / f'{node}.log', self.env))
+                argv = [executable(package, exe), *ros]
+                if node == SIM and self.tether is not None:
+                    argv = self.tether.vehicle_argv(argv)  # the vehicle's own host
+                self.processes.append(Process(node, argv, self.log_dir / f'{node}.log',
+                                              self.env))
 
     def check_alive(self) -> None:
         for proc in self.processes:
@@ -438,6 +448,9 @@ class ChainRun:
         try:
             if cfg.tether and cfg.connection is None:
                 self.start_tether()
+                # From here the runner's thread, its ROS client and every process it
+                # starts are the topside (the vehicle is started into its own namespace).
+                self.tether.enter_topside()
             self.progress('starting nodes' + (' (composed)' if cfg.composed else ''))
             self.start_nodes()
             recorder = Process('bag_record', [
@@ -502,7 +515,7 @@ class ChainRun:
         return list(self.node_params(0))
 
     def start_tether(self) -> None:
-        from rov_tether.launch import start_relay
+        from rov_tether.main_job import DDS_ENV, MainJobTether
         from rov_tether.rig import bridge_params_for
         thin = bridge_params_for(self.config.tether)
         if thin:  # a modem-like link: the bridge's thin profile, with what fits in it
@@ -511,20 +524,34 @@ class ChainRun:
         # with its full streams, so the bridge sets them over a clean tether first and the
         # link becomes the modem when the session starts (docs/tether.md).
         self.tether_later = self.config.tether if thin else None
-        self.gcs_port = free_port('udp')
-        self.relay = start_relay('clean' if thin else self.config.tether, '127.0.0.1:0',
-                                 f'127.0.0.1:{self.gcs_port}', self.log_dir,
-                                 names=('telemetry', 'commands'), name='tether_relay',
-                                 duration=24 * 3600)
-        self.progress(f'tether {self.config.tether}: relay on {self.relay.listen_text}')
+        try:
+            self.tether = MainJobTether(self.config.tether, self.log_dir,
+                                        composed=self.config.composed,
+                                        loopback=self.config.tether_loopback,
+                                        first_profile='clean' if thin else None).start()
+        except (RuntimeError, OSError) as err:
+            raise ChainError(f'the tether could not be set up: {err}') from None
+        self.relay = self.tether.relay
+        if self.tether.mode == 'namespaces':
+            # The runner's own ROS client joins the graph across the veth too.
+            self._saved_env = {k: os.environ.get(k) for k in DDS_ENV}
+            os.environ.update(DDS_ENV)
+        for name in self.tether.swept:
+            self.progress(f'tether: removed {name}, left by a run that did not clean up')
+        self.progress(f'tether {self.config.tether} {self.tether.describe()}')
 
     def stop(self) -> None:
         # Recorder last, so it sees the neutral commands the nodes send as they stop.
         for proc in [p for p in self.processes if p.name != 'bag_record'] + [
                 p for p in self.processes if p.name == 'bag_record']:
             proc.stop()
-        if self.relay is not None and self.tether_counters is None:
-            self.tether_counters = self.relay.stop()
+        if self.tether is not None and self.tether_counters is None:
+            self.tether_counters = self.tether.stop()  # leaves and removes the namespaces
+            for key, value in getattr(self, '_saved_env', {}).items():
+                if value is None:
+                    os.environ.pop(key, None)
+                else:
+                    os.environ[key] = value
 
 
 def stderr_progress(text: str) -> None:

@@ -14,6 +14,7 @@ with one line and exit code 1.
 import argparse
 import json
 from pathlib import Path
+import signal
 import sys
 import time
 
@@ -84,6 +85,12 @@ def main(args: list[str] | None = None) -> None:
                          connection=opts.connection, rate=opts.rate, arm=not opts.no_arm,
                          video=video, quiet=False, tether=opts.tether,
                          play_topics=['/joy'] if video else None)
+    if opts.tether:
+        if opts.console:
+            config.tether_loopback = ("the console serves on this host's loopback, outside "
+                                      'a topside namespace')
+        # A stop by SIGTERM runs the same clean-up as Ctrl-C: the tether's namespaces go.
+        signal.signal(signal.SIGTERM, _stop_on_sigterm)
     console = None
     if opts.console:
         console, url = start_console(opts.console_port, opts.out / 'logs')
@@ -113,9 +120,17 @@ def main(args: list[str] | None = None) -> None:
     print(f'\nplots: {png}\nrun bag: {bag}\nlogs: {opts.out / "logs"}')
 
 
+def _stop_on_sigterm(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def tether_text(stats: dict) -> str:
-    """Say what the relay did to each direction, for the summary."""
-    lines = [f"tether {stats['profile']['name']} (loopback relay):"]
+    """Say where the run went and what the relay did to each direction, for the summary."""
+    if stats.get('mode') == 'namespaces':
+        where = 'across namespaces ' + ' / '.join(stats.get('namespaces', []))
+    else:
+        where = f"on loopback: {stats.get('loopback_reason') or 'not asked for'}"
+    lines = [f"tether {stats['profile']['name']} {where}:"]
     for name, d in stats['directions'].items():
         lines.append(
             f"  {name}: {d['received']} packets, {d['forwarded']} forwarded, dropped "
