@@ -100,6 +100,8 @@ def main(args: list[str] | None = None) -> None:
         bag = run.run()
     except ChainError as err:
         sys.exit(f'teleop_demo: {err}')
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM with a tether: the run cleaned up
+        sys.exit('teleop_demo: interrupted; the run was stopped')
     finally:
         if console is not None:
             console.stop()
