@@ -2,10 +2,11 @@
 
 Where namespaces can be made, the vehicle runs in `rov-<tag>` behind the relay and the rest
 of the chain in `topside-<tag>`; the namespaces are gone afterwards, also after SIGTERM or
-a killed runner; elsewhere the relay stays on loopback and the run says why. The whole run
-across namespaces (mode, relay both ways, the grasp) rides on test_whole_chain.py's
-two_main_jobs fixture: test_main_job_across_namespaces_through_a_lossy_tether.
+a killed runner; elsewhere the relay stays on loopback and the run says why; and the whole
+run across namespaces through a lossy tether: the summary says which mode ran and what the
+relay did both ways, and the grasp in the bundled session still succeeds.
 """
+import json
 from pathlib import Path
 import re
 import signal
@@ -102,3 +103,37 @@ def test_the_namespaces_go_after_sigterm_and_after_a_killed_runner(can_netns, tm
     assert not (set(left.groups()) | set(own.groups())) & namespaces()
     assert 'teleop_demo: interrupted' in err
     sweep_stale()  # the killed run's orphans, had the second run not swept them
+
+
+@pytest.mark.chain
+@pytest.mark.timeout(400)
+def test_the_main_job_runs_across_namespaces_through_a_lossy_tether(can_netns, tmp_path):
+    # ./run.sh --tether lossy: the vehicle in rov-<tag> behind the relay, the rest of the
+    # chain in topside-<tag>. A run of its own (about 95 s): beside test_whole_chain.py's
+    # two golden jobs it made them fail on timing under load.
+    out = tmp_path / 'lossy'
+    proc = start_demo(out, '--session', str(SESSION), '--tether', 'lossy')
+    try:
+        code = proc.wait(360)
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            proc.wait(30)
+    stdout, stderr = (out / 'stdout').read_text(), (out / 'stderr').read_text()
+    assert code == 0, stdout[-3000:] + stderr[-3000:]
+    names = NAMES.search(stderr)
+    assert names, stderr[-3000:]
+    assert f'tether lossy across namespaces {names[1]} / {names[2]}:' in stdout
+    summary = json.loads((out / 'summary.json').read_text())
+    tether = summary['tether']
+    assert tether['mode'] == 'namespaces', tether
+    for direction in ('commands', 'telemetry'):
+        d = tether['directions'][direction]
+        assert d['forwarded'] > 500, (direction, d)  # both ways through the relay
+        assert d['dropped_loss'] > 0, (direction, d)  # and impaired there
+        assert d['delay_ms_p50'] >= 150, (direction, d)  # lossy: 200 +- 50 ms
+    # The vehicle followed the session from the other host (ground truth from rov-<tag>
+    # over DDS across the veth).
+    assert summary['grasped'] == ['sample'], stdout
+    assert summary['delivered'] == ['sample'], stdout
+    assert not set(names.groups()) & namespaces(), 'the namespaces were not removed'

@@ -25,14 +25,11 @@ from rov_teleop_bringup.chain import ChainConfig, ChainRun
 from rov_teleop_bringup.golden import compare, load_series, report
 from rov_teleop_bringup.session_report import summarise, World
 
-from rov_tether import netns
-
 REPO = Path(__file__).resolve().parents[3]
 SESSION = REPO / 'bags' / 'operator_session'
 DEMO = executable('rov_teleop_bringup', 'teleop_demo')
 GOLDEN = REPO / 'bags' / 'operator_session_golden'
 RUN_TIMEOUT = 400.0
-TETHER_JOB: list = []  # the two_main_jobs fixture's main job over a tether, where it ran
 CHAIN_NODES = ('sim_node', 'mavlink_bridge', 'mapping_node', 'gesture_node')
 # A whole-chain run takes 80-200 s here, and the shared fixture runs two at once.
 pytestmark = pytest.mark.timeout(600)
@@ -144,13 +141,6 @@ def two_main_jobs(tmp_path_factory):
     base = tmp_path_factory.mktemp('two_main_jobs')
     jobs = {'separate': MainJob(base / 'separate', '--session', str(SESSION)),
             'composed': MainJob(base / 'composed', '--composed', '--session', str(SESSION))}
-    # Beside them (so that it costs the suite seconds, not a run of its own), the main job
-    # over a lossy tether across network namespaces where they can be made. Its graph is
-    # inside its topside namespace, out of the probes' sight.
-    tether = None
-    if netns.unavailable() is None:
-        tether = MainJob(base / 'tether', '--session', str(SESSION), '--tether', 'lossy')
-        TETHER_JOB[:] = [tether]
     probes = {}
     try:
         for name, job in jobs.items():
@@ -158,10 +148,8 @@ def two_main_jobs(tmp_path_factory):
             if job.wait_for(lambda job=job: '[chain] playing' in job.stderr, 120):
                 probes[name] = probe_graph(job.domain())
         codes = {name: job.finish() for name, job in jobs.items()}
-        if tether is not None:
-            codes['tether'] = tether.finish()
     finally:
-        for job in [*jobs.values(), *([tether] if tether else [])]:
+        for job in jobs.values():
             if job.proc.poll() is None:
                 job.proc.send_signal(signal.SIGINT)
                 job.proc.wait(30)
@@ -205,36 +193,6 @@ def test_main_job_composed_in_one_process_matches_golden(two_main_jobs):
     summary = json.loads((job.out / 'summary.json').read_text())
     assert summary['delivered'] == ['sample'] and summary['bridge_respawns'] == 0
     check_against_golden(job.out / 'run_bag', session_world())
-
-
-def test_main_job_across_namespaces_through_a_lossy_tether(two_main_jobs):
-    # ./run.sh --tether lossy: the vehicle in rov-<tag> behind the relay, the rest of the
-    # chain in topside-<tag>; the summary says so and what the relay did; the grasp in the
-    # bundled session still succeeds; the namespaces are gone afterwards.
-    _, codes, _ = two_main_jobs
-    if not TETHER_JOB:
-        pytest.skip(f'the main job across namespaces needs them: {netns.unavailable()}')
-    job = TETHER_JOB[0]
-    assert codes.get('tether') == 0, job.failure()
-    names = re.search(r'vehicle in (rov-m\d+x[0-9a-f]+), topside in (topside-m\d+x[0-9a-f]+)',
-                      job.stderr)
-    assert names, job.failure()
-    assert f'tether lossy across namespaces {names[1]} / {names[2]}:' in job.stdout
-    summary = json.loads((job.out / 'summary.json').read_text())
-    tether = summary['tether']
-    assert tether['mode'] == 'namespaces', tether
-    for direction in ('commands', 'telemetry'):
-        d = tether['directions'][direction]
-        assert d['forwarded'] > 500, (direction, d)  # both ways through the relay
-        assert d['dropped_loss'] > 0, (direction, d)  # and impaired there
-        assert d['delay_ms_p50'] >= 150, (direction, d)  # lossy: 200 +- 50 ms
-    # The vehicle followed the session from the other host (ground truth from rov-<tag>
-    # over DDS across the veth).
-    assert summary['grasped'] == ['sample'], job.stdout
-    assert summary['delivered'] == ['sample'], job.stdout
-    listed = subprocess.run(['ip', 'netns', 'list'], capture_output=True, text=True,
-                            timeout=10).stdout
-    assert names[1] not in listed and names[2] not in listed, listed
 
 
 def test_golden_bag_is_committed_and_aligned():
