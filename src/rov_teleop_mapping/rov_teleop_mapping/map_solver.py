@@ -135,7 +135,9 @@ def rollout(gain: torch.Tensor, a: torch.Tensor, starts: torch.Tensor, durations
     Piecewise-constant u per step; the heading is exact and x, y use the mid-step
     heading, which is second-order accurate.
     """
-    u = torch.clamp(torch.einsum('cij,ckNj->ckNi', gain, a), -1.0, 1.0)
+    # Matmul, not einsum: einsum plans its contraction on every call, which cost about a
+    # quarter of each solver iteration on these small tensors.
+    u = torch.clamp(a @ gain.transpose(-1, -2)[:, None], -1.0, 1.0)
     u = u * torch.tensor([scales.yaw_rate, scales.forward, scales.vertical], dtype=a.dtype)
     steps = a.shape[2]
     dt = (durations / steps)[None, :, None]
@@ -163,7 +165,7 @@ def cost_terms(gain: torch.Tensor, a: torch.Tensor, tasks_t: dict[str, torch.Ten
     err_z = (final[..., 3] - goal[..., 3]) ** 2
     dt = (tasks_t['duration'] / a.shape[2])[None, :, None]
     m = torch.as_tensor(weights.m, dtype=a.dtype)
-    effort = (torch.einsum('ckni,ij,cknj->ckn', a, m, a) * dt).sum(-1)
+    effort = (((a @ m) * a).sum(-1) * dt).sum(-1)
     speed = torch.sqrt((u ** 2).sum(-1) + 1e-9)
     path = (speed * dt).sum(-1)
     dist = dist_to_orthogonal(gain[:, :2, :2]) + torch.abs(torch.abs(gain[:, 2, 2]) - 1.0)
