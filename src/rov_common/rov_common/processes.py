@@ -9,9 +9,23 @@ from __future__ import annotations
 from collections.abc import Sequence
 import os
 from pathlib import Path
+import re
 import signal
 import socket
 import subprocess
+
+# Fast DDS's own log lines ("<date> [RTPS_TRANSPORT_SHM Error] Failed init_port ..."),
+# in colour or not. Its shared-memory ports are host-wide, across ROS domains, so two
+# participants starting at the same moment anywhere on the host can make one of them log
+# this and go on (it takes the next port): noise of the machine, not of the program.
+_MIDDLEWARE_LOG = re.compile(r'^(?:\x1b\[[0-9;]*m|\s)*\d{4}-\d\d-\d\d [0-9:.]+ '
+                             r'(?:\x1b\[[0-9;]*m)*\[(?:\x1b\[[0-9;]*m)*RTPS_[A-Z_]+')
+
+
+def program_lines(output: str) -> list[str]:
+    """Return the non-blank lines of a process's output, less the middleware's own log."""
+    return [line for line in output.splitlines()
+            if line.strip() and not _MIDDLEWARE_LOG.match(line)]
 
 
 def executable(package: str, name: str) -> str:

@@ -7,6 +7,7 @@ import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rov_common.params import matrix_rule, NodeParameters, Param, ParameterError
+from rov_common.processes import program_lines
 
 pytestmark = [pytest.mark.node, pytest.mark.timeout(30)]
 
@@ -88,6 +89,16 @@ def test_run_node_exits_non_zero_with_one_line(tmp_path):
         done = subprocess.run([sys.executable, str(script), '--ros-args', *ros_args],
                               capture_output=True, text=True, timeout=30)
         assert done.returncode != 0
-        lines = [line for line in done.stderr.splitlines() if line.strip()]
+        lines = program_lines(done.stderr)
         assert len(lines) == 1, done.stderr
         assert words in lines[0]
+
+
+@pytest.mark.unit
+def test_program_lines_leave_out_only_the_middleware_log():
+    shm = ('\x1b[37;1m2026-12-16 04:10:51.070 \x1b[31;1m[\x1b[37;1mRTPS_TRANSPORT_SHM\x1b[31;1m'
+           ' Error] \x1b[37mFailed init_port fastrtps_port7000: open_and_lock_file failed\x1b[m')
+    ours = 'mapping_node: invalid parameter head_timeout=-5.0: must be in [0.01, 10] s'
+    plain = '2026-12-16 04:10:51.070 [RTPS_TRANSPORT_SHM Error] Failed init_port'
+    quoted = 'bridge_node: [RTPS_TRANSPORT_SHM Error] is not ours to hide'
+    assert program_lines(f'{shm}\n{ours}\n\n{plain}\n{quoted}\n') == [ours, quoted]

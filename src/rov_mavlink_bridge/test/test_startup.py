@@ -2,7 +2,7 @@
 import subprocess
 
 import pytest
-from rov_common.processes import executable
+from rov_common.processes import executable, program_lines
 
 pytestmark = pytest.mark.e2e
 
@@ -23,7 +23,7 @@ CASES = [
 def test_bad_start_is_one_line_and_a_non_zero_exit(ros_args, expected):
     run = subprocess.run([executable('rov_mavlink_bridge', 'bridge_node'), '--ros-args',
                           *ros_args], capture_output=True, text=True, timeout=60)
-    lines = run.stderr.strip().splitlines()
+    lines = program_lines(run.stderr)
     assert run.returncode != 0
     assert len(lines) == 1, run.stderr
     assert expected in lines[0]

@@ -9,7 +9,7 @@ import pytest
 import rclpy
 from rclpy.parameter import Parameter
 from rov_common.params import ParameterError
-from rov_common.processes import executable
+from rov_common.processes import executable, program_lines
 from rov_common.qos import LATCHED, SENSOR
 from rov_sim.gcs import Gcs, mavutil
 from sensor_msgs.msg import JointState
@@ -115,7 +115,7 @@ def test_bad_startup_parameters_refuse_the_start(rclpy_init, free_port):
 def test_bad_start_is_one_line_and_a_non_zero_exit(ros_args, expected):
     run = subprocess.run([executable('rov_sim', 'sim_node'), '--ros-args', *ros_args],
                          capture_output=True, text=True, timeout=60)
-    lines = run.stderr.strip().splitlines()
+    lines = program_lines(run.stderr)
     assert run.returncode != 0
     assert len(lines) == 1, run.stderr
     assert expected in lines[0]

@@ -4,6 +4,7 @@ import math
 import pytest
 from rclpy.parameter import Parameter
 from rov_common.params import ParameterError
+from rov_common.processes import program_lines
 from rov_teleop_mapping.mapping_node import MappingNode, PARAMS
 
 pytestmark = pytest.mark.timeout(60)
@@ -30,7 +31,7 @@ def test_invalid_start_value_exits_with_one_line(ros_process, params, ros_args, 
     output = proc.output()
     assert code is not None, f'still running on an invalid parameter:\n{output}'
     assert code != 0
-    lines = [line for line in output.splitlines() if line.strip()]
+    lines = program_lines(output)
     assert len(lines) == 1, output
     assert lines[0].startswith('mapping_node: ') and 'Traceback' not in output
     for word in words:

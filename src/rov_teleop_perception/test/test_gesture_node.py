@@ -12,6 +12,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rov_common.params import ParameterError
+from rov_common.processes import program_lines
 from rov_teleop_perception.datasets import integer_scales, read_keypoint_csv, row_to_pixels
 from rov_teleop_perception.gesture_model import GestureClassifier
 from rov_teleop_perception.gesture_node import GestureNode
@@ -267,7 +268,7 @@ def test_garbage_model_file_is_one_line_and_non_zero(ros_process, tmp_path):
                            params={'model_path': str(model)})
         assert proc.proc.wait(60) != 0
         out = proc.output()
-        lines = [line for line in out.splitlines() if line.strip()]
+        lines = program_lines(out)
         assert len(lines) == 1 and 'model_path' in lines[0] and name in lines[0], out
         assert 'Traceback' not in out
 
