@@ -2,10 +2,13 @@
 # about 150 B/s each way). Budget towards the vehicle: at most 120 B/s from the control
 # loop plus a 0.25 Hz GCS HEARTBEAT (21 B / 4 s), under the 125 B/s the link allows for
 # commands.
-# - MANUAL_CONTROL at 5 Hz (23 B), no immediate send, an unchanged command only every 2 s
-#   as a keepalive; FS_PILOT_TIMEOUT is set to 3 s, above that keepalive.
+# - MANUAL_CONTROL at 5 Hz (23 B), no immediate send, an unchanged command only every 1 s
+#   as a keepalive; FS_PILOT_TIMEOUT is set to 3 s (ArduSub's maximum). At 2 s one
+#   keepalive lost to the link left 4.2 s and the thin main job disarmed; at 1 s one lost
+#   leaves about 2.6 s, as a keepalive can be 0.6 s late behind COMMAND_LONGs: better,
+#   not yet safe (docs/tether.md).
 # - ArduSub counts MANUAL_CONTROL from its GCS as GCS presence (GCS failsafe), so the
-#   HEARTBEAT can be rare while sticks flow; the 2 s keepalive stays under FS_GCS_TIMEOUT.
+#   HEARTBEAT can be rare while sticks flow; the 1 s keepalive stays under FS_GCS_TIMEOUT.
 # - command_budget: one message per tick, depth / tilt / gripper folded into the 5 Hz
 #   ticks (on change only: gripper never refreshed, tilt from 2 degrees of change).
 # - all vehicle streams stopped on connect, then only what the topics need, about 110 B/s
@@ -19,7 +22,7 @@ mavlink_bridge:
     control_rate: 5.0
     send_immediately: false
     suppress_unchanged: true
-    keepalive_period: 2.0
+    keepalive_period: 1.0
     pilot_timeout: 3.0  # FS_PILOT_TIMEOUT: above the keepalive period
     stale_timeout: 1.0
     depth_rate: 0.5
