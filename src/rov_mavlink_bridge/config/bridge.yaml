@@ -7,7 +7,11 @@ mavlink_bridge:
     target_system: 0
     heartbeat_rate: 1.0
     heartbeat_timeout: 3.0
-    control_rate: 25.0
+    # MANUAL_CONTROL: QGroundControl and Cockpit send 25 Hz (QGC Joystick axis frequency
+    # default, Cockpit's 40 ms loop); ArduSub applies each one as it comes and only times
+    # out after FS_PILOT_TIMEOUT. 30 Hz lets each command of a 30 fps camera leave at once;
+    # at most 30 per second over any window, repeated at 30 Hz when commands stop.
+    control_rate: 30.0
     send_immediately: true
     suppress_unchanged: false
     stale_timeout: 0.5

@@ -1,9 +1,16 @@
 """What the vehicle is told: command state, stale timeout, steady-rate sending, depth pursuit.
 
-ROS-free. BridgeCore owns a VehicleLink and a control thread that sends MANUAL_CONTROL at
-a steady rate from absolute deadlines (so an executor busy with telemetry cannot stretch
-it). Commands come in through set_* (any thread); each new command can also go out at
-once. Latency = clock_ns() at the send minus the stamp of the command that caused it.
+ROS-free. BridgeCore owns a VehicleLink and a control thread (so an executor busy with
+telemetry cannot stretch the schedule). Commands come in through set_* (any thread).
+
+With send_immediately, a new command leaves at once, inside set_*, when its kind's
+SendLimit allows (at most control_rate per second over any window, two sends at least
+half a period apart); otherwise the control thread sends the newest one the moment the
+limit allows, never a period later. When no new command comes, MANUAL_CONTROL is repeated
+as a keepalive: 1.5 periods after the last new command (a camera frame that is a little
+late is not beaten by a keepalive), then every period. Without send_immediately (thin
+links) everything goes out on the steady ticks, as before. Latency = clock_ns() at the
+send minus the stamp of the command that caused it.
 """
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -27,11 +34,17 @@ from rov_mavlink_bridge.commands import (
 )
 from rov_mavlink_bridge.link_stats import LatencyStats, Samples
 from rov_mavlink_bridge.param_sync import ParamSync
+from rov_mavlink_bridge.send_limit import SendLimit
 from rov_mavlink_bridge.stream_check import StreamCheck
 from rov_mavlink_bridge.telemetry import pressure_to_depth
 from rov_mavlink_bridge.vehicle_link import VehicleLink
 
 MAV_DATA_STREAM_ALL = 0
+KINDS = ('manual', 'depth', 'tilt', 'gripper')
+# After a new command the keepalive waits this many periods more than one: a new command
+# a little late (camera frames jitter by their processing time) must not find the slot
+# taken by a repeat of the old one.
+KEEPALIVE_GRACE = 0.5
 
 
 @dataclass
@@ -40,10 +53,10 @@ class CoreConfig:
 
     scaling: Scaling = field(default_factory=Scaling)
     gripper: GripperConfig = field(default_factory=GripperConfig)
-    control_rate: float = 25.0  # Hz, MANUAL_CONTROL
-    # A new command goes out at once when the last send of its kind left at least one
-    # control period ago, else with the next steady send: the link never carries more
-    # than control_rate of each kind, however fast commands arrive.
+    control_rate: float = 30.0  # Hz, MANUAL_CONTROL (and each other kind) at most
+    # A new command goes out at once when its kind's SendLimit allows, else as soon as it
+    # does: the link never carries more than control_rate of each kind over a window,
+    # however fast commands arrive (send_limit.py).
     send_immediately: bool = True
     suppress_unchanged: bool = False  # thin links: skip periodic sends of an unchanged command
     keepalive_period: float = 1.0  # s, with suppress_unchanged: re-send at least this often
@@ -119,9 +132,13 @@ class BridgeCore:
         self._last_pwm: int | None = None
         self._last_grip_send = 0.0
         self._grip_dir = 0
-        # time.monotonic() of the last send per kind, for the immediate-send rate limit.
-        self._last_sent: dict[str, float] = {}
-        self._immediate_mc = False  # a MANUAL_CONTROL went out at once since the last tick
+        # The immediate-send rate limit per kind, and the kinds whose newest command waits
+        # for it (sent by the control thread the moment the limit allows).
+        self._limits = {kind: SendLimit(config.control_rate) for kind in KINDS}
+        self._pending: set[str] = set()
+        self._wake = threading.Event()  # set: the control thread recomputes its schedule
+        self._manual_new = False  # the last MANUAL_CONTROL sent carried a new command
+        self._last_mc_attempt = 0.0  # time.monotonic() of the last send tried (link down too)
         self._tokens = 0.0  # bytes the budget allows now
         self._tokens_time = 0.0
         self._aux_since: float | None = None  # when a depth/tilt/gripper command began waiting
@@ -146,6 +163,7 @@ class BridgeCore:
     def stop(self) -> None:
         """Tell the vehicle to stop (neutral sticks, gripper stopped), then close."""
         self._stop.set()
+        self._wake.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
         self.send_neutral()
@@ -174,9 +192,18 @@ class BridgeCore:
             now = time.monotonic()
             self._vel = _Command(mc, stamp_ns, now, sent=False)
             self._stale_reported = False
-            if self._may_send_now('manual', now) and mc != self._last_mc:
-                if self._send_manual(mc):
-                    self._immediate_mc = True
+            if not self.config.send_immediately:
+                return  # the next steady send carries it
+            changed = mc != self._last_mc
+            if self.config.suppress_unchanged and not changed:
+                self._record('velocity', self._vel)  # the vehicle holds it already
+            elif self._may_send_now('manual', now):
+                self._send_manual(mc, new=True)
+            elif changed:
+                self._defer('manual')
+            else:
+                self._pending.discard('manual')  # what waited is superseded by this
+                self._record('velocity', self._vel)  # the vehicle holds it already
 
     def set_depth(self, depth_z: float, stamp_ns: int) -> None:
         fields = depth_target_fields(depth_z, self.config.max_depth)
@@ -189,6 +216,8 @@ class BridgeCore:
                 now = time.monotonic()
                 if self._may_send_now('depth', now):
                     self._send_depth(now)
+                else:
+                    self._defer('depth')
 
     def set_tilt(self, angle: float, stamp_ns: int) -> None:
         command = tilt_command(angle, self.config.tilt_method, self.config.max_tilt)
@@ -196,6 +225,8 @@ class BridgeCore:
             self._tilt = _Command((angle, command), stamp_ns, time.monotonic(), sent=False)
             if self._may_send_now('tilt', time.monotonic()):
                 self._send_tilt()
+            else:
+                self._defer('tilt')
 
     def set_gripper(self, velocity: float, stamp_ns: int) -> None:
         require_finite(velocity)
@@ -204,12 +235,29 @@ class BridgeCore:
                                   sent=False)
             if self._may_send_now('gripper', time.monotonic()):
                 self._send_gripper(self._grip.value)
+            else:
+                self._defer('gripper')
+
+    def _limit(self, kind: str) -> SendLimit:
+        limit = self._limits[kind]
+        if limit.rate != self.config.control_rate:  # a live parameter change
+            limit.set_rate(self.config.control_rate)
+        return limit
 
     def _may_send_now(self, kind: str, now: float) -> bool:
         """Whether a new command of this kind may leave at once (rate limit of immediates)."""
         if not self.config.send_immediately:
             return False
-        return now - self._last_sent.get(kind, -1e9) >= 1.0 / self.config.control_rate
+        return self._limit(kind).wait(now) <= 0.0
+
+    def _defer(self, kind: str) -> None:
+        """Send the newest command of this kind as soon as its limit allows."""
+        if self.config.send_immediately:
+            self._pending.add(kind)
+            self._wake.set()
+
+    def _sent(self, kind: str, now: float) -> None:
+        self._limit(kind).take(now)
 
     # ----- telemetry in ----------------------------------------------------------------
     def on_message(self, msg) -> None:
@@ -261,14 +309,17 @@ class BridgeCore:
             self.latency.add(seconds)
             self.on_latency(kind, seconds)
 
-    def _send_manual(self, mc: ManualControl) -> bool:
+    def _send_manual(self, mc: ManualControl, new: bool = False) -> bool:
         link = self.link
+        self._last_mc_attempt = time.monotonic()
         msg = link.encoder().manual_control_encode(link.target_system, mc.x, mc.y, mc.z,
                                                    mc.r, mc.buttons)
         if link.target_system == 0 or link.send(msg) is None:
             return False
         self._last_mc = mc
-        self._last_mc_time = self._last_sent['manual'] = time.monotonic()
+        self._last_mc_time = time.monotonic()
+        self._sent('manual', self._last_mc_time)
+        self._manual_new = new
         self.manual_sent += 1
         if mc is self._vel.value:
             self._record('velocity', self._vel)
@@ -284,7 +335,8 @@ class BridgeCore:
             fields['type_mask'], fields['lat_int'], fields['lon_int'], fields['alt'],
             0, 0, 0, 0, 0, 0, 0, 0)
         if link.send(msg) is not None:
-            self._last_depth_send = self._last_sent['depth'] = now
+            self._last_depth_send = now
+            self._sent('depth', now)
             self._record('depth', self._depth)
 
     def _send_tilt(self) -> None:
@@ -297,7 +349,7 @@ class BridgeCore:
             return
         if self.link.command_long(command) is not None:
             self._last_tilt_sent = angle
-            self._last_sent['tilt'] = time.monotonic()
+            self._sent('tilt', time.monotonic())
             self._record('tilt', self._tilt)
 
     def _send_gripper(self, velocity: float, force: bool = False) -> None:
@@ -314,7 +366,7 @@ class BridgeCore:
                 return
             if link.command_long(command) is not None:
                 self._grip_dir = direction
-                self._last_sent['gripper'] = now
+                self._sent('gripper', now)
                 self._record('gripper', self._grip)
             return
         command: CommandLong = gripper_servo_command(velocity, self.config.gripper_channel,
@@ -328,27 +380,97 @@ class BridgeCore:
             return
         if link.command_long(command) is not None:
             self._last_pwm = pwm
-            self._last_grip_send = self._last_sent['gripper'] = now
+            self._last_grip_send = now
+            self._sent('gripper', now)
             self._record('gripper', self._grip)
 
     # ----- the steady loop -------------------------------------------------------------
     def _control_loop(self) -> None:
         period = 1.0 / self.config.control_rate
-        next_time = time.monotonic()
+        next_tick = time.monotonic()
         while not self._stop.is_set():
+            self._wake.clear()  # before the schedule: a later set() is never missed
             now = time.monotonic()
-            if now < next_time:
-                self._stop.wait(next_time - now)
+            wake_at = min(next_tick, self._next_send(now))
+            if now < wake_at:
+                self._wake.wait(wake_at - now)
                 continue
-            self.period_errors.add(now - next_time)
             try:
-                self._tick(now)
+                if now >= next_tick:
+                    self.period_errors.add(now - next_tick)
+                    self._tick(now)
+                    period = 1.0 / self.config.control_rate
+                    next_tick += period
+                    if now - next_tick > period:  # fell far behind (suspended): no burst
+                        next_tick = now + period
+                self._send_due(now)
             except Exception as err:  # noqa: BLE001 - the loop must survive anything
                 self.on_event('error', f'control loop: {err!r}')
-            period = 1.0 / self.config.control_rate
-            next_time += period
-            if now - next_time > period:  # fell far behind (suspended): do not burst
-                next_time = now + period
+
+    def _immediate_mode(self) -> bool:
+        return self.config.send_immediately and self.config.command_budget <= 0
+
+    def _current_manual(self, now: float) -> ManualControl:
+        """Return the MANUAL_CONTROL to send now: the newest, neutral once stale."""
+        if now - self._vel.received <= self.config.stale_timeout:
+            return self._vel.value
+        if not self._stale_reported and self._vel.received > 0:
+            self._stale_reported = True
+            self.on_event('warn', f'no cmd_vel for {self.config.stale_timeout:g} s: neutral')
+        return NEUTRAL
+
+    def _keepalive_due(self, now: float) -> float:
+        """When MANUAL_CONTROL must be repeated (immediate mode), as time.monotonic()."""
+        cfg = self.config
+        period = 1.0 / cfg.control_rate
+        gap = period * (1.0 + KEEPALIVE_GRACE) if self._manual_new else period
+        fresh = now - self._vel.received <= cfg.stale_timeout
+        current = self._vel.value if fresh else NEUTRAL
+        if cfg.suppress_unchanged and current == self._last_mc:
+            gap = max(gap, cfg.keepalive_period)
+        due = max(self._last_mc_time, self._last_mc_attempt) + gap
+        if cfg.suppress_unchanged and fresh and self._vel.received > 0:
+            # A long keepalive gap must not hold back the neutral of a command gone stale.
+            due = min(due, self._vel.received + cfg.stale_timeout + 1e-3)
+        return max(due, now + self._limit('manual').wait(now))
+
+    def _next_send(self, now: float) -> float:
+        """Return when the control thread next has a command to send (immediate mode)."""
+        if not self._immediate_mode():
+            return math.inf
+        with self._lock:
+            times = [now + self._limit(kind).wait(now) for kind in self._pending]
+            times.append(self._keepalive_due(now))
+            return min(times)
+
+    def _send_due(self, now: float) -> None:
+        """Send what waited for its limit, and a due MANUAL_CONTROL keepalive."""
+        if not self._immediate_mode():
+            return
+        with self._lock:
+            for kind in sorted(self._pending):
+                if self._limit(kind).wait(now) > 0.0:
+                    continue
+                self._pending.discard(kind)
+                if kind == 'manual':
+                    self._send_manual(self._current_manual(now), new=True)
+                elif kind == 'depth':
+                    self._send_depth(now)
+                elif kind == 'tilt':
+                    self._send_tilt()
+                else:
+                    self._send_gripper(self._gripper_now(now))
+            if now >= self._keepalive_due(now):
+                mc = self._current_manual(now)
+                if not (self.config.suppress_unchanged and mc == self._last_mc and
+                        now - self._last_mc_time < self.config.keepalive_period):
+                    self._send_manual(mc)
+                else:
+                    self._last_mc_attempt = now  # the stale check was all it was woken for
+
+    def _gripper_now(self, now: float) -> float:
+        return self._grip.value if now - self._grip.received <= self.config.stale_timeout \
+            else 0.0
 
     def _tick(self, now: float) -> None:
         cfg = self.config
@@ -362,24 +484,27 @@ class BridgeCore:
             self.pilot_timeout.tick(now)
             return
         with self._lock:
-            vel_fresh = now - self._vel.received <= cfg.stale_timeout
-            mc = self._vel.value if vel_fresh else NEUTRAL
-            if not vel_fresh and not self._stale_reported and self._vel.received > 0:
-                self._stale_reported = True
-                self.on_event('warn', f'no cmd_vel for {cfg.stale_timeout:g} s: neutral')
-            unchanged = mc == self._last_mc
-            period = 1.0 / cfg.control_rate
-            # An immediate send since the last tick took this tick's place: sends stay at
-            # least 0.9 periods apart (the slack keeps a late tick from skipping the next).
-            just_sent = self._immediate_mc and now - self._last_mc_time < 0.9 * period
-            self._immediate_mc = False
-            if not just_sent and not (cfg.suppress_unchanged and unchanged and
-                                      now - self._last_mc_time < cfg.keepalive_period):
-                self._send_manual(mc)
-            grip_fresh = now - self._grip.received <= cfg.stale_timeout
-            self._send_gripper(self._grip.value if grip_fresh else 0.0)
-            self._send_tilt()
-            self._pursue_depth(now)
+            if not cfg.send_immediately:
+                # The steady sends carry every command (thin links).
+                mc = self._current_manual(now)
+                if not (cfg.suppress_unchanged and mc == self._last_mc and
+                        now - self._last_mc_time < cfg.keepalive_period):
+                    self._send_manual(mc)
+                self._send_gripper(self._gripper_now(now))
+                self._send_tilt()
+                self._pursue_depth(now)
+            else:
+                # MANUAL_CONTROL has its own schedule (_send_due); the steady tick keeps
+                # the gripper's refresh and stale stop, the tilt and the depth pursuit,
+                # each within its kind's limit.
+                for kind, send in (('gripper', lambda: self._send_gripper(
+                        self._gripper_now(now))), ('tilt', self._send_tilt)):
+                    if self._limit(kind).wait(now) <= 0.0:
+                        send()
+                    else:
+                        self._defer(kind)
+                if self._limit('depth').wait(now) <= 0.0:
+                    self._pursue_depth(now)
         self.pilot_timeout.tick(now)
 
     def _tick_budgeted(self, now: float) -> None:
@@ -426,8 +551,7 @@ class BridgeCore:
         every head movement cannot starve the gripper or the depth target.
         """
         link = self.link
-        grip_fresh = now - self._grip.received <= self.config.stale_timeout
-        sends = (lambda: self._send_gripper(self._grip.value if grip_fresh else 0.0),
+        sends = (lambda: self._send_gripper(self._gripper_now(now)),
                  self._send_tilt, lambda: self._pursue_depth(now))
         for k in range(len(sends)):
             index = (self._aux_next + k) % len(sends)

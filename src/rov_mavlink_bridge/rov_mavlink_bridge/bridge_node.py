@@ -19,7 +19,12 @@ from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
-from rov_mavlink_bridge.bridge_core import BridgeCore, CoreConfig, message_id
+from rov_mavlink_bridge.bridge_core import (
+    BridgeCore,
+    CoreConfig,
+    KEEPALIVE_GRACE,
+    message_id,
+)
 from rov_mavlink_bridge.commands import (
     arm_command,
     CommandError,
@@ -126,10 +131,12 @@ PARAMS: tuple[Param, ...] = (
         'telemetry from the vehicle'),
     _ro('cmd_vel_stamped', True, 'cmd_vel is geometry_msgs/TwistStamped (true) or Twist '
         '(false, as teleop_twist_joy publishes_stamped false)'),
-    Param('control_rate', 25.0, 'MANUAL_CONTROL rate on the link (immediate sends '
-          'included)', 'Hz', 1.0, 100.0),
-    Param('send_immediately', True, 'send a new command at once when the last send of '
-          'its kind left at least 1/control_rate ago (else with the next steady send)'),
+    Param('control_rate', 30.0, 'most MANUAL_CONTROL (and of each other command kind) '
+          'per second on the link, immediate sends included; the keepalive rate when '
+          'commands stop', 'Hz', 1.0, 100.0),
+    Param('send_immediately', True, 'send a new command at once while its kind stays '
+          'within control_rate (two sends at least half a period apart), else the moment '
+          'it does; false: only the steady sends at control_rate'),
     Param('suppress_unchanged', False, 'skip steady-rate sends of an unchanged '
           'MANUAL_CONTROL (thin links)'),
     Param('keepalive_period', 1.0, 'with suppress_unchanged: re-send an unchanged '
@@ -217,10 +224,13 @@ def check_parameters(p) -> str | None:
     if not 0 <= p['gripper_dead_band_pwm'] < p['gripper_span_pwm']:
         return (f'gripper_dead_band_pwm={p["gripper_dead_band_pwm"]} must be below '
                 f'gripper_span_pwm={p["gripper_span_pwm"]}')
-    # The vehicle's failsafe must not fire while the bridge is working normally.
-    gap = p['keepalive_period'] if p['suppress_unchanged'] else 1.0 / p['control_rate']
+    # The vehicle's failsafe must not fire while the bridge is working normally. With
+    # immediate sends the keepalive follows the last new command by 1.5 periods.
+    periods = 1.0 + KEEPALIVE_GRACE if p['send_immediately'] else 1.0
+    gap = p['keepalive_period'] if p['suppress_unchanged'] else periods / p['control_rate']
     if gap >= p['pilot_timeout']:
-        what = 'keepalive_period' if p['suppress_unchanged'] else '1/control_rate'
+        what = 'keepalive_period' if p['suppress_unchanged'] else \
+            f'{periods:g}/control_rate'
         return (f'pilot_timeout={p["pilot_timeout"]:g} s must exceed {what}={gap:g} s, '
                 'the longest gap between MANUAL_CONTROL sends')
     return None

@@ -52,7 +52,7 @@ def test_identifies_as_gcs_and_streams_manual_control(fake_vehicle, bridge, wait
     assert 2 <= len(beats) <= 4
     assert all(m.type == mavlink.MAV_TYPE_GCS and m.get_srcSystem() == 255 for m in beats)
     controls = vehicle.messages('MANUAL_CONTROL', start)
-    assert 30 <= len(controls) <= 62  # 25 Hz for 2.2 s (55), with room for a loaded machine
+    assert 33 <= len(controls) <= 70  # 30 Hz for 2.2 s (66), with room for a loaded machine
     assert all(m.target == 1 and (m.x, m.y, m.z, m.r) == (0, 0, 500, 0) for m in controls)
 
 
@@ -432,6 +432,84 @@ def test_a_new_command_after_a_quiet_spell_still_goes_at_once(fake_vehicle, brid
     arrival = next(t for t, m in vehicle.received
                    if m.get_type() == 'MANUAL_CONTROL' and m.x == 526)
     assert arrival - sent < 0.25  # at once, not at the next 0.5 s tick
+
+
+def manual_controls(vehicle, since: float) -> list[tuple[float, object]]:
+    return [(t, m) for t, m in vehicle.received
+            if m.get_type() == 'MANUAL_CONTROL' and t >= since]
+
+
+def test_a_fast_stream_stays_within_the_rate_over_any_window_and_the_keepalive_follows(
+        fake_vehicle, bridge, wait):
+    # 110 Hz of changing commands (what the mapping node once sent), then silence.
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port, CoreConfig(control_rate=30.0))
+    assert wait(lambda: core.link.state.connected, 10)
+    time.sleep(0.3)
+    t0 = time.monotonic()
+    i = 0
+    while time.monotonic() - t0 < 2.0:
+        core.set_velocity(0.01 * (i % 50), 0.0, 0.0, 0.0, time.time_ns())
+        i += 1
+        time.sleep(1 / 110)
+    stopped = time.monotonic()
+    time.sleep(1.2)
+    times = [t for t, _ in manual_controls(vehicle, t0)]
+    # Any 1 s window: the rate plus the limit's burst of 1.5, and room for deliveries that
+    # a loaded machine bunches up on the receiving side.
+    most = max(sum(1 for u in times if t <= u < t + 1.0) for t in times)
+    assert i > 120 and most <= 30 + 5, (i, most)
+    assert len([t for t in times if t < stopped]) >= 2.0 * 30 * 0.5   # it did use the rate
+    # Commands stopped: the last one (then neutral, once stale) is repeated at the rate.
+    repeats = [t for t in times if stopped + 0.1 <= t < stopped + 1.1]
+    assert 12 <= len(repeats) <= 30 + 5, len(repeats)
+    assert manual_controls(vehicle, stopped + 0.8)[-1][1].x == 0   # stale: neutral
+
+
+def test_an_early_command_leaves_as_soon_as_allowed_before_any_repeat(fake_vehicle, bridge,
+                                                                      wait):
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port, CoreConfig(control_rate=5.0, stale_timeout=2.0))
+    assert wait(lambda: core.link.state.connected, 10)
+    t0 = time.monotonic()
+    core.set_velocity(0.095, 0.0, 0.0, 0.0, time.time_ns())   # x = 100
+    assert wait(lambda: any(m.x == 100 for _, m in manual_controls(vehicle, t0)), 5)
+    # Right after a send: held by the limit (0.1-0.2 s at 5 Hz); the newer replaces it.
+    core.set_velocity(0.19, 0.0, 0.0, 0.0, time.time_ns())    # x = 200
+    core.set_velocity(0.285, 0.0, 0.0, 0.0, time.time_ns())   # x = 300
+    assert wait(lambda: any(m.x == 300 for _, m in manual_controls(vehicle, t0)), 5)
+    xs = [m.x for _, m in manual_controls(vehicle, t0)]
+    after = xs[xs.index(100) + 1:]
+    # x = 300 left when the limit allowed (within a period), before the keepalive would
+    # have repeated anything (1.5 periods after the last new command).
+    assert after[:after.index(300)] in ([], [200]), xs
+
+
+def test_commands_at_the_camera_rate_each_leave_at_once(fake_vehicle, bridge, wait):
+    # A new command at least one period after the last send, and before the keepalive
+    # (1.5 periods), must leave inside set_velocity. Whether each one qualifies is taken
+    # from what the bridge did around the calls, so a loaded machine only makes fewer
+    # qualify.
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port, CoreConfig(control_rate=30.0))
+    assert wait(lambda: core.link.state.connected, 10)
+    assert wait(lambda: vehicle.messages('MANUAL_CONTROL'), 5)
+    period = 1.0 / 30.0
+    calls = []   # (before, after, sends before, sends after, its own command went out)
+    for i in range(90):
+        count, before = core.manual_sent, time.monotonic()
+        core.set_velocity(0.005 * (i % 100) + 0.1, 0.0, 0.0, 0.0, time.time_ns())
+        after, sent = time.monotonic(), core.manual_sent
+        calls.append((before, after, count, sent, core._last_mc == core._vel.value))
+        time.sleep(period + 0.002)
+    eligible = [sent > count1 and own
+                for (b0, a0, count0, sent0, own0), (b1, a1, count1, sent, own)
+                in zip(calls, calls[1:])
+                # the previous call sent its own command and nothing went out in between
+                if sent0 == count0 + 1 and own0 and count1 == sent0
+                and b1 - a0 >= period + 0.001 and a1 - b0 <= 1.5 * period - 0.001]
+    assert len(eligible) >= 10, len(eligible)
+    assert all(eligible), f'{eligible.count(False)} of {len(eligible)} held'
 
 
 def test_after_an_outage_the_newest_command_goes_out_never_a_backlog(fake_vehicle, bridge,

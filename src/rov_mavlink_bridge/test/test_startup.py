@@ -11,7 +11,7 @@ CASES = [
     (['-p', 'control_rate:=fast'], "control_rate='fast': must be of type float"),
     (['-p', 'pilot_timeout:=9.0'], 'pilot_timeout=9.0: must be in [0.1, 3] s'),
     (['-p', 'pilot_timeout:=0.3', '-p', 'control_rate:=2.0'],
-     'pilot_timeout=0.3 s must exceed 1/control_rate=0.5 s'),
+     'pilot_timeout=0.3 s must exceed 1.5/control_rate=0.75 s'),
     (['-p', 'connection:=carrier-pigeon:1'], "connection='carrier-pigeon:1'"),
     (['-p', 'depth_source:=sonar'], "depth_source='sonar': must be one of"),
     (['-p', "stream_rates:=['FOO:1']"], 'unknown MAVLink message'),
