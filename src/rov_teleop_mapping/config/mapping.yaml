@@ -1,12 +1,13 @@
 # Parameters of mapping_node (docs/mapping.md explains each one and its units).
 mapping_node:
   ros__parameters:
-    # Commands go out at rate; a new head pose at once, but never two commands closer
-    # than min_interval (a neutral one never waits). 0.02 s lets every pose of a 30 Hz
-    # camera go out at once (0.04 held every other one for up to a frame); the bridge
-    # still holds MANUAL_CONTROL on the link to its own control_rate.
+    # Each command topic goes out at least at rate. A new head pose (cmd_vel, tilt) or
+    # hand state (gripper) goes out at once, each topic at most every min_interval: just
+    # under one frame of a 30 fps camera, so every frame's command leaves at once and a
+    # frame that came early waits only until 30 ms after the previous one (never later
+    # than that one's own latency). A neutral command never waits.
     rate: 25.0
-    min_interval: 0.02
+    min_interval: 0.03
     twist_stamped: true
     base_frame: base_link
     depth_frame: odom

@@ -1,7 +1,7 @@
 """What the operator wants: inputs, engagement, safety and filters around the action map.
 
 ROS-free: the node feeds it decoded inputs with their receipt times (s, node clock) and
-stamps (ns), and calls step() on a timer and on each head pose.
+stamps (ns), and calls step() at every input and on its timer.
 """
 from __future__ import annotations
 
@@ -39,6 +39,9 @@ from rov_teleop_mapping.action_map import (
 HEAD, JOY, HAND = 'head', 'joy', 'hand'
 # Which input feeds each operator action (column of G).
 COLUMN_SOURCE = (HEAD, HEAD, JOY, JOY, HAND)
+# Inputs that carry a camera frame's stamp: each new one is worth a command at once.
+CAMERA_SOURCES = (HEAD, HAND)
+TOPICS = ('cmd_vel', 'cmd_depth', 'cmd_camera_tilt', 'cmd_gripper')
 YAW_MODES = ('rate', 'heading')
 
 
@@ -198,6 +201,10 @@ class MappingCore:
         self._topic_sources = {
             topic: tuple(sorted({JOY}.union(*(self._row_sources[r] for r in rs))))
             for topic, rs in rows.items()}
+
+    def topics_fed_by(self, source: str) -> tuple[str, ...]:
+        """Return the output topics whose value depends on this input under G."""
+        return tuple(topic for topic in TOPICS if source in self._topic_sources[topic])
 
     def reconfigure(self, config: MappingConfig) -> str | None:
         """Adopt a new configuration; returns the reason and keeps the old one if bad."""

@@ -1,10 +1,12 @@
 """ROS 2 node around MappingCore: head pose, hand state and joy in; vehicle commands out.
 
-The command stream runs at `rate`. A new head pose goes out at once (the camera frame
-behind it should reach the vehicle without waiting for a tick), but never sooner than
-`min_interval` after the previous command; hand state and joy are taken in at every
-message and go out with the next command. A command that turns an output neutral (the
-dead-man released, an input lost or stale) goes out at once, whatever the schedule.
+Each of the four command topics goes out at least at `rate`. A head pose or hand state
+that differs from the previous one (a new camera frame) sends at once the topics it
+feeds under G (head: cmd_vel and cmd_camera_tilt; hand: cmd_gripper), but a topic's
+input-caused publishes stay `min_interval` apart: one that comes sooner leaves when the
+interval is over, not at the next tick. Joy is taken in at every message and goes out
+with the next command. A command that turns an output neutral (the dead-man released,
+an input lost or stale) goes out at once on every topic, whatever the schedule.
 """
 from __future__ import annotations
 
@@ -27,10 +29,23 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from rov_teleop_mapping.action_map import DIM
-from rov_teleop_mapping.mapping_core import Command, MappingConfig, MappingCore, YAW_MODES
+from rov_teleop_mapping.mapping_core import (
+    CAMERA_SOURCES,
+    Command,
+    HAND,
+    HEAD,
+    MappingConfig,
+    MappingCore,
+    TOPICS,
+    YAW_MODES,
+)
 
 _DEFAULTS = MappingConfig()
 _ORDER = '(tilt, yaw, forward, vertical, gripper)'
+# After a publish a camera frame caused, that topic's tick waits this many periods more
+# than one: a frame a little late (processing time varies) still goes out at once instead
+# of finding a tick just sent.
+TICK_GRACE = 0.5
 
 
 def _vector(count: int, sign: str = '') -> Rule:
@@ -108,9 +123,9 @@ PARAMS: tuple[Param, ...] = (
            'this is "no face"', low=0.001, high=0.5),
     _param('max_dt', 'longest filter step', 's', low=0.001, high=1.0),
     Param('rate', 25.0, 'steady command rate', 'Hz', low=1.0, high=200.0, read_only=True),
-    Param('min_interval', 0.02, 'shortest time between two commands; a head pose inside it '
-          'waits for the next command (a neutral command never waits)', 's', low=0.0,
-          high=1.0),
+    Param('min_interval', 0.03, 'shortest time between two publishes of a topic caused by '
+          'new head poses or hand states; one that comes sooner leaves when it is over (a '
+          'neutral command never waits)', 's', low=0.0, high=1.0),
     Param('twist_stamped', True, 'cmd_vel as TwistStamped (true) or Twist (false)',
           read_only=True),
     Param('base_frame', 'base_link', 'frame_id of cmd_vel', read_only=True,
@@ -160,25 +175,28 @@ class MappingNode(Node):
         self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR)
         self.create_subscription(PointStamped, 'depth', self._on_depth, SENSOR)
         self.create_service(Trigger, '~/recalibrate', self._on_recalibrate)
-        # Restarted at every publish, so it fires only when nothing went out for a period:
-        # the stream never pauses longer than 1 / rate, and never runs faster than the
-        # head poses or the rate, whichever is faster (at most 1 / min_interval).
+        # One timer, re-armed after every step for the earliest of: a topic's tick (no
+        # publish for a period), a held camera input's min_interval running out, and the
+        # moment the first fresh input goes stale (a lost input turns neutral then, not
+        # up to a period later).
         self._timer = self.create_timer(1.0 / p['rate'], self._on_timer)
-        # Armed for the moment the first fresh input goes stale, when that comes before the
-        # next tick: a lost input turns neutral then, not up to a period later.
-        self._watchdog = self.create_timer(1.0, self._on_watchdog)
-        self._watchdog.cancel()
         self._last_engaged: bool | None = None
         self._last_face: bool | None = None
-        self._last_head: tuple[float, ...] | None = None
+        self._last_input: dict[str, object] = {}
         self._last_valid: tuple[bool, ...] = (False,) * DIM
         self._last_publish_ns: int | None = None
+        # Per topic: last publish (any), last input-caused publish, whether the last one
+        # was input-caused, and the topics whose new camera input waits for min_interval.
+        self._topic_pub_ns: dict[str, int | None] = dict.fromkeys(TOPICS)
+        self._topic_input_ns: dict[str, int | None] = dict.fromkeys(TOPICS)
+        self._topic_by_input: dict[str, bool] = dict.fromkeys(TOPICS, False)
+        self._held: set[str] = set()
         self.last_command: Command | None = None
         self.published = 0
         self.get_logger().info(
             f'mapping ready: yaw_mode {self.core.yaw_mode}, dead-man button '
-            f'{p["enable_button"]}, commands at {p["rate"]:g} Hz, a new head pose at once '
-            f'(at most every {p["min_interval"] * 1e3:.0f} ms)')
+            f'{p["enable_button"]}, commands at {p["rate"]:g} Hz, a new head pose or hand '
+            f'state at once (each topic at most every {p["min_interval"] * 1e3:.0f} ms)')
 
     # Parameters ---------------------------------------------------------------------
 
@@ -220,17 +238,14 @@ class MappingNode(Node):
         if face != self._last_face:
             self.get_logger().info('face found' if face else 'no face: yaw stops, tilt holds')
             self._last_face = face
-        # A still head (the same pose again) has nothing new for the vehicle.
-        changed = q != self._last_head
-        self._last_head = q
-        self._update(head_changed=changed)
+        self._update(source=HEAD, value=q)
 
     def _on_hand(self, msg: JointState) -> None:
-        error = self.core.set_hand(list(msg.name), list(msg.position), self._ns(msg.header),
-                                   self._now())
+        names, positions = list(msg.name), list(msg.position)
+        error = self.core.set_hand(names, positions, self._ns(msg.header), self._now())
         if error:
             self.get_logger().error(f'{error}: gripper stops', throttle_duration_sec=2.0)
-        self._update()
+        self._update(source=HAND, value=(tuple(names), tuple(positions)))
 
     def _on_joy(self, msg: Joy) -> None:
         error, events = self.core.set_joy(list(msg.axes), list(msg.buttons),
@@ -263,45 +278,70 @@ class MappingNode(Node):
     def _on_timer(self) -> None:
         self._update(tick=True)
 
-    def _on_watchdog(self) -> None:
-        self._watchdog.cancel()
-        self._update()
-
-    def _update(self, head_changed: bool = False, tick: bool = False) -> None:
+    def _update(self, source: str | None = None, value: object = None,
+                tick: bool = False) -> None:
         """Step the core at every input (its filters see every sample); publish per schedule.
 
         Stepping at every message keeps the filters' history independent of the publish
         schedule, so the commands are those of a node that published every step.
         """
         now = self.get_clock().now()
-        cmd = self.core.step(now.nanoseconds * 1e-9)
+        ns = now.nanoseconds
+        cmd = self.core.step(ns * 1e-9)
         self.last_command = cmd
         # An output that was live and is neutral now (dead-man released, input lost or
         # stale) must reach the vehicle at once: a safety change never waits.
         went_neutral = (self._last_engaged is not False and not cmd.engaged) or any(
             was and not now_valid for was, now_valid in zip(self._last_valid, cmd.valid))
         self._last_valid = cmd.valid
-        since = (math.inf if self._last_publish_ns is None
-                 else (now.nanoseconds - self._last_publish_ns) * 1e-9)
-        if tick or went_neutral or (head_changed and since >= self.params['min_interval']):
-            self._publish(cmd, now)
-        self._arm_watchdog(now.nanoseconds * 1e-9)
+        if source in CAMERA_SOURCES:
+            # The same value again (a still head, no hand) has nothing new for the vehicle.
+            if value != self._last_input.get(source, self):
+                self._held.update(self.core.topics_fed_by(source))
+            self._last_input[source] = value
+        if went_neutral:
+            self._publish(cmd, now, set(TOPICS))
+        else:
+            interval = int(self.params['min_interval'] * 1e9)
+            ready = {t for t in self._held if self._topic_input_ns[t] is None or
+                     ns - self._topic_input_ns[t] >= interval - 500_000}
+            due = {t for t in TOPICS if ns >= self._tick_due(t) - 1_000_000} if tick \
+                else set()
+            if ready or due:
+                self._publish(cmd, now, ready | due, by_input=ready)
+        self._reschedule(ns)
 
-    def _arm_watchdog(self, now: float) -> None:
-        expiry = self.core.next_expiry(now)
-        next_tick = self._timer.time_until_next_call()
-        # 1 ms past the deadline: at the deadline itself the input still counts as fresh.
-        delay_ns = None if expiry is None else int((expiry - now) * 1e9) + 1_000_000
-        if delay_ns is None or (next_tick is not None and delay_ns >= next_tick):
-            self._watchdog.cancel()
-            return
-        self._watchdog.timer_period_ns = max(delay_ns, 1)
-        self._watchdog.reset()
+    def _tick_due(self, topic: str) -> int:
+        """Return when (node clock, ns) a topic is due for its steady publish."""
+        last = self._topic_pub_ns[topic]
+        if last is None:
+            return 0
+        periods = 1.0 + TICK_GRACE if self._topic_by_input[topic] else 1.0
+        return last + int(periods * 1e9 / self.params['rate'])
 
-    def _publish(self, cmd: Command, now) -> None:
-        self._last_publish_ns = now.nanoseconds
+    def _reschedule(self, ns: int) -> None:
+        interval = int(self.params['min_interval'] * 1e9)
+        moments = [self._tick_due(t) for t in TOPICS]
+        moments += [(self._topic_input_ns[t] or 0) + interval for t in self._held]
+        expiry = self.core.next_expiry(ns * 1e-9)
+        if expiry is not None:
+            # 1 ms past the deadline: at the deadline itself the input still counts as fresh.
+            moments.append(int(expiry * 1e9) + 1_000_000)
+        self._timer.timer_period_ns = max(min(moments) - ns, 100_000)
         self._timer.reset()
+
+    def _publish(self, cmd: Command, now, topics: set[str],
+                 by_input: set[str] = frozenset()) -> None:
+        """Publish the command on these topics (by_input: the ones a new input caused)."""
+        ns = now.nanoseconds
+        self._last_publish_ns = ns
         self.published += 1
+        for topic in topics:
+            self._topic_pub_ns[topic] = ns
+            self._topic_by_input[topic] = topic in by_input
+            if topic in by_input:
+                self._topic_input_ns[topic] = ns
+        self._held -= topics   # what they waited for goes out now
         engaged_changed = cmd.engaged != self._last_engaged
         if engaged_changed:
             self.get_logger().info('engaged' if cmd.engaged else 'disengaged: neutral')
@@ -312,31 +352,34 @@ class MappingNode(Node):
                 return now.to_msg()
             return rclpy.time.Time(nanoseconds=ns).to_msg()
 
-        twist = Twist()
-        twist.linear.x = cmd.forward
-        twist.angular.z = cmd.yaw_rate
-        if self._stamped:
-            vel = TwistStamped(twist=twist)
-            vel.header.stamp = stamp('cmd_vel')
-            vel.header.frame_id = self._base_frame
-            self._pub_vel.publish(vel)
-        else:
-            self._pub_vel.publish(twist)
-        if cmd.depth_known:
+        if 'cmd_vel' in topics:
+            twist = Twist()
+            twist.linear.x = cmd.forward
+            twist.angular.z = cmd.yaw_rate
+            if self._stamped:
+                vel = TwistStamped(twist=twist)
+                vel.header.stamp = stamp('cmd_vel')
+                vel.header.frame_id = self._base_frame
+                self._pub_vel.publish(vel)
+            else:
+                self._pub_vel.publish(twist)
+        if 'cmd_depth' in topics and cmd.depth_known:
             depth = PointStamped()
             depth.header.stamp = stamp('cmd_depth')
             depth.header.frame_id = self._depth_frame
             depth.point.z = -cmd.depth
             self._pub_depth.publish(depth)
-        elif cmd.engaged:
+        elif 'cmd_depth' in topics and cmd.engaged:
             self.get_logger().warn('no depth measurement on depth yet: cmd_depth withheld',
                                    throttle_duration_sec=5.0)
-        tilt = JointState(name=['camera_tilt'], position=[cmd.camera_tilt])
-        tilt.header.stamp = stamp('cmd_camera_tilt')
-        self._pub_tilt.publish(tilt)
-        grip = JointState(name=['gripper'], velocity=[cmd.gripper])
-        grip.header.stamp = stamp('cmd_gripper')
-        self._pub_grip.publish(grip)
+        if 'cmd_camera_tilt' in topics:
+            tilt = JointState(name=['camera_tilt'], position=[cmd.camera_tilt])
+            tilt.header.stamp = stamp('cmd_camera_tilt')
+            self._pub_tilt.publish(tilt)
+        if 'cmd_gripper' in topics:
+            grip = JointState(name=['gripper'], velocity=[cmd.gripper])
+            grip.header.stamp = stamp('cmd_gripper')
+            self._pub_grip.publish(grip)
         if engaged_changed:
             self._pub_engaged.publish(Bool(data=cmd.engaged))
             self._last_engaged = cmd.engaged

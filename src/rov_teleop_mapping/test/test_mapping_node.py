@@ -281,22 +281,40 @@ def took(mapping, stamp_ns):
     return cmd is not None and cmd.stamps['cmd_camera_tilt'] == stamp_ns
 
 
+def record_publishes(mapping):
+    """Wrap the node's _publish: returns [(time s, topics)] of every publish from now on."""
+    log = []
+    publish = mapping._publish
+
+    def recorded(cmd, now, topics, by_input=frozenset()):
+        log.append((now.nanoseconds * 1e-9, frozenset(topics), frozenset(by_input)))
+        publish(cmd, now, topics, by_input)
+    mapping._publish = recorded
+    return log
+
+
+def topic_times(log, topic, by_input=False):
+    """Publish times of a topic (by_input: only those a new head pose or hand state caused)."""
+    return [t for t, topics, inputs in log if topic in (inputs if by_input else topics)]
+
+
 @pytest.mark.node
 def test_stream_at_the_rate_not_once_per_input(make_rig):
     mapping, op, ex = make_rig()
     rate = mapping.params['rate']
-    times = []
-    publish = mapping._publish
-    mapping._publish = lambda cmd, now: (times.append(now.nanoseconds * 1e-9),
-                                        publish(cmd, now))
+    log = record_publishes(mapping)
     # A still head: head, hand and joy at 25 Hz each (75 messages a second) once drove
     # 100 commands a second; now only the rate's ticks publish.
     drive(ex, op, 3.0, pitch=-0.1, fwd=0.5)
-    steady = [t for t in times if t >= times[-1] - 2.0]
-    assert len(steady) <= 2.0 * rate * 1.1 + 2, len(steady)
-    assert len(steady) >= 2.0 * rate * 0.3, len(steady)      # a loaded machine ticks late
-    # A moving head: each new pose goes out at once, but never two within min_interval.
-    times.clear()
+    for topic in ('cmd_vel', 'cmd_camera_tilt', 'cmd_gripper', 'cmd_depth'):
+        times = topic_times(log, topic)
+        steady = [t for t in times if t >= times[-1] - 2.0]
+        assert len(steady) <= 2.0 * rate * 1.1 + 2, (topic, len(steady))
+        assert len(steady) >= 2.0 * rate * 0.3, (topic, len(steady))  # a loaded machine
+    # A moving head: each new pose goes out at once, but a topic's input-caused publishes
+    # stay min_interval apart (a tick does not hold a new pose back, so one may follow a
+    # tick closely).
+    log.clear()
     end = time.monotonic() + 2.0
     stamp = 2000
     while time.monotonic() < end:
@@ -305,18 +323,26 @@ def test_stream_at_the_rate_not_once_per_input(make_rig):
         op.hand.publish(JointState(name=['hand_openness'], position=[0.5]))
         op.head.publish(head_pose(stamp * 1_000_000, yaw=0.3 * math.sin(stamp / 10)))
         wait(ex, lambda: False, timeout=0.02)   # a 50 Hz camera
-    gaps = [b - a for a, b in zip(times, times[1:])]
-    assert len(times) <= 2.0 / mapping.params['min_interval'] + 3, len(times)
-    assert min(gaps) >= mapping.params['min_interval'] - 1e-3, min(gaps)
-    assert max(gaps) <= 1.0 / rate + 0.25                     # never a pause
+    interval = mapping.params['min_interval']
+    times = topic_times(log, 'cmd_camera_tilt')
+    caused = topic_times(log, 'cmd_camera_tilt', by_input=True)
+    gaps = [b - a for a, b in zip(caused, caused[1:])]
+    assert len(times) <= 2.0 / interval + 3, len(times)
+    assert len(caused) >= len(times) - 3                      # the head drives the stream
+    assert min(gaps) >= interval - 1e-3, min(gaps)
+    assert max(b - a for a, b in zip(times, times[1:])) <= 1.5 / rate + 0.25   # no pause
+    # The hand state never changed: the gripper only ticks, at the rate.
+    assert len(topic_times(log, 'cmd_gripper')) <= 2.0 * rate * 1.1 + 2
 
 
 @pytest.mark.node
-def test_head_pose_at_once_still_or_too_soon_waits(make_rig):
+def test_head_pose_at_once_still_waits_too_soon_leaves_when_the_interval_ends(make_rig):
     mapping, op, ex = make_rig(rate=1.0, min_interval=0.4, head_timeout=2.0)
+    log = record_publishes(mapping)
     op.head.publish(head_pose(100_000_000, yaw=0.1))
     publishes_during(ex, mapping, lambda: took(mapping, 100_000_000))
-    # Quiet for longer than min_interval (the next tick is a second after a publish).
+    # Quiet for longer than min_interval (the next tick is 1.5 s after a head-caused
+    # publish).
     last = mapping._last_publish_ns
     deadline = time.monotonic() + 0.5
     while time.monotonic() < deadline:
@@ -324,13 +350,48 @@ def test_head_pose_at_once_still_or_too_soon_waits(make_rig):
     assert mapping._last_publish_ns == last, 'nothing to publish yet'
     op.head.publish(head_pose(101_000_000, yaw=0.2))
     assert publishes_during(ex, mapping, lambda: took(mapping, 101_000_000)) == 1   # at once
+    at_once = mapping._last_publish_ns
+    assert log[-1][1] == {'cmd_vel', 'cmd_camera_tilt'}       # what the head pose feeds
     op.head.publish(head_pose(102_000_000, yaw=0.2))
     assert publishes_during(ex, mapping, lambda: took(mapping, 102_000_000)) == 0   # still
     op.head.publish(head_pose(103_000_000, yaw=0.3))
     assert publishes_during(ex, mapping, lambda: took(mapping, 103_000_000)) == 0   # too soon
-    # The newer pose goes out with the next tick, a period after the last publish.
+    # The newer pose goes out when min_interval is over, not with the tick 1.5 s later.
     assert wait(ex, lambda: op.got['cmd_camera_tilt'] and
                 op.last('cmd_camera_tilt').header.stamp.nanosec == 103_000_000, timeout=3.0)
+    held = topic_times(log, 'cmd_camera_tilt')[-1]
+    assert held - at_once * 1e-9 < 1.0, held - at_once * 1e-9
+
+
+@pytest.mark.node
+def test_a_new_hand_state_sends_the_gripper_at_once(make_rig):
+    mapping, op, ex = make_rig(rate=1.0, hand_timeout=2.0)
+    log = record_publishes(mapping)
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:       # engaged; the 1 Hz ticks are all that publish
+        op.joy.publish(joy(1))
+        wait(ex, lambda: False, timeout=0.05)
+
+    def hand(stamp_ns, openness):
+        msg = JointState(name=['hand_open', 'hand_openness'], position=[1.0, openness])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        return msg
+
+    def took_hand(stamp_ns):
+        return mapping.last_command is not None and \
+            mapping.last_command.stamps['cmd_gripper'] == stamp_ns
+    # Every new hand state is a gripper command in that very callback, and only that.
+    for k, openness in enumerate((0.9, 0.8, 0.7)):
+        stamp = 7_000_000_000 + k * 400_000_000       # frames further apart than 30 ms
+        op.hand.publish(hand(stamp, openness))
+        assert publishes_during(ex, mapping, lambda s=stamp: took_hand(s)) == 1, k
+        assert log[-1][1] == {'cmd_gripper'}
+        assert wait(ex, lambda s=stamp: op.last('cmd_gripper').header.stamp.nanosec ==
+                    s % 1_000_000_000, timeout=3.0)
+        wait(ex, lambda: False, timeout=0.4)
+    # The same state again (a new stamp, nothing new for the vehicle) waits for a tick.
+    op.hand.publish(hand(9_000_000_000, 0.7))
+    assert publishes_during(ex, mapping, lambda: took_hand(9_000_000_000)) == 0
 
 
 @pytest.mark.node
