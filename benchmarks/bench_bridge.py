@@ -2,6 +2,10 @@
 
 Run: . tools/env.sh && python benchmarks/bench_bridge.py [--seconds 10]
 
+--bridge COMMAND and --config-dir DIR run another bridge (e.g. an older commit's sources
+on PYTHONPATH: --bridge 'python -m rov_mavlink_bridge.bridge_node') with that commit's
+profiles, for before/after figures in one sitting.
+
 A raw pymavlink peer in this process plays the vehicle on a loopback TCP socket (it sends
 HEARTBEAT, answers PARAM_SET as ArduSub does and records when each MAVLink message
 arrives); bridge_node runs as its own
@@ -92,12 +96,16 @@ class Peer:
                 sock.close()
 
 
+BRIDGE: list[str] = []       # --bridge, split; empty: the installed executable
+CONFIG_DIR: Path | None = None
+
+
 def start_bridge(port: int, profile: str) -> subprocess.Popen:
-    exe = Path(get_package_prefix('rov_mavlink_bridge')) / 'lib' / 'rov_mavlink_bridge' / \
-        'bridge_node'
-    params = Path(get_package_share_directory('rov_mavlink_bridge')) / 'config' / \
-        f'{profile}.yaml'
-    return subprocess.Popen([str(exe), '--ros-args', '--params-file', str(params),
+    exe = BRIDGE or [str(Path(get_package_prefix('rov_mavlink_bridge')) / 'lib' /
+                         'rov_mavlink_bridge' / 'bridge_node')]
+    config = CONFIG_DIR or Path(get_package_share_directory('rov_mavlink_bridge')) / 'config'
+    params = config / f'{profile}.yaml'
+    return subprocess.Popen([*exe, '--ros-args', '--params-file', str(params),
                              '-p', f'connection:=tcp:127.0.0.1:{port}'],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
@@ -153,6 +161,9 @@ def run_profile(node, profile: str, seconds: float, rate: float) -> dict:
                 seen.add(m.x)
                 latencies.append((arrival - stamps[m.x]) * 1e-9)
         sent = sum(n for t, n in peer.bytes if t_start <= t <= t_end)
+        wall = (time.time_ns() - time.monotonic_ns()) * 1e-9   # monotonic -> time_ns
+        flowing = [a for a, m in list(peer.arrivals) if m.get_type() == 'MANUAL_CONTROL'
+                   and (t_start + wall) * 1e9 <= a <= (t_end + wall) * 1e9]
         kinds = Counter(m.get_type() for a, m in peer.arrivals)
         # 2) steady rate with no new commands (neutral after the stale timeout)
         time.sleep(1.5)
@@ -165,6 +176,7 @@ def run_profile(node, profile: str, seconds: float, rate: float) -> dict:
             'profile': profile, 'commands': count, 'matched': len(latencies),
             'latency': latencies, 'reported': list(reported),
             'bytes_per_s': sent / (t_end - t_start), 'periods': periods, 'kinds': kinds,
+            'manual_rate': len(flowing) / (t_end - t_start),
         }
     finally:
         node.destroy_publisher(pub)
@@ -208,7 +220,14 @@ def main() -> None:
     parser.add_argument('--rate', type=float, default=30.0, help='cmd_vel rate (Hz)')
     parser.add_argument('--sim', action='store_true',
                         help='also measure telemetry bytes/s against rov_sim')
+    parser.add_argument('--bridge', metavar='COMMAND', default='',
+                        help='command that starts the bridge (default: the installed one)')
+    parser.add_argument('--config-dir', type=Path, default=None,
+                        help='folder with bridge.yaml and bridge_thin.yaml')
     args = parser.parse_args()
+    global CONFIG_DIR
+    BRIDGE[:] = args.bridge.split()
+    CONFIG_DIR = args.config_dir
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -229,7 +248,8 @@ def main() -> None:
         node.destroy_node()
         rclpy.try_shutdown()
     print(f'cmd_vel published at {args.rate:g} Hz for {args.seconds:g} s per profile; '
-          f'{os.cpu_count()} CPUs')
+          f'{os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f} at the end; bridge '
+          f'{args.bridge or "installed"}')
     for r in results:
         lat = [v * 1e3 for v in r['latency']]
         rep = [v * 1e3 for v in r['reported']]
@@ -246,7 +266,8 @@ def main() -> None:
                   f'stdev {statistics.pstdev(per):.3f} ms  p99 |error| '
                   f'{percentile([abs(p - statistics.mean(per)) for p in per], 99):.3f} ms')
         print(f'  command stream to the vehicle: {r["bytes_per_s"]:.0f} bytes/s '
-              f'({", ".join(f"{k} {v}" for k, v in r["kinds"].most_common())})')
+              f'({", ".join(f"{k} {v}" for k, v in r["kinds"].most_common())}); '
+              f'MANUAL_CONTROL while commands flowed {r["manual_rate"]:.1f} Hz')
     for profile, values in telemetry.items():
         print(f'\n[{profile} on rov_sim] bytes/s in (telemetry) '
               f'{values.get("bytes_per_s_in", math.nan):.0f}, out (commands) '
