@@ -138,6 +138,7 @@ class BridgeCore:
         self._pending: set[str] = set()
         self._wake = threading.Event()  # set: the control thread recomputes its schedule
         self._manual_new = False  # the last MANUAL_CONTROL sent carried a new command
+        self._keepalive_at: float | None = None  # when the last repeat was planned
         self._last_mc_attempt = 0.0  # time.monotonic() of the last send tried (link down too)
         self._tokens = 0.0  # bytes the budget allows now
         self._tokens_time = 0.0
@@ -320,6 +321,8 @@ class BridgeCore:
         self._last_mc_time = time.monotonic()
         self._sent('manual', self._last_mc_time)
         self._manual_new = new
+        if new:
+            self._keepalive_at = None
         self.manual_sent += 1
         if mc is self._vel.value:
             self._record('velocity', self._vel)
@@ -429,6 +432,11 @@ class BridgeCore:
         if cfg.suppress_unchanged and current == self._last_mc:
             gap = max(gap, cfg.keepalive_period)
         due = max(self._last_mc_time, self._last_mc_attempt) + gap
+        if self._keepalive_at is not None and not self._manual_new and gap == period:
+            # Repeats follow their own plan, so a late wake-up does not slow the rate;
+            # after a long stall the plan restarts instead of catching up in a burst.
+            due = self._keepalive_at + period if self._keepalive_at + period >= now - period \
+                else now
         if cfg.suppress_unchanged and fresh and self._vel.received > 0:
             # A long keepalive gap must not hold back the neutral of a command gone stale.
             due = min(due, self._vel.received + cfg.stale_timeout + 1e-3)
@@ -460,11 +468,13 @@ class BridgeCore:
                     self._send_tilt()
                 else:
                     self._send_gripper(self._gripper_now(now))
-            if now >= self._keepalive_due(now):
+            due = self._keepalive_due(now)
+            if now >= due:
                 mc = self._current_manual(now)
                 if not (self.config.suppress_unchanged and mc == self._last_mc and
                         now - self._last_mc_time < self.config.keepalive_period):
                     self._send_manual(mc)
+                    self._keepalive_at = due
                 else:
                     self._last_mc_attempt = now  # the stale check was all it was woken for
 
