@@ -115,6 +115,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--augment', default=None,
                         help="augmentations for --loro (default: the recipe's)")
     parser.add_argument('--hidden', default='20,10', help='hidden layers for --loro (20,10)')
+    parser.add_argument('--features', choices=('landmarks', 'distances'), default='landmarks',
+                        help='network inputs for --loro / --ablation (landmarks)')
+    parser.add_argument('--settle-fraction', type=float, default=None,
+                        help="settling epochs as a fraction of --epochs (the recipe's 0.125)")
     parser.add_argument('--json-out', type=Path, default=None,
                         help='JSON file for --loro / --ablation (gesture_loro.json, '
                              'gesture_ablation.json)')
@@ -142,7 +146,10 @@ def run_loro(args: argparse.Namespace) -> int:
     seeds = tuple(int(s) for s in parse_list(args.seeds))
     if not seeds:
         raise ValueError('--seeds needs at least one seed')
-    config = TrainConfig(seed=seeds[0], hidden=tuple(int(v) for v in parse_list(args.hidden)))
+    config = TrainConfig(seed=seeds[0], hidden=tuple(int(v) for v in parse_list(args.hidden)),
+                         features=args.features)
+    if args.settle_fraction is not None:
+        config = replace(config, settle_fraction=args.settle_fraction)
     if args.augment is not None:
         config = replace(config, augment=config_with(parse_list(args.augment)))
     progress = not args.no_progress

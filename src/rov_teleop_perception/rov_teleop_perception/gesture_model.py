@@ -7,6 +7,11 @@ CSV. Training (train.py, with torch in gesture_torch.py) writes the weights as a
 JSON of the training metadata (same stem, ``.json``). This module imports numpy only, so
 the gesture node and the offline runner start without torch; dropout is the identity at
 inference, so the forward pass is three affine maps with ReLU in between.
+
+A model may read other inputs than the 42 values (features.py: ``distances``, the 210
+pairwise landmark distances); the ``.npz`` then names them in an ``input`` array. Two
+models ship: ``paper`` (the default, the paper's network on the 42 values) and
+``distances`` (the same layer widths on the distances; docs/gesture.md).
 """
 from __future__ import annotations
 
@@ -20,12 +25,22 @@ import zlib
 
 import numpy as np
 
+from rov_teleop_perception.features import (
+    check_feature_set,
+    FEATURE_SIZES,
+    featurise,
+    featurise_one,
+    LANDMARKS,
+)
 from rov_teleop_perception.preprocess import NUM_FEATURES, preprocess_landmarks, validate_features
 
 CLASS_NAMES = ('open', 'closed')
 OPEN, CLOSED = 0, 1
 MODELS_DIR = Path(__file__).resolve().parent / 'models'
 DEFAULT_MODEL_PATH = MODELS_DIR / 'gesture_mlp.npz'
+# The models shipped in the package, by the name the node's `model` parameter takes.
+SHIPPED_MODELS = {'paper': DEFAULT_MODEL_PATH, 'distances': MODELS_DIR / 'gesture_distances.npz'}
+DEFAULT_MODEL = 'paper'
 # The paper's layer sizes: input, hidden..., output.
 PAPER_LAYERS = (NUM_FEATURES, 20, 10, 2)
 
@@ -39,11 +54,12 @@ def metadata_path(model_path: str | Path) -> Path:
     return Path(model_path).with_suffix('.json')
 
 
-def _check_layers(layers: list[tuple[np.ndarray, np.ndarray]]) -> str | None:
-    """Why these (weight (out, in), bias (out,)) layers are not a 42 -> ... -> 2 MLP."""
+def _check_layers(layers: list[tuple[np.ndarray, np.ndarray]],
+                  inputs: int = NUM_FEATURES) -> str | None:
+    """Why these (weight (out, in), bias (out,)) layers are not an inputs -> ... -> 2 MLP."""
     if not layers:
         return 'no layers'
-    fan_in = NUM_FEATURES
+    fan_in = inputs
     for i, (weight, bias) in enumerate(layers):
         if weight.ndim != 2 or weight.shape[1] != fan_in:
             return f'layer {i} weight has shape {weight.shape}, expected (n, {fan_in})'
@@ -61,13 +77,16 @@ class GestureClassifier:
     """A trained MLP (ReLU hidden layers, softmax output) as float64 numpy arrays."""
 
     def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]],
-                 metadata: dict[str, Any] | None = None, path: Path | None = None) -> None:
+                 metadata: dict[str, Any] | None = None, path: Path | None = None,
+                 features: str = LANDMARKS) -> None:
         layers = [(np.asarray(w, dtype=np.float64), np.asarray(b, dtype=np.float64))
                   for w, b in layers]
-        reason = _check_layers(layers)
+        reason = check_feature_set(features) or _check_layers(layers, FEATURE_SIZES.get(
+            features, NUM_FEATURES))
         if reason:
             raise ModelError(f'not a gesture model: {reason}')
         self.layers = layers
+        self.features = features
         self.metadata = dict(metadata or {})
         self.path = path
         # Transposed, contiguous copies: x @ W + b with no per-call conversion.
@@ -80,8 +99,8 @@ class GestureClassifier:
 
     @property
     def layer_sizes(self) -> tuple[int, ...]:
-        """(42, hidden..., 2); the paper's model is (42, 20, 10, 2)."""
-        return (NUM_FEATURES, *(w.shape[0] for w, _ in self.layers))
+        """(inputs, hidden..., 2); the paper's model is (42, 20, 10, 2)."""
+        return (self.layers[0][0].shape[1], *(w.shape[0] for w, _ in self.layers))
 
     @property
     def parameters(self) -> int:
@@ -89,8 +108,10 @@ class GestureClassifier:
         return sum(w.size + b.size for w, b in self.layers)
 
     def digest(self) -> str:
-        """SHA-256 over the weights as float32 (as trained) in layer order."""
+        """SHA-256 over the weights as float32 (as trained) in layer order (and the inputs)."""
         h = hashlib.sha256()
+        if self.features != LANDMARKS:
+            h.update(self.features.encode())
         for w, b in self.layers:
             h.update(np.ascontiguousarray(w, dtype=np.float32).tobytes())
             h.update(np.ascontiguousarray(b, dtype=np.float32).tobytes())
@@ -98,13 +119,15 @@ class GestureClassifier:
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> GestureClassifier:
-        """Load an .npz model file (default: the one shipped in the package).
+        """Load an .npz model file, or a shipped model by name (default: ``paper``).
 
         Raises FileNotFoundError for a missing file and ModelError (a ValueError) with one
         line for anything else that is not a model (a torch file, garbage, wrong shapes,
         a metadata JSON that does not parse).
         """
-        path = Path(path) if path is not None else DEFAULT_MODEL_PATH
+        if path is None or str(path) in SHIPPED_MODELS:
+            path = SHIPPED_MODELS[str(path) if path is not None else DEFAULT_MODEL]
+        path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f'gesture model file not found: {path}')
         hint = (' (a torch .pt file? convert it with train_gesture --convert)'
@@ -119,6 +142,10 @@ class GestureClassifier:
             raise ModelError(f'{path}: not an .npz of gesture weights{hint}: '
                              f'{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}'
                              ) from None
+        features = LANDMARKS
+        if 'input' in arrays:
+            tag = arrays.pop('input')
+            features = str(tag) if tag.dtype.kind == 'U' and tag.ndim == 0 else repr(tag)
         layers = []
         for i in range(len(arrays) // 2):
             try:
@@ -140,7 +167,7 @@ class GestureClassifier:
             if not isinstance(metadata, dict):
                 raise ModelError(f'{path}: its metadata {meta_file.name} is not a JSON object')
         try:
-            return cls(layers, metadata, path)
+            return cls(layers, metadata, path, features)
         except ModelError as exc:
             raise ModelError(f'{path}: {exc}') from None
 
@@ -154,6 +181,8 @@ class GestureClassifier:
         for i, (w, b) in enumerate(self.layers):
             arrays[f'layer{i}.weight'] = w.astype(np.float32)
             arrays[f'layer{i}.bias'] = b.astype(np.float32)
+        if self.features != LANDMARKS:
+            arrays['input'] = np.array(self.features)
         with open(path, 'wb') as handle:
             np.savez(handle, **arrays)
         if metadata is not None:
@@ -165,7 +194,7 @@ class GestureClassifier:
 
     def predict_proba(self, batch: np.ndarray) -> np.ndarray:
         """(N, 42) preprocessed -> (N, 2) [p_open, p_closed]."""
-        arr = validate_features(batch)
+        arr = featurise(self.features, validate_features(batch))
         logits = self._logits(arr)
         logits -= logits.max(axis=1, keepdims=True)
         exp = np.exp(logits)
@@ -179,7 +208,7 @@ class GestureClassifier:
 
     def p_open_features(self, features: np.ndarray) -> float:
         """Probability of 'open' for one already-validated (42,) input (the fast path)."""
-        h = features
+        h = featurise_one(self.features, features)
         for w, b in zip(self._weights[:-1], self._biases[:-1], strict=True):
             h = np.maximum(h @ w + b, 0.0)
         diff = float(h @ self._w_diff) + self._b_diff

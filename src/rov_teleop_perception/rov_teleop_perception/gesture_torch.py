@@ -11,6 +11,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from rov_teleop_perception.features import FEATURE_SIZES, featurise, LANDMARKS
 from rov_teleop_perception.gesture_model import GestureClassifier, PAPER_LAYERS
 from rov_teleop_perception.preprocess import validate_features
 
@@ -20,13 +21,15 @@ class GestureMLP(nn.Module):
 
     ``hidden`` (20, 10) and the dropouts are the paper's; Dropout(dropout_in) sits on the
     input and Dropout(dropout_hidden) after the first hidden layer, as in the paper.
+    ``inputs`` is 42 for the paper's inputs (features.py names the others).
     """
 
     def __init__(self, hidden: tuple[int, ...] = PAPER_LAYERS[1:-1],
-                 dropout_in: float = 0.2, dropout_hidden: float = 0.4) -> None:
+                 dropout_in: float = 0.2, dropout_hidden: float = 0.4,
+                 inputs: int = PAPER_LAYERS[0]) -> None:
         super().__init__()
         layers: list[nn.Module] = [nn.Dropout(dropout_in)]
-        fan_in = PAPER_LAYERS[0]
+        fan_in = inputs
         for i, width in enumerate(hidden):
             layers += [nn.Linear(fan_in, width), nn.ReLU()]
             if i == 0:
@@ -38,6 +41,14 @@ class GestureMLP(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x)
 
+    def set_dropout(self, enabled: bool) -> None:
+        """Switch the dropout layers off (the settling phase) or back to their rates."""
+        for module in self.net:
+            if isinstance(module, nn.Dropout):
+                if not hasattr(module, 'trained_p'):
+                    module.trained_p = module.p
+                module.p = module.trained_p if enabled else 0.0
+
 
 def count_parameters(model: nn.Module) -> int:
     """Count the trainable parameters (1,092 for the paper's GestureMLP)."""
@@ -48,16 +59,17 @@ def linear_layers(model: GestureMLP) -> list[nn.Linear]:
     return [m for m in model.net if isinstance(m, nn.Linear)]
 
 
-def to_classifier(model: GestureMLP, metadata: dict | None = None) -> GestureClassifier:
+def to_classifier(model: GestureMLP, metadata: dict | None = None,
+                  features: str = LANDMARKS) -> GestureClassifier:
     """Export a trained module's weights to the numpy classifier."""
     layers = [(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy())
               for m in linear_layers(model)]
-    return GestureClassifier(layers, metadata)
+    return GestureClassifier(layers, metadata, features=features)
 
 
 def to_module(clf: GestureClassifier) -> GestureMLP:
     """Rebuild the torch module (eval mode) from a classifier's weights."""
-    model = GestureMLP(hidden=clf.layer_sizes[1:-1])
+    model = GestureMLP(hidden=clf.layer_sizes[1:-1], inputs=FEATURE_SIZES[clf.features])
     with torch.no_grad():
         for module, (w, b) in zip(linear_layers(model), clf.layers, strict=True):
             module.weight.copy_(torch.as_tensor(w, dtype=torch.float32))
@@ -67,7 +79,7 @@ def to_module(clf: GestureClassifier) -> GestureMLP:
 
 def torch_proba(clf: GestureClassifier, batch: np.ndarray) -> np.ndarray:
     """Run the torch reference: (N, 42) preprocessed -> (N, 2), no_grad, eval mode."""
-    arr = validate_features(batch)
+    arr = featurise(clf.features, validate_features(batch))
     model = to_module(clf)
     with torch.no_grad():
         logits = model(torch.as_tensor(arr, dtype=torch.float32))

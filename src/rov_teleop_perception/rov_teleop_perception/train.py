@@ -2,13 +2,15 @@
 
 The paper's recipe: cross-entropy on logits (Keras' sparse categorical cross-entropy),
 Adam (lr 1e-3), batch 128, here with the training augmentation the leave-one-recording-out
-ablation kept (docs/gesture.md). Before the final model it trains once per recording with
-that recording left out and scores it (the leave-one-recording-out table), then trains on
-every row and scores each file. Writes the weights as .npz (no torch needed to run them),
-the metadata JSON beside it (recipe, SHA-256 of every CSV, the tables) and a PNG of the
-training curves and the table. Deterministic: one seed drives the initial weights,
-dropout, the batch order and the augmentation; torch runs deterministic algorithms on a
-fixed number of threads, so one seed gives the same weights digest.
+ablation kept and a settling phase (dropout off, lr 1e-4, an eighth more epochs) that
+fits the network as it runs at inference (docs/gesture.md). Before the final model it
+trains once per recording with that recording left out and scores it (the
+leave-one-recording-out table), then trains on every row and scores each file. Writes
+the weights as .npz (no torch needed to run them), the metadata JSON beside it (recipe,
+SHA-256 of every CSV, the tables) and a PNG of the training curves and the table.
+Deterministic: one seed drives the initial weights, dropout, the batch order and the
+augmentation; torch runs deterministic algorithms on a fixed number of threads, so one
+seed gives the same weights digest.
 """
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ from rov_teleop_perception.datasets import (
     stratified_split,
 )
 from rov_teleop_perception.evaluate import compute_metrics, format_metrics
+from rov_teleop_perception.features import check_feature_set, FEATURE_SIZES, featurise, LANDMARKS
 
 # The augmentations the leave-one-recording-out ablation kept (docs/gesture.md).
 RECIPE_AUGMENTATIONS: tuple[str, ...] = ('mirror', 'rotation', 'jitter')
@@ -50,19 +53,34 @@ class TrainConfig:
     threads: int = 1
     hidden: tuple[int, ...] = (20, 10)
     augment: AugmentConfig = field(default_factory=lambda: config_with(RECIPE_AUGMENTATIONS))
+    # After `epochs`, settle_fraction of them more with dropout off at settle_lr
+    # (augmentation stays): the network trained with dropout is then fitted as it runs,
+    # without it (docs/gesture.md). A fraction, so that short test runs stay short.
+    settle_fraction: float = 0.125
+    settle_lr: float = 1e-4
+    features: str = LANDMARKS
 
     def validate(self) -> str | None:
         if self.epochs < 1 or self.batch_size < 1 or not self.lr > 0.0 or self.threads < 1:
             return 'epochs, batch_size and threads must be >= 1 and lr > 0'
+        if not 0.0 <= self.settle_fraction <= 10.0 or not self.settle_lr > 0.0:
+            return 'settle_fraction must be in 0..10 and settle_lr > 0'
         if not self.hidden or min(self.hidden) < 1:
             return f'hidden layer sizes must be >= 1, got {self.hidden}'
-        return self.augment.validate()
+        return check_feature_set(self.features) or self.augment.validate()
+
+    @property
+    def settle_epochs(self) -> int:
+        """Epochs of the settling phase after config.epochs (50 for the recipe's 400)."""
+        return round(self.epochs * self.settle_fraction)
 
     def to_dict(self) -> dict[str, Any]:
         return {'loss': 'cross_entropy', 'optimiser': 'adam', 'lr': self.lr,
                 'epochs': self.epochs, 'batch_size': self.batch_size, 'seed': self.seed,
                 'threads': self.threads, 'hidden': list(self.hidden),
-                'augment': self.augment.to_dict(),
+                'settle_fraction': self.settle_fraction, 'settle_epochs': self.settle_epochs,
+                'settle_lr': self.settle_lr,
+                'features': self.features, 'augment': self.augment.to_dict(),
                 'augmentations': list(self.augment.active)}
 
 
@@ -80,7 +98,11 @@ def train_model(features: np.ndarray, labels: np.ndarray, config: TrainConfig,
                 validation: tuple[np.ndarray, np.ndarray] | None = None,
                 progress: bool = False, desc: str = 'train_gesture',
                 curve_every: int = 10) -> TrainResult:
-    """Train one MLP on (N, 42) rows; the curves are taken every curve_every epochs."""
+    """Train one MLP on (N, 42) rows; the curves are taken every curve_every epochs.
+
+    config.epochs with dropout at config.lr, then config.settle_epochs with dropout off at
+    config.settle_lr; the curves and the loss run over both.
+    """
     import torch
     from tqdm import tqdm
 
@@ -96,12 +118,13 @@ def train_model(features: np.ndarray, labels: np.ndarray, config: TrainConfig,
     generator = torch.Generator().manual_seed(config.seed)
     features = np.asarray(features, dtype=np.float64)
     y_all = torch.as_tensor(np.asarray(labels), dtype=torch.int64)
-    x_eval = torch.as_tensor(features, dtype=torch.float32)
+    x_eval = torch.as_tensor(featurise(config.features, features), dtype=torch.float32)
     val = None
     if validation is not None and len(validation[1]):
-        val = (torch.as_tensor(validation[0], dtype=torch.float32),
+        val = (torch.as_tensor(featurise(config.features, np.asarray(validation[0], float)),
+                               dtype=torch.float32),
                torch.as_tensor(np.asarray(validation[1]), dtype=torch.int64))
-    model = GestureMLP(hidden=config.hidden)
+    model = GestureMLP(hidden=config.hidden, inputs=FEATURE_SIZES[config.features])
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     loss_fn = torch.nn.CrossEntropyLoss()
     result = TrainResult(None, [], [], [], [], 0.0)
@@ -112,12 +135,18 @@ def train_model(features: np.ndarray, labels: np.ndarray, config: TrainConfig,
             return float((model(x).argmax(dim=1) == y).float().mean())
 
     started = time.monotonic()
-    bar = tqdm(range(config.epochs), desc=desc, unit='epoch', disable=not progress,
+    total_epochs = config.epochs + config.settle_epochs
+    bar = tqdm(range(total_epochs), desc=desc, unit='epoch', disable=not progress,
                file=sys.stderr, leave=False)
     for epoch in bar:
+        if epoch == config.epochs:
+            model.set_dropout(False)
+            for group in optimiser.param_groups:
+                group['lr'] = config.settle_lr
         model.train()
-        x_train = torch.as_tensor(augment_rows(features, config.augment, rng),
-                                  dtype=torch.float32)
+        x_train = torch.as_tensor(
+            featurise(config.features, augment_rows(features, config.augment, rng)),
+            dtype=torch.float32)
         order = torch.randperm(len(y_all), generator=generator)
         total = 0.0
         for start in range(0, len(order), config.batch_size):
@@ -128,7 +157,7 @@ def train_model(features: np.ndarray, labels: np.ndarray, config: TrainConfig,
             optimiser.step()
             total += loss.item() * len(batch)
         result.loss.append(total / len(order))
-        if (epoch + 1) % curve_every == 0 or epoch + 1 == config.epochs:
+        if (epoch + 1) % curve_every == 0 or epoch + 1 == total_epochs:
             result.curve_epochs.append(epoch + 1)
             result.train_accuracy.append(accuracy(x_eval, y_all))
             if val is not None:
@@ -136,7 +165,7 @@ def train_model(features: np.ndarray, labels: np.ndarray, config: TrainConfig,
         bar.set_postfix(loss=f'{result.loss[-1]:.4f}', refresh=False)
     result.seconds = time.monotonic() - started
     model.eval()
-    result.classifier = to_classifier(model)
+    result.classifier = to_classifier(model, features=config.features)
     return result
 
 
@@ -144,11 +173,17 @@ def train_classifier(data: KeypointDataset, epochs: int = 400, batch_size: int =
                      lr: float = 1e-3, seed: int = 42, val_fraction: float = 0.25,
                      threads: int = 1, progress: bool = True,
                      augment: AugmentConfig | None = None,
-                     hidden: tuple[int, ...] = (20, 10)) -> tuple[Any, dict[str, Any]]:
-    """Train on a stratified split of data; returns (GestureClassifier, metadata)."""
-    config = TrainConfig(epochs=epochs, batch_size=batch_size, lr=lr, seed=seed,
-                         threads=threads, hidden=hidden,
-                         augment=augment if augment is not None else TrainConfig().augment)
+                     hidden: tuple[int, ...] = (20, 10),
+                     config: TrainConfig | None = None) -> tuple[Any, dict[str, Any]]:
+    """Train on a stratified split of data; returns (GestureClassifier, metadata).
+
+    A ``config`` given replaces epochs, batch_size, lr, seed, threads, augment and hidden.
+    """
+    if config is None:
+        config = TrainConfig(epochs=epochs, batch_size=batch_size, lr=lr, seed=seed,
+                             threads=threads, hidden=hidden,
+                             augment=augment if augment is not None else TrainConfig().augment)
+    seed = config.seed
     reason = config.validate()
     if reason:
         raise ValueError(reason)
@@ -173,8 +208,8 @@ def train_classifier(data: KeypointDataset, epochs: int = 400, batch_size: int =
     return clf, metadata
 
 
-def architecture(hidden: tuple[int, ...]) -> str:
-    parts = ['Dropout(0.2)']
+def architecture(hidden: tuple[int, ...], features: str = LANDMARKS) -> str:
+    parts = [f'Input({FEATURE_SIZES[features]}, {features})', 'Dropout(0.2)']
     for i, width in enumerate(hidden):
         parts.append(f'Dense({width}, relu)')
         if i == 0:
@@ -185,7 +220,8 @@ def architecture(hidden: tuple[int, ...]) -> str:
 def base_metadata(clf: Any, config: TrainConfig, data: KeypointDataset) -> dict[str, Any]:
     import torch
     return {
-        'architecture': architecture(config.hidden),
+        'architecture': architecture(config.hidden, config.features),
+        'features': config.features,
         'parameters': clf.parameters,
         'classes': ['open', 'closed'],
         'format': 'npz: layer<i>.weight (out, in) float32, layer<i>.bias (out,)',
@@ -263,6 +299,14 @@ def build_parser() -> argparse.ArgumentParser:
                              f'scale, jitter; "none" for none ({",".join(RECIPE_AUGMENTATIONS)})')
     parser.add_argument('--hidden', default='20,10',
                         help="hidden layer sizes (20,10: the paper's 1,092-parameter net)")
+    parser.add_argument('--features', choices=tuple(FEATURE_SIZES), default=defaults.features,
+                        help="network inputs: landmarks (the 42 values, the paper's) or "
+                             'distances (210 pairwise distances; features.py) (landmarks)')
+    parser.add_argument('--settle-fraction', type=float, default=defaults.settle_fraction,
+                        help='after --epochs, this fraction of them more with dropout off at '
+                             f'--settle-lr ({defaults.settle_fraction}; 0: none)')
+    parser.add_argument('--settle-lr', type=float, default=defaults.settle_lr,
+                        help=f'learning rate of the settling epochs ({defaults.settle_lr})')
     parser.add_argument('--val-fraction', type=float, default=None,
                         help='train on a stratified split of the rows instead and report its '
                              'held-out part (the older single-split figure); no LORO table')
@@ -303,7 +347,9 @@ def main(argv: list[str] | None = None) -> int:
         hidden = tuple(int(v) for v in parse_list(args.hidden))
         config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                              seed=args.seed, threads=args.threads, hidden=hidden,
-                             augment=config_with(parse_list(args.augment)))
+                             augment=config_with(parse_list(args.augment)),
+                             features=args.features, settle_fraction=args.settle_fraction,
+                             settle_lr=args.settle_lr)
         reason = config.validate()
         if reason:
             raise ValueError(reason)
@@ -315,10 +361,8 @@ def main(argv: list[str] | None = None) -> int:
               f'{int(np.sum(merged.labels == 0))} open, {int(np.sum(merged.labels == 1))} '
               f'closed; augmentation: {", ".join(config.augment.active) or "none"}')
         if args.val_fraction is not None:
-            clf, metadata = train_classifier(
-                merged, epochs=config.epochs, batch_size=config.batch_size, lr=config.lr,
-                seed=config.seed, val_fraction=args.val_fraction, threads=config.threads,
-                progress=not args.no_progress, augment=config.augment, hidden=hidden)
+            clf, metadata = train_classifier(merged, val_fraction=args.val_fraction,
+                                             progress=not args.no_progress, config=config)
             curves = None
         else:
             clf, metadata, curves = train_final(recordings, config,
