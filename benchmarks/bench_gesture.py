@@ -1,8 +1,10 @@
 """Gesture classifier inference time per sample, single and batched (goal: under 15 us).
 
-Run: . tools/env.sh && python benchmarks/bench_gesture.py [--csv PATH] [--model PATH]
-Prints the median over repeats of the time per sample for the numpy pass (what
-gesture_node runs), the torch reference, and the whole per-frame work of the node.
+Run: . tools/env.sh && python benchmarks/bench_gesture.py [--csv PATH] [--model M ...]
+Prints, for each model (default: both shipped ones, ``paper`` and ``distances``; a name or
+an .npz path), the median over repeats of the time per sample for the numpy pass (what
+gesture_node runs, the distances model's feature computation included), the torch
+reference, and the whole per-frame work of the node.
 
 ``--startup [N]``: start the real gesture_node executable N times (3) and print, per run,
 the time from process start to its 'loaded' log line and to its first hand/state message
@@ -118,7 +120,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--csv', type=Path, default=DEFAULT_CSV,
                         help='keypoint CSV for real inputs (random inputs when absent)')
-    parser.add_argument('--model', type=Path, default=None, help='model file (shipped)')
+    parser.add_argument('--model', nargs='+', default=['paper', 'distances'],
+                        help='shipped model names or .npz files (paper distances)')
     parser.add_argument('--startup', type=int, nargs='?', const=3, default=0, metavar='N',
                         help='measure the gesture_node start-up N times (3) instead')
     parser.add_argument('--compare-source', type=Path, default=None, metavar='DIR',
@@ -128,36 +131,44 @@ def main() -> None:
     if args.startup:
         startup(args.startup, args.compare_source)
         return
-    from rov_teleop_perception.datasets import integer_scales, read_keypoint_csv, row_to_pixels
+    from rov_teleop_perception.datasets import read_keypoint_csv
     from rov_teleop_perception.gesture_model import GestureClassifier
-    from rov_teleop_perception.openness import hand_openness
-    from rov_teleop_perception.preprocess import preprocess_landmarks
     import torch
     torch.set_num_threads(1)
-    clf = GestureClassifier.load(args.model)
     if args.csv.is_file():
         features, _ = read_keypoint_csv(args.csv)
         source = str(args.csv)
     else:
         features = np.random.default_rng(0).uniform(-1, 1, (3094, 42))
         source = 'random inputs (CSV absent)'
+    print(f'inputs: {source}; torch {torch.__version__}, 1 thread; median of 7 repeats, '
+          f'per sample')
+    for name in args.model:
+        bench_model(GestureClassifier.load(name), features)
+
+
+def bench_model(clf, features: np.ndarray) -> None:
+    from rov_teleop_perception.datasets import integer_scales, row_to_pixels
+    from rov_teleop_perception.features import featurise
+    from rov_teleop_perception.gesture_torch import to_module
+    from rov_teleop_perception.openness import hand_openness
+    from rov_teleop_perception.preprocess import preprocess_landmarks
+    import torch
     one = features[0]
     row = features[:1]
     batch = features[:1024]
     pixels = row_to_pixels(one, scale=int(integer_scales(one)[0]) or 200) + 0.5
-    from rov_teleop_perception.gesture_torch import to_module
     model = to_module(clf)
-    tensor_one = torch.as_tensor(row, dtype=torch.float32)
-    tensor_batch = torch.as_tensor(batch, dtype=torch.float32)
+    tensor_one = torch.as_tensor(featurise(clf.features, row), dtype=torch.float32)
+    tensor_batch = torch.as_tensor(featurise(clf.features, batch), dtype=torch.float32)
 
     def torch_raw(x: torch.Tensor):
         with torch.no_grad():
             return torch.softmax(model(x), dim=1)
 
-    print(f'gesture classifier {clf.layer_sizes}, {clf.parameters:,} parameters; '
-          f'inputs: {source}; load average '
+    print(f'gesture classifier {clf.path.name if clf.path else "?"} ({clf.features}) '
+          f'{clf.layer_sizes}, {clf.parameters:,} parameters; load average '
           f'{" ".join(f"{v:.2f}" for v in os.getloadavg())}')
-    print(f'torch {torch.__version__}, 1 thread; median of 7 repeats, per sample')
     rows = [
         ('numpy, single sample  p_open_features(42,)', per_sample_us(
             lambda: clf.p_open_features(one), 1, 20000)),

@@ -1,7 +1,8 @@
 # gesture_node parameters (docs/gesture.md lists units and ranges).
 gesture_node:
   ros__parameters:
-    model_path: ''                # empty: the model shipped in the package (.npz)
+    model: paper                  # shipped model: paper (1,092 parameters) or distances
+    model_path: ''                # a model file (.npz); empty: the shipped `model`
     open_threshold: 0.7           # P(open) >= this: evidence for open
     close_threshold: 0.3          # P(open) <= this: evidence for closed
     min_dwell_frames: 3           # consecutive frames of evidence to switch

@@ -31,8 +31,12 @@ _HYSTERESIS_PARAMS = ('open_threshold', 'close_threshold', 'min_dwell_frames',
                       'min_dwell_time', 'forget_after', 'openness_veto', 'veto_threshold')
 _D = HysteresisConfig()
 PARAMS = [
+    Param('model', 'paper', "shipped gesture model: paper (the paper's 1,092-parameter net "
+          'on the 42 landmark values) or distances (the same widths on the 210 pairwise '
+          'landmark distances); docs/gesture.md', read_only=True,
+          choices=('paper', 'distances')),
     Param('model_path', '', 'gesture model file (.npz weights, JSON beside it); empty: the '
-          'shipped model', read_only=True),
+          'shipped model named by `model`', read_only=True),
     Param('open_threshold', _D.open_threshold, 'P(open) at or above which a frame counts as '
           'open; must be >= close_threshold', 'probability', 0.0, 1.0),
     Param('close_threshold', _D.close_threshold, 'P(open) at or below which a frame counts '
@@ -68,11 +72,12 @@ class GestureNode(Node):
         # numpy only: the weights are an .npz, so no torch at run time (docs/gesture.md).
         from rov_teleop_perception.gesture_model import GestureClassifier, ModelError
         model_path = self.params['model_path'] or None
+        name = 'model_path' if model_path else 'model'
         try:
-            self.classifier = GestureClassifier.load(model_path)
+            self.classifier = GestureClassifier.load(model_path or self.params['model'])
         except (FileNotFoundError, ModelError) as exc:
-            raise ParameterError(f'{self.get_name()}: invalid parameter model_path='
-                                 f'{model_path!r}: {exc}') from None
+            raise ParameterError(f'{self.get_name()}: invalid parameter {name}='
+                                 f'{model_path or self.params["model"]!r}: {exc}') from None
         self.tracker = HandStateTracker(self._hysteresis_config(),
                                         self.params['openness_time_constant'])
 

@@ -199,8 +199,8 @@ def build_parser() -> argparse.ArgumentParser:
                     'frame/image.')
     p.add_argument('source', help='video file, image file, folder of images, or camera:N')
     p.add_argument('-o', '--output', default='-', help='JSON-lines file (default: stdout)')
-    p.add_argument('--model', default=None, help='gesture model file (.npz; default: the '
-                   'shipped one)')
+    p.add_argument('--model', default=None, help='gesture model: a shipped one by name, paper '
+                   '(default) or distances, or a model file (.npz)')
     p.add_argument('--no-mirror', dest='mirror', action='store_false',
                    help='do not mirror frames (the training data was mirrored)')
     p.add_argument('--hand-choice', default='largest', choices=HAND_CHOICES)

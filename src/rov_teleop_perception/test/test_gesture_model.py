@@ -7,11 +7,13 @@ import zipfile
 import numpy as np
 import pytest
 from rov_teleop_perception.datasets import integer_scales, row_to_pixels
+from rov_teleop_perception.features import featurise, featurise_one
 from rov_teleop_perception.gesture_model import (
     DEFAULT_MODEL_PATH,
     GestureClassifier,
     metadata_path,
     ModelError,
+    SHIPPED_MODELS,
 )
 from rov_teleop_perception.gesture_torch import (
     convert_state_dict,
@@ -74,6 +76,57 @@ def test_shipped_model_on_each_recording(clf, recordings):
         accuracy = float(np.mean(clf.predict(features) == labels))
         print(f'{name}: {accuracy:.4f}')
         assert accuracy >= FLOORS[name], name
+
+
+@pytest.fixture(scope='module')
+def distances():
+    return GestureClassifier.load('distances')
+
+
+# The distances model, trained on all three by the same recipe (docs/gesture.md).
+DISTANCE_FLOORS = {'kazuhito00': 0.99, 'huyg1108': 0.995, 'bubupenguin': 0.995}
+
+
+def test_shipped_distances_model(distances, recordings):
+    assert GestureClassifier.load().features == 'landmarks'   # the default stays the paper's
+    assert distances.path == SHIPPED_MODELS['distances']
+    assert distances.features == 'distances' and distances.layer_sizes == (210, 20, 10, 2)
+    with np.load(SHIPPED_MODELS['distances'], allow_pickle=False) as archive:
+        assert str(archive['input']) == 'distances'
+    meta = distances.metadata
+    assert meta['weights_sha256'] == distances.digest()
+    assert meta['recipe']['features'] == 'distances'
+    for name, (features, labels) in recordings.items():
+        accuracy = float(np.mean(distances.predict(features) == labels))
+        print(f'distances, {name}: {accuracy:.4f}')
+        assert accuracy >= DISTANCE_FLOORS[name], name
+
+
+def test_distance_features_ignore_rotation_and_mirror(distances, real_rows):
+    features, _ = real_rows
+    rows = features[::50]
+    points = rows.reshape(-1, 21, 2)
+    angle = np.radians(73.0)
+    turn = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    turned = points @ turn.T * np.array([-1.0, 1.0])          # rotated, then mirrored
+    turned = turned.reshape(len(rows), 42)
+    turned /= np.abs(turned).max(axis=1, keepdims=True)
+    assert np.allclose(featurise('distances', turned), featurise('distances', rows))
+    assert np.allclose(distances.predict_proba(turned), distances.predict_proba(rows),
+                       atol=1e-9)
+    singles = np.array([featurise_one('distances', r) for r in rows])
+    assert np.allclose(singles, featurise('distances', rows), atol=1e-15)
+
+
+def test_distances_numpy_agrees_with_torch(distances, real_rows):
+    features, _ = real_rows
+    rows = features[::5]
+    reference = distances.predict_proba_torch(rows)
+    assert np.allclose(distances.predict_proba(rows), reference, atol=1e-5)
+    singles = np.array([distances.p_open_features(r) for r in rows[:200]])
+    assert np.allclose(singles, reference[:200, 0], atol=1e-5)
+    assert to_classifier(to_module(distances), features='distances').digest() == \
+        distances.digest()
 
 
 def test_numpy_pass_agrees_with_torch(clf, real_rows):

@@ -311,6 +311,23 @@ def test_geometry_vetoes_the_network(rclpy_init, spin, hands, tmp_path):
         h.close()
 
 
+def test_model_parameter_selects_the_distances_model(rclpy_init, spin, hands):
+    """model:=distances runs the shipped pairwise-distance network; a wrong name is refused."""
+    node = GestureNode(parameter_overrides=[Parameter('model', value='distances'),
+                                            Parameter('min_dwell_frames', value=1)])
+    h = Harness(node, spin)
+    try:
+        assert node.classifier.features == 'distances'
+        assert node.classifier.layer_sizes == (210, 20, 10, 2)
+        h.connect()
+        assert values(h.send(hands[0][0]))['hand_open'] == 1.0
+        assert values(h.send(hands[1][0]))['hand_open'] == 0.0
+    finally:
+        h.close()
+    with pytest.raises(ParameterError, match="model='big'"):
+        GestureNode(parameter_overrides=[Parameter('model', value='big')])
+
+
 def test_executable_as_a_real_process(ros_process, rclpy_init, spin, hands):
     from ament_index_python.packages import get_package_share_directory
     config = f"{get_package_share_directory('rov_teleop_perception')}/config/gesture.yaml"

@@ -56,6 +56,19 @@ def test_one_seed_gives_the_same_weights_digest(real_data):
     assert first != other
 
 
+def test_settling_phase_and_distance_features(real_data):
+    """epochs/8 more epochs with dropout off; the distances inputs train and export."""
+    config = TrainConfig(epochs=8, seed=5, features='distances')
+    assert config.settle_epochs == 1 and TrainConfig().settle_epochs == 50
+    rows = real_data.features[::4], real_data.labels[::4]
+    result = train_model(*rows, config)
+    assert len(result.loss) == 9 and result.curve_epochs[-1] == 9
+    clf = result.classifier
+    assert clf.features == 'distances' and clf.layer_sizes == (210, 20, 10, 2)
+    assert 'unknown feature set' in TrainConfig(features='angles').validate()
+    assert 'settle_fraction' in TrainConfig(settle_fraction=-1.0).validate()
+
+
 def test_cli_writes_npz_json_and_png(shared_data, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     out = tmp_path / 'm.npz'
