@@ -65,10 +65,10 @@ def test_shipped_model_is_the_papers_network_as_plain_arrays(clf):
     assert '/work/' not in text and '/root/' not in text
 
 
-# Trained on all three: the goal is 0.99 on each; kazuhito00 holds about 1 % rows whose
-# label contradicts the hand's geometry, and the paper's net reaches 0.986 there
-# (docs/gesture.md). The floors hold the shipped model to what it measured.
-FLOORS = {'kazuhito00': 0.98, 'huyg1108': 0.995, 'bubupenguin': 0.995}
+# Trained on all three: the goal is 0.99 on each, which the shipped model meets (0.9939 on
+# kazuhito00, which holds about 1 % rows whose label contradicts the hand's geometry;
+# docs/gesture.md). The floors hold the shipped model to the goal.
+FLOORS = {'kazuhito00': 0.99, 'huyg1108': 0.995, 'bubupenguin': 0.995}
 
 
 def test_shipped_model_on_each_recording(clf, recordings):

@@ -149,42 +149,93 @@ def test_check_labels_counts_no_hand_as_wrong_and_other_ends_a_run():
     assert len(labels_csv) == 493 and set(labels_csv.values()) == {'open', 'closed', 'other'}
 
 
+class _Tap:
+    """The shipped default classifier, keeping the landmarks it was given (in order)."""
+
+    def __init__(self, classifier) -> None:
+        self.classifier = classifier
+        self.pixels: list = []
+
+    def predict_proba_open(self, pixels):
+        self.pixels.append(pixels.copy())
+        return self.classifier.predict_proba_open(pixels)
+
+
+def _decide_again(records, pixels, classifier, config):
+    """Decide the records' hand_open again with another classifier, same landmarks.
+
+    MediaPipe is the slow part of these tests, so the second shipped model is scored on
+    the landmarks the first run found, debounced and vetoed as the runner does.
+    """
+    from rov_teleop_perception.hysteresis import HandStateTracker
+    tracker = HandStateTracker(config, tau=0.0)
+    taken = iter(pixels)
+    out = []
+    for rec in records:
+        if config.min_dwell_frames == 1:
+            tracker = HandStateTracker(config, tau=0.0)
+        if rec['hand_found'] and rec['openness'] is not None:
+            p_open = classifier.predict_proba_open(next(taken))
+            state = tracker.hand(p_open, rec['openness'], rec['stamp'])
+            out.append({**rec, 'hand_open': state.is_open, 'probability': p_open,
+                        'label': 'open' if p_open >= 0.5 else 'closed'})
+        else:
+            tracker.no_hand(rec['stamp'])
+            out.append({**rec, 'hand_open': None})
+    return out
+
+
 @pytest.mark.unit
 @pytest.mark.shared_data
 @pytest.mark.timeout(600)
 def test_video_labelled_by_eye(shared_data):
-    """The decision the gripper sees, frame by frame, against the labels made by eye."""
+    """The decision the gripper sees, frame by frame, against the labels made by eye.
+
+    Both shipped models: the default (paper) through the runner, distances on the same
+    landmarks.
+    """
     from rov_teleop_perception.gesture_model import GestureClassifier
     from rov_teleop_perception.hands import PerceptionConfig
+    from rov_teleop_perception.hysteresis import HysteresisConfig
     labels = read_labels(LABELS)
+    tap = _Tap(GestureClassifier.load())
     records = list(run(str(shared_data / VIDEO), PerceptionConfig(enable_face=False),
-                       GestureClassifier.load(), io.StringIO()))
+                       tap, io.StringIO()))
     assert [r['index'] for r in records] == list(range(493))
-    result = check_labels(records, labels)
-    network = check_labels(records, labels, key='label')
-    print(f"hand_open right in {result['right']}/{result['frames']} labelled frames "
-          f"(network alone {network['right']}); wrong {result['wrong_frames']}; longest "
-          f"wrong run {result['longest_wrong_run']}; vetoed frames "
-          f"{sum(r['vetoed'] for r in records)}")
-    assert result['accuracy'] >= 0.97, result
-    assert result['longest_wrong_run'] <= 3, result
+    assert len(tap.pixels) == sum(r['hand_found'] for r in records)
+    other = _decide_again(records, tap.pixels, GestureClassifier.load('distances'),
+                          HysteresisConfig())
+    for name, recs in (('paper', records), ('distances', other)):
+        result = check_labels(recs, labels)
+        network = check_labels(recs, labels, key='label')
+        print(f"{name}: hand_open right in {result['right']}/{result['frames']} labelled "
+              f"frames (network alone {network['right']}); wrong {result['wrong_frames']}; "
+              f"longest wrong run {result['longest_wrong_run']}")
+        assert result['accuracy'] >= 0.97, (name, result)
+        assert result['longest_wrong_run'] <= 3, (name, result)
+    print(f"vetoed frames (paper) {sum(r['vetoed'] for r in records)}")
 
 
 @pytest.mark.unit
 @pytest.mark.shared_data
 @pytest.mark.timeout(300)
 def test_every_photo_right(shared_data):
-    """All 24 photos, each decided alone, with the runner's 25 % border padding."""
+    """All 24 photos, each decided alone, with the runner's 25 % border padding (both models)."""
+    from dataclasses import replace
+
     from rov_teleop_perception.gesture_model import GestureClassifier
     from rov_teleop_perception.hands import PerceptionConfig
-    clf = GestureClassifier.load()
+    from rov_teleop_perception.hysteresis import HysteresisConfig
     config = PerceptionConfig(enable_face=False, static_image_mode=True, pad_fraction=0.25)
-    wrong = []
-    count = 0
+    single = replace(HysteresisConfig(), min_dwell_frames=1, min_dwell_time=0.0)
     for label in ('open', 'closed'):
-        for rec in run(str(shared_data / 'hand_images' / label), config, clf, io.StringIO()):
-            count += 1
-            if rec['hand_open'] is not (label == 'open'):
-                wrong.append((label, rec['name'], rec['probability'], rec['openness']))
-    assert count == 24
-    assert not wrong, wrong
+        tap = _Tap(GestureClassifier.load())
+        records = list(run(str(shared_data / 'hand_images' / label), config, tap,
+                           io.StringIO()))
+        assert len(records) == 12
+        other = _decide_again(records, tap.pixels, GestureClassifier.load('distances'),
+                              single)
+        for name, recs in (('paper', records), ('distances', other)):
+            wrong = [(rec['name'], rec['probability'], rec['openness']) for rec in recs
+                     if rec['hand_open'] is not (label == 'open')]
+            assert not wrong, (name, label, wrong)
