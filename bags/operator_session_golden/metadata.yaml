@@ -4,23 +4,23 @@ rosbag2_bagfile_information:
   custom_data:
     rov_sim.golden: blessed from run_bag
   duration:
-    nanoseconds: 81809601192
+    nanoseconds: 82190544209
   files:
   - duration:
-      nanoseconds: 81809601192
-    message_count: 17154
+      nanoseconds: 82190544209
+    message_count: 16132
     path: operator_session_golden.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797387565441322264
-  message_count: 17154
+      nanoseconds_since_epoch: 1797395942088984293
+  message_count: 16132
   relative_file_paths:
   - operator_session_golden.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797387565441322264
+    nanoseconds_since_epoch: 1797395942088984293
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 2394
+  - message_count: 2184
     topic_metadata:
       name: /cmd_camera_tilt
       offered_qos_profiles:
@@ -43,7 +43,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 2394
+  - message_count: 2183
     topic_metadata:
       name: /cmd_depth
       offered_qos_profiles:
@@ -66,7 +66,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PointStamped
       type_description_hash: 
         RIHS01_4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897
-  - message_count: 2394
+  - message_count: 2183
     topic_metadata:
       name: /cmd_gripper
       offered_qos_profiles:
@@ -89,7 +89,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 2394
+  - message_count: 2183
     topic_metadata:
       name: /cmd_vel
       offered_qos_profiles:
@@ -135,7 +135,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Bool
       type_description_hash: 
         RIHS01_feb91e995ff9ebd09c0cb3d2aed18b11077585839fb5db80193b62d74528f6c9
-  - message_count: 2161
+  - message_count: 2155
     topic_metadata:
       name: /hand/state
       offered_qos_profiles:
@@ -189,7 +189,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 1625
+  - message_count: 1539
     topic_metadata:
       name: /sim_node/joint_states
       offered_qos_profiles:
@@ -212,7 +212,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 1625
+  - message_count: 1538
     topic_metadata:
       name: /sim_node/odom
       offered_qos_profiles:
