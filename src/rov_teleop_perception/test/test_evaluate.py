@@ -72,7 +72,10 @@ def test_loro_report_prints_the_table_and_writes_json(shared_data, ros_process, 
     assert [s['recording'] for s in report['trained_on_all']] == list(NAMES)
     assert report['recipe']['epochs'] == 20
     assert all(0.5 < f['accuracy'] <= 1.0 for f in report['folds'])
-    assert len(report['folds'][0]['curve']['held_out_accuracy']) == 2
+    # 20 epochs and 2 settling ones (an eighth): curves at epochs 10, 20 and 22.
+    assert report['recipe']['settle_epochs'] == 2
+    assert report['folds'][0]['curve']['epochs'] == [10, 20, 22]
+    assert len(report['folds'][0]['curve']['held_out_accuracy']) == 3
 
 
 def test_loro_needs_two_recordings(shared_data, ros_process):
