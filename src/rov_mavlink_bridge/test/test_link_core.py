@@ -397,6 +397,17 @@ def test_pilot_timeout_the_vehicle_does_not_take_is_reported_with_its_value(
     assert status.vehicle_value == pytest.approx(2.0) and 'holds 2' in status.detail
 
 
+def drive_changing_commands(core, seconds: float, hz: float) -> int:
+    """Give the core a new cmd_vel at about hz for seconds; return how many it got."""
+    t0 = time.monotonic()
+    i = 0
+    while time.monotonic() - t0 < seconds:
+        core.set_velocity(0.01 * (i % 50), 0.0, 0.0, 0.0, time.time_ns())
+        i += 1
+        time.sleep(1 / hz)
+    return i
+
+
 def test_immediate_sends_stay_at_the_control_rate(fake_vehicle, bridge, wait):
     # The mapping node may publish ~110 Hz; the link must still carry 25 Hz.
     vehicle = fake_vehicle()
@@ -404,11 +415,7 @@ def test_immediate_sends_stay_at_the_control_rate(fake_vehicle, bridge, wait):
     assert wait(lambda: core.link.state.connected, 10)
     time.sleep(0.3)
     t0 = time.monotonic()
-    i = 0
-    while time.monotonic() - t0 < 2.0:
-        core.set_velocity(0.01 * (i % 50), 0.0, 0.0, 0.0, time.time_ns())
-        i += 1
-        time.sleep(1 / 110)
+    i = drive_changing_commands(core, seconds=2.0, hz=110.0)
     sent = vehicle.messages('MANUAL_CONTROL', t0)
     rate = len(sent) / 2.0
     assert i > 120 and 20 <= rate <= 28, (i, rate)
@@ -447,11 +454,7 @@ def test_a_fast_stream_stays_within_the_rate_over_any_window_and_the_keepalive_f
     assert wait(lambda: core.link.state.connected, 10)
     time.sleep(0.3)
     t0 = time.monotonic()
-    i = 0
-    while time.monotonic() - t0 < 2.0:
-        core.set_velocity(0.01 * (i % 50), 0.0, 0.0, 0.0, time.time_ns())
-        i += 1
-        time.sleep(1 / 110)
+    i = drive_changing_commands(core, seconds=2.0, hz=110.0)
     stopped = time.monotonic()
     time.sleep(1.2)
     times = [t for t, _ in manual_controls(vehicle, t0)]
