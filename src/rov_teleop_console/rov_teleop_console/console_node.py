@@ -29,6 +29,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import Log
 import rclpy
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rov_common.angles import euler_from_quaternion, unit_quaternion
@@ -44,6 +45,7 @@ from rov_teleop_console.security import AccessPolicy
 from rov_teleop_console.server import ConsoleServer, ServerSettings
 from rov_teleop_console.telemetry import FailsafeTracker, TelemetryModel
 
+NO_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 MODES = ('manual', 'stabilize', 'alt_hold', 'surface')
 # /rosout as rcl publishes it (reliable, transient local): the lines of the last seconds
 # reach a console started later.
@@ -213,18 +215,28 @@ class ConsoleNode(Node):
                    f'{sim}/objects': ('sim_objects', PoseArray,
                                       subs_by_topic[f'{sim}/objects'])}
         for kind, topic, callback in subs:
-            self.create_subscription(kind, topic, callback, SENSOR)
+            self._listen(kind, topic, callback, SENSOR)
         self._latched = latched
         self._latched_subscribed: set[str] = set()
         self.create_timer(1.0, self._check_publishers)
         # rosout is published transient local (the last 10 s of lines): a console that
         # starts after the bridge still gets its first STATUSTEXTs.
-        self.create_subscription(Log, '/rosout', self._on_log, ROSOUT)
+        self._listen(Log, '/rosout', self._on_log, ROSOUT)
         if p['image_transport'] == 'compressed':
-            self.create_subscription(CompressedImage, p['image_topic'], self._on_compressed,
-                                     SENSOR)
+            self._listen(CompressedImage, p['image_topic'], self._on_compressed, SENSOR)
         else:
-            self.create_subscription(Image, p['image_topic'], self._on_image, SENSOR)
+            self._listen(Image, p['image_topic'], self._on_image, SENSOR)
+
+    def _listen(self, kind, topic: str, callback, qos) -> None:
+        """Subscribe without rclpy's default QoS-event handlers.
+
+        They only log an incompatible QoS, which the console's profiles never are (best
+        effort volatile matches every publisher; LATCHED is taken only where a latched
+        publisher is seen), yet the executor adds each of them to its wait set on every
+        wake-up: with some twenty subscriptions that was about a third of the node's
+        executor time.
+        """
+        self.create_subscription(kind, topic, callback, qos, event_callbacks=NO_EVENTS)
 
     def _check_publishers(self) -> None:
         for topic, (group, kind, callback) in self._latched.items():
@@ -236,7 +248,7 @@ class ConsoleNode(Node):
             if topic not in self._latched_subscribed and any(
                     i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
                     for i in infos):
-                self.create_subscription(kind, topic, callback, LATCHED)
+                self._listen(kind, topic, callback, LATCHED)
                 self._latched_subscribed.add(topic)
         # Failsafes come from the bridge's log: known while the bridge is there.
         self.model.set_alive('failsafes', self.count_publishers('vehicle/state') > 0)

@@ -76,7 +76,9 @@ def head_axes_pixels(overlay: Overlay, width: int, height: int) -> np.ndarray | 
 
 def draw(bgr: np.ndarray, overlay: Overlay) -> np.ndarray:
     """Return the frame (BGR, as the camera gives it) mirrored as configured, annotated."""
-    img = np.ascontiguousarray(bgr[:, ::-1]) if overlay.mirror else bgr.copy()
+    # cv2.flip writes a new array in one pass; numpy's reversed view made contiguous cost
+    # more than the JPEG decode (1.8 ms a 640x480 frame).
+    img = cv2.flip(bgr, 1) if overlay.mirror else bgr.copy()
     h, w = img.shape[:2]
     lm = overlay.landmarks
     if lm is not None and lm.shape == (21, 2) and np.all(np.isfinite(lm)):
