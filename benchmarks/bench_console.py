@@ -132,7 +132,7 @@ class Camera:
 
 def bench_page(seconds: float, fps: float) -> None:
     from rov_common.processes import free_port
-    from rov_teleop_console.browser import ensure_chromium, open_chromium, wait_for
+    from rov_teleop_console.testing.browser import ensure_chromium, open_chromium, wait_for
     reason = ensure_chromium()
     if reason:
         raise SystemExit(f'no browser: {reason}')
@@ -192,7 +192,7 @@ def chain_latency(stalled: bool, out: Path) -> dict[str, float]:
 
     from rov_common.processes import free_port
     from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
-    from rov_teleop_console.browser import open_chromium, wait_for
+    from rov_teleop_console.testing.browser import open_chromium, wait_for
     port = free_port()
     out.mkdir(parents=True, exist_ok=True)
     console = start_console(port, out / 'console.log')

@@ -6,13 +6,14 @@ camera images), two headless Chromium pages show the console. The test checks th
 the pages show is what the ROS topics say, that 'disarm' from the page disarms the
 simulator, and that a client which connects and never reads is dropped; the run's
 command latency is printed for the benchmark's comparison (bench_console.py --chain).
+
+The browser, start_console and out_dir fixtures are the console package's own
+(rov_teleop_console.testing.fixtures, brought in by this folder's conftest.py).
 """
 import base64
 from collections import deque
 from collections.abc import Callable
 import os
-from pathlib import Path
-import shutil
 import socket
 import subprocess
 import threading
@@ -28,50 +29,11 @@ from rclpy.node import Node
 from rov_common.processes import executable
 from rov_common.qos import LATCHED, SENSOR
 from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
-from rov_teleop_console.browser import ensure_chromium, open_chromium, wait_for
+from rov_teleop_console.testing.browser import wait_for
 from selenium.webdriver.common.by import By
 from sensor_msgs.msg import JointState
 
 pytestmark = [pytest.mark.chain, pytest.mark.timeout(600)]
-REPO = Path(__file__).resolve().parents[3]
-
-
-@pytest.fixture
-def browser():
-    """Give a function that opens a fresh headless Chromium (Debian's, via selenium)."""
-    reason = ensure_chromium()
-    if reason:
-        pytest.skip(reason)
-    opened = []
-
-    def open_browser():
-        driver, profile = open_chromium()
-        opened.append((driver, profile))
-        return driver
-    yield open_browser
-    for driver, profile in opened:
-        driver.quit()
-        shutil.rmtree(profile, ignore_errors=True)
-
-
-@pytest.fixture
-def start_console(ros_process):
-    """Give start(port): console_node as a process, once it printed its URL."""
-    def start(port: int):
-        proc = ros_process('rov_teleop_console', 'console_node', params={'port': port})
-        wait_for(lambda: 'console: http' in proc.output() or not proc.alive(), 30,
-                 'the console to print its URL')
-        assert proc.alive(), proc.output()
-        return proc
-    return start
-
-
-@pytest.fixture
-def out_dir() -> Path:
-    """Return the repository's out/console folder (screenshots for the README)."""
-    path = REPO / 'out' / 'console'
-    path.mkdir(parents=True, exist_ok=True)
-    return path
 
 
 class Topics:

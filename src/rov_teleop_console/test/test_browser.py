@@ -16,7 +16,7 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rov_common.qos import LATCHED, SENSOR
-from rov_teleop_console.browser import wait_for
+from rov_teleop_console.testing.browser import wait_for
 from selenium.webdriver.common.by import By
 from sensor_msgs.msg import CompressedImage, JointState
 from std_msgs.msg import Bool

@@ -18,8 +18,8 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rov_common.qos import SENSOR
-from rov_teleop_console.browser import wait_for
 from rov_teleop_console.console_node import ConsoleNode
+from rov_teleop_console.testing.browser import wait_for
 from sensor_msgs.msg import CompressedImage, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
