@@ -16,8 +16,11 @@
   connects, but only sees what comes after it joined).
 - SENSOR: camera frames, landmarks, head pose, telemetry streams: the sensor-data
   profile (best effort, small depth). A lost sample is replaced by the next one.
-- EVENTS: discrete records where each one matters to a person (the vehicle's STATUSTEXT
-  log): reliable with room for a burst.
+- EVENTS: discrete records where each one matters to a person: reliable with room for a
+  burst.
+- LOG: a log a person reads, where one who starts reading later wants the recent lines
+  too (the vehicle's STATUSTEXT on vehicle/status_text): EVENTS made transient local,
+  like /rosout. A subscriber that wants the history must use LOG too.
 """
 from rclpy.qos import (
     DurabilityPolicy,
@@ -40,3 +43,6 @@ SENSOR = qos_profile_sensor_data
 EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                     reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
+LOG = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                 reliability=ReliabilityPolicy.RELIABLE,
+                 durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -9,12 +9,13 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import Log
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 from rov_common.params import NodeParameters, Param, run_node, user_args
-from rov_common.qos import COMMANDS_SUBSCRIBER, EVENTS, LATCHED, SENSOR
+from rov_common.qos import COMMANDS_SUBSCRIBER, EVENTS, LATCHED, LOG, SENSOR
 from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
@@ -35,6 +36,7 @@ from rov_mavlink_bridge.telemetry import (
     camtilt_to_angle,
     frd_to_flu,
     LocalOrigin,
+    log_level,
     mode_name,
     MODES,
     ned_frd_to_enu_flu,
@@ -42,6 +44,8 @@ from rov_mavlink_bridge.telemetry import (
     pressure_to_depth,
     result_name,
     rotate_inverse,
+    severity_name,
+    statustext_text,
 )
 from rov_mavlink_bridge.vehicle_link import VehicleLink
 
@@ -288,6 +292,9 @@ class BridgeNode(Node):
         self.pub_odom = self.create_publisher(Odometry, 'odom', SENSOR)
         self.pub_battery = self.create_publisher(BatteryState, 'battery', SENSOR)
         self.pub_joints = self.create_publisher(JointState, 'joint_states', SENSOR)
+        # The vehicle's STATUSTEXT, one Log per line: every line is for the pilot, and a
+        # console started later wants the recent ones (failsafes raised before it came).
+        self.pub_status_text = self.create_publisher(Log, 'vehicle/status_text', LOG)
         # Each latency sample is a record for the statistics: reliable, room for a burst.
         self.pub_latency = self.create_publisher(Float64, '~/command_latency', EVENTS)
         # Per kind too: velocity, tilt and gripper commands carry the camera frame's stamp,
@@ -601,7 +608,12 @@ class BridgeNode(Node):
         self.pub_joints.publish(joints)
 
     def _tm_statustext(self, m) -> None:
-        text = m.text.rstrip('\x00') if isinstance(m.text, str) else str(m.text)
+        text = statustext_text(m.text)
+        line = Log(level=log_level(m.severity), name=f'{self.get_name()}.vehicle', msg=text,
+                   file='STATUSTEXT', function=f'MAV_SEVERITY_{severity_name(m.severity)}',
+                   line=int(m.severity))
+        line.stamp = self.get_clock().now().to_msg()
+        self.pub_status_text.publish(line)
         log = self.get_logger()
         if m.severity <= 3:
             log.error(f'vehicle: {text}')

@@ -22,6 +22,13 @@ MAV_RESULT: dict[int, str] = {
     number: entry.name.removeprefix('MAV_RESULT_')
     for number, entry in mavlink.enums['MAV_RESULT'].items()
     if not entry.name.endswith('ENUM_END')}
+# MAV_SEVERITY by number, names without the prefix ('CRITICAL', 'INFO', ...).
+MAV_SEVERITY: dict[int, str] = {
+    number: entry.name.removeprefix('MAV_SEVERITY_')
+    for number, entry in mavlink.enums['MAV_SEVERITY'].items()
+    if not entry.name.endswith('ENUM_END')}
+# rcl_interfaces/msg/Log levels (the numbers, so that this module stays ROS-free).
+LOG_DEBUG, LOG_INFO, LOG_WARN, LOG_ERROR, LOG_FATAL = 10, 20, 30, 40, 50
 MAV_MODE_FLAG_SAFETY_ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 MAV_TYPE_GCS = mavlink.MAV_TYPE_GCS
 MAV_AUTOPILOT_INVALID = mavlink.MAV_AUTOPILOT_INVALID
@@ -34,6 +41,35 @@ def mode_name(custom_mode: int) -> str:
 
 def result_name(result: int | None) -> str:
     return 'none' if result is None else MAV_RESULT.get(result, str(result))
+
+
+def severity_name(severity: int) -> str:
+    return MAV_SEVERITY.get(severity, 'UNKNOWN')
+
+
+def log_level(severity: int) -> int:
+    """MAV_SEVERITY (0 EMERGENCY .. 7 DEBUG) to an rcl_interfaces/Log level.
+
+    EMERGENCY and ALERT are FATAL; CRITICAL (ArduSub's failsafes, "Lost manual control")
+    and ERROR are ERROR; WARNING is WARN; NOTICE and INFO are INFO; DEBUG is DEBUG. An
+    unknown severity counts as a warning: the pilot should read it.
+    """
+    if severity in (0, 1):
+        return LOG_FATAL
+    if severity in (2, 3):
+        return LOG_ERROR
+    if severity in (5, 6):
+        return LOG_INFO
+    if severity == 7:
+        return LOG_DEBUG
+    return LOG_WARN
+
+
+def statustext_text(text: str | bytes) -> str:
+    """Return the text of a STATUSTEXT without its NUL padding (bad UTF-8 replaced)."""
+    if isinstance(text, bytes):
+        text = text.decode('utf-8', errors='replace')
+    return text.split('\x00', 1)[0]
 
 
 euler_to_quaternion = quaternion_from_euler

@@ -250,3 +250,25 @@ def test_command_subscriptions_are_best_effort_and_take_reliable_publishers(runn
         pubs['cmd_vel'].publish(msg)
         return any(m.x == 500 for m in vehicle.messages('MANUAL_CONTROL', t0))
     assert wait(drive, 10)
+
+
+def test_statustext_is_a_log_line_on_a_latched_topic(running, wait):
+    vehicle, bridge, tester = running
+    from rcl_interfaces.msg import Log
+    from rov_common.qos import LOG
+    lines = collect(tester, Log, '/vehicle/status_text', LOG)
+    assert wait(lambda: bridge.link.state.connected, 10)
+    vehicle.send(mavlink.MAVLink_statustext_message(2, b'Lost manual control'))
+    vehicle.send(mavlink.MAVLink_statustext_message(6, b'Arming motors'))
+    vehicle.send(mavlink.MAVLink_statustext_message(4, b'Leak detected\x00\x00'))
+    assert wait(lambda: len(lines) >= 3, 10), lines
+    got = [(m.level, m.msg, m.function, m.line) for m in lines]
+    assert got == [(Log.ERROR, 'Lost manual control', 'MAV_SEVERITY_CRITICAL', 2),
+                   (Log.INFO, 'Arming motors', 'MAV_SEVERITY_INFO', 6),
+                   (Log.WARN, 'Leak detected', 'MAV_SEVERITY_WARNING', 4)]
+    assert all(m.name == 'mavlink_bridge.vehicle' and m.file == 'STATUSTEXT' for m in lines)
+    assert all(m.stamp.sec > 0 for m in lines)
+    # A subscriber that comes later still gets the lines (transient local, like /rosout).
+    late = collect(tester, Log, '/vehicle/status_text', LOG)
+    assert wait(lambda: len(late) >= 3, 10), late
+    assert [m.msg for m in late] == [m.msg for m in lines]

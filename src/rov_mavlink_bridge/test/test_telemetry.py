@@ -105,3 +105,13 @@ def test_latency_percentiles():
     assert stats.count == 200 and len(stats.values()) == 100
     assert stats.p(50) == pytest.approx(0.1495)
     assert stats.p(100) == pytest.approx(0.199)
+
+
+def test_mav_severity_maps_to_log_levels_and_names():
+    levels = [t.log_level(s) for s in range(8)]
+    assert levels == [t.LOG_FATAL, t.LOG_FATAL, t.LOG_ERROR, t.LOG_ERROR, t.LOG_WARN,
+                      t.LOG_INFO, t.LOG_INFO, t.LOG_DEBUG]
+    assert t.log_level(42) == t.LOG_WARN  # unknown: the pilot should read it
+    assert t.severity_name(2) == 'CRITICAL' and t.severity_name(42) == 'UNKNOWN'
+    assert t.statustext_text('Arming motors\x00\x00') == 'Arming motors'
+    assert t.statustext_text(b'Leak \xff\x00junk') == 'Leak \ufffd'
