@@ -8,8 +8,9 @@ The console has no publisher of any command: motion stays with the operator's de
 
 Every subscription is best effort and volatile: that matches every publisher profile
 the chain uses (reliable or not, latched or not), and an observer never adds
-acknowledgement traffic to the chain. The vehicle's log arrives on /rosout, where the
-bridge logs every STATUSTEXT as `vehicle: <text>`.
+acknowledgement traffic to the chain. The vehicle's STATUSTEXT arrives on the bridge's
+vehicle/status_text (rcl_interfaces/Log, transient local: the recent lines reach a
+console started later); /rosout brings the bridge's and the mapping node's warnings.
 """
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rov_common.angles import euler_from_quaternion, unit_quaternion
 from rov_common.params import NodeParameters, Param, ParameterError, run_node
-from rov_common.qos import LATCHED, SENSOR
+from rov_common.qos import LATCHED, LOG, SENSOR
 from sensor_msgs.msg import BatteryState, CompressedImage, Image, Imu, JointState
 from std_msgs.msg import Bool, Float64, String
 from std_srvs.srv import SetBool, Trigger
@@ -219,9 +220,10 @@ class ConsoleNode(Node):
         self._latched = latched
         self._latched_subscribed: set[str] = set()
         self.create_timer(1.0, self._check_publishers)
-        # rosout is published transient local (the last 10 s of lines): a console that
-        # starts after the bridge still gets its first STATUSTEXTs.
+        # Both are published transient local: a console that starts after the bridge
+        # still gets the recent lines (the last 50 STATUSTEXTs, the last 10 s of rosout).
         self._listen(Log, '/rosout', self._on_log, ROSOUT)
+        self._listen(Log, 'vehicle/status_text', self._on_status_text, LOG)
         if p['image_transport'] == 'compressed':
             self._listen(CompressedImage, p['image_topic'], self._on_compressed, SENSOR)
         else:
@@ -358,16 +360,19 @@ class ConsoleNode(Node):
                       latency_p99_ms=_number(values, 'command_latency_p99_ms'),
                       level=LEVEL.get(status.level, '?'), message=status.message)
 
+    def _on_status_text(self, msg: Log) -> None:
+        said = _stamp(msg) if msg.stamp.sec > 0 else None
+        self.model.add_log(SEVERITY.get(msg.level, 'warning'), msg.msg, 'vehicle', said)
+        if self.failsafes.feed(msg.msg):
+            self._set('failsafes', active=sorted(self.failsafes.active))
+        self.server.notify()
+
     def _on_log(self, msg: Log) -> None:
         name = msg.name.split('.')[-1]
         bridge = self.params['bridge_name']
         if name == bridge and msg.msg.startswith('vehicle: '):
-            text = msg.msg[len('vehicle: '):]
-            self.model.add_log(SEVERITY.get(msg.level, 'info'), text, 'vehicle')
-            if self.failsafes.feed(text):
-                self._set('failsafes', active=sorted(self.failsafes.active))
-            self.server.notify()
-        elif msg.level >= Log.WARN and name in (bridge, self.params['mapping_name']):
+            return  # the bridge's copy of a STATUSTEXT: it came on vehicle/status_text
+        if msg.level >= Log.WARN and name in (bridge, self.params['mapping_name']):
             self.model.add_log(SEVERITY.get(msg.level, 'warning'), msg.msg, name)
             self.server.notify()
 

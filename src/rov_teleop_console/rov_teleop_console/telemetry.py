@@ -127,10 +127,16 @@ class TelemetryModel:
             found = self._groups.get(group)
             return dict(found.values) if found else None
 
-    def add_log(self, severity: str, text: str, source: str = '') -> None:
-        """Record one line of the vehicle's STATUSTEXT (or another event for the pilot)."""
+    def add_log(self, severity: str, text: str, source: str = '',
+                t: float | None = None) -> None:
+        """Record one line of the vehicle's STATUSTEXT (or another event for the pilot).
+
+        t: when it was said (wall clock, s); None: now. A line the console learns late
+        (the history of vehicle/status_text) keeps its own time.
+        """
         with self._lock:
-            self.log.append({'t': self._wall(), 'severity': severity, 'text': text,
+            self.log.append({'t': self._wall() if t is None else t, 'severity': severity,
+                             'text': text,
                              'source': source})
             self.version += 1
 

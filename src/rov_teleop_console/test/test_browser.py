@@ -3,7 +3,9 @@
 sim_node, bridge_node and console_node run as processes over real MAVLink and DDS; the
 test publishes an annotated camera stream and the gesture, as the landmark and gesture
 nodes would. Two browsers at once: both show what the ROS topics say, both get frames;
-arm and disarm from the page reach the simulator; values grey out when they stop.
+arm and disarm from the page reach the simulator, and the simulator's STATUSTEXT
+('Arming motors') reaches vehicle/status_text and the page's log; values grey out when
+they stop.
 """
 import threading
 import time
@@ -13,9 +15,10 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, PoseStamped
 import numpy as np
 import pytest
+from rcl_interfaces.msg import Log
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rov_common.qos import LATCHED, SENSOR
+from rov_common.qos import LATCHED, LOG, SENSOR
 from rov_teleop_console.testing.browser import wait_for
 from selenium.webdriver.common.by import By
 from sensor_msgs.msg import CompressedImage, JointState
@@ -38,6 +41,8 @@ class Operator:
         self.depth = None
         node.create_subscription(DiagnosticStatus, 'vehicle/state', self._on_state, LATCHED)
         node.create_subscription(PointStamped, 'depth', self._on_depth, SENSOR)
+        self.status_text: list[Log] = []
+        node.create_subscription(Log, 'vehicle/status_text', self.status_text.append, LOG)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(node)
         self.publishing = threading.Event()
@@ -160,6 +165,13 @@ def test_two_browsers_show_the_vehicle_and_the_camera_and_disarm_reaches_the_sim
         wait_for(lambda p=page: text(p, 'armed') == 'ARMED', 10, 'ARMED on every page')
     wait_for(lambda: 'arm: acknowledged' in text(pages[0], 'actions-log'), 10,
              'the acknowledgement in the page')
+    # The simulator says so as ArduSub does (STATUSTEXT): on the bridge's topic, and in
+    # the vehicle log of every page.
+    wait_for(lambda: any(m.msg == 'Arming motors' and m.level == Log.INFO
+                         for m in operator.status_text), 10, 'the STATUSTEXT on its topic')
+    for page in pages:
+        wait_for(lambda p=page: 'Arming motors' in text(p, 'status-log'), 10,
+                 "the STATUSTEXT in the page's vehicle log")
     time.sleep(1.0)  # a moment of telemetry for the screenshot
     pages[0].save_screenshot(str(out_dir / 'console.png'))
 

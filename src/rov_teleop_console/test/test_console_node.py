@@ -135,3 +135,30 @@ def test_an_action_goes_through_the_service_and_comes_back_with_its_answer(
     actions = console.model.since({})['actions']['items']
     assert [(a['action'], a['ok']) for a in actions] == [('recalibrate', True),
                                                           ('disarm', False)]
+
+
+def test_the_vehicle_log_comes_from_the_status_text_topic(console_and_peer):
+    console, peer, _ = console_and_peer
+    from rcl_interfaces.msg import Log
+    from rov_common.qos import LOG
+    status = peer.create_publisher(Log, 'vehicle/status_text', LOG)
+    from rov_teleop_console.console_node import ROSOUT
+    rosout_copy = peer.create_publisher(Log, '/rosout', ROSOUT)
+    said = peer.get_clock().now().to_msg()
+    said.sec -= 30  # a line from before the console looked: it keeps its own time
+    lines = [Log(stamp=said, level=Log.ERROR, name='mavlink_bridge.vehicle',
+                 msg='Lost manual control', function='MAV_SEVERITY_CRITICAL', line=2),
+             Log(level=Log.INFO, name='mavlink_bridge.vehicle', msg='Arming motors')]
+    for line in lines:
+        status.publish(line)
+    # The bridge also logs each STATUSTEXT as 'vehicle: ...': that copy is not shown twice.
+    rosout_copy.publish(Log(level=Log.ERROR, name='mavlink_bridge',
+                            msg='vehicle: Lost manual control'))
+    wait_for(lambda: sum(i['source'] == 'vehicle' for i in console.model.since({})['log'][
+        'items']) >= 2, 20, 'the lines in the log')
+    time.sleep(0.5)  # room for a duplicate to arrive, were there one
+    items = [i for i in console.model.since({})['log']['items'] if i['source'] == 'vehicle']
+    assert [(i['severity'], i['text'], i['source']) for i in items] == [
+        ('error', 'Lost manual control', 'vehicle'), ('info', 'Arming motors', 'vehicle')]
+    assert items[0]['t'] == pytest.approx(said.sec + said.nanosec * 1e-9, abs=1e-3)
+    assert console.failsafes.active.keys() == {'pilot input'}
