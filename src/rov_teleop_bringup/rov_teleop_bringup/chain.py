@@ -62,6 +62,9 @@ NODE_START_TIMEOUT = 60.0
 # Session topics of camera images bring the landmark node in. The run does not record
 # them: they are the session's, and large.
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
+# Frames per second of a video or camera the landmark node republishes for the console
+# (ChainConfig.publish_camera): the console's own max_fps.
+CAMERA_VIEW_RATE = 15.0
 # How often the runner looks at its nodes while the session plays (s).
 SUPERVISE_PERIOD = 0.2
 # A bridge that keeps dying is not respawned for ever: the run then fails.
@@ -205,6 +208,9 @@ class ChainConfig:
     # then goes through tether_relay on loopback (UDP, as BlueOS sends it to the topside),
     # and the profile's outages count from the start of the session.
     tether: str | None = None
+    # With a video or camera: the landmark node publishes its frames as
+    # image_raw/compressed (CAMERA_VIEW_RATE), for the operator console to show.
+    publish_camera: bool = False
 
 
 class ChainError(RuntimeError):
@@ -311,6 +317,8 @@ class ChainRun:
             params['landmark_node'] = {'source': self.config.video,
                                        'source_loop': not self.config.video.startswith(
                                            'camera:')}
+            if self.config.publish_camera:
+                params['landmark_node']['source_image_rate'] = CAMERA_VIEW_RATE
         elif self.images:
             params['landmark_node'] = {}   # it subscribes to the played image topics
         for node, extra in self.config.extra_params.items():

@@ -83,7 +83,9 @@ def main(args: list[str] | None = None) -> None:
     config = ChainConfig(session=session, out_dir=opts.out, composed=opts.composed,
                          connection=opts.connection, rate=opts.rate, arm=not opts.no_arm,
                          video=video, quiet=False, tether=opts.tether,
-                         play_topics=['/joy'] if video else None)
+                         play_topics=['/joy'] if video else None,
+                         # the console shows the camera of a --video or --camera run
+                         publish_camera=opts.console)
     console = None
     if opts.console:
         console, url = start_console(opts.console_port, opts.out / 'logs')

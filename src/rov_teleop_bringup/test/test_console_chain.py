@@ -152,8 +152,11 @@ def command_latency(bag) -> dict[str, float]:
 
 
 def run_with_console(session, tmp_path, browser, start_console, free_port, checks,
-                     extra_params=None):
-    """Start the console, run the chain on a session, and run `checks` beside it."""
+                     **config):
+    """Start the console, run the chain on a session, and run `checks` beside it.
+
+    config: more ChainConfig fields (video, play_topics, publish_camera, ...).
+    """
     port = free_port()
     start_console(port)
     pages = [browser(), browser()]
@@ -177,8 +180,8 @@ def run_with_console(session, tmp_path, browser, start_console, free_port, check
     thread = threading.Thread(target=checker, daemon=True)
     thread.start()
     try:
-        run = ChainRun(ChainConfig(session=session, out_dir=tmp_path / 'chain',
-                                   extra_params=extra_params or {}), progress=progress)
+        run = ChainRun(ChainConfig(session=session, out_dir=tmp_path / 'chain', **config),
+                       progress=progress)
         bag = run.run()
         thread.join(120)
     finally:
@@ -240,8 +243,12 @@ def test_the_console_follows_the_operator_session_and_disarms_the_simulator(
           f'n={latency["n"]:.0f} p50={latency["p50"]:.1f} ms p99={latency["p99"]:.1f} ms')
 
 
-def test_the_console_shows_the_annotated_camera_of_a_video_session(
+def test_the_console_shows_the_annotated_camera_of_a_live_video_run(
         tmp_path, browser, start_console, free_port, shared_data, out_dir):
+    # A live run, as `./run.sh --console --video FILE` makes it: the landmark node reads
+    # the video itself (no image topic in the session) and, asked by the chain, publishes
+    # its frames as image_raw/compressed for the console. The gamepad comes from a
+    # session made from the same video, so the run lasts as long as the clip.
     video = shared_data / 'hand_videos' / 'coderenko007_hand.mp4'
     session = tmp_path / 'video_session'
     made = subprocess.run([executable('rov_teleop_bringup', 'session_generate'), '--from-video',
@@ -272,5 +279,8 @@ def test_the_console_shows_the_annotated_camera_of_a_video_session(
         wait_for(updating, 60, 'camera frames over seconds of the session in both pages')
         return {'seen': seen, 'frames': [len(frames(p)) for p in pages]}
 
-    result = run_with_console(session, tmp_path, browser, start_console, free_port, checks)
+    result = run_with_console(session, tmp_path, browser, start_console, free_port, checks,
+                              video=str(video), play_topics=['/joy'], publish_camera=True)
     assert {'OPEN', 'CLOSED'} & result['seen'], result['seen']
+    params = (tmp_path / 'chain' / 'logs' / 'params.yaml').read_text()
+    assert 'source_image_rate' in params and 'source:' in params, params

@@ -17,5 +17,6 @@ landmark_node:
     enable_face: true
     pad_fraction: 0.0           # ~0.25 for tightly cropped hand images
     focal_length_px: 0.0        # 0 = image width
+    source_image_rate: 0.0      # Hz: republish a source's frames on image_raw/compressed
     publish_debug_image: false
     diagnostics_period: 1.0     # s

@@ -11,6 +11,7 @@ import gc
 import threading
 import time
 
+import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
 import rclpy
@@ -33,6 +34,8 @@ CONFIG_FIELDS = tuple(f.name for f in fields(PerceptionConfig))
 # Per-frame stages, in ms: camera stamp -> callback, callback -> worker, image decoding,
 # the hand and face models (they run in parallel: `models` is their wall time), building
 # and publishing the messages, and camera stamp -> last message published.
+# JPEG quality of the source frames republished for viewers (source_image_rate).
+SOURCE_IMAGE_QUALITY = 80
 STAGES = ('capture', 'queue', 'decode', 'hands', 'face', 'models', 'publish', 'total')
 
 
@@ -117,6 +120,10 @@ def landmark_params() -> list[Param]:
               'image', low=0.0, high=1.0),
         Param('focal_length_px', d.focal_length_px, 'camera focal length for the head pose '
               'solver; 0 assumes the image width', unit='px', low=0.0, high=100000.0),
+        Param('source_image_rate', 0.0, 'with `source`: publish the frames read as JPEG on '
+              'image_raw/compressed, at most this often and only while something '
+              'subscribes, for a viewer such as the operator console (the chain turns it on '
+              'with --console); 0: never', unit='Hz', low=0.0, high=60.0, read_only=True),
         Param('publish_debug_image', False, 'publish an annotated image on ~/debug_image '
               '(landmarks, label, head axes)'),
         Param('diagnostics_period', 1.0, 'period of /diagnostics and of the dropped-frames '
@@ -167,6 +174,15 @@ class LandmarkNode(Node):
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
 
         self._source = str(self._params['source']).strip()
+        # The frames of a video or camera source for viewers: encoded in the source
+        # thread, beside the timing path of the worker.
+        self._pub_source_image = None
+        self._source_image_period = 0.0
+        self._next_source_image = 0.0
+        if self._source and self._params['source_image_rate'] > 0.0:
+            self._pub_source_image = self.create_publisher(
+                CompressedImage, 'image_raw/compressed', SENSOR)
+            self._source_image_period = 1.0 / float(self._params['source_image_rate'])
         self._source_thread: threading.Thread | None = None
         if self._source:
             self._source_thread = threading.Thread(target=self._read_source, daemon=True,
@@ -252,6 +268,8 @@ class LandmarkNode(Node):
                         next_t = max(next_t + period, now)
                     header = Header(stamp=self.get_clock().now().to_msg(), frame_id=frame_id)
                     self._offer('rgb', rgb, header)
+                    if self._pub_source_image is not None:
+                        self._publish_source_image(rgb, header)
                     if period > 0.0 and not camera:
                         next_t += period
                         delay = next_t - time.monotonic()
@@ -269,6 +287,24 @@ class LandmarkNode(Node):
                 else:
                     self.get_logger().info(msg)
                 return
+
+    def _publish_source_image(self, rgb, header: Header) -> None:
+        """Publish a frame read from `source` as JPEG, at most source_image_rate a second.
+
+        With the frame's own header, so a viewer matches it with the landmarks and head
+        pose of the same frame. Nothing is encoded while nobody subscribes.
+        """
+        now = time.monotonic()
+        if now < self._next_source_image or \
+                self._pub_source_image.get_subscription_count() == 0:
+            return
+        self._next_source_image = max(self._next_source_image + self._source_image_period,
+                                      now)
+        ok, jpeg = cv2.imencode('.jpg', cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
+                                [cv2.IMWRITE_JPEG_QUALITY, SOURCE_IMAGE_QUALITY])
+        if ok:
+            self._pub_source_image.publish(CompressedImage(
+                header=header, format='bgr8; jpeg compressed bgr8', data=jpeg.tobytes()))
 
     # --- processing -------------------------------------------------------------
     def _work(self) -> None:
