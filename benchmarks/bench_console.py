@@ -1,6 +1,7 @@
 """Benchmark: the operator console, from ROS to a real browser's page.
 
 Run: . tools/env.sh && python benchmarks/bench_console.py [--seconds 20] [--fps 15]
+     python benchmarks/bench_console.py --profile   # and where the console's CPU goes
      python benchmarks/bench_console.py --chain      # the chain's command latency,
                                                      # with and without a stalled client
 
@@ -44,14 +45,51 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def thread_cpu(pid: int) -> dict[int, float]:
+    """Return each thread's user + system CPU seconds, by native thread id."""
+    out = {}
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        try:
+            fields = (task / 'stat').read_text().rsplit(')', 1)[1].split()
+        except FileNotFoundError:
+            continue  # the thread ended
+        out[int(task.name)] = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    return out
+
+
+def print_profile(folder: Path, before: dict[int, float], after: dict[int, float],
+                  wall: float) -> None:
+    """Print each thread's share of a core and its costliest functions (own CPU time)."""
+    import pstats
+    names = {}
+    for line in (folder / 'threads.txt').read_text().splitlines():
+        tid, name = line.split(' ', 1)
+        names[int(tid)] = name
+    shares = sorted(((after[t] - before.get(t, 0.0)) / wall * 100.0, t) for t in after)
+    print('per thread (% of one core; C++ threads of DDS unnamed):')
+    for share, tid in reversed(shares):
+        if share >= 0.1:
+            print(f'  {share:5.1f} %  {names.get(tid, "(not Python)")}')
+    for name in ('MAIN', 'console_server', 'console_jpeg_0'):
+        path = folder / f'{name}.prof'
+        if path.is_file():
+            print(f'--- {name}: functions by own CPU time (whole run, start-up included)')
+            pstats.Stats(str(path)).sort_stats('tottime').print_stats(8)
+
+
 def load_average() -> str:
     return ' '.join(f'{v:.2f}' for v in os.getloadavg())
 
 
-def start_console(port: int, log: Path, extra: list[str] | None = None):
+def start_console(port: int, log: Path, extra: list[str] | None = None,
+                  profile: Path | None = None):
     from rov_common.processes import executable, Process
-    proc = Process('console_node', [executable('rov_teleop_console', 'console_node'),
-                                    '--ros-args', '-p', f'port:={port}', *(extra or [])], log)
+    command = [executable('rov_teleop_console', 'console_node')]
+    if profile is not None:
+        command = [sys.executable, str(Path(__file__).with_name('console_profile.py')),
+                   str(profile)]
+    proc = Process('console_node', [*command, '--ros-args', '-p', f'port:={port}',
+                                    *(extra or [])], log)
     deadline = time.monotonic() + 30
     while 'console: http' not in proc.output():
         if not proc.alive() or time.monotonic() > deadline:
@@ -130,7 +168,7 @@ class Camera:
         self.node.destroy_node()
 
 
-def bench_page(seconds: float, fps: float) -> None:
+def bench_page(seconds: float, fps: float, profile: bool = False) -> None:
     from rov_common.processes import free_port
     from rov_teleop_console.testing.browser import ensure_chromium, open_chromium, wait_for
     reason = ensure_chromium()
@@ -138,7 +176,8 @@ def bench_page(seconds: float, fps: float) -> None:
         raise SystemExit(f'no browser: {reason}')
     port = free_port()
     logs = Path(tempfile.mkdtemp(prefix='bench_console_'))
-    console = start_console(port, logs / 'console.log')
+    console = start_console(port, logs / 'console.log',
+                            profile=logs / 'profile' if profile else None)
     camera = Camera(fps)
     driver, profile = open_chromium()
     try:
@@ -150,9 +189,11 @@ def bench_page(seconds: float, fps: float) -> None:
         driver.execute_script('window.consoleStats.frames = []; window.consoleStats.values = [];')
         start_depths = len(camera.published_depth)
         cpu0, wall0 = cpu_seconds(console.pid), time.monotonic()
+        threads0 = thread_cpu(console.pid)
         load = load_average()
         time.sleep(seconds)
         cpu1, wall1 = cpu_seconds(console.pid), time.monotonic()
+        threads1 = thread_cpu(console.pid)
         # Values published in the last moment may not have reached the page yet.
         cutoff = time.time() - 0.5
         published = {v: t for v, t in list(camera.published_depth.items())[start_depths:]
@@ -181,8 +222,11 @@ def bench_page(seconds: float, fps: float) -> None:
           f'({len(frames) / seconds:.1f} fps shown) '
           f'p50={percentile(frames, 50) * 1e3:.1f} ms p99={percentile(frames, 99) * 1e3:.1f} '
           f'ms max={max(frames, default=float("nan")) * 1e3:.1f} ms')
-    print(f'console_node CPU: {cpu:.1f} % of one core')
+    print(f'console_node CPU: {cpu:.1f} % of one core'
+          f'{" (profiled: the profiler costs CPU too)" if profile else ""}')
     print(f'load average at end: {load_average()}')
+    if profile:
+        print_profile(logs / 'profile', threads0, threads1, wall1 - wall0)
 
 
 def chain_latency(stalled: bool, out: Path) -> dict[str, float]:
@@ -237,6 +281,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=20.0)
     parser.add_argument('--fps', type=float, default=15.0)
+    parser.add_argument('--profile', action='store_true',
+                        help="profile the console's threads (cProfile on each thread's own "
+                        'CPU time) and print where the time goes')
     parser.add_argument('--chain', action='store_true',
                         help="the chain's command latency with and without a stalled client")
     parser.add_argument('--order', default='alone,stalled',
@@ -247,7 +294,7 @@ def main() -> None:
     if args.chain:
         bench_chain(args.order.split(','))
     else:
-        bench_page(args.seconds, args.fps)
+        bench_page(args.seconds, args.fps, args.profile)
 
 
 if __name__ == '__main__':

@@ -33,6 +33,7 @@ import rclpy
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rov_common.angles import euler_from_quaternion, unit_quaternion
 from rov_common.params import NodeParameters, Param, ParameterError, run_node
 from rov_common.qos import LATCHED, LOG, SENSOR
@@ -41,6 +42,7 @@ from std_msgs.msg import Bool, Float64, String
 from std_srvs.srv import SetBool, Trigger
 
 from rov_teleop_console.frames import RawFrame
+from rov_teleop_console.landmarks import LandmarkError, pose_array_xy
 from rov_teleop_console.overlay import Overlay
 from rov_teleop_console.security import AccessPolicy
 from rov_teleop_console.server import ConsoleServer, ServerSettings
@@ -186,7 +188,6 @@ class ConsoleNode(Node):
         p = self.params
         sim, bridge = p['sim_name'], p['bridge_name']
         subs = [
-            (PoseArray, 'hand/landmarks', self._on_landmarks),
             (JointState, 'hand/state', self._on_hand),
             (PoseStamped, 'head/pose', self._on_head),
             (Bool, 'engaged', lambda m: self._set('engaged', engaged=bool(m.data))),
@@ -217,6 +218,9 @@ class ConsoleNode(Node):
                                       subs_by_topic[f'{sim}/objects'])}
         for kind, topic, callback in subs:
             self._listen(kind, topic, callback, SENSOR)
+        # Raw: only the 21 pixels are needed, read from the bytes (landmarks.py).
+        self.create_subscription(PoseArray, 'hand/landmarks', self._on_landmarks, SENSOR,
+                                 event_callbacks=NO_EVENTS, raw=True)
         self._latched = latched
         self._latched_subscribed: set[str] = set()
         self.create_timer(1.0, self._check_publishers)
@@ -263,10 +267,15 @@ class ConsoleNode(Node):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _on_landmarks(self, msg: PoseArray) -> None:
-        points = None
-        if len(msg.poses) == 21:
+    def _on_landmarks(self, cdr: bytes) -> None:
+        try:
+            points = pose_array_xy(cdr)
+        except LandmarkError:
+            # Another encoding than rmw_fastrtps' little-endian CDR: the slow, sure way.
+            msg = deserialize_message(cdr, PoseArray)
             points = np.array([(p.position.x, p.position.y) for p in msg.poses])
+        if len(points) != 21:
+            points = None
         self._landmarks = (self._now(), points)
 
     def _on_hand(self, msg: JointState) -> None:

@@ -162,3 +162,23 @@ def test_the_vehicle_log_comes_from_the_status_text_topic(console_and_peer):
         ('error', 'Lost manual control', 'vehicle'), ('info', 'Arming motors', 'vehicle')]
     assert items[0]['t'] == pytest.approx(said.sec + said.nanosec * 1e-9, abs=1e-3)
     assert console.failsafes.active.keys() == {'pilot input'}
+
+
+def test_landmark_pixels_read_from_the_bytes_match_rclpy():
+    from geometry_msgs.msg import Point, Pose, PoseArray
+    from rclpy.serialization import serialize_message
+    from rov_teleop_console.landmarks import LandmarkError, pose_array_xy
+    rng = np.random.default_rng(7)
+    for frame_id in ('', 'c', 'cam', 'camera', 'camera_optical_7'):  # every alignment
+        for count in (0, 1, 21):
+            xyz = rng.uniform(-1000, 1000, (count, 3))
+            msg = PoseArray(poses=[Pose(position=Point(x=x, y=y, z=z)) for x, y, z in xyz])
+            msg.header.frame_id = frame_id
+            msg.header.stamp.sec, msg.header.stamp.nanosec = 1797393180, 987846020
+            got = pose_array_xy(serialize_message(msg))
+            assert got.shape == (count, 2)
+            np.testing.assert_allclose(got, xyz[:, :2], rtol=0, atol=1e-12)
+    for bad in (b'', b'\x00\x00\x00\x00' + bytes(20), b'\x00\x01\x00\x00' + bytes(8) +
+                (1000).to_bytes(4, 'little')):
+        with pytest.raises(LandmarkError):
+            pose_array_xy(bad)
