@@ -168,7 +168,7 @@ class Camera:
         self.node.destroy_node()
 
 
-def bench_page(seconds: float, fps: float, profile: bool = False) -> None:
+def bench_page(seconds: float, fps: float, profiled: bool = False) -> None:
     from rov_common.processes import free_port
     from rov_teleop_console.testing.browser import ensure_chromium, open_chromium, wait_for
     reason = ensure_chromium()
@@ -177,7 +177,7 @@ def bench_page(seconds: float, fps: float, profile: bool = False) -> None:
     port = free_port()
     logs = Path(tempfile.mkdtemp(prefix='bench_console_'))
     console = start_console(port, logs / 'console.log',
-                            profile=logs / 'profile' if profile else None)
+                            profile=logs / 'profile' if profiled else None)
     camera = Camera(fps)
     driver, profile = open_chromium()
     try:
@@ -223,9 +223,9 @@ def bench_page(seconds: float, fps: float, profile: bool = False) -> None:
           f'p50={percentile(frames, 50) * 1e3:.1f} ms p99={percentile(frames, 99) * 1e3:.1f} '
           f'ms max={max(frames, default=float("nan")) * 1e3:.1f} ms')
     print(f'console_node CPU: {cpu:.1f} % of one core'
-          f'{" (profiled: the profiler costs CPU too)" if profile else ""}')
+          f'{" (profiled: the profiler costs CPU too)" if profiled else ""}')
     print(f'load average at end: {load_average()}')
-    if profile:
+    if profiled:
         print_profile(logs / 'profile', threads0, threads1, wall1 - wall0)
 
 
