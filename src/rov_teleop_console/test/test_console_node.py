@@ -182,3 +182,15 @@ def test_landmark_pixels_read_from_the_bytes_match_rclpy():
                 (1000).to_bytes(4, 'little')):
         with pytest.raises(LandmarkError):
             pose_array_xy(bad)
+
+
+@pytest.mark.e2e
+def test_the_node_does_not_import_the_test_support():
+    import subprocess
+    import sys
+    code = ('import sys, rov_teleop_console.console_node; bad = [m for m in sys.modules if '
+            'm.startswith(("selenium", "pytest", "rov_teleop_console.testing"))]; '
+            'print(bad); sys.exit(1 if bad else 0)')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stdout + done.stderr[-2000:]
