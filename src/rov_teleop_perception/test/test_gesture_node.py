@@ -12,6 +12,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rov_common.params import ParameterError
+from rov_common.processes import program_lines
 from rov_teleop_perception.datasets import integer_scales, read_keypoint_csv, row_to_pixels
 from rov_teleop_perception.gesture_model import GestureClassifier
 from rov_teleop_perception.gesture_node import GestureNode
@@ -267,7 +268,7 @@ def test_garbage_model_file_is_one_line_and_non_zero(ros_process, tmp_path):
                            params={'model_path': str(model)})
         assert proc.proc.wait(60) != 0
         out = proc.output()
-        lines = [line for line in out.splitlines() if line.strip()]
+        lines = program_lines(out)
         assert len(lines) == 1 and 'model_path' in lines[0] and name in lines[0], out
         assert 'Traceback' not in out
 
@@ -309,6 +310,23 @@ def test_geometry_vetoes_the_network(rclpy_init, spin, hands, tmp_path):
         assert node.tracker.debouncer.config.openness_veto is False
     finally:
         h.close()
+
+
+def test_model_parameter_selects_the_distances_model(rclpy_init, spin, hands):
+    """model:=distances runs the shipped pairwise-distance network; a wrong name is refused."""
+    node = GestureNode(parameter_overrides=[Parameter('model', value='distances'),
+                                            Parameter('min_dwell_frames', value=1)])
+    h = Harness(node, spin)
+    try:
+        assert node.classifier.features == 'distances'
+        assert node.classifier.layer_sizes == (210, 20, 10, 2)
+        h.connect()
+        assert values(h.send(hands[0][0]))['hand_open'] == 1.0
+        assert values(h.send(hands[1][0]))['hand_open'] == 0.0
+    finally:
+        h.close()
+    with pytest.raises(ParameterError, match="model='big'"):
+        GestureNode(parameter_overrides=[Parameter('model', value='big')])
 
 
 def test_executable_as_a_real_process(ros_process, rclpy_init, spin, hands):
