@@ -84,7 +84,9 @@ def main(args: list[str] | None = None) -> None:
     config = ChainConfig(session=session, out_dir=opts.out, composed=opts.composed,
                          connection=opts.connection, rate=opts.rate, arm=not opts.no_arm,
                          video=video, quiet=False, tether=opts.tether,
-                         play_topics=['/joy'] if video else None)
+                         play_topics=['/joy'] if video else None,
+                         # the console shows the camera of a --video or --camera run
+                         publish_camera=opts.console)
     if opts.tether:
         if opts.console:
             config.tether_loopback = ("the console serves on this host's loopback, outside "

@@ -6,13 +6,14 @@ camera images), two headless Chromium pages show the console. The test checks th
 the pages show is what the ROS topics say, that 'disarm' from the page disarms the
 simulator, and that a client which connects and never reads is dropped; the run's
 command latency is printed for the benchmark's comparison (bench_console.py --chain).
+
+The browser, start_console and out_dir fixtures are the console package's own
+(rov_teleop_console.testing.fixtures, brought in by this folder's conftest.py).
 """
 import base64
 from collections import deque
 from collections.abc import Callable
 import os
-from pathlib import Path
-import shutil
 import socket
 import subprocess
 import threading
@@ -28,50 +29,11 @@ from rclpy.node import Node
 from rov_common.processes import executable
 from rov_common.qos import LATCHED, SENSOR
 from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
-from rov_teleop_console.browser import ensure_chromium, open_chromium, wait_for
+from rov_teleop_console.testing.browser import wait_for
 from selenium.webdriver.common.by import By
 from sensor_msgs.msg import JointState
 
 pytestmark = [pytest.mark.chain, pytest.mark.timeout(600)]
-REPO = Path(__file__).resolve().parents[3]
-
-
-@pytest.fixture
-def browser():
-    """Give a function that opens a fresh headless Chromium (Debian's, via selenium)."""
-    reason = ensure_chromium()
-    if reason:
-        pytest.skip(reason)
-    opened = []
-
-    def open_browser():
-        driver, profile = open_chromium()
-        opened.append((driver, profile))
-        return driver
-    yield open_browser
-    for driver, profile in opened:
-        driver.quit()
-        shutil.rmtree(profile, ignore_errors=True)
-
-
-@pytest.fixture
-def start_console(ros_process):
-    """Give start(port): console_node as a process, once it printed its URL."""
-    def start(port: int):
-        proc = ros_process('rov_teleop_console', 'console_node', params={'port': port})
-        wait_for(lambda: 'console: http' in proc.output() or not proc.alive(), 30,
-                 'the console to print its URL')
-        assert proc.alive(), proc.output()
-        return proc
-    return start
-
-
-@pytest.fixture
-def out_dir() -> Path:
-    """Return the repository's out/console folder (screenshots for the README)."""
-    path = REPO / 'out' / 'console'
-    path.mkdir(parents=True, exist_ok=True)
-    return path
 
 
 class Topics:
@@ -190,8 +152,11 @@ def command_latency(bag) -> dict[str, float]:
 
 
 def run_with_console(session, tmp_path, browser, start_console, free_port, checks,
-                     extra_params=None):
-    """Start the console, run the chain on a session, and run `checks` beside it."""
+                     **config):
+    """Start the console, run the chain on a session, and run `checks` beside it.
+
+    config: more ChainConfig fields (video, play_topics, publish_camera, ...).
+    """
     port = free_port()
     start_console(port)
     pages = [browser(), browser()]
@@ -215,8 +180,8 @@ def run_with_console(session, tmp_path, browser, start_console, free_port, check
     thread = threading.Thread(target=checker, daemon=True)
     thread.start()
     try:
-        run = ChainRun(ChainConfig(session=session, out_dir=tmp_path / 'chain',
-                                   extra_params=extra_params or {}), progress=progress)
+        run = ChainRun(ChainConfig(session=session, out_dir=tmp_path / 'chain', **config),
+                       progress=progress)
         bag = run.run()
         thread.join(120)
     finally:
@@ -278,8 +243,12 @@ def test_the_console_follows_the_operator_session_and_disarms_the_simulator(
           f'n={latency["n"]:.0f} p50={latency["p50"]:.1f} ms p99={latency["p99"]:.1f} ms')
 
 
-def test_the_console_shows_the_annotated_camera_of_a_video_session(
+def test_the_console_shows_the_annotated_camera_of_a_live_video_run(
         tmp_path, browser, start_console, free_port, shared_data, out_dir):
+    # A live run, as `./run.sh --console --video FILE` makes it: the landmark node reads
+    # the video itself (no image topic in the session) and, asked by the chain, publishes
+    # its frames as image_raw/compressed for the console. The gamepad comes from a
+    # session made from the same video, so the run lasts as long as the clip.
     video = shared_data / 'hand_videos' / 'coderenko007_hand.mp4'
     session = tmp_path / 'video_session'
     made = subprocess.run([executable('rov_teleop_bringup', 'session_generate'), '--from-video',
@@ -310,5 +279,8 @@ def test_the_console_shows_the_annotated_camera_of_a_video_session(
         wait_for(updating, 60, 'camera frames over seconds of the session in both pages')
         return {'seen': seen, 'frames': [len(frames(p)) for p in pages]}
 
-    result = run_with_console(session, tmp_path, browser, start_console, free_port, checks)
+    result = run_with_console(session, tmp_path, browser, start_console, free_port, checks,
+                              video=str(video), play_topics=['/joy'], publish_camera=True)
     assert {'OPEN', 'CLOSED'} & result['seen'], result['seen']
+    params = (tmp_path / 'chain' / 'logs' / 'params.yaml').read_text()
+    assert 'source_image_rate' in params and 'source:' in params, params

@@ -8,8 +8,9 @@ The console has no publisher of any command: motion stays with the operator's de
 
 Every subscription is best effort and volatile: that matches every publisher profile
 the chain uses (reliable or not, latched or not), and an observer never adds
-acknowledgement traffic to the chain. The vehicle's log arrives on /rosout, where the
-bridge logs every STATUSTEXT as `vehicle: <text>`.
+acknowledgement traffic to the chain. The vehicle's STATUSTEXT arrives on the bridge's
+vehicle/status_text (rcl_interfaces/Log, transient local: the recent lines reach a
+console started later); /rosout brings the bridge's and the mapping node's warnings.
 """
 from __future__ import annotations
 
@@ -29,21 +30,25 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import Log
 import rclpy
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rov_common.angles import euler_from_quaternion, unit_quaternion
 from rov_common.params import NodeParameters, Param, ParameterError, run_node
-from rov_common.qos import LATCHED, SENSOR
+from rov_common.qos import LATCHED, LOG, SENSOR
 from sensor_msgs.msg import BatteryState, CompressedImage, Image, Imu, JointState
 from std_msgs.msg import Bool, Float64, String
 from std_srvs.srv import SetBool, Trigger
 
 from rov_teleop_console.frames import RawFrame
+from rov_teleop_console.landmarks import LandmarkError, pose_array_xy
 from rov_teleop_console.overlay import Overlay
 from rov_teleop_console.security import AccessPolicy
 from rov_teleop_console.server import ConsoleServer, ServerSettings
 from rov_teleop_console.telemetry import FailsafeTracker, TelemetryModel
 
+NO_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 MODES = ('manual', 'stabilize', 'alt_hold', 'surface')
 # /rosout as rcl publishes it (reliable, transient local): the lines of the last seconds
 # reach a console started later.
@@ -183,7 +188,6 @@ class ConsoleNode(Node):
         p = self.params
         sim, bridge = p['sim_name'], p['bridge_name']
         subs = [
-            (PoseArray, 'hand/landmarks', self._on_landmarks),
             (JointState, 'hand/state', self._on_hand),
             (PoseStamped, 'head/pose', self._on_head),
             (Bool, 'engaged', lambda m: self._set('engaged', engaged=bool(m.data))),
@@ -213,18 +217,32 @@ class ConsoleNode(Node):
                    f'{sim}/objects': ('sim_objects', PoseArray,
                                       subs_by_topic[f'{sim}/objects'])}
         for kind, topic, callback in subs:
-            self.create_subscription(kind, topic, callback, SENSOR)
+            self._listen(kind, topic, callback, SENSOR)
+        # Raw: only the 21 pixels are needed, read from the bytes (landmarks.py).
+        self.create_subscription(PoseArray, 'hand/landmarks', self._on_landmarks, SENSOR,
+                                 event_callbacks=NO_EVENTS, raw=True)
         self._latched = latched
         self._latched_subscribed: set[str] = set()
         self.create_timer(1.0, self._check_publishers)
-        # rosout is published transient local (the last 10 s of lines): a console that
-        # starts after the bridge still gets its first STATUSTEXTs.
-        self.create_subscription(Log, '/rosout', self._on_log, ROSOUT)
+        # Both are published transient local: a console that starts after the bridge
+        # still gets the recent lines (the last 50 STATUSTEXTs, the last 10 s of rosout).
+        self._listen(Log, '/rosout', self._on_log, ROSOUT)
+        self._listen(Log, 'vehicle/status_text', self._on_status_text, LOG)
         if p['image_transport'] == 'compressed':
-            self.create_subscription(CompressedImage, p['image_topic'], self._on_compressed,
-                                     SENSOR)
+            self._listen(CompressedImage, p['image_topic'], self._on_compressed, SENSOR)
         else:
-            self.create_subscription(Image, p['image_topic'], self._on_image, SENSOR)
+            self._listen(Image, p['image_topic'], self._on_image, SENSOR)
+
+    def _listen(self, kind, topic: str, callback, qos) -> None:
+        """Subscribe without rclpy's default QoS-event handlers.
+
+        They only log an incompatible QoS, which the console's profiles never are (best
+        effort volatile matches every publisher; LATCHED is taken only where a latched
+        publisher is seen), yet the executor adds each of them to its wait set on every
+        wake-up: with some twenty subscriptions that was about a third of the node's
+        executor time.
+        """
+        self.create_subscription(kind, topic, callback, qos, event_callbacks=NO_EVENTS)
 
     def _check_publishers(self) -> None:
         for topic, (group, kind, callback) in self._latched.items():
@@ -236,7 +254,7 @@ class ConsoleNode(Node):
             if topic not in self._latched_subscribed and any(
                     i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
                     for i in infos):
-                self.create_subscription(kind, topic, callback, LATCHED)
+                self._listen(kind, topic, callback, LATCHED)
                 self._latched_subscribed.add(topic)
         # Failsafes come from the bridge's log: known while the bridge is there.
         self.model.set_alive('failsafes', self.count_publishers('vehicle/state') > 0)
@@ -249,10 +267,15 @@ class ConsoleNode(Node):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _on_landmarks(self, msg: PoseArray) -> None:
-        points = None
-        if len(msg.poses) == 21:
+    def _on_landmarks(self, cdr: bytes) -> None:
+        try:
+            points = pose_array_xy(cdr)
+        except LandmarkError:
+            # Another encoding than rmw_fastrtps' little-endian CDR: the slow, sure way.
+            msg = deserialize_message(cdr, PoseArray)
             points = np.array([(p.position.x, p.position.y) for p in msg.poses])
+        if len(points) != 21:
+            points = None
         self._landmarks = (self._now(), points)
 
     def _on_hand(self, msg: JointState) -> None:
@@ -346,16 +369,19 @@ class ConsoleNode(Node):
                       latency_p99_ms=_number(values, 'command_latency_p99_ms'),
                       level=LEVEL.get(status.level, '?'), message=status.message)
 
+    def _on_status_text(self, msg: Log) -> None:
+        said = _stamp(msg) if msg.stamp.sec > 0 else None
+        self.model.add_log(SEVERITY.get(msg.level, 'warning'), msg.msg, 'vehicle', said)
+        if self.failsafes.feed(msg.msg):
+            self._set('failsafes', active=sorted(self.failsafes.active))
+        self.server.notify()
+
     def _on_log(self, msg: Log) -> None:
         name = msg.name.split('.')[-1]
         bridge = self.params['bridge_name']
         if name == bridge and msg.msg.startswith('vehicle: '):
-            text = msg.msg[len('vehicle: '):]
-            self.model.add_log(SEVERITY.get(msg.level, 'info'), text, 'vehicle')
-            if self.failsafes.feed(text):
-                self._set('failsafes', active=sorted(self.failsafes.active))
-            self.server.notify()
-        elif msg.level >= Log.WARN and name in (bridge, self.params['mapping_name']):
+            return  # the bridge's copy of a STATUSTEXT: it came on vehicle/status_text
+        if msg.level >= Log.WARN and name in (bridge, self.params['mapping_name']):
             self.model.add_log(SEVERITY.get(msg.level, 'warning'), msg.msg, name)
             self.server.notify()
 

@@ -18,8 +18,8 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rov_common.qos import SENSOR
-from rov_teleop_console.browser import wait_for
 from rov_teleop_console.console_node import ConsoleNode
+from rov_teleop_console.testing.browser import wait_for
 from sensor_msgs.msg import CompressedImage, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
@@ -135,3 +135,62 @@ def test_an_action_goes_through_the_service_and_comes_back_with_its_answer(
     actions = console.model.since({})['actions']['items']
     assert [(a['action'], a['ok']) for a in actions] == [('recalibrate', True),
                                                           ('disarm', False)]
+
+
+def test_the_vehicle_log_comes_from_the_status_text_topic(console_and_peer):
+    console, peer, _ = console_and_peer
+    from rcl_interfaces.msg import Log
+    from rov_common.qos import LOG
+    status = peer.create_publisher(Log, 'vehicle/status_text', LOG)
+    from rov_teleop_console.console_node import ROSOUT
+    rosout_copy = peer.create_publisher(Log, '/rosout', ROSOUT)
+    said = peer.get_clock().now().to_msg()
+    said.sec -= 30  # a line from before the console looked: it keeps its own time
+    lines = [Log(stamp=said, level=Log.ERROR, name='mavlink_bridge.vehicle',
+                 msg='Lost manual control', function='MAV_SEVERITY_CRITICAL', line=2),
+             Log(level=Log.INFO, name='mavlink_bridge.vehicle', msg='Arming motors')]
+    for line in lines:
+        status.publish(line)
+    # The bridge also logs each STATUSTEXT as 'vehicle: ...': that copy is not shown twice.
+    rosout_copy.publish(Log(level=Log.ERROR, name='mavlink_bridge',
+                            msg='vehicle: Lost manual control'))
+    wait_for(lambda: sum(i['source'] == 'vehicle' for i in console.model.since({})['log'][
+        'items']) >= 2, 20, 'the lines in the log')
+    time.sleep(0.5)  # room for a duplicate to arrive, were there one
+    items = [i for i in console.model.since({})['log']['items'] if i['source'] == 'vehicle']
+    assert [(i['severity'], i['text'], i['source']) for i in items] == [
+        ('error', 'Lost manual control', 'vehicle'), ('info', 'Arming motors', 'vehicle')]
+    assert items[0]['t'] == pytest.approx(said.sec + said.nanosec * 1e-9, abs=1e-3)
+    assert console.failsafes.active.keys() == {'pilot input'}
+
+
+def test_landmark_pixels_read_from_the_bytes_match_rclpy():
+    from geometry_msgs.msg import Point, Pose, PoseArray
+    from rclpy.serialization import serialize_message
+    from rov_teleop_console.landmarks import LandmarkError, pose_array_xy
+    rng = np.random.default_rng(7)
+    for frame_id in ('', 'c', 'cam', 'camera', 'camera_optical_7'):  # every alignment
+        for count in (0, 1, 21):
+            xyz = rng.uniform(-1000, 1000, (count, 3))
+            msg = PoseArray(poses=[Pose(position=Point(x=x, y=y, z=z)) for x, y, z in xyz])
+            msg.header.frame_id = frame_id
+            msg.header.stamp.sec, msg.header.stamp.nanosec = 1797393180, 987846020
+            got = pose_array_xy(serialize_message(msg))
+            assert got.shape == (count, 2)
+            np.testing.assert_allclose(got, xyz[:, :2], rtol=0, atol=1e-12)
+    for bad in (b'', b'\x00\x00\x00\x00' + bytes(20), b'\x00\x01\x00\x00' + bytes(8) +
+                (1000).to_bytes(4, 'little')):
+        with pytest.raises(LandmarkError):
+            pose_array_xy(bad)
+
+
+@pytest.mark.e2e
+def test_the_node_does_not_import_the_test_support():
+    import subprocess
+    import sys
+    code = ('import sys, rov_teleop_console.console_node; bad = [m for m in sys.modules if '
+            'm.startswith(("selenium", "pytest", "rov_teleop_console.testing"))]; '
+            'print(bad); sys.exit(1 if bad else 0)')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stdout + done.stderr[-2000:]
