@@ -108,8 +108,9 @@ def test_launch_files_name_existing_executables_and_parameter_files():
                 f'{launch_file.name}: missing included file {include.get("file")}'
 
 
+# Packages that ship YAML in config/ (rov_tether's holds only a Fast DDS profile).
 @pytest.mark.parametrize('package', [p for p in PACKAGES
-                                     if (REPO / 'src' / p / 'config').is_dir()])
+                                     if any((REPO / 'src' / p / 'config').glob('*.yaml'))])
 def test_parameter_files_are_ros_parameter_yaml(package):
     checked = 0
     for config in (Path(get_package_share_directory(package)) / 'config').glob('*.yaml'):
