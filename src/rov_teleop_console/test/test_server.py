@@ -266,24 +266,29 @@ def test_a_client_that_never_reads_is_dropped_and_the_others_keep_their_rate(con
     try:
         producer.start()
 
-        async def reader() -> list[float]:
+        async def reader() -> tuple[list[float], float]:
             s = await session(console)
             arrivals = []
             async with s, s.ws_connect(base(console) + '/ws',
                                        headers={'Origin': base(console)}) as ws:
-                deadline = time.monotonic() + 6.0
-                while time.monotonic() < deadline:
+                # Read until the stalled client is gone and for at least 2.5 s (10 s at
+                # most): the reader's rate is judged over the time it read.
+                start = time.monotonic()
+                while True:
+                    elapsed = time.monotonic() - start
+                    if elapsed >= 10.0 or (elapsed >= 2.5 and console.dropped):
+                        break
                     msg = await ws.receive(timeout=5)
                     if msg.type == aiohttp.WSMsgType.BINARY:
                         seq, stamp, jpeg = unpack(msg.data)
                         arrivals.append(time.time() - stamp)
-            return arrivals
-        ages = run(reader())
+            return arrivals, elapsed
+        ages, seconds = run(reader())
     finally:
         stop.set()
         producer.join()
         stalled.close()
     assert console.dropped == 1, 'the stalled client was not dropped'
     # The reading client got frames at about max_fps throughout, and fresh ones.
-    assert len(ages) >= 6.0 * 15 * 0.6, len(ages)
+    assert len(ages) >= seconds * 15 * 0.6, (len(ages), seconds)
     assert sorted(ages)[len(ages) // 2] < 0.5
