@@ -22,8 +22,8 @@ mavlink_bridge:
     control_rate: 5.0
     send_immediately: false
     suppress_unchanged: true
-    keepalive_period: 1.0
-    pilot_timeout: 3.0  # FS_PILOT_TIMEOUT: above the keepalive period
+    keepalive_period: 0.6
+    pilot_timeout: 3.0  # FS_PILOT_TIMEOUT: above 2 x keepalive_period + a tick
     stale_timeout: 1.0
     depth_rate: 0.5
     gripper_refresh: 0.0

@@ -45,6 +45,11 @@ KINDS = ('manual', 'depth', 'tilt', 'gripper')
 # a little late (camera frames jitter by their processing time) must not find the slot
 # taken by a repeat of the old one.
 KEEPALIVE_GRACE = 0.5
+# The largest message the budgeted tick sends besides MANUAL_CONTROL, in bytes on the wire
+# (SET_POSITION_TARGET_GLOBAL_INT, 53 B payload; a COMMAND_LONG is at most 45 B), and the
+# MANUAL_CONTROL assumed before the first one is measured.
+AUX_MAX_BYTES = 65.0
+MANUAL_BYTES = 23.0
 
 
 @dataclass
@@ -101,8 +106,11 @@ class BridgeCore:
     def __init__(self, link: VehicleLink, config: CoreConfig,
                  clock_ns: Callable[[], int] | None = None,
                  on_latency: Callable[[str, float], None] | None = None,
-                 on_event: Callable[[str, str], None] | None = None) -> None:
+                 on_event: Callable[[str, str], None] | None = None,
+                 monotonic: Callable[[], float] | None = None) -> None:
         self.link = link
+        # The core's schedule clock (seconds); tests of the steady ticks give a synthetic one.
+        self.monotonic = monotonic or time.monotonic
         self.config = config
         self.clock_ns = clock_ns or time.time_ns
         self.on_latency = on_latency or (lambda kind, seconds: None)
@@ -142,6 +150,8 @@ class BridgeCore:
         self._last_mc_attempt = 0.0  # time.monotonic() of the last send tried (link down too)
         self._tokens = 0.0  # bytes the budget allows now
         self._tokens_time = 0.0
+        self._manual_bytes = MANUAL_BYTES  # size of the last MANUAL_CONTROL sent
+        self.keepalive_overdraws = 0  # keepalives the budget could not pay (sent anyway)
         self._aux_since: float | None = None  # when a depth/tilt/gripper command began waiting
         self._aux_next = 0  # round robin over depth / tilt / gripper
         self.streams = StreamCheck(config.stream_rates, config.stop_other_streams,
@@ -190,7 +200,7 @@ class BridgeCore:
                 self._send_manual(NEUTRAL)  # fail safe: stop now, not a period later
             raise
         with self._lock:
-            now = time.monotonic()
+            now = self.monotonic()
             self._vel = _Command(mc, stamp_ns, now, sent=False)
             self._stale_reported = False
             if not self.config.send_immediately:
@@ -210,11 +220,11 @@ class BridgeCore:
         fields = depth_target_fields(depth_z, self.config.max_depth)
         with self._lock:
             new = self._depth.value is None or abs(self._depth.value['alt'] - fields['alt']) > 1e-3
-            self._depth = _Command(fields, stamp_ns, time.monotonic(), sent=not new and
+            self._depth = _Command(fields, stamp_ns, self.monotonic(), sent=not new and
                                    self._depth.sent)
             if new:
                 self.depth_reached = False
-                now = time.monotonic()
+                now = self.monotonic()
                 if self._may_send_now('depth', now):
                     self._send_depth(now)
                 else:
@@ -223,8 +233,8 @@ class BridgeCore:
     def set_tilt(self, angle: float, stamp_ns: int) -> None:
         command = tilt_command(angle, self.config.tilt_method, self.config.max_tilt)
         with self._lock:
-            self._tilt = _Command((angle, command), stamp_ns, time.monotonic(), sent=False)
-            if self._may_send_now('tilt', time.monotonic()):
+            self._tilt = _Command((angle, command), stamp_ns, self.monotonic(), sent=False)
+            if self._may_send_now('tilt', self.monotonic()):
                 self._send_tilt()
             else:
                 self._defer('tilt')
@@ -232,9 +242,9 @@ class BridgeCore:
     def set_gripper(self, velocity: float, stamp_ns: int) -> None:
         require_finite(velocity)
         with self._lock:
-            self._grip = _Command(max(-1.0, min(1.0, velocity)), stamp_ns, time.monotonic(),
+            self._grip = _Command(max(-1.0, min(1.0, velocity)), stamp_ns, self.monotonic(),
                                   sent=False)
-            if self._may_send_now('gripper', time.monotonic()):
+            if self._may_send_now('gripper', self.monotonic()):
                 self._send_gripper(self._grip.value)
             else:
                 self._defer('gripper')
@@ -264,7 +274,7 @@ class BridgeCore:
     def on_message(self, msg) -> None:
         """Track the depth used for depth pursuit (called on the link thread)."""
         mtype = msg.get_type()
-        self.streams.on_message(mtype, time.monotonic())
+        self.streams.on_message(mtype, self.monotonic())
         source = self.config.depth_source
         if mtype == 'VFR_HUD' and source == 'vfr_hud':
             self.depth = -msg.alt
@@ -281,7 +291,7 @@ class BridgeCore:
             if message_id(name) is None:
                 self.on_event('warn', f'stream_rates: unknown message {name!r}')
         # Sent now and checked on the vehicle's stream from the control loop.
-        self.streams.restart(time.monotonic())
+        self.streams.restart(self.monotonic())
         # A vehicle that restarted has forgotten tilt and gripper: tell it again.
         with self._lock:
             self._last_tilt_sent = None
@@ -312,13 +322,13 @@ class BridgeCore:
 
     def _send_manual(self, mc: ManualControl, new: bool = False) -> bool:
         link = self.link
-        self._last_mc_attempt = time.monotonic()
+        self._last_mc_attempt = self.monotonic()
         msg = link.encoder().manual_control_encode(link.target_system, mc.x, mc.y, mc.z,
                                                    mc.r, mc.buttons)
         if link.target_system == 0 or link.send(msg) is None:
             return False
         self._last_mc = mc
-        self._last_mc_time = time.monotonic()
+        self._last_mc_time = self.monotonic()
         self._sent('manual', self._last_mc_time)
         self._manual_new = new
         if new:
@@ -352,14 +362,14 @@ class BridgeCore:
             return
         if self.link.command_long(command) is not None:
             self._last_tilt_sent = angle
-            self._sent('tilt', time.monotonic())
+            self._sent('tilt', self.monotonic())
             self._record('tilt', self._tilt)
 
     def _send_gripper(self, velocity: float, force: bool = False) -> None:
         link = self.link
         if link.target_system == 0:
             return
-        now = time.monotonic()
+        now = self.monotonic()
         if self.config.gripper_mode == 'gripper':
             direction = 0 if abs(velocity) < 1e-3 else (1 if velocity > 0 else -1)
             command = gripper_binary_command(velocity)
@@ -390,10 +400,10 @@ class BridgeCore:
     # ----- the steady loop -------------------------------------------------------------
     def _control_loop(self) -> None:
         period = 1.0 / self.config.control_rate
-        next_tick = time.monotonic()
+        next_tick = self.monotonic()
         while not self._stop.is_set():
             self._wake.clear()  # before the schedule: a later set() is never missed
-            now = time.monotonic()
+            now = self.monotonic()
             wake_at = min(next_tick, self._next_send(now))
             if now < wake_at:
                 self._wake.wait(wake_at - now)
@@ -498,7 +508,7 @@ class BridgeCore:
                 # The steady sends carry every command (thin links).
                 mc = self._current_manual(now)
                 if not (cfg.suppress_unchanged and mc == self._last_mc and
-                        now - self._last_mc_time < cfg.keepalive_period):
+                        not self._steady_keepalive_due(now)):
                     self._send_manual(mc)
                 self._send_gripper(self._gripper_now(now))
                 self._send_tilt()
@@ -517,24 +527,64 @@ class BridgeCore:
                     self._pursue_depth(now)
         self.pilot_timeout.tick(now)
 
+    def _steady_keepalive_due(self, now: float) -> bool:
+        """Whether an unchanged MANUAL_CONTROL is due on this steady tick (thin links).
+
+        Due on the tick nearest keepalive_period after the last send, never on the one
+        after it: half a tick early costs a few bytes, a tick late (with tick jitter a
+        1.0 s period at 5 Hz often became 1.2 s) eats into FS_PILOT_TIMEOUT.
+        """
+        half_tick = 0.5 / self.config.control_rate
+        return now - self._last_mc_time >= self.config.keepalive_period - half_tick
+
+    def _aux_leaves_keepalive_paid(self, now: float) -> bool:
+        """Whether an aux message now still leaves the tokens for the next keepalive.
+
+        The budget is reserved for the keepalive: what the ticks until it is due earn,
+        minus the largest aux message, must pay one MANUAL_CONTROL.
+        """
+        cfg = self.config
+        if not cfg.suppress_unchanged:
+            return True
+        period = 1.0 / cfg.control_rate
+        due = self._last_mc_time + cfg.keepalive_period - 0.5 * period
+        ticks = max(0, math.ceil((due - now) / period - 1e-6))
+        earned = ticks * cfg.command_budget * period
+        return self._tokens - AUX_MAX_BYTES + earned >= self._manual_bytes
+
     def _tick_budgeted(self, now: float) -> None:
-        """One message per tick at most, and no more bytes than command_budget allows."""
+        """One message per tick at most, and no more bytes than command_budget allows.
+
+        With suppress_unchanged the keepalive is never late: no aux message may leave the
+        tokens unable to pay it, and a due keepalive goes even on an overdrawn budget
+        (the debt is paid back by the silent ticks after it).
+        """
         cfg = self.config
         dt = now - self._tokens_time if self._tokens_time else 0.0
         self._tokens_time = now
         # A burst of one COMMAND_LONG (45 B) on top of a tick's share; no more saved up.
         cap = 48.0 + cfg.command_budget / cfg.control_rate
         self._tokens = min(cap, self._tokens + cfg.command_budget * dt)
-        if self._tokens < 0:  # the last send overdrew: this tick stays silent
-            return
         vel_fresh = now - self._vel.received <= cfg.stale_timeout
         mc = self._vel.value if vel_fresh else NEUTRAL
         if not vel_fresh and not self._stale_reported and self._vel.received > 0:
             self._stale_reported = True
             self.on_event('warn', f'no cmd_vel for {cfg.stale_timeout:g} s: neutral')
+        if cfg.suppress_unchanged:
+            keepalive_due = self._steady_keepalive_due(now)
+        else:
+            keepalive_due = now - self._last_mc_time >= 1.0 / cfg.control_rate
+        # A due keepalive beats everything, an overdrawn budget included: without
+        # MANUAL_CONTROL for FS_PILOT_TIMEOUT the vehicle's failsafe fires (and disarms,
+        # on ArduSub's defaults), however busy the head-tracked tilt keeps the other ticks.
+        if keepalive_due and cfg.suppress_unchanged:
+            if self._tokens < 0:
+                self.keepalive_overdraws += 1
+            self._send_budgeted_manual(mc)
+            return
+        if self._tokens < 0:  # the last send overdrew: this tick stays silent
+            return
         changed = mc != self._last_mc
-        keepalive_due = now - self._last_mc_time >= (
-            cfg.keepalive_period if cfg.suppress_unchanged else 1.0 / cfg.control_rate)
         pending = not (self._tilt.sent and self._grip.sent and self._depth.sent)
         if pending and self._aux_since is None:
             self._aux_since = now
@@ -543,16 +593,19 @@ class BridgeCore:
         aux_turn = not changed or (self._aux_since is not None and
                                    now - self._aux_since >= cfg.aux_max_wait)
         before = self.link.tx_rate.total
-        # A due keepalive beats everything: without MANUAL_CONTROL for FS_PILOT_TIMEOUT the
-        # vehicle's failsafe fires (and disarms, on ArduSub's defaults), however busy the
-        # head-tracked tilt keeps the other ticks.
-        if keepalive_due and cfg.suppress_unchanged:
-            self._send_manual(mc)
-        elif aux_turn and self._send_one_aux(now):
+        if aux_turn and self._aux_leaves_keepalive_paid(now) and self._send_one_aux(now):
             self._aux_since = None
+            self._tokens -= self.link.tx_rate.total - before
         elif changed or keepalive_due:
-            self._send_manual(mc)
-        self._tokens -= self.link.tx_rate.total - before
+            self._send_budgeted_manual(mc)
+
+    def _send_budgeted_manual(self, mc: ManualControl) -> None:
+        before = self.link.tx_rate.total
+        self._send_manual(mc)
+        sent = self.link.tx_rate.total - before
+        if sent > 0:
+            self._manual_bytes = float(sent)
+        self._tokens -= sent
 
     def _send_one_aux(self, now: float) -> bool:
         """Send one depth/tilt/gripper command that is due; whether one went out.

@@ -140,7 +140,8 @@ PARAMS: tuple[Param, ...] = (
     Param('suppress_unchanged', False, 'skip steady-rate sends of an unchanged '
           'MANUAL_CONTROL (thin links)'),
     Param('keepalive_period', 1.0, 'with suppress_unchanged: re-send an unchanged '
-          'command at least this often; must stay below pilot_timeout', 's', 0.1, 2.5),
+          'command at least this often; 2 x keepalive_period + 1/control_rate must stay '
+          'below pilot_timeout', 's', 0.1, 2.5),
     Param('stale_timeout', 0.5, 'time without a command before the bridge sends neutral '
           '(sticks centred, gripper stopped)', 's', 0.05, 2.5),
     Param('pilot_timeout', 1.0, "FS_PILOT_TIMEOUT set on the vehicle on every connect: "
@@ -227,10 +228,19 @@ def check_parameters(p) -> str | None:
     # The vehicle's failsafe must not fire while the bridge is working normally. With
     # immediate sends the keepalive follows the last new command by 1.5 periods.
     periods = 1.0 + KEEPALIVE_GRACE if p['send_immediately'] else 1.0
-    gap = p['keepalive_period'] if p['suppress_unchanged'] else periods / p['control_rate']
+    # On a thin link (suppress_unchanged) that includes one keepalive lost on the way:
+    # two keepalive gaps plus a tick of lateness must stay under FS_PILOT_TIMEOUT.
+    if p['suppress_unchanged']:
+        gap = max(p['keepalive_period'], periods / p['control_rate'])
+        worst = 2.0 * gap + 1.0 / p['control_rate']
+        if worst >= p['pilot_timeout']:
+            return (f'pilot_timeout={p["pilot_timeout"]:g} s must exceed 2 x '
+                    f'keepalive_period + 1/control_rate={worst:g} s, the gap between '
+                    'MANUAL_CONTROL at the vehicle when one keepalive is lost')
+        return None
+    gap = periods / p['control_rate']
     if gap >= p['pilot_timeout']:
-        what = 'keepalive_period' if p['suppress_unchanged'] else \
-            f'{periods:g}/control_rate'
+        what = f'{periods:g}/control_rate'
         return (f'pilot_timeout={p["pilot_timeout"]:g} s must exceed {what}={gap:g} s, '
                 'the longest gap between MANUAL_CONTROL sends')
     return None
