@@ -12,6 +12,10 @@ CASES = [
     (['-p', 'pilot_timeout:=9.0'], 'pilot_timeout=9.0: must be in [0.1, 3] s'),
     (['-p', 'pilot_timeout:=0.3', '-p', 'control_rate:=2.0'],
      'pilot_timeout=0.3 s must exceed 1.5/control_rate=0.75 s'),
+    # One keepalive lost on a thin link must not fire the vehicle's failsafe.
+    (['-p', 'suppress_unchanged:=true', '-p', 'keepalive_period:=1.4', '-p',
+      'control_rate:=5.0', '-p', 'pilot_timeout:=3.0'],
+     'pilot_timeout=3 s must exceed 2 x keepalive_period + 1/control_rate=3 s'),
     (['-p', 'connection:=carrier-pigeon:1'], "connection='carrier-pigeon:1'"),
     (['-p', 'depth_source:=sonar'], "depth_source='sonar': must be one of"),
     (['-p', "stream_rates:=['FOO:1']"], 'unknown MAVLink message'),
