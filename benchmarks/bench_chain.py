@@ -262,8 +262,6 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
     out = Path(tempfile.mkdtemp(prefix='bench_chain_'))
     # The chain as ChainRun.start_nodes starts it, with this process as the camera.
     run = ChainRun(ChainConfig(session=out, out_dir=out, video='topic'))
-    run.relay = None
-    run.tether_counters = None
     run.log_dir.mkdir(parents=True, exist_ok=True)
     run.take_domain()
     os.environ['ROS_DOMAIN_ID'] = str(run.domain_id)

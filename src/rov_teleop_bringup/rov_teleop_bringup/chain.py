@@ -237,6 +237,9 @@ class ChainRun:
         self._lease: DomainLease | None = None
         self._client = None
         self._rearm = False
+        self.relay = None  # rov_tether.launch.RelayHandle with a tether
+        self.tether = None  # rov_tether.main_job.MainJobTether
+        self.tether_counters: dict[str, object] | None = None
 
     def player_env(self) -> dict[str, str]:
         """Return what the player needs beyond the run's environment.
@@ -285,9 +288,6 @@ class ChainRun:
         check_session(self.config.session)
         if self.config.video:
             check_video_source(self.config.video)
-        self.relay = None  # rov_tether.launch.RelayHandle with a tether
-        self.tether = None  # rov_tether.main_job.MainJobTether
-        self.tether_counters: dict[str, object] | None = None
 
     @functools.cached_property
     def played(self) -> dict[str, str]:
