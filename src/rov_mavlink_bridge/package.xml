@@ -21,6 +21,7 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-yaml</test_depend>
   <test_depend>ament_index_python</test_depend>
   <!-- the end-to-end tests drive the simulator (a test dependency only: no cycle) -->
   <test_depend>rov_sim</test_depend>
