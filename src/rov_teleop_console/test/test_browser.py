@@ -183,8 +183,9 @@ def test_two_browsers_show_the_vehicle_and_the_camera_and_disarm_reaches_the_sim
     confirm_action(pages[1], 'btn-disarm')
     wait_for(lambda: operator.state.get('armed') == 'false', 20, 'the simulator to disarm')
     wait_for(lambda: text(pages[0], 'armed') == 'disarmed', 10, 'disarmed on the other page')
-    log = text(pages[1], 'actions-log')
-    assert 'disarm: acknowledged' in log, log
+    # The service answers once the heartbeat confirms; the page logs it when it arrives.
+    wait_for(lambda: 'disarm: acknowledged' in text(pages[1], 'actions-log'), 10,
+             'the disarm acknowledgement in the page')
 
 
 def test_values_grey_out_when_their_topic_stops_and_when_the_console_goes(chain, browser):
