@@ -28,6 +28,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 from ament_index_python.packages import get_package_share_directory
@@ -240,6 +241,15 @@ class ChainRun:
         self.relay = None  # rov_tether.launch.RelayHandle with a tether
         self.tether = None  # rov_tether.main_job.MainJobTether
         self.tether_counters: dict[str, object] | None = None
+        self._end_session = threading.Event()
+
+    def end_session(self) -> None:
+        """End the replay where it is, from any thread; the run then ends as at its end.
+
+        For a caller that needs only the first part of a session (a test that has seen
+        what it waits for): the tail is still recorded and the nodes stop as usual.
+        """
+        self._end_session.set()
 
     def player_env(self) -> dict[str, str]:
         """Return what the player needs beyond the run's environment.
@@ -487,10 +497,14 @@ class ChainRun:
                     stderr=subprocess.STDOUT if cfg.quiet else None,
                     stdin=subprocess.DEVNULL, env={**os.environ, **self.env,
                                                    **self.player_env()})
+                ended = False
                 while player.poll() is None:
+                    if self._end_session.is_set() and not ended:
+                        player.send_signal(signal.SIGINT)  # bag_play ends as at the end
+                        ended = True
                     self.supervise()
                     self._client.spin(SUPERVISE_PERIOD)
-            if player.returncode != 0:
+            if player.returncode != 0 and not ended:
                 raise ChainError(f'bag_play failed ({player.returncode}):\n'
                                  f'{player_log.read_text(errors="replace")[-3000:]}')
             deadline = time.monotonic() + cfg.tail
