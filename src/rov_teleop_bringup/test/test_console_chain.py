@@ -155,7 +155,8 @@ def run_with_console(session, tmp_path, browser, start_console, free_port, check
                      **config):
     """Start the console, run the chain on a session, and run `checks` beside it.
 
-    config: more ChainConfig fields (video, play_topics, publish_camera, ...).
+    When the checks are done the replay ends there: the rest of the session would show
+    nothing they look at. config: more ChainConfig fields (video, play_topics, ...).
     """
     port = free_port()
     start_console(port)
@@ -171,17 +172,20 @@ def run_with_console(session, tmp_path, browser, start_console, free_port, check
         if line.startswith('playing'):
             playing.set()
 
+    run = ChainRun(ChainConfig(session=session, out_dir=tmp_path / 'chain', **config),
+                   progress=progress)
+
     def checker() -> None:
         try:
             playing.wait(120)
             result.update(checks(pages, topics, port))
         except BaseException as err:  # noqa: BLE001 - handed to the test's thread
             failure.append(err)
+        finally:
+            run.end_session()
     thread = threading.Thread(target=checker, daemon=True)
     thread.start()
     try:
-        run = ChainRun(ChainConfig(session=session, out_dir=tmp_path / 'chain', **config),
-                       progress=progress)
         bag = run.run()
         thread.join(120)
     finally:
