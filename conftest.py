@@ -25,8 +25,14 @@ TIERS = ('unit', 'node', 'e2e', 'chain')
 # participant on this host uses, leased (locked) for the whole run, so that two runs on one
 # machine, a chain run or a live stack on domain 0 cannot cross-talk. A ROS_DOMAIN_ID set
 # by the caller wins.
+#
+# Under pytest-xdist every worker is a graph of its own too: the workers inherit the
+# controller's environment, so each one leases a domain of its own (a ROS_DOMAIN_ID the
+# caller set cannot serve several workers at once without their tests cross-talking).
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 _DOMAIN_LEASE = None
+if os.environ.get('PYTEST_XDIST_WORKER'):
+    os.environ.pop('ROS_DOMAIN_ID', None)
 if not os.environ.get('ROS_DOMAIN_ID', '').strip():
     try:
         from rov_common.domains import lease_free_domain
@@ -130,12 +136,62 @@ def tier_of(item: pytest.Item) -> str:
     return 'unit'
 
 
+# -- parallel runs (pytest-xdist, ./test.sh) -------------------------------------------
+# The whole suite spreads over WORKERS processes (--dist loadgroup). What must not run
+# beside its own kind runs in one group, one test after another on one worker: the
+# whole-chain runs (each takes most of a core for a minute or more, and two golden jobs
+# beside a third run failed on timing), and the tether's delivery and timing checks
+# through the relay. A module whose tests share a module-scoped fixture is one group, so
+# the fixture is set up once. The groups start first: they are the longest.
+WORKERS = 3
+SERIAL_GROUPS = {'chain': lambda item: item.rov_tier == 'chain',
+                 'tether': lambda item: item.rov_tier != 'unit' and
+                 'rov_tether' in Path(str(item.path)).parts}
+
+
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    """Give `-n auto` (./test.sh) its workers: WORKERS for the whole suite, else none.
+
+    A run narrowed by -m, -k or paths stays in one process: the unit tier's half minute
+    would grow by the workers' start-up, and a few selected tests gain nothing.
+    ROV_TEST_WORKERS overrides.
+    """
+    given = os.environ.get('ROV_TEST_WORKERS', '').strip()
+    if given:
+        return int(given)
+    narrowed = config.option.markexpr or config.option.keyword or \
+        config.args_source != pytest.Config.ArgsSource.TESTPATHS
+    return 0 if narrowed else WORKERS
+
+
+def _group_of(item: pytest.Item) -> str | None:
+    for name, belongs in SERIAL_GROUPS.items():
+        if belongs(item):
+            return name
+    info = getattr(item, '_fixtureinfo', None)
+    for name in getattr(item, 'fixturenames', ()):
+        for fixturedef in (info.name2fixturedefs.get(name, ()) if info else ()):
+            if fixturedef.scope == 'module':
+                return f'module:{item.module.__name__}'
+    return None
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist reads the xdist_group marks
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
         tier = tier_of(item)
         item.rov_tier = tier
         if tier not in {m.name for m in item.iter_markers()}:
             item.add_marker(getattr(pytest.mark, tier))
+    if not hasattr(config, 'workerinput'):
+        return
+    rank = {name: i for i, name in enumerate(SERIAL_GROUPS)}
+    for item in items:
+        group = _group_of(item)
+        if group is not None and not item.get_closest_marker('xdist_group'):
+            item.add_marker(pytest.mark.xdist_group(group))
+        item.rov_rank = rank.get(group, len(rank))
+    items.sort(key=lambda item: item.rov_rank)  # stable: the collection order within
 
 
 class RosInUnitTierError(RuntimeError):

@@ -1,0 +1,96 @@
+"""Parallel runs: each pytest-xdist worker is a ROS graph of its own; narrowed runs stay serial.
+
+./test.sh runs the suite with `-n auto --dist loadgroup`; the root conftest.py gives the
+whole suite its workers, leases a ROS domain per worker, and keeps the runs that must not
+overlap (whole chain, tether) in one group each. These tests run a synthetic suite with
+the root conftest.py in a subprocess and look at what its workers saw.
+"""
+import json
+import os
+from pathlib import Path
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(180)]
+
+REPO = Path(__file__).resolve().parents[1]
+
+TESTS = '''
+import json
+import os
+import os
+from pathlib import Path
+
+
+def record(name):
+    out = Path(__file__).parent / 'seen'
+    out.mkdir(exist_ok=True)
+    (out / f'{name}.json').write_text(json.dumps({
+        'worker': os.environ.get('PYTEST_XDIST_WORKER'),
+        'domain': os.environ.get('ROS_DOMAIN_ID')}))
+
+
+def test_a():
+    record('a')
+
+
+def test_b():
+    record('b')
+
+
+def test_c():
+    record('c')
+
+
+def test_d():
+    record('d')
+'''
+
+
+@pytest.fixture
+def synthetic_suite(tmp_path: Path) -> Path:
+    shutil.copy(REPO / 'conftest.py', tmp_path / 'conftest.py')
+    (tmp_path / 'pytest.ini').write_text(
+        (REPO / 'pytest.ini').read_text().replace('testpaths = test src', 'testpaths = .'))
+    (tmp_path / 'test_synthetic.py').write_text(TESTS)
+    return tmp_path
+
+
+def run_pytest(folder: Path, *args: str, workers: str | None = None
+               ) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith('PYTEST_') and k != 'ROV_TEST_WORKERS'}
+    if workers is not None:
+        env['ROV_TEST_WORKERS'] = workers
+    return subprocess.run([sys.executable, '-m', 'pytest', '-p', 'no:cacheprovider',
+                           '--rootdir', str(folder), '-n', 'auto', '--dist', 'loadgroup',
+                           *args], cwd=folder, capture_output=True, text=True, timeout=150,
+                          env=env)
+
+
+def seen(folder: Path) -> dict[str, dict]:
+    return {p.stem: json.loads(p.read_text()) for p in (folder / 'seen').glob('*.json')}
+
+
+def test_each_worker_leases_a_domain_of_its_own(synthetic_suite):
+    # Even where the caller set one domain for the run: two workers in one domain would
+    # see each other's nodes.
+    done = run_pytest(synthetic_suite, '-q', workers='2')
+    assert done.returncode == 0, done.stdout + done.stderr
+    by_worker = {}
+    for record in seen(synthetic_suite).values():
+        by_worker.setdefault(record['worker'], set()).add(record['domain'])
+    assert set(by_worker) == {'gw0', 'gw1'}, by_worker
+    domains = [d for ds in by_worker.values() for d in ds]
+    assert all(len(ds) == 1 for ds in by_worker.values()), by_worker
+    assert len(set(domains)) == 2 and '0' not in domains, by_worker
+
+
+def test_a_narrowed_run_stays_in_one_process(synthetic_suite):
+    done = run_pytest(synthetic_suite, '-q', '-m', 'unit')
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert {r['worker'] for r in seen(synthetic_suite).values()} == {None}
+    assert '4 passed' in done.stdout, done.stdout
