@@ -137,16 +137,30 @@ def tier_of(item: pytest.Item) -> str:
 
 
 # -- parallel runs (pytest-xdist, ./test.sh) -------------------------------------------
-# The whole suite spreads over WORKERS processes (--dist loadgroup). What must not run
-# beside its own kind runs in one group, one test after another on one worker: the
-# whole-chain runs (each takes most of a core for a minute or more, and two golden jobs
-# beside a third run failed on timing), and the tether's delivery and timing checks
-# through the relay. A module whose tests share a module-scoped fixture is one group, so
-# the fixture is set up once. The groups start first: they are the longest.
+# The whole suite spreads over WORKERS processes, a test file at a time (`--dist loadfile`,
+# so a module-scoped fixture is set up once). What must not run beside its own kind is one
+# unit of work, its files one after another on one worker: the whole-chain runs (each
+# takes most of a core for a minute or more; two golden jobs beside a third run fail on
+# timing), and the tether's delivery and timing checks through the relay. These units
+# start first: they are the longest. (xdist's own `loadgroup` cannot be used: it renames
+# node ids, which pytest 9 no longer allows.) test_parallel.py checks that every
+# whole-chain test is in SERIAL_GROUPS['chain'].
 WORKERS = 3
-SERIAL_GROUPS = {'chain': lambda item: item.rov_tier == 'chain',
-                 'tether': lambda item: item.rov_tier != 'unit' and
-                 'rov_tether' in Path(str(item.path)).parts}
+SERIAL_GROUPS = {
+    'chain': ('src/rov_teleop_bringup/test/test_whole_chain.py',
+              'src/rov_teleop_bringup/test/test_console_chain.py',
+              'src/rov_teleop_bringup/test/test_tether_main_job.py'),
+    'tether': ('src/rov_tether/test/',),
+}
+
+
+def serial_group(nodeid: str) -> str | None:
+    """Return the serial group of a test (by its node id's file), or None."""
+    path = nodeid.split('::', 1)[0]
+    for name, prefixes in SERIAL_GROUPS.items():
+        if any(path.startswith(prefix) for prefix in prefixes):
+            return name
+    return None
 
 
 def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
@@ -164,34 +178,35 @@ def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
     return 0 if narrowed else WORKERS
 
 
-def _group_of(item: pytest.Item) -> str | None:
-    for name, belongs in SERIAL_GROUPS.items():
-        if belongs(item):
-            return name
-    info = getattr(item, '_fixtureinfo', None)
-    for name in getattr(item, 'fixturenames', ()):
-        for fixturedef in (info.name2fixturedefs.get(name, ()) if info else ()):
-            if fixturedef.scope == 'module':
-                return f'module:{item.module.__name__}'
-    return None
+def pytest_xdist_make_scheduler(config: pytest.Config, log):
+    """Schedule `--dist loadfile` with each serial group as one unit, in collection order."""
+    if config.getvalue('dist') != 'loadfile':
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    class SerialGroupsFirst(LoadScopeScheduling):
+        def __init__(self, config: pytest.Config, log=None) -> None:
+            super().__init__(config, log)
+            # The workers list the groups first (pytest_collection_modifyitems): keep
+            # that order rather than the largest units first.
+            config.option.loadscopereorder = False
+
+        def _split_scope(self, nodeid: str) -> str:
+            return serial_group(nodeid) or nodeid.split('::', 1)[0]
+
+    return SerialGroupsFirst(config, log)
 
 
-@pytest.hookimpl(tryfirst=True)  # before xdist reads the xdist_group marks
+@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
         tier = tier_of(item)
         item.rov_tier = tier
         if tier not in {m.name for m in item.iter_markers()}:
             item.add_marker(getattr(pytest.mark, tier))
-    if not hasattr(config, 'workerinput'):
-        return
-    rank = {name: i for i, name in enumerate(SERIAL_GROUPS)}
-    for item in items:
-        group = _group_of(item)
-        if group is not None and not item.get_closest_marker('xdist_group'):
-            item.add_marker(pytest.mark.xdist_group(group))
-        item.rov_rank = rank.get(group, len(rank))
-    items.sort(key=lambda item: item.rov_rank)  # stable: the collection order within
+    if hasattr(config, 'workerinput'):  # an xdist worker: the serial groups first
+        rank = {name: i for i, name in enumerate(SERIAL_GROUPS)}
+        items.sort(key=lambda item: rank.get(serial_group(item.nodeid), len(rank)))
 
 
 class RosInUnitTierError(RuntimeError):

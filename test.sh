@@ -7,4 +7,4 @@ cd "$(dirname "$0")"
 echo '[test] ruff check'
 ruff check .
 echo '[test] pytest'
-python -m pytest -n auto --dist loadgroup "$@"
+python -m pytest -n auto --dist loadfile "$@"

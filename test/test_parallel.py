@@ -1,9 +1,9 @@
 """Parallel runs: each pytest-xdist worker is a ROS graph of its own; narrowed runs stay serial.
 
-./test.sh runs the suite with `-n auto --dist loadgroup`; the root conftest.py gives the
+./test.sh runs the suite with `-n auto --dist loadfile`; the root conftest.py gives the
 whole suite its workers, leases a ROS domain per worker, and keeps the runs that must not
-overlap (whole chain, tether) in one group each. These tests run a synthetic suite with
-the root conftest.py in a subprocess and look at what its workers saw.
+overlap (whole chain, tether) in one unit of work each. Most tests here run a synthetic
+suite with the root conftest.py in a subprocess and look at what its workers saw.
 """
 import json
 import os
@@ -34,19 +34,11 @@ def record(name):
 
 
 def test_a():
-    record('a')
+    record(__name__ + 'a')
 
 
 def test_b():
-    record('b')
-
-
-def test_c():
-    record('c')
-
-
-def test_d():
-    record('d')
+    record(__name__ + 'b')
 '''
 
 
@@ -55,7 +47,8 @@ def synthetic_suite(tmp_path: Path) -> Path:
     shutil.copy(REPO / 'conftest.py', tmp_path / 'conftest.py')
     (tmp_path / 'pytest.ini').write_text(
         (REPO / 'pytest.ini').read_text().replace('testpaths = test src', 'testpaths = .'))
-    (tmp_path / 'test_synthetic.py').write_text(TESTS)
+    for name in ('one', 'two'):  # a file is a unit of work: two, for two workers
+        (tmp_path / f'test_{name}.py').write_text(TESTS)
     return tmp_path
 
 
@@ -66,7 +59,7 @@ def run_pytest(folder: Path, *args: str, workers: str | None = None
     if workers is not None:
         env['ROV_TEST_WORKERS'] = workers
     return subprocess.run([sys.executable, '-m', 'pytest', '-p', 'no:cacheprovider',
-                           '--rootdir', str(folder), '-n', 'auto', '--dist', 'loadgroup',
+                           '--rootdir', str(folder), '-n', 'auto', '--dist', 'loadfile',
                            *args], cwd=folder, capture_output=True, text=True, timeout=150,
                           env=env)
 
@@ -94,3 +87,12 @@ def test_a_narrowed_run_stays_in_one_process(synthetic_suite):
     assert done.returncode == 0, done.stdout + done.stderr
     assert {r['worker'] for r in seen(synthetic_suite).values()} == {None}
     assert '4 passed' in done.stdout, done.stdout
+
+
+def test_every_whole_chain_test_runs_in_the_chain_group(request):
+    # The groups are named by file (the controller sees node ids only): a chain-tier test
+    # in a file the group does not list would run beside the other whole-chain runs.
+    conftest = request.config.pluginmanager.get_plugin(str(REPO / 'conftest.py'))
+    for item in request.session.items:
+        if getattr(item, 'rov_tier', None) == 'chain':
+            assert conftest.serial_group(item.nodeid) == 'chain', item.nodeid
