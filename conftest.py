@@ -148,6 +148,7 @@ def tier_of(item: pytest.Item) -> str:
 WORKERS = 3
 SERIAL_GROUPS = {
     'chain': ('src/rov_teleop_bringup/test/test_whole_chain.py',
+              'src/rov_teleop_bringup/test/test_inputs.py',
               'src/rov_teleop_bringup/test/test_console_chain.py',
               'src/rov_teleop_bringup/test/test_tether_main_job.py'),
     'tether': ('src/rov_tether/test/',),
