@@ -118,10 +118,13 @@ def probe_graph(domain: int, settle: float = 2.0, timeout: float = 20.0) -> dict
     try:
         def names() -> Counter:
             return Counter(name for name, _ in node.get_node_names_and_namespaces())
+        # Until the chain and its runner are discovered (under load that takes seconds),
+        # then a moment more for anything else in the domain (a second chain would show).
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not all(names()[n] for n in CHAIN_NODES):
+        while time.monotonic() < deadline and not all(
+                names()[n] for n in (*CHAIN_NODES, 'chain_runner')):
             executor.spin_once(timeout_sec=0.1)
-        settled = time.monotonic() + settle  # discovery of anything else in the domain
+        settled = time.monotonic() + settle
         while time.monotonic() < settled:
             executor.spin_once(timeout_sec=0.1)
         return {'nodes': names(), 'cmd_vel_publishers': node.count_publishers('/cmd_vel')}
