@@ -7,7 +7,10 @@ scores only the held-out rows of a model trained on a split (train_gesture
 
 ``--loro`` scores the training recipe instead of a model file: for each CSV (one per
 recording) it trains on all the others and scores the one left out, then trains on all of
-them and scores each; it prints the table and writes it as JSON (``--json-out``).
+them and scores each; it prints the table and writes it as JSON (``--json-out``). With
+several ``--seeds`` it runs the folds once per seed and reports each seed, the min and the
+mean, and the rows wrong under every seed; ``--held-out NAME`` runs only the folds that
+leave out the recordings named.
 ``--ablation`` repeats that with each augmentation alone and each one left out.
 These two train (torch); scoring a model file needs numpy only.
 """
@@ -109,18 +112,25 @@ def build_parser() -> argparse.ArgumentParser:
                         help='LORO for each augmentation alone and each one left out')
     parser.add_argument('--epochs', type=int, default=None,
                         help='training epochs for --loro (recipe: 400) / --ablation (200)')
-    parser.add_argument('--seeds', default='1,2',
-                        help='comma-separated seeds for --ablation (1,2); --loro uses the '
-                             'first')
+    parser.add_argument('--seeds', default=None,
+                        help='comma-separated seeds: --ablation averages them (1,2); --loro '
+                             'runs once per seed and reports each, their min and mean and '
+                             'the rows wrong under every seed (42)')
+    parser.add_argument('--held-out', default=None, metavar='NAMES',
+                        help='--loro: only the folds leaving out these recordings (comma-'
+                             'separated names, e.g. kazuhito00), no model on every row')
     parser.add_argument('--augment', default=None,
                         help="augmentations for --loro (default: the recipe's)")
+    parser.add_argument('--probability', type=float, default=None,
+                        help="--loro: probability that a row is augmented (the recipe's 0.5)")
     parser.add_argument('--hidden', default='20,10', help='hidden layers for --loro (20,10)')
     parser.add_argument('--features', choices=('landmarks', 'distances'), default='landmarks',
                         help='network inputs for --loro / --ablation (landmarks)')
     parser.add_argument('--settle-fraction', type=float, default=None,
                         help="settling epochs as a fraction of --epochs (the recipe's 0.125)")
     parser.add_argument('--json-out', type=Path, default=None,
-                        help='JSON file for --loro / --ablation (gesture_loro.json, '
+                        help='JSON file for --loro / --ablation (gesture_loro.json; '
+                             'gesture_loro_seeds.json with several seeds or --held-out; '
                              'gesture_ablation.json)')
     parser.add_argument('--no-progress', action='store_true', help='no tqdm progress bars')
     return parser
@@ -135,23 +145,39 @@ def run_loro(args: argparse.Namespace) -> int:
         ablation,
         format_ablation,
         format_loro,
+        format_over_seeds,
         format_per_recording,
         leave_one_recording_out,
+        over_seeds,
+        recording_name,
         score_each,
     )
     from rov_teleop_perception.train import merge, parse_list, train_model, TrainConfig
     recordings = [load_keypoint_csvs([p]) for p in args.csv]
     if len(recordings) < 2:
         raise ValueError('--loro and --ablation need two or more CSV files (recordings)')
-    seeds = tuple(int(s) for s in parse_list(args.seeds))
+    seeds = tuple(int(s) for s in parse_list(args.seeds or ('1,2' if args.ablation
+                                                              else '42')))
     if not seeds:
         raise ValueError('--seeds needs at least one seed')
+    held_out = parse_list(args.held_out or '')
+    if held_out and args.ablation:
+        raise ValueError('--held-out goes with --loro, not --ablation')
+    names = [recording_name(r) for r in recordings]
+    unknown = [n for n in held_out if n not in names]
+    if unknown:
+        raise ValueError(f'--held-out {",".join(unknown)}: not among the recordings given '
+                         f'({", ".join(names)})')
     config = TrainConfig(seed=seeds[0], hidden=tuple(int(v) for v in parse_list(args.hidden)),
                          features=args.features)
     if args.settle_fraction is not None:
         config = replace(config, settle_fraction=args.settle_fraction)
-    if args.augment is not None:
-        config = replace(config, augment=config_with(parse_list(args.augment)))
+    if args.augment is not None or args.probability is not None:
+        active = (parse_list(args.augment) if args.augment is not None
+                  else config.augment.active)
+        probability = (args.probability if args.probability is not None
+                       else config.augment.probability)
+        config = replace(config, augment=config_with(active, probability))
     progress = not args.no_progress
     if args.ablation:
         config = replace(config, epochs=args.epochs or 200)
@@ -161,6 +187,14 @@ def run_loro(args: argparse.Namespace) -> int:
         result = ablation(recordings, config, seeds, progress=progress)
         print(format_ablation(result))
         out = args.json_out or Path('gesture_ablation.json')
+    elif len(seeds) > 1 or held_out:
+        config = replace(config, epochs=args.epochs or config.epochs)
+        reason = config.validate()
+        if reason:
+            raise ValueError(reason)
+        result = over_seeds(recordings, config, seeds, progress, held_out)
+        print(format_over_seeds(result))
+        out = args.json_out or Path('gesture_loro_seeds.json')
     else:
         config = replace(config, epochs=args.epochs or config.epochs)
         reason = config.validate()

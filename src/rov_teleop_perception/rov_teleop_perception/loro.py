@@ -41,11 +41,17 @@ def score_each(clf: Any, recordings: list[KeypointDataset]) -> list[dict[str, An
 
 
 def leave_one_recording_out(recordings: list[KeypointDataset], config: Any,
-                            progress: bool = False) -> dict[str, Any]:
-    """Train on all recordings but one, score the left-out one, for each in turn."""
+                            progress: bool = False,
+                            held_out_names: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Train on all recordings but one, score the left-out one, for each in turn.
+
+    ``held_out_names``: only the folds that leave out these recordings (all if empty).
+    """
     from rov_teleop_perception.train import merge, train_model
     folds = []
     for i, held_out in enumerate(recordings):
+        if held_out_names and recording_name(held_out) not in held_out_names:
+            continue
         rest = merge([r for j, r in enumerate(recordings) if j != i])
         result = train_model(rest.features, rest.labels, config,
                              validation=(held_out.features, held_out.labels),
@@ -63,6 +69,50 @@ def leave_one_recording_out(recordings: list[KeypointDataset], config: Any,
               'recipe': config.to_dict()}
     report['table'] = format_loro(report)
     return report
+
+
+def over_seeds(recordings: list[KeypointDataset], config: Any, seeds: tuple[int, ...],
+               progress: bool = False, held_out_names: tuple[str, ...] = ()
+               ) -> dict[str, Any]:
+    """Run LORO once per seed and summarise each recording left out over the seeds.
+
+    Per recording: its accuracy and wrong rows under each seed, the min and mean, and the
+    rows wrong under every seed (what no seed of the recipe gets right).
+    """
+    runs = [leave_one_recording_out(recordings, replace(config, seed=seed), progress,
+                                    held_out_names) for seed in seeds]
+    summary = []
+    for k, fold in enumerate(runs[0]['folds']):
+        per_seed = [run['folds'][k] for run in runs]
+        always = set(per_seed[0]['wrong_rows'])
+        for other in per_seed[1:]:
+            always &= set(other['wrong_rows'])
+        accuracies = [f['accuracy'] for f in per_seed]
+        summary.append({'recording': fold['recording'], 'samples': fold['samples'],
+                        'accuracy': accuracies, 'wrong': [len(f['wrong_rows'])
+                                                          for f in per_seed],
+                        'min_accuracy': min(accuracies),
+                        'mean_accuracy': float(np.mean(accuracies)),
+                        'wrong_under_every_seed': sorted(always)})
+    for run in runs:
+        run.pop('table')
+    return {'seeds': list(seeds), 'recipe': runs[0]['recipe'], 'summary': summary,
+            'runs': runs}
+
+
+def format_over_seeds(result: dict[str, Any]) -> str:
+    seeds = result['seeds']
+    head = ''.join(f'{"seed " + str(s):>15}' for s in seeds)
+    lines = ['leave-one-recording-out over seeds (accuracy on the recording left out; '
+             'wrong rows in brackets):',
+             f'  {"left out":<14}{"rows":>6}{head}{"min":>9}{"mean":>9}{"always wrong":>14}']
+    for row in result['summary']:
+        cells = ''.join(f'{f"{a:.4f} ({w})":>15}'
+                        for a, w in zip(row['accuracy'], row['wrong'], strict=True))
+        lines.append(f'  {row["recording"]:<14}{row["samples"]:>6}{cells}'
+                     f'{row["min_accuracy"]:>9.4f}{row["mean_accuracy"]:>9.4f}'
+                     f'{len(row["wrong_under_every_seed"]):>14}')
+    return '\n'.join(lines)
 
 
 def format_loro(report: dict[str, Any]) -> str:

@@ -128,3 +128,37 @@ def test_metrics():
     assert metrics['per_class']['closed'] == {'precision': 0.75, 'recall': 0.75, 'support': 4}
     text = format_metrics(metrics)
     assert 'accuracy: 0.7143' in text and 'confusion matrix' in text
+
+
+@pytest.mark.unit
+@pytest.mark.timeout(120)
+def test_loro_over_seeds_reports_the_rows_no_seed_gets_right(shared_data):
+    """Two seeds of a short run, kazuhito00's fold only: per-seed scores and their overlap."""
+    from rov_teleop_perception.datasets import load_keypoint_csvs
+    from rov_teleop_perception.loro import format_over_seeds, over_seeds
+    from rov_teleop_perception.train import TrainConfig
+    recordings = [load_keypoint_csvs([csv(shared_data, n)]) for n in NAMES]
+    result = over_seeds(recordings, TrainConfig(epochs=4), (1, 2),
+                        held_out_names=('kazuhito00',))
+    assert result['seeds'] == [1, 2] and len(result['runs']) == 2
+    [row] = result['summary']
+    assert row['recording'] == 'kazuhito00' and row['samples'] == 3094
+    folds = [run['folds'][0] for run in result['runs']]
+    assert [f['train_rows'] for f in folds] == [601 + 657] * 2
+    assert row['accuracy'] == [f['accuracy'] for f in folds]
+    assert row['wrong'] == [len(f['wrong_rows']) for f in folds]
+    assert row['min_accuracy'] == min(row['accuracy'])
+    assert row['mean_accuracy'] == pytest.approx(sum(row['accuracy']) / 2)
+    both = set(folds[0]['wrong_rows']) & set(folds[1]['wrong_rows'])
+    assert row['wrong_under_every_seed'] == sorted(both)
+    text = format_over_seeds(result)
+    assert 'seed 1' in text and 'seed 2' in text and 'kazuhito00' in text
+
+
+def test_held_out_must_name_a_recording(shared_data, ros_process):
+    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', '--loro',
+                       *(csv(shared_data, n) for n in NAMES), '--held-out', 'nobody')
+    out = run_to_end(proc)
+    assert proc.proc.returncode == 2, out
+    lines = [line for line in out.splitlines() if line.strip()]
+    assert len(lines) == 1 and 'nobody' in lines[0] and 'kazuhito00' in lines[0], out
