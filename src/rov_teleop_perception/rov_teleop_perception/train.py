@@ -297,6 +297,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--augment', default=','.join(RECIPE_AUGMENTATIONS),
                         help='comma-separated augmentations among mirror, rotation, aspect, '
                              f'scale, jitter; "none" for none ({",".join(RECIPE_AUGMENTATIONS)})')
+    parser.add_argument('--probability', type=float, default=defaults.augment.probability,
+                        help='probability that a row is augmented in an epoch '
+                             f'({defaults.augment.probability})')
     parser.add_argument('--hidden', default='20,10',
                         help="hidden layer sizes (20,10: the paper's 1,092-parameter net)")
     parser.add_argument('--features', choices=tuple(FEATURE_SIZES), default=defaults.features,
@@ -347,7 +350,8 @@ def main(argv: list[str] | None = None) -> int:
         hidden = tuple(int(v) for v in parse_list(args.hidden))
         config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                              seed=args.seed, threads=args.threads, hidden=hidden,
-                             augment=config_with(parse_list(args.augment)),
+                             augment=config_with(parse_list(args.augment),
+                                                 args.probability),
                              features=args.features, settle_fraction=args.settle_fraction,
                              settle_lr=args.settle_lr)
         reason = config.validate()

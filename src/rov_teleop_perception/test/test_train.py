@@ -73,7 +73,7 @@ def test_cli_writes_npz_json_and_png(shared_data, tmp_path, capsys, monkeypatch)
     monkeypatch.chdir(tmp_path)
     out = tmp_path / 'm.npz'
     code = main([*(str(shared_data / p) for p in SMALL), '--epochs', '3', '--seed', '3',
-                 '--output', str(out), '--no-progress'])
+                 '--probability', '0.8', '--output', str(out), '--no-progress'])
     assert code == 0
     printed = capsys.readouterr().out
     assert 'leave-one-recording-out' in printed and 'trained on every file' in printed
@@ -83,6 +83,7 @@ def test_cli_writes_npz_json_and_png(shared_data, tmp_path, capsys, monkeypatch)
     assert [s['rows'] for s in meta['data']] == [601, 657]
     assert meta['recipe']['epochs'] == 3 and meta['recipe']['seed'] == 3
     assert meta['recipe']['augmentations'] == list(TrainConfig().augment.active)
+    assert meta['recipe']['augment']['probability'] == pytest.approx(0.8)
     folds = meta['leave_one_recording_out']['folds']
     assert [f['recording'] for f in folds] == ['huyg1108', 'bubupenguin']
     assert [r['recording'] for r in meta['metrics']['per_recording']] == \
