@@ -55,17 +55,38 @@ export OPENCV_LOG_LEVEL=${OPENCV_LOG_LEVEL:-ERROR}
 export PYTHONWARNINGS=${PYTHONWARNINGS:-ignore::UserWarning:google.protobuf.symbol_database}
 
 mkdir -p "$ROV_WS/log"
-_rov_t1=$SECONDS
-echo "[env] 4/4 building the workspace with colcon (log: $ROV_WS/log/colcon_build.txt)"
-if ! (cd "$ROV_ROOT" && colcon --log-base "$ROV_WS/log" build --base-paths src \
-      --build-base "$ROV_WS/build" --install-base "$ROV_WS/install" \
-      --event-handlers console_direct- console_start_end+ \
-      > "$ROV_WS/log/colcon_build.txt" 2>&1); then
-  cat "$ROV_WS/log/colcon_build.txt"
-  echo "[env] colcon build failed" >&2
-  return 1
+# colcon's own up-to-date check re-runs every package's setup.py (about 1 s each, 8-9 s in
+# all) even when nothing changed. A digest of what the install is made from decides
+# instead: every file under src/ (caches aside), colcon.meta, the colcon command, the
+# folders and the environment's stamp. It is written after a build succeeds and removed
+# before one starts, so an interrupted or failed build never looks up to date.
+# ROV_REBUILD=1 builds anyway.
+_rov_colcon=(colcon --log-base "$ROV_WS/log" build --base-paths src
+  --build-base "$ROV_WS/build" --install-base "$ROV_WS/install"
+  --event-handlers console_direct- console_start_end+)
+_rov_built=$(set -o pipefail; cd "$ROV_ROOT" && {
+  printf '%s\n' "${_rov_colcon[*]}" "$ROV_ROOT" "$ROV_VENV" "$_rov_want"
+  cat colcon.meta 2>/dev/null
+  find src \( -name __pycache__ -o -name '*.egg-info' -o -name .pytest_cache \
+      -o -name .ruff_cache -o -name .hypothesis \) -prune -o ! -type d ! -name '*.pyc' \
+      -print0 | LC_ALL=C sort -z | xargs -0 -r sha256sum
+} | sha256sum | cut -d' ' -f1) || _rov_built=''    # unreadable sources: always build
+_rov_stamp_file=$ROV_WS/install/.rov_build_stamp
+if [ "${ROV_REBUILD:-0}" != 1 ] && [ -n "$_rov_built" ] && [ -f "$ROV_WS/install/setup.sh" ] && \
+   [ "$(cat "$_rov_stamp_file" 2>/dev/null)" = "$_rov_built" ]; then
+  echo "[env] 4/4 the workspace build in $ROV_WS/install is up to date"
+else
+  rm -f "$_rov_stamp_file"
+  _rov_t1=$SECONDS
+  echo "[env] 4/4 building the workspace with colcon (log: $ROV_WS/log/colcon_build.txt)"
+  if ! (cd "$ROV_ROOT" && "${_rov_colcon[@]}" > "$ROV_WS/log/colcon_build.txt" 2>&1); then
+    cat "$ROV_WS/log/colcon_build.txt"
+    echo "[env] colcon build failed" >&2
+    return 1
+  fi
+  [ -z "$_rov_built" ] || echo "$_rov_built" > "$_rov_stamp_file"
+  echo "[env]     built $(grep -c '^Finished <<<' "$ROV_WS/log/colcon_build.txt") packages in" \
+    "$((SECONDS - _rov_t1)) s"
 fi
-echo "[env]     built $(grep -c '^Finished <<<' "$ROV_WS/log/colcon_build.txt") packages in" \
-  "$((SECONDS - _rov_t1)) s"
 # shellcheck disable=SC1091
 . "$ROV_WS/install/setup.sh"
