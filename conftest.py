@@ -6,8 +6,10 @@ install/setup.sh), so they exercise what `ros2 run` would start.
 Every test gets a tier (README, "Tests"): an explicit `unit`, `node`, `e2e` or `chain`
 mark wins; otherwise pytest_collection_modifyitems below reads what the test uses.
 """
+import ast
 from collections.abc import Callable, Iterator
 import inspect
+import itertools
 import os
 from pathlib import Path
 import random
@@ -136,6 +138,74 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         item.rov_tier = tier
         if tier not in {m.name for m in item.iter_markers()}:
             item.add_marker(getattr(pytest.mark, tier))
+
+
+# -- not importing what -m would deselect -----------------------------------------------
+# A tier is known only once a module is imported, and importing every node and e2e module
+# (rclpy, message types, the console's server, selenium) only to deselect it cost about a
+# second of `-m unit`. A module whose `pytestmark` names a tier can only hold tests with
+# the tier marks its text names, so where -m is false for every such combination (whatever
+# the other marks), the module is not imported at all.
+_TIER_MARK = re.compile(r'\bmark\.(unit|node|e2e|chain)\b')
+_EXPR_NAME = re.compile(r'[\w:+\-.\[\]\\/]+')
+
+
+def module_tiers(path: Path) -> set[str] | None:
+    """Return the tier marks a test module's tests can carry; None when its text cannot say.
+
+    Only a module-level `pytestmark` naming a tier makes the module's tiers certain: the
+    root conftest then adds none (an explicit mark wins), so every test has that mark
+    and at most the other tier marks written in the module.
+    """
+    try:
+        text = path.read_text(encoding='utf-8')
+        tree = ast.parse(text, str(path))
+    except (OSError, UnicodeDecodeError, SyntaxError, ValueError):
+        return None     # let pytest import it and report the error
+    for node in tree.body:
+        targets = node.targets if isinstance(node, ast.Assign) else \
+            [node.target] if isinstance(node, ast.AnnAssign) else []
+        if any(isinstance(t, ast.Name) and t.id == 'pytestmark' for t in targets) and \
+                _TIER_MARK.search(ast.get_source_segment(text, node) or ''):
+            return set(_TIER_MARK.findall(text))
+    return None
+
+
+def _matcher(on: set[str]) -> Callable[..., bool]:
+    return lambda name, /, **kwargs: name in on
+
+
+def could_match(markexpr: str, tiers: set[str]) -> bool:
+    """Tell whether a -m expression can select a test whose tier marks are among tiers."""
+    from _pytest.mark.expression import Expression
+    if '(' in markexpr and '=' in markexpr:
+        return True     # marks with arguments: not worth reasoning about
+    others = sorted(set(_EXPR_NAME.findall(markexpr)) - {'and', 'or', 'not', *TIERS})
+    if len(others) > 8:
+        return True
+    expr = Expression.compile(markexpr)
+    present = [set(c) for n in range(1, len(tiers) + 1)
+               for c in itertools.combinations(sorted(tiers), n)]
+    for marks in present:
+        for values in itertools.product((False, True), repeat=len(others)):
+            on = marks | {name for name, v in zip(others, values, strict=True) if v}
+            if expr.evaluate(_matcher(on)):
+                return True
+    return False
+
+
+def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool | None:
+    markexpr = config.getoption('markexpr', '') or ''
+    name = collection_path.name
+    if not markexpr or collection_path.suffix != '.py' or not name.startswith('test_'):
+        return None
+    tiers = module_tiers(collection_path)
+    try:
+        if tiers is not None and not could_match(markexpr, tiers):
+            return True
+    except Exception:  # noqa: BLE001 - an expression pytest itself will report on
+        return None
+    return None     # never False: that would collect what pytest ignores by default
 
 
 class RosInUnitTierError(RuntimeError):
