@@ -90,7 +90,15 @@ def dist_to_orthogonal(gain: torch.Tensor) -> torch.Tensor:
 
     The nearest orthogonal matrix to G = U S V' is U V', so the distance is
     sqrt(sum (s_i - 1)^2); svdvals has a stable gradient even for repeated values.
+    For 2x2 (the driving block, every solver iteration) the same value in closed form:
+    s1^2 + s2^2 = |G|_F^2 and (s1 + s2)^2 = |G|_F^2 + 2 |det G|. svdvals' backward was
+    more than half of each iteration's time.
     """
+    if gain.shape[-2:] == (2, 2):
+        sq = (gain ** 2).sum((-2, -1))
+        det = gain[..., 0, 0] * gain[..., 1, 1] - gain[..., 0, 1] * gain[..., 1, 0]
+        s_sum = torch.sqrt(sq + 2.0 * det.abs())
+        return torch.sqrt(torch.clamp(sq - 2.0 * s_sum + 2.0, min=0.0) + 1e-12)
     s = torch.linalg.svdvals(gain)
     return torch.sqrt(((s - 1.0) ** 2).sum(-1) + 1e-12)
 

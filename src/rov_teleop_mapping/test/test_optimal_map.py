@@ -39,8 +39,9 @@ def test_dist_to_orthogonal_matches_polar_decomposition():
 def test_straight_line_matches_closed_form():
     task = Task((0.0, 0.0, 0.0, 0.0), (3.0, 0.0, 0.0, 0.0), 10.0)
     weights = Weights(alpha=2.0, beta=1.0, gamma=0.5, delta=1.0)
+    # 200 iterations: within 4e-5 of the closed form on seeds 0-7 (the bound is 1 %).
     result = solve([task], weights, candidates=[Candidate('intuitive', np.eye(3))],
-                   steps=20, iterations=800, lr=0.05)
+                   steps=20, iterations=200, lr=0.05)
     travelled = result.by_name('intuitive').trajectories[0, -1, 0]
     expected = straight_line_expectation(3.0, 10.0, weights, Scales())
     assert 0.0 < expected < 3.0
@@ -51,15 +52,18 @@ def test_straight_line_matches_closed_form():
 @pytest.mark.unit
 def test_intuitive_map_optimal_exactly_above_the_critical_delta():
     weights = Weights(delta=1.0)
+    # Iterations as few as the bounds allow with wide margins, on seeds 0-7: dist_o2 at
+    # most 0.0004 (bound 0.02), intuitive/optimum at most 1.000 (1.005); below, dist_o2
+    # 0.5 (0.05), singular values from 1.14 (0.99), optimum/intuitive 0.80 (0.99).
     probe = solve(SMALL, weights, candidates=[Candidate('intuitive', np.eye(3))],
-                  steps=20, iterations=600)
+                  steps=20, iterations=200)
     critical = intuitive_optimality(probe.by_name('intuitive'), SMALL, weights).critical_delta
     assert critical > 0.0
-    above = solve(SMALL, Weights(delta=1.5 * critical), steps=20, iterations=900, seed=1)
+    above = solve(SMALL, Weights(delta=1.5 * critical), steps=20, iterations=300, seed=1)
     opt, intuitive = above.by_name('optimum'), above.by_name('intuitive')
     assert opt.dist_o2 < 0.02                       # the optimum is orthogonal
     assert intuitive.total <= opt.total * 1.005     # and the intuitive map is as good
-    below = solve(SMALL, Weights(delta=0.3 * critical), steps=20, iterations=900, seed=1)
+    below = solve(SMALL, Weights(delta=0.3 * critical), steps=20, iterations=300, seed=1)
     opt_b = below.by_name('optimum')
     assert opt_b.dist_o2 > 0.05 and np.all(opt_b.singular_values > 0.99)   # it stretches
     assert opt_b.total < below.by_name('intuitive').total * 0.99
@@ -67,7 +71,9 @@ def test_intuitive_map_optimal_exactly_above_the_critical_delta():
 
 @pytest.mark.unit
 def test_permuted_ties_and_perturbed_loses_with_isotropic_m():
-    result = solve(SMALL, Weights(delta=30.0), steps=20, iterations=600)
+    # 200 iterations, seeds 0-7: permuted within 6e-5 of intuitive, perturbed at least
+    # 2.4 times it, scaled 0.5 9.5 times.
+    result = solve(SMALL, Weights(delta=30.0), steps=20, iterations=200)
     intuitive = result.by_name('intuitive').total
     permuted = result.by_name('permuted (head yaw drives v, stick drives yaw)').total
     assert permuted == pytest.approx(intuitive, rel=1e-3)
@@ -79,7 +85,7 @@ def test_permuted_ties_and_perturbed_loses_with_isotropic_m():
 def test_anisotropic_m_breaks_the_rotation_tie():
     weights = Weights(delta=30.0, m=np.diag([4.0, 1.0, 1.0]))
     probe = solve(SMALL, weights, candidates=[Candidate('intuitive', np.eye(3))],
-                  steps=20, iterations=600)
+                  steps=20, iterations=200)     # 1.21-1.22 on seeds 0-7
     check = intuitive_optimality(probe.by_name('intuitive'), SMALL, weights)
     assert check.rotation_gradient > 1e-3
 
