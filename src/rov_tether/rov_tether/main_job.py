@@ -39,6 +39,7 @@ from rov_common.processes import free_port
 
 from rov_tether import netns
 from rov_tether.launch import RelayHandle, start_relay
+from rov_tether.lifecycle import StartsOrCleansUp
 
 GCS_PORT = 14550  # BlueOS forwards MAVLink to the topside here
 CLONE_NEWNET = 0x40000000
@@ -104,7 +105,7 @@ def _alive(pid: int) -> bool:
     return True
 
 
-class MainJobTether:
+class MainJobTether(StartsOrCleansUp):
     """The tether of one main-job run: namespaces (or loopback) and the relay."""
 
     def __init__(self, profile: str, log_dir: Path, *, composed: bool = False,
@@ -124,14 +125,6 @@ class MainJobTether:
     @property
     def mode(self) -> str:
         return 'namespaces' if self.hosts is not None else 'loopback'
-
-    def start(self) -> MainJobTether:
-        try:
-            self._start()
-        except BaseException:
-            self.stop()
-            raise
-        return self
 
     def _start(self) -> None:
         if self.reason is None:

@@ -30,6 +30,7 @@ import yaml
 
 from rov_tether import netns
 from rov_tether.launch import RelayHandle, start_relay
+from rov_tether.lifecycle import StartsOrCleansUp
 
 GCS_PORT = 14550
 THIN_LINK_BPS = 20_000  # a link this slow or slower takes the bridge's thin profile
@@ -63,7 +64,7 @@ def _read_jsonl(path: Path) -> list[dict[str, Any]]:
     return out
 
 
-class TetherRig:
+class TetherRig(StartsOrCleansUp):
     """Relay, simulator, vehicle probe and bridge across two hosts (or loopback)."""
 
     def __init__(self, workdir: Path, profile: str, *, sim_config: dict[str, Any] | None = None,
@@ -114,14 +115,6 @@ class TetherRig:
                 break
             time.sleep(0.05)
         raise RuntimeError(f'{process.name} did not start ({pattern!r}): {process.tail(1500)}')
-
-    def start(self) -> TetherRig:
-        try:
-            self._start()
-        except BaseException:
-            self.stop()
-            raise
-        return self
 
     def _start(self) -> None:
         if self.hosts is not None:
