@@ -1,4 +1,5 @@
 """BridgeCore + VehicleLink against a raw MAVLink peer on a real TCP socket (no ROS)."""
+from collections.abc import Callable
 import hashlib
 import math
 import socket
@@ -621,18 +622,30 @@ def _bytes_from_bridge(vehicle, since: float) -> int:
     return sum(len(m.get_msgbuf()) for t, m in list(vehicle.received) if t >= since)
 
 
-def test_command_budget_sticks_at_5_hz_under_125_bytes_per_second(fake_vehicle, bridge, wait):
-    # Thin link: 5 Hz MANUAL_CONTROL (23 B) and a 0.25 Hz GCS heartbeat fit in 125 B/s.
+def _thin_core(fake_vehicle, bridge, wait):
+    """Return a vehicle and a bridge core on the thin profile, pilot timeout confirmed."""
     vehicle = fake_vehicle()
     core = bridge(vehicle.port, _thin_config(), heartbeat_rate=0.25)
     assert wait(lambda: core.pilot_timeout.status().state == 'confirmed', 10)
+    return vehicle, core
+
+
+def _every_tick(seconds: float, tick: Callable[[int, int], None]) -> tuple[float, float]:
+    """Call tick(i, stamp_ns) every 20 ms (50 Hz) for seconds; return (start, seconds)."""
     t0 = time.monotonic()
     i = 0
-    while time.monotonic() - t0 < 8.0:
-        core.set_velocity(0.01 * (i % 40), 0.0, 0.0, 0.1, time.time_ns())
+    while time.monotonic() - t0 < seconds:
+        tick(i, time.time_ns())
         i += 1
         time.sleep(0.02)
-    seconds = time.monotonic() - t0
+    return t0, time.monotonic() - t0
+
+
+def test_command_budget_sticks_at_5_hz_under_125_bytes_per_second(fake_vehicle, bridge, wait):
+    # Thin link: 5 Hz MANUAL_CONTROL (23 B) and a 0.25 Hz GCS heartbeat fit in 125 B/s.
+    vehicle, core = _thin_core(fake_vehicle, bridge, wait)
+    t0, seconds = _every_tick(8.0, lambda i, now: core.set_velocity(
+        0.01 * (i % 40), 0.0, 0.0, 0.1, now))
     rate = len(vehicle.messages('MANUAL_CONTROL', t0)) / seconds
     per_s = _bytes_from_bridge(vehicle, t0) / seconds
     assert rate >= 4.5 and per_s <= 125.0, (rate, per_s)
@@ -641,22 +654,15 @@ def test_command_budget_sticks_at_5_hz_under_125_bytes_per_second(fake_vehicle, 
 def test_command_budget_folds_tilt_gripper_and_depth_into_it(fake_vehicle, bridge, wait):
     # The whole chain's commands (sticks changing all the time, head-tracked tilt, the
     # gripper, a depth target): all get through, and the bytes stay within the budget.
-    vehicle = fake_vehicle()
-    core = bridge(vehicle.port, _thin_config(), heartbeat_rate=0.25)
-    assert wait(lambda: core.pilot_timeout.status().state == 'confirmed', 10)
-    t0 = time.monotonic()
-    i = 0
-    core.set_depth(-1.5, time.time_ns())
-    while time.monotonic() - t0 < 10.0:
-        now = time.time_ns()
+    vehicle, core = _thin_core(fake_vehicle, bridge, wait)
+
+    def tick(i: int, now: int) -> None:
         core.set_velocity(0.01 * (i % 40), 0.0, 0.0, 0.1, now)
         core.set_tilt(math.radians(-20.0 + 0.1 * i), now)  # 5 deg/s
         core.set_gripper(1.0 if i < 250 else -1.0, now)
         if i % 25 == 0:
             core.set_depth(-1.5, now)
-        i += 1
-        time.sleep(0.02)
-    seconds = time.monotonic() - t0
+    t0, seconds = _every_tick(10.0, tick)
     per_s = _bytes_from_bridge(vehicle, t0) / seconds
     longs = vehicle.messages('COMMAND_LONG', t0)
     tilts = [m for m in longs if m.command == mavlink.MAV_CMD_DO_MOUNT_CONTROL]
@@ -672,19 +678,14 @@ def test_command_budget_folds_tilt_gripper_and_depth_into_it(fake_vehicle, bridg
 def test_command_budget_keepalive_wins_over_a_busy_tilt(fake_vehicle, bridge, wait):
     # Sticks held still while the head-tracked tilt changes every tick: the MANUAL_CONTROL
     # keepalive still goes at least every keepalive_period (else FS_PILOT_TIMEOUT fires).
-    vehicle = fake_vehicle()
-    core = bridge(vehicle.port, _thin_config(), heartbeat_rate=0.25)
-    assert wait(lambda: core.pilot_timeout.status().state == 'confirmed', 10)
+    vehicle, core = _thin_core(fake_vehicle, bridge, wait)
     core.set_velocity(0.2, 0.0, 0.0, 0.0, time.time_ns())
     time.sleep(0.5)
-    t0 = time.monotonic()
-    i = 0
-    while time.monotonic() - t0 < 8.0:
-        now = time.time_ns()
+
+    def tick(i: int, now: int) -> None:
         core.set_velocity(0.2, 0.0, 0.0, 0.0, now)
         core.set_tilt(math.radians(-40.0 + 1.0 * (i % 80)), now)  # 50 deg/s back and forth
-        i += 1
-        time.sleep(0.02)
+    t0, _ = _every_tick(8.0, tick)
     times = [t for t, m in list(vehicle.received)
              if m.get_type() == 'MANUAL_CONTROL' and t >= t0]
     gaps = [b - a for a, b in zip([t0] + times, times + [time.monotonic()], strict=True)]
