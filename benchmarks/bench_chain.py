@@ -282,8 +282,13 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
         for name in EXECUTABLES:
             if name in params:
                 package, exe, _ = EXECUTABLES[name]
-                run.processes.append(Process(name, [executable(package, exe), *ros],
-                                             run.log_dir / f'{name}.log', run.env))
+                argv = [executable(package, exe), *ros]
+                if name in opts.profile:
+                    # Its main thread under cProfile (written when SIGINT ends it).
+                    argv = [sys.executable, '-m', 'cProfile', '-o',
+                            str(out / f'{name}.prof'), *argv]
+                run.processes.append(Process(name, argv, run.log_dir / f'{name}.log',
+                                             run.env))
     if opts.transport == 'jpeg':
         msgs = [CompressedImage(format='jpeg', data=cv2.imencode(
             '.jpg', f, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes()) for f in frames_bgr]
@@ -300,6 +305,7 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
         image_pub = node.create_publisher(type(msgs[0]), topic, qos_profile_sensor_data)
         joy_pub = node.create_publisher(Joy, 'joy', qos_profile_sensor_data)
         observer = Observer(node, BRIDGE, opts.stages)
+        observer.out = out
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         spinning = threading.Event()
@@ -362,6 +368,15 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
             print(f'logs: {run.log_dir}')
 
 
+def print_profile(path: Path, name: str, top: int = 25) -> None:
+    import pstats
+    if not path.exists():
+        print(f'no profile of {name} (did it end with SIGINT?)')
+        return
+    print(f'\n{name}: main thread, top {top} by own time')
+    pstats.Stats(str(path)).sort_stats('tottime').print_stats(top)
+
+
 def row(name: str, s: Samples, note: str = '') -> str:
     if not s.n:
         return f'| {name} | 0 | - | - | - | {note} |'
@@ -387,6 +402,9 @@ def main() -> int:
                         help='a landmark_node parameter (repeatable)')
     parser.add_argument('--composed', action='store_true',
                         help='all five nodes in one process (teleop_composed --landmarks)')
+    parser.add_argument('--profile', action='append', default=[], metavar='NODE',
+                        help='run this node (e.g. mavlink_bridge) under cProfile and print '
+                             "its main thread's top functions (repeatable; slows it)")
     opts = parser.parse_args()
     if opts.quick:
         opts.seconds, opts.warmup = 8.0, 3.0
@@ -418,6 +436,8 @@ def main() -> int:
         print(f'MediaPipe alone done; {load()}')
     observer, sent, measured = run_chain(opts, frames_bgr, warmup)
     print(f'chain done; {load()}')
+    for name in opts.profile:
+        print_profile(observer.out / f'{name}.prof', name)
 
     end_to_end, unmatched = observer.camera_sends()
     print()

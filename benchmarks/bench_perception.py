@@ -283,6 +283,46 @@ def bench_drops(frames: list[np.ndarray], seconds: float, rate: float) -> None:
             proc.kill()
 
 
+def bench_niceness(frames: list[np.ndarray], rate: float, rounds: int) -> None:
+    """Same frames at the camera rate, blocks of 30 through two perceivers in turn.
+
+    The perceivers differ only in hand_search_niceness (0 and the default); blocks
+    alternate so that both see the same load, and each block's first 3 frames are left
+    out (the other perceiver's search may still be running then).
+    """
+    from dataclasses import fields as dc_fields
+
+    from rov_teleop_perception.hands import Perceiver, PerceptionConfig
+    default = next(f.default for f in dc_fields(PerceptionConfig)
+                   if f.name == 'hand_search_niceness')
+    arms = {n: Perceiver(PerceptionConfig(hand_search_niceness=n)) for n in (0, default)}
+    print(f'== hand_search_niceness 0 vs {default}: blocks of 30 frames at {rate:.0f} fps, '
+          f'{rounds} rounds; {load()} ==')
+    ms: dict[int, list[float]] = {n: [] for n in arms}
+    try:
+        for perceiver in arms.values():
+            for frame in frames[:5]:
+                perceiver.process(frame)
+        start, i = time.monotonic(), 0
+        for r in range(rounds):
+            for n in (arms if r % 2 == 0 else reversed(list(arms))):
+                for k in range(30):
+                    delay = start + i / rate - time.monotonic()
+                    if delay > 0.0:
+                        time.sleep(delay)
+                    t0 = time.perf_counter()
+                    arms[n].process(frames[i % len(frames)])
+                    if k >= 3:
+                        ms[n].append((time.perf_counter() - t0) * 1e3)
+                    i += 1
+    finally:
+        for perceiver in arms.values():
+            perceiver.close()
+    for n, values in ms.items():
+        print(f'hand_search_niceness {n:2d}: {percentiles(values)}')
+    print(f'end of comparison: {load()}')
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--frames', type=int, default=200, help='frames per latency case')
@@ -292,7 +332,14 @@ def main() -> int:
     parser.add_argument('--transport', choices=('shm', 'default'), default='shm',
                         help='Fast DDS profile of the feed: config/fastdds_large_images.xml '
                              'or the defaults')
+    parser.add_argument('--niceness', type=int, default=0, metavar='ROUNDS',
+                        help='only compare hand_search_niceness 0 with the default, '
+                             'ROUNDS alternating pairs of 30-frame blocks')
     opts = parser.parse_args()
+    if opts.niceness:
+        print(f'machine: {os.cpu_count()} cores, {load()}')
+        bench_niceness(composite_frames(300), opts.rate, opts.niceness)
+        return 0
     if opts.quick:
         opts.frames = min(opts.frames, 100)
     if opts.transport == 'shm':

@@ -13,6 +13,7 @@ landmark_node:
     static_image_mode: false    # true for unrelated photos, false for a video stream
     max_num_hands: 2
     hand_search_interval: 5     # frames between background searches for more hands
+    hand_search_niceness: 10    # the search runs this much nicer than the frame's models
     enable_hands: true
     enable_face: true
     pad_fraction: 0.0           # ~0.25 for tightly cropped hand images

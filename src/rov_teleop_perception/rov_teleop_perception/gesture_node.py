@@ -19,7 +19,7 @@ import numpy as np
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rov_common.params import NodeParameters, Param, ParameterError, run_node
-from rov_common.qos import SENSOR
+from rov_common.qos import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
 from sensor_msgs.msg import JointState
 
 from rov_teleop_perception.hysteresis import HandState, HandStateTracker, HysteresisConfig
@@ -88,9 +88,12 @@ class GestureNode(Node):
         self._last = HandState()
 
         # Reliable: serves the mapping node's sensor-data subscription and a recorder alike.
-        self.state_pub = self.create_publisher(JointState, 'hand/state', 10)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(PoseArray, 'hand/landmarks', self._on_landmarks, SENSOR)
+        self.state_pub = self.create_publisher(JointState, 'hand/state', 10,
+                                               event_callbacks=QUIET_PUBLISHER)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10,
+                                              event_callbacks=QUIET_PUBLISHER)
+        self.create_subscription(PoseArray, 'hand/landmarks', self._on_landmarks, SENSOR,
+                                 event_callbacks=QUIET_SUBSCRIPTION)
         self.create_timer(self.params['diagnostics_period'], self._publish_diagnostics)
         self.get_logger().info(f'gesture model {self.classifier.path} loaded '
                                f'({self.classifier.parameters} parameters)')

@@ -18,9 +18,14 @@ thresholds as the legacy graph) from Python instead:
   palm, e.g. in a face, is dropped off the critical path), and a confirmed hand joins the
   tracking in the next frame. So a second hand (the one on the gamepad) is tracked, and
   `hand_choice` can choose between the two, at most `search_interval` frames plus one
-  detection later than in the legacy graph.
+  detection later than in the legacy graph. That thread and MediaPipe's own threads of
+  the search graphs (built there, so they inherit it) run `search_niceness` steps nicer
+  than the caller: on two cores the search then takes a core only when the frame's own
+  models leave it free, instead of slowing the frame that overlaps it.
 """
 from concurrent.futures import Future, ThreadPoolExecutor
+import os
+import threading
 from typing import Any
 
 import numpy as np
@@ -108,6 +113,21 @@ SAME_HAND_IOU = 0.5
 SAME_HAND_COVER = 0.5
 
 
+def lower_thread_priority(steps: int) -> None:
+    """Make the calling thread `steps` nicer (at most 19); threads it creates inherit it.
+
+    Raising niceness needs no privilege. Only this thread changes, not the process.
+    """
+    if steps <= 0:
+        return
+    tid = threading.get_native_id()
+    try:
+        now = os.getpriority(os.PRIO_PROCESS, tid)
+        os.setpriority(os.PRIO_PROCESS, tid, min(19, now + steps))
+    except OSError:
+        pass    # a platform without per-thread niceness: the search still runs
+
+
 def _graph(text: str) -> Any:
     from google.protobuf import text_format
     from mediapipe.framework import calculator_pb2
@@ -147,7 +167,8 @@ class HandTracker:
 
     def __init__(self, max_num_hands: int = 2, model_complexity: int = 1,
                  min_detection_confidence: float = 0.5, min_tracking_confidence: float = 0.5,
-                 static_image_mode: bool = False, search_interval: int = 5) -> None:
+                 static_image_mode: bool = False, search_interval: int = 5,
+                 search_niceness: int = 10) -> None:
         from mediapipe.python.solution_base import SolutionBase
         self.max_num_hands = max_num_hands
         self.static_image_mode = static_image_mode
@@ -175,9 +196,11 @@ class HandTracker:
             # Its own graph, since it may run while the frame itself needs a detection
             # (every tracked hand lost); the lite palm model (11 ms of CPU here, the full
             # one 17 ms): it only has to find a hand, the landmark model then tracks it.
-            self._search = detector(0)
-            self._search_landmarks = landmarks()
-            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix='palm_search')
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix='palm_search',
+                                            initializer=lower_thread_priority,
+                                            initargs=(int(search_niceness),))
+            self._search, self._search_landmarks = self._pool.submit(
+                lambda: (detector(0), landmarks())).result()
         self._rois: list[Any] = []
         self._pending: Future | None = None
         self._frames_since_search = 0

@@ -32,6 +32,7 @@ class PerceptionConfig:
     static_image_mode: bool = False
     max_num_hands: int = 2
     hand_search_interval: int = 5
+    hand_search_niceness: int = 10
     enable_hands: bool = True
     enable_face: bool = True
     pad_fraction: float = 0.0
@@ -52,6 +53,8 @@ class PerceptionConfig:
             raise ValueError('max_num_hands must be in [1, 4]')
         if not 1 <= self.hand_search_interval <= 300:
             raise ValueError('hand_search_interval must be in [1, 300] frames')
+        if not 0 <= self.hand_search_niceness <= 19:
+            raise ValueError('hand_search_niceness must be in [0, 19]')
         if not 0.0 <= self.pad_fraction <= 1.0:
             raise ValueError('pad_fraction must be in [0, 1]')
         if self.focal_length_px < 0.0:
@@ -115,7 +118,8 @@ class Perceiver:
                 max_num_hands=c.max_num_hands, model_complexity=c.model_complexity,
                 min_detection_confidence=c.min_detection_confidence,
                 min_tracking_confidence=c.min_tracking_confidence,
-                static_image_mode=c.static_image_mode, search_interval=c.hand_search_interval)
+                static_image_mode=c.static_image_mode, search_interval=c.hand_search_interval,
+                search_niceness=c.hand_search_niceness)
         self._pool: ThreadPoolExecutor | None = None
         if c.enable_face:
             self._face = mp.solutions.face_mesh.FaceMesh(

@@ -18,7 +18,7 @@ import rclpy
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 from rov_common.params import NodeParameters, Param, run_node
-from rov_common.qos import SENSOR
+from rov_common.qos import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Header
 
@@ -112,6 +112,10 @@ def landmark_params() -> list[Param]:
               'max_num_hands hands are tracked, look for the others every this many frames, '
               'on a background thread; with no hand tracked the palm detector runs on every '
               'frame', unit='frames', low=1, high=300),
+        Param('hand_search_niceness', d.hand_search_niceness, 'how many steps nicer than '
+              'the node (Linux niceness, at most 19) the background palm search and its '
+              'MediaPipe threads run, so that the frame in the models wins a shared core; '
+              '0: the same priority', low=0, high=19),
         Param('enable_hands', d.enable_hands, 'run the hand models'),
         Param('enable_face', d.enable_face, 'run Face Mesh and publish head/pose'),
         Param('pad_fraction', d.pad_fraction, 'black border added on each side before '
@@ -166,12 +170,13 @@ class LandmarkNode(Node):
         self._classifier_failed = False
 
         self._pub_hand = self.create_publisher(PoseArray, 'hand/landmarks',
-                                               SENSOR)
+                                               SENSOR, event_callbacks=QUIET_PUBLISHER)
         self._pub_head = self.create_publisher(PoseStamped, 'head/pose',
-                                               SENSOR)
+                                               SENSOR, event_callbacks=QUIET_PUBLISHER)
         self._pub_debug = self.create_publisher(Image, '~/debug_image',
-                                                SENSOR)
-        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+                                                SENSOR, event_callbacks=QUIET_PUBLISHER)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10,
+                                               event_callbacks=QUIET_PUBLISHER)
 
         self._source = str(self._params['source']).strip()
         # The frames of a video or camera source for viewers: encoded in the source
@@ -181,7 +186,7 @@ class LandmarkNode(Node):
         self._next_source_image = 0.0
         if self._source and self._params['source_image_rate'] > 0.0:
             self._pub_source_image = self.create_publisher(
-                CompressedImage, 'image_raw/compressed', SENSOR)
+                CompressedImage, 'image_raw/compressed', SENSOR, event_callbacks=QUIET_PUBLISHER)
             self._source_image_period = 1.0 / float(self._params['source_image_rate'])
         self._source_thread: threading.Thread | None = None
         if self._source:
@@ -189,9 +194,10 @@ class LandmarkNode(Node):
                                                    name='landmark_source')
         else:
             self.create_subscription(Image, 'image_raw', self._on_image,
-                                     SENSOR)
+                                     SENSOR, event_callbacks=QUIET_SUBSCRIPTION)
             self.create_subscription(CompressedImage, 'image_raw/compressed',
-                                     self._on_compressed, SENSOR)
+                                     self._on_compressed, SENSOR,
+                                     event_callbacks=QUIET_SUBSCRIPTION)
         self._worker = threading.Thread(target=self._work, daemon=True,
                                         name='landmark_worker')
         self._worker.start()

@@ -113,3 +113,53 @@ def test_hand_choice_follows_the_operators_own_hand_once_both_are_tracked(halves
     assert len(out.hands) == 2
     assert out.hand is not None and out.hand.handedness == choice
     assert {h.handedness for h in out.hands} == {'left', 'right'}
+
+
+def _thread_niceness() -> dict[int, tuple[str, int]]:
+    from pathlib import Path
+    out = {}
+    for task in Path('/proc/self/task').iterdir():
+        try:
+            fields = (task / 'stat').read_text().rsplit(')', 1)[1].split()
+            out[int(task.name)] = ((task / 'comm').read_text().strip(), int(fields[16]))
+        except OSError:
+            continue        # a thread that ended meanwhile
+    return out
+
+
+def test_the_search_and_its_mediapipe_threads_run_nicer(halves):
+    """The background search yields a shared core to the frame's own models."""
+    import os
+    import threading
+
+    from rov_teleop_perception.hand_tracker import HandTracker, lower_thread_priority
+    if not os.path.isdir('/proc/self/task'):
+        pytest.skip('per-thread niceness is read from Linux /proc')
+    base = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    want = min(19, base + 7)
+    before = set(_thread_niceness())
+    tracker = HandTracker(max_num_hands=2, search_niceness=7)
+    try:
+        one, other = halves
+        tracker.process(frame(one, None))
+        new = {tid: v for tid, v in _thread_niceness().items() if tid not in before}
+        search_tid = tracker._pool.submit(threading.get_native_id).result(timeout=30)
+        assert new[search_tid][1] == want, f'search thread niceness {new[search_tid]}'
+        nicer_mediapipe = [n for name, n in new.values() if name.startswith('mediapipe')
+                           and n == want]
+        assert nicer_mediapipe, 'the search graphs must run their threads at its niceness'
+        if want > base:
+            critical = [n for name, n in new.values() if name.startswith('mediapipe')
+                        and n == base]
+            assert critical, "the frame's own graphs must keep the caller's priority"
+    finally:
+        tracker.close()
+    done = []
+
+    def probe() -> None:
+        lower_thread_priority(0)
+        done.append(os.getpriority(os.PRIO_PROCESS, threading.get_native_id()))
+    thread = threading.Thread(target=probe)
+    thread.start()
+    thread.join(timeout=10)
+    assert done == [base], 'niceness 0 leaves the thread as it was'
