@@ -284,7 +284,7 @@ def bench_drops(frames: list[np.ndarray], seconds: float, rate: float) -> None:
 
 
 def bench_niceness(frames: list[np.ndarray], rate: float, rounds: int) -> None:
-    """Same frames at the camera rate, blocks of 30 through two perceivers in turn.
+    """Time the same frames at the camera rate, blocks of 30 through two perceivers in turn.
 
     The perceivers differ only in hand_search_niceness (0 and the default); blocks
     alternate so that both see the same load, and each block's first 3 frames are left

@@ -22,6 +22,7 @@
   too (the vehicle's STATUSTEXT on vehicle/status_text): EVENTS made transient local,
   like /rosout. A subscriber that wants the history must use LOG too.
 """
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -46,3 +47,12 @@ EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
 LOG = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                  reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# rclpy gives every publisher and subscription two QoS-event handlers by default (the
+# incompatible-QoS and incompatible-type warnings). Each is a Python waitable that the
+# executor walks on every wake-up: with 18 of them a callback cost 0.09-0.14 ms of CPU
+# instead of 0.25-0.27 ms (docs/benchmarks.md). The nodes on the camera-to-MAVLink path
+# (and the console) create theirs without; the DDS layer still refuses mismatched QoS
+# and types, only the warning in that node's log is gone.
+QUIET_SUBSCRIPTION = SubscriptionEventCallbacks(use_default_callbacks=False)
+QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)

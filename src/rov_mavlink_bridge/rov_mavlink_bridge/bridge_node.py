@@ -15,7 +15,15 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 from rov_common.params import NodeParameters, Param, run_node, user_args
-from rov_common.qos import COMMANDS_SUBSCRIBER, EVENTS, LATCHED, LOG, SENSOR
+from rov_common.qos import (
+    COMMANDS_SUBSCRIBER,
+    EVENTS,
+    LATCHED,
+    LOG,
+    QUIET_PUBLISHER,
+    QUIET_SUBSCRIPTION,
+    SENSOR,
+)
 from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
@@ -304,23 +312,33 @@ class BridgeNode(Node):
                                on_latency=self._on_latency, on_event=self._on_event)
 
         # vehicle/state is state a late subscriber needs: latched, published on change.
-        self.pub_state = self.create_publisher(DiagnosticStatus, 'vehicle/state', LATCHED)
+        self.pub_state = self.create_publisher(DiagnosticStatus, 'vehicle/state', LATCHED,
+                                               event_callbacks=QUIET_PUBLISHER)
         # /diagnostics: reliable (diagnostic_aggregator subscribes reliable), periodic.
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
-        self.pub_imu = self.create_publisher(Imu, 'imu/data', SENSOR)
-        self.pub_depth = self.create_publisher(PointStamped, 'depth', SENSOR)
-        self.pub_odom = self.create_publisher(Odometry, 'odom', SENSOR)
-        self.pub_battery = self.create_publisher(BatteryState, 'battery', SENSOR)
-        self.pub_joints = self.create_publisher(JointState, 'joint_states', SENSOR)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS,
+                                              event_callbacks=QUIET_PUBLISHER)
+        self.pub_imu = self.create_publisher(Imu, 'imu/data', SENSOR,
+                                             event_callbacks=QUIET_PUBLISHER)
+        self.pub_depth = self.create_publisher(PointStamped, 'depth', SENSOR,
+                                               event_callbacks=QUIET_PUBLISHER)
+        self.pub_odom = self.create_publisher(Odometry, 'odom', SENSOR,
+                                              event_callbacks=QUIET_PUBLISHER)
+        self.pub_battery = self.create_publisher(BatteryState, 'battery', SENSOR,
+                                                 event_callbacks=QUIET_PUBLISHER)
+        self.pub_joints = self.create_publisher(JointState, 'joint_states', SENSOR,
+                                                event_callbacks=QUIET_PUBLISHER)
         # The vehicle's STATUSTEXT, one Log per line: every line is for the pilot, and a
         # console started later wants the recent ones (failsafes raised before it came).
-        self.pub_status_text = self.create_publisher(Log, 'vehicle/status_text', LOG)
+        self.pub_status_text = self.create_publisher(Log, 'vehicle/status_text', LOG,
+                                                     event_callbacks=QUIET_PUBLISHER)
         # Each latency sample is a record for the statistics: reliable, room for a burst.
-        self.pub_latency = self.create_publisher(Float64, '~/command_latency', EVENTS)
+        self.pub_latency = self.create_publisher(Float64, '~/command_latency', EVENTS,
+                                                 event_callbacks=QUIET_PUBLISHER)
         # Per kind too: velocity, tilt and gripper commands carry the camera frame's stamp,
         # a depth setpoint the stamp of the depth telemetry it follows.
         self.pub_latency_kind = {
-            kind: self.create_publisher(Float64, f'~/command_latency/{kind}', EVENTS)
+            kind: self.create_publisher(Float64, f'~/command_latency/{kind}', EVENTS,
+                                        event_callbacks=QUIET_PUBLISHER)
             for kind in LATENCY_KINDS}
 
         commands = MutuallyExclusiveCallbackGroup()
@@ -330,16 +348,16 @@ class BridgeNode(Node):
         qos = COMMANDS_SUBSCRIBER
         if p['cmd_vel_stamped']:
             self.create_subscription(TwistStamped, 'cmd_vel', self._on_twist_stamped, qos,
-                                     callback_group=commands)
+                                     callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION)
         else:
             self.create_subscription(Twist, 'cmd_vel', self._on_twist, qos,
-                                     callback_group=commands)
+                                     callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION)
         self.create_subscription(PointStamped, 'cmd_depth', self._on_depth, qos,
-                                 callback_group=commands)
+                                 callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION)
         self.create_subscription(JointState, 'cmd_camera_tilt', self._on_tilt, qos,
-                                 callback_group=commands)
+                                 callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION)
         self.create_subscription(JointState, 'cmd_gripper', self._on_gripper, qos,
-                                 callback_group=commands)
+                                 callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION)
         # Services wait for the vehicle's answer in a worker thread and await it (async
         # callbacks in a reentrant group): commands keep flowing meanwhile, whatever the
         # executor.

@@ -23,7 +23,7 @@ from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 from rov_common.angles import yaw_from_quaternion
 from rov_common.params import NodeParameters, Param, Rule, run_node
-from rov_common.qos import COMMANDS, LATCHED, SENSOR
+from rov_common.qos import COMMANDS, LATCHED, QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
@@ -163,17 +163,26 @@ class MappingNode(Node):
         self._depth_frame = p['depth_frame']
         self._stamped = bool(p['twist_stamped'])
         self._pub_vel = self.create_publisher(TwistStamped if self._stamped else Twist,
-                                              'cmd_vel', COMMANDS)
-        self._pub_depth = self.create_publisher(PointStamped, 'cmd_depth', COMMANDS)
-        self._pub_tilt = self.create_publisher(JointState, 'cmd_camera_tilt', COMMANDS)
-        self._pub_grip = self.create_publisher(JointState, 'cmd_gripper', COMMANDS)
+                                              'cmd_vel', COMMANDS, event_callbacks=QUIET_PUBLISHER)
+        self._pub_depth = self.create_publisher(PointStamped, 'cmd_depth', COMMANDS,
+                                                event_callbacks=QUIET_PUBLISHER)
+        self._pub_tilt = self.create_publisher(JointState, 'cmd_camera_tilt', COMMANDS,
+                                               event_callbacks=QUIET_PUBLISHER)
+        self._pub_grip = self.create_publisher(JointState, 'cmd_gripper', COMMANDS,
+                                               event_callbacks=QUIET_PUBLISHER)
         # Published on change only: a late subscriber gets the current value from the latch.
-        self._pub_engaged = self.create_publisher(Bool, 'engaged', LATCHED)
-        self.create_subscription(PoseStamped, 'head/pose', self._on_head, SENSOR)
-        self.create_subscription(JointState, 'hand/state', self._on_hand, SENSOR)
-        self.create_subscription(Joy, 'joy', self._on_joy, SENSOR)
-        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR)
-        self.create_subscription(PointStamped, 'depth', self._on_depth, SENSOR)
+        self._pub_engaged = self.create_publisher(Bool, 'engaged', LATCHED,
+                                                  event_callbacks=QUIET_PUBLISHER)
+        self.create_subscription(PoseStamped, 'head/pose', self._on_head, SENSOR,
+                                 event_callbacks=QUIET_SUBSCRIPTION)
+        self.create_subscription(JointState, 'hand/state', self._on_hand, SENSOR,
+                                 event_callbacks=QUIET_SUBSCRIPTION)
+        self.create_subscription(Joy, 'joy', self._on_joy, SENSOR,
+                                 event_callbacks=QUIET_SUBSCRIPTION)
+        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR,
+                                 event_callbacks=QUIET_SUBSCRIPTION)
+        self.create_subscription(PointStamped, 'depth', self._on_depth, SENSOR,
+                                 event_callbacks=QUIET_SUBSCRIPTION)
         self.create_service(Trigger, '~/recalibrate', self._on_recalibrate)
         # One timer, re-armed after every step for the earliest of: a topic's tick (no
         # publish for a period), a held camera input's min_interval running out, and the
