@@ -116,7 +116,7 @@ class Observer:
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseArray, PoseStamped, TwistStamped
         from rclpy.qos import qos_profile_sensor_data
-        from rov_common.qos import COMMANDS
+        from rov_common.qos import COMMANDS, QUIET_SUBSCRIPTION
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64
         self.node = node
@@ -138,13 +138,17 @@ class Observer:
                   ('cmd_gripper', JointState, COMMANDS))
         for topic, kind, qos in topics if stages else topics[:1]:
             self.first[topic] = {}
-            node.create_subscription(kind, topic, self._stamped(topic), qos)
+            # Without rclpy's QoS-event handlers: this process watches 10 topics, and
+            # every handler costs CPU at each wake-up, CPU the chain then lacks.
+            node.create_subscription(kind, topic, self._stamped(topic), qos,
+                                     event_callbacks=QUIET_SUBSCRIPTION)
         for topic, *_ in topics:
             self.first.setdefault(topic, {})
         for kind in ('velocity', 'tilt', 'gripper'):
             node.create_subscription(Float64, f'/{bridge}/command_latency/{kind}',
-                                     self._on_send, 100)
-        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
+                                     self._on_send, 100, event_callbacks=QUIET_SUBSCRIPTION)
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50,
+                                 event_callbacks=QUIET_SUBSCRIPTION)
 
     def _stamped(self, topic: str):
         table = self.first[topic]

@@ -1,6 +1,7 @@
 """ROS 2 node around BridgeCore: command topics in, vehicle state and telemetry out."""
 import argparse
 import functools
+import gc
 import math
 import sys
 import threading
@@ -762,6 +763,10 @@ class BridgeNode(Node):
 
 
 def _spin(node: Node) -> None:
+    # The start-up heap (pymavlink's dialect, rclpy, 45,000 objects) out of the full GC
+    # passes, which would pause a command on its way for several ms (docs/benchmarks.md).
+    gc.collect()
+    gc.freeze()
     # A single-threaded executor: the services' blocking waits run in worker threads.
     executor = SingleThreadedExecutor()
     executor.add_node(node)

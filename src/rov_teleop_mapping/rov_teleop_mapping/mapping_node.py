@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import fields
+import gc
 import math
 import sys
 from typing import Any
@@ -406,7 +407,15 @@ def main(args=None) -> None:
         own = None
     if own is not None:
         parser.parse_args(own)
-    run_node(MappingNode, args)
+    run_node(MappingNode, args, spin=_spin)
+
+
+def _spin(node: Node) -> None:
+    # The start-up heap (35,000 objects) out of the full GC passes, which would hold a
+    # command for several ms (docs/benchmarks.md).
+    gc.collect()
+    gc.freeze()
+    rclpy.spin(node)
 
 
 if __name__ == '__main__':
