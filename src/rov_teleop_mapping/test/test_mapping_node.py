@@ -385,7 +385,9 @@ def test_a_new_hand_state_sends_the_gripper_at_once(make_rig):
         stamp = 7_000_000_000 + k * 400_000_000       # frames further apart than 30 ms
         op.hand.publish(hand(stamp, openness))
         assert publishes_during(ex, mapping, lambda s=stamp: took_hand(s)) == 1, k
-        assert log[-1][1] == {'cmd_gripper'}
+        # The input caused the gripper command and only it; a tick of another topic that
+        # fell due meanwhile (the executor late on a loaded machine) may leave with it.
+        assert log[-1][2] == {'cmd_gripper'} and 'cmd_gripper' in log[-1][1]
         assert wait(ex, lambda s=stamp: op.last('cmd_gripper').header.stamp.nanosec ==
                     s % 1_000_000_000, timeout=3.0)
         wait(ex, lambda: False, timeout=0.4)
