@@ -84,6 +84,11 @@ class FakeVehicle:
                 sock.close()
         self._client = None
 
+    @property
+    def connected(self) -> bool:
+        """Whether a client is connected (False again once it closed and all was read)."""
+        return self._client is not None
+
     def send(self, msg) -> None:
         with self._lock:
             self._mav.send(msg)

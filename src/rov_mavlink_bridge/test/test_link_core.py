@@ -82,7 +82,10 @@ def test_latency_is_measured_once_per_causing_stamp(fake_vehicle, bridge, wait):
     # The mapping node republishes a command on its timer with the stamp of its newest
     # input; only the first message a frame caused is that frame's latency.
     vehicle = fake_vehicle()
-    core = bridge(vehicle.port, CoreConfig(control_rate=2.0))
+    # At 2 Hz the send limit may hold a command for up to 0.5 s, the default stale_timeout:
+    # a late control thread then sends it as neutral, which has no latency. Here the
+    # command must stay fresh while it waits.
+    core = bridge(vehicle.port, CoreConfig(control_rate=2.0, stale_timeout=5.0))
     assert wait(lambda: core.link.state.connected, 10)
     frame = time.time_ns()
     core.set_velocity(0.3, 0.0, 0.0, 0.0, frame)
@@ -290,7 +293,9 @@ def test_stop_sends_neutral_before_closing(fake_vehicle, free_port, wait):
     core.set_velocity(0.5, 0, 0, 0, 0)
     t0 = time.monotonic()
     core.stop()
-    assert wait(lambda: vehicle.messages('MANUAL_CONTROL', t0), 3)
+    # The command sent just before stop() may still be on its way at t0: judge what the
+    # vehicle got once the bridge has closed the link (TCP keeps the order of the sends).
+    assert wait(lambda: not vehicle.connected, 3)
     assert vehicle.messages('MANUAL_CONTROL', t0)[-1].x == 0
 
 

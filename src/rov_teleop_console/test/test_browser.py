@@ -194,6 +194,11 @@ def test_values_grey_out_when_their_topic_stops_and_when_the_console_goes(chain,
     page.get(url)
     wait_for(lambda: text(page, 'hand-open') == 'OPEN', 20, 'the gesture')
     assert 'stale' not in page.find_element(By.ID, 'hand-open').get_attribute('class')
+    # The vehicle's latched state reaches the console once it has seen the bridge's
+    # publisher (its graph check), which on a loaded machine may come after the gesture.
+    wait_for(lambda: text(page, 'mode') not in ('', '–') and
+             'stale' not in page.find_element(By.ID, 'mode').get_attribute('class'), 20,
+             'the vehicle mode')
     operator.publishing.clear()  # the operator's side goes quiet; the vehicle does not
     wait_for(lambda: 'stale' in page.find_element(By.ID, 'hand-open').get_attribute('class'),
              5, 'the gesture to grey out')
