@@ -85,11 +85,7 @@ def sweep_stale() -> list[str]:
         match = STALE.match(name)
         if not match or _alive(int(match.group(1))):
             continue
-        pids = subprocess.run(['ip', 'netns', 'pids', name], capture_output=True, text=True,
-                              timeout=10).stdout.split()
-        for pid in pids:  # the dead runner's orphans (the relay, the simulator)
-            with contextlib.suppress(OSError, ValueError):
-                os.kill(int(pid), 9)
+        netns.kill_inside(name)  # the dead runner's orphans (the relay, the simulator)
         subprocess.run(['ip', 'netns', 'delete', name], capture_output=True, timeout=10)
         removed.append(name)
     return removed

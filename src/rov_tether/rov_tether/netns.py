@@ -6,13 +6,17 @@
 Each namespace has lo up and one end of a veth pair (`tether0`) with an address of a
 private /30 that exists only inside these two namespaces, so two rigs never collide and
 nothing outside them is reachable. Needs root and iproute2; `unavailable()` says why not.
-close() (also at exit of the `with`) deletes both namespaces, which removes the veth too.
+close() (also at exit of the `with`) deletes both namespaces, which removes the veth too,
+and first ends any process still inside them: a namespace deleted with a process in it
+lives on unnamed, and so does the process, where no later sweep can find it.
 """
 from __future__ import annotations
 
 from collections.abc import Sequence
+import contextlib
 import os
 import shutil
+import signal
 import subprocess
 import uuid
 
@@ -41,6 +45,23 @@ def unavailable() -> str | None:
         return f'ip netns add failed: {result.stderr.strip() or result.returncode}'
     _ip('netns', 'delete', probe, check=False)
     return None
+
+
+def kill_inside(name: str) -> list[int]:
+    """SIGKILL every process still in namespace `name` but this one; return their pids.
+
+    Called once the owner has stopped what it started, so what is left is an orphan
+    (e.g. a node started while its runner was being stopped, or a dead runner's children).
+    """
+    listed = _ip('netns', 'pids', name, check=False).stdout.split()
+    killed = []
+    for text in listed:
+        with contextlib.suppress(OSError, ValueError):
+            pid = int(text)
+            if pid != os.getpid():
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+    return killed
 
 
 class TwoHosts:
@@ -93,7 +114,9 @@ class TwoHosts:
 
     def close(self) -> None:
         while self._made:
-            _ip('netns', 'delete', self._made.pop(), check=False)
+            name = self._made.pop()
+            kill_inside(name)
+            _ip('netns', 'delete', name, check=False)
 
     def __enter__(self) -> TwoHosts:  # noqa: D105
         return self.create()
