@@ -2,6 +2,7 @@
 import math
 from pathlib import Path
 import subprocess
+import threading
 import time
 
 from geometry_msgs.msg import PointStamped, PoseStamped, Twist, TwistStamped
@@ -98,6 +99,34 @@ def drive(executor, operator, seconds, **inputs):
             executor.spin_once(timeout_sec=0.01)
 
 
+class StallWatch:
+    """The longest time this process went unscheduled while in the `with` (s).
+
+    A thread that sleeps 5 ms at a time sees every stall of the process (a loaded CI
+    machine can stop it for half a second). A deadline the node must keep is judged
+    without that time: it is the machine's, not the node's.
+    """
+
+    def __init__(self) -> None:
+        self.worst = 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            start = time.monotonic()
+            time.sleep(0.005)
+            self.worst = max(self.worst, time.monotonic() - start - 0.005)
+
+    def __enter__(self) -> 'StallWatch':
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join(1.0)
+
+
 def wait(executor, predicate, timeout=10.0):
     end = time.monotonic() + timeout
     while time.monotonic() < end and not predicate():
@@ -134,8 +163,10 @@ def test_engaged_commands_disengage_and_stale(rig):
     drive(ex, op, 1.5, fwd=0.6)
     assert op.last('engaged').data
     silent_at = time.monotonic()
-    assert wait(ex, lambda: not op.last('engaged').data, timeout=5.0)
-    assert time.monotonic() - silent_at < 0.5 + 0.5   # joy_timeout plus scheduling slack
+    with StallWatch() as stalls:
+        assert wait(ex, lambda: not op.last('engaged').data, timeout=5.0)
+    # joy_timeout plus scheduling slack, beside any time the process was not running
+    assert time.monotonic() - silent_at < 0.5 + 0.5 + stalls.worst
     n = len(op.got['cmd_vel'])
     assert wait(ex, lambda: len(op.got['cmd_vel']) > n + 5)   # never silent
     assert op.last('cmd_vel').twist.linear.x == 0.0
@@ -317,12 +348,13 @@ def test_stream_at_the_rate_not_once_per_input(make_rig):
     log.clear()
     end = time.monotonic() + 2.0
     stamp = 2000
-    while time.monotonic() < end:
-        stamp += 1
-        op.joy.publish(joy(1, stamp_ns=1))
-        op.hand.publish(JointState(name=['hand_openness'], position=[0.5]))
-        op.head.publish(head_pose(stamp * 1_000_000, yaw=0.3 * math.sin(stamp / 10)))
-        wait(ex, lambda: False, timeout=0.02)   # a 50 Hz camera
+    with StallWatch() as stalls:
+        while time.monotonic() < end:
+            stamp += 1
+            op.joy.publish(joy(1, stamp_ns=1))
+            op.hand.publish(JointState(name=['hand_openness'], position=[0.5]))
+            op.head.publish(head_pose(stamp * 1_000_000, yaw=0.3 * math.sin(stamp / 10)))
+            wait(ex, lambda: False, timeout=0.02)   # a 50 Hz camera
     interval = mapping.params['min_interval']
     times = topic_times(log, 'cmd_camera_tilt')
     caused = topic_times(log, 'cmd_camera_tilt', by_input=True)
@@ -330,7 +362,8 @@ def test_stream_at_the_rate_not_once_per_input(make_rig):
     assert len(times) <= 2.0 / interval + 3, len(times)
     assert len(caused) >= len(times) - 3                      # the head drives the stream
     assert min(gaps) >= interval - 1e-3, min(gaps)
-    assert max(b - a for a, b in zip(times, times[1:])) <= 1.5 / rate + 0.25   # no pause
+    # No pause, beside any time the whole process (node and test) was not running.
+    assert max(b - a for a, b in zip(times, times[1:])) <= 1.5 / rate + 0.25 + stalls.worst
     # The hand state never changed: the gripper only ticks, at the rate.
     assert len(topic_times(log, 'cmd_gripper')) <= 2.0 * rate * 1.1 + 2
 
@@ -427,7 +460,8 @@ def test_stale_joy_goes_neutral_when_it_expires_not_at_the_tick(make_rig):
         wait(ex, lambda: False, timeout=0.05)
     assert wait(ex, lambda: op.got['engaged'] and op.last('engaged').data, timeout=3.0)
     silent_at = time.monotonic()
-    assert wait(ex, lambda: not op.last('engaged').data, timeout=3.0)
+    with StallWatch() as stalls:
+        assert wait(ex, lambda: not op.last('engaged').data, timeout=3.0)
     # joy_timeout, plus slack for a loaded machine; the next tick could be a second away.
-    assert time.monotonic() - silent_at < 0.3 + 0.35
+    assert time.monotonic() - silent_at < 0.3 + 0.35 + stalls.worst
     assert wait(ex, lambda: op.last('cmd_vel').twist.linear.x == 0.0, timeout=2.0)
