@@ -7,4 +7,10 @@ cd "$(dirname "$0")"
 echo '[test] ruff check'
 ruff check .
 echo '[test] pytest'
-python -m pytest -n auto --dist loadfile "$@"
+# ROV_TEST_PARALLEL=1: three xdist workers (about 9 min from a fresh clone instead of 21);
+# not the default yet, since under that load the golden comparisons and other timing
+# checks were seen to flake (docs/benchmarks.md, "In parallel").
+if [ "${ROV_TEST_PARALLEL:-0}" = 1 ]; then
+    set -- -n auto --dist loadfile "$@"
+fi
+python -m pytest "$@"
