@@ -30,13 +30,12 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import Log
 import rclpy
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rov_common.angles import euler_from_quaternion, unit_quaternion
 from rov_common.params import NodeParameters, Param, ParameterError, run_node
-from rov_common.qos import LATCHED, LOG, SENSOR
+from rov_common.qos import LATCHED, LOG, QUIET_SUBSCRIPTION, SENSOR
 from sensor_msgs.msg import BatteryState, CompressedImage, Image, Imu, JointState
 from std_msgs.msg import Bool, Float64, String
 from std_srvs.srv import SetBool, Trigger
@@ -48,7 +47,6 @@ from rov_teleop_console.security import AccessPolicy
 from rov_teleop_console.server import ConsoleServer, ServerSettings
 from rov_teleop_console.telemetry import FailsafeTracker, TelemetryModel
 
-NO_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 MODES = ('manual', 'stabilize', 'alt_hold', 'surface')
 # /rosout as rcl publishes it (reliable, transient local): the lines of the last seconds
 # reach a console started later.
@@ -220,7 +218,7 @@ class ConsoleNode(Node):
             self._listen(kind, topic, callback, SENSOR)
         # Raw: only the 21 pixels are needed, read from the bytes (landmarks.py).
         self.create_subscription(PoseArray, 'hand/landmarks', self._on_landmarks, SENSOR,
-                                 event_callbacks=NO_EVENTS, raw=True)
+                                 event_callbacks=QUIET_SUBSCRIPTION, raw=True)
         self._latched = latched
         self._latched_subscribed: set[str] = set()
         self.create_timer(1.0, self._check_publishers)
@@ -242,7 +240,7 @@ class ConsoleNode(Node):
         wake-up: with some twenty subscriptions that was about a third of the node's
         executor time.
         """
-        self.create_subscription(kind, topic, callback, qos, event_callbacks=NO_EVENTS)
+        self.create_subscription(kind, topic, callback, qos, event_callbacks=QUIET_SUBSCRIPTION)
 
     def _check_publishers(self) -> None:
         for topic, (group, kind, callback) in self._latched.items():
