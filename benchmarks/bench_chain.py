@@ -129,6 +129,7 @@ class Observer:
         self.sends: list[tuple[int, float]] = []
         self.diags: list[dict[str, str]] = []
         self.cpu: dict[str, float] = {}
+        self.wait: dict[str, dict[str, float]] = {}  # ms per measured frame, per thread
         self.hand_seen = 0
         self.face_seen = 0
         sd = qos_profile_sensor_data
@@ -242,6 +243,23 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def run_queue_wait(pid: int) -> dict[str, float]:
+    """Time each thread of a process has spent runnable but waiting for a core so far (s).
+
+    From /proc/<pid>/task/*/schedstat (second field, ns), summed per thread name; a
+    thread that ended takes its share with it.
+    """
+    out: dict[str, float] = {}
+    for task in Path(f'/proc/{pid}/task').glob('*'):
+        try:
+            wait_ns = int((task / 'schedstat').read_text().split()[1])
+            name = (task / 'comm').read_text().strip()
+        except (OSError, IndexError, ValueError):
+            continue
+        out[name] = out.get(name, 0.0) + wait_ns * 1e-9
+    return out
+
+
 def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer, int, int]:
     import tempfile
 
@@ -286,7 +304,10 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
         for name in EXECUTABLES:
             if name in params:
                 package, exe, _ = EXECUTABLES[name]
-                argv = [executable(package, exe), *ros]
+                argv = [executable(package, exe)]
+                if opts.executor and name != BRIDGE:  # the bridge has one executor only
+                    argv += ['--executor', opts.executor]
+                argv += ros
                 if name in opts.profile:
                     # Its main thread under cProfile (written when SIGINT ends it).
                     argv = [sys.executable, '-m', 'cProfile', '-o',
@@ -349,12 +370,18 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
             if i == warmup:
                 observer.measuring = True
                 cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+                wait0 = {name: run_queue_wait(pid) for name, pid in pids.items()}
                 t_cpu0 = time.monotonic()
             stamp = send(i, msg)
             if observer.measuring:
                 observer.published.add(stamp)
         observer.cpu = {name: (cpu_seconds(pid) - cpu0[name]) / (time.monotonic() - t_cpu0)
                         for name, pid in pids.items()}
+        frames = len(msgs) - warmup
+        for name, pid in pids.items():
+            now = run_queue_wait(pid)
+            observer.wait[name] = {thread: (seconds - wait0[name].get(thread, 0.0)) * 1e3
+                                   / frames for thread, seconds in now.items()}
         time.sleep(1.5)     # the last frames' commands and one more diagnostics period
         observer.measuring = False
         time.sleep(0.2)
@@ -406,6 +433,9 @@ def main() -> int:
                         help='a landmark_node parameter (repeatable)')
     parser.add_argument('--composed', action='store_true',
                         help='all five nodes in one process (teleop_composed --landmarks)')
+    parser.add_argument('--executor', choices=('events', 'single'), default=None,
+                        help='executor of every node but the bridge (default: each '
+                             "node's own, rov_common.spin)")
     parser.add_argument('--profile', action='append', default=[], metavar='NODE',
                         help='run this node (e.g. mavlink_bridge) under cProfile and print '
                              "its main thread's top functions (repeatable; slows it)")
@@ -430,7 +460,8 @@ def main() -> int:
           f'{os.cpu_count()} cores, {load()}; {count} frames 640x480 at {opts.fps:.0f} fps '
           f'({opts.warmup:.0f} s warm-up, {opts.seconds:.0f} s measured); transport '
           f'{opts.transport}; landmark_node {opts.landmark_params or "defaults"}; '
-          f'{"composed in one process" if opts.composed else "one process per node"}')
+          f'{"composed in one process" if opts.composed else "one process per node"}; '
+          f'executor {opts.executor or "per node (rov_common.spin)"}')
     frames_rgb = composite_frames(count)
     frames_bgr = [cv2.cvtColor(f, cv2.COLOR_RGB2BGR) for f in frames_rgb]
 
@@ -500,6 +531,13 @@ def main() -> int:
         print('CPU while measuring (share of one core): ' + ', '.join(
             f'{name} {share:.0%}' for name, share in observer.cpu.items())
             + f'; sum {sum(observer.cpu.values()):.0%} of {os.cpu_count()} cores')
+    if observer.wait:
+        print('waiting for a core while measuring (run queue, ms per frame, all threads): '
+              + ', '.join(f'{name} {sum(w.values()):.1f}' for name, w in observer.wait.items()))
+        for name in ('landmark_node', 'mavlink_bridge', 'mapping_node', 'gesture_node'):
+            threads = sorted(observer.wait.get(name, {}).items(), key=lambda kv: -kv[1])
+            if threads:
+                print(f'  {name}: ' + ', '.join(f'{t} {ms:.2f}' for t, ms in threads[:5]))
     if alone_result and end_to_end.n:
         wall = alone_result['core'][0]
         print(f'chain / MediaPipe alone: p50 {end_to_end.p(50) / wall.p(50):.2f}x, p99 '

@@ -1,7 +1,6 @@
 """ROS 2 node around BridgeCore: command topics in, vehicle state and telemetry out."""
 import argparse
 import functools
-import gc
 import math
 import sys
 import threading
@@ -12,7 +11,6 @@ from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import Log
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 from rov_common.params import NodeParameters, Param, run_node, user_args
@@ -25,6 +23,7 @@ from rov_common.qos import (
     QUIET_SUBSCRIPTION,
     SENSOR,
 )
+from rov_common.spin import spinner
 from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
@@ -762,22 +761,6 @@ class BridgeNode(Node):
         super().destroy_node()
 
 
-def _spin(node: Node) -> None:
-    # The start-up heap (pymavlink's dialect, rclpy, 45,000 objects) out of the full GC
-    # passes, which would pause a command on its way for several ms (docs/benchmarks.md).
-    gc.collect()
-    gc.freeze()
-    # A single-threaded executor: the services' blocking waits run in worker threads.
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    finally:
-        executor.shutdown()
-
-
-
-
 def main(args: list[str] | None = None) -> None:
     argv = user_args(sys.argv if args is None else args, 'bridge_node')
     parser = argparse.ArgumentParser(
@@ -786,4 +769,8 @@ def main(args: list[str] | None = None) -> None:
                     'bridge_node --ros-args -p connection:=udpin:0.0.0.0:14550 '
                     '--params-file bridge.yaml. See docs/rov_mavlink_bridge.md.')
     parser.parse_args(argv)
-    run_node(BridgeNode, args, spin=_spin)
+    # SingleThreadedExecutor, not the EventsExecutor of the other nodes: the arm and
+    # set_mode services are coroutines (they await the vehicle's answer from a worker
+    # thread), and rclpy 7.1.6's EventsExecutor raises TypeError on a coroutine service
+    # callback and stops spinning (docs/architecture.md, "Executors").
+    run_node(BridgeNode, args, spin=spinner('single'))

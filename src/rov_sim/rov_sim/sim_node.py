@@ -23,6 +23,7 @@ from rov_common.params import (
     user_args,
 )
 from rov_common.qos import LATCHED, SENSOR
+from rov_common.spin import add_executor_argument, spinner
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -157,8 +158,9 @@ def main(args: list[str] | None = None) -> None:
         prog='sim_node', description='Simulated BlueROV2 (ArduSub over MAVLink) with ROS '
         'ground truth. Settings are ROS parameters (--ros-args -p tcp_port:=5760 ...); '
         'see docs/rov_sim.md.')
-    parser.parse_args(user_args(argv, 'sim_node'))
-    run_node(SimNode, args)
+    add_executor_argument(parser)
+    opts = parser.parse_args(user_args(argv, 'sim_node'))
+    run_node(SimNode, args, spin=spinner(opts.executor))
 
 
 if __name__ == '__main__':

@@ -15,7 +15,6 @@ p50 130 ms, max 487 ms, against p50 18 ms, max 46 ms single-threaded, and a stal
 long trips the 0.5 s input timeouts and disengages the operator.
 """
 import argparse
-import gc
 import sys
 
 import rclpy
@@ -26,6 +25,7 @@ from rclpy.executors import (
     SingleThreadedExecutor,
 )
 from rclpy.node import Node
+from rov_common.spin import freeze_startup_heap
 
 EXECUTORS = ('single', 'multi')
 
@@ -54,19 +54,6 @@ def build_nodes(with_sim: bool = True, with_landmarks: bool = False) -> list[Nod
     return nodes
 
 
-def freeze_startup_objects() -> None:
-    """Keep the start-up heap out of the garbage collector's full passes.
-
-    With torch and four nodes in one interpreter about 200,000 objects exist after
-    start-up; a full collection walks them all holding the GIL, about 95 ms on an idle
-    core and several times that on a busy one. Such a pause once starved the mapping
-    node's gamepad callback past its 0.5 s timeout and disengaged the operator. Frozen,
-    a full pass only walks what the run itself allocates.
-    """
-    gc.collect()
-    gc.freeze()
-
-
 def main(args: list[str] | None = None) -> None:
     argv = rclpy.utilities.remove_ros_args(args if args is not None else sys.argv)[1:]
     parser = argparse.ArgumentParser(
@@ -90,7 +77,10 @@ def main(args: list[str] | None = None) -> None:
         nodes = build_nodes(not opts.no_sim, opts.landmarks)
         for node in nodes:
             executor.add_node(node)
-        freeze_startup_objects()
+        # With four or five nodes in one interpreter about 200,000 objects exist after
+        # start-up: an unfrozen full pass (about 95 ms on an idle core) once starved the
+        # mapping node's gamepad callback past its 0.5 s timeout.
+        freeze_startup_heap()
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import fields
-import gc
 import math
 import sys
 from typing import Any
@@ -25,6 +24,7 @@ from rclpy.utilities import remove_ros_args
 from rov_common.angles import yaw_from_quaternion
 from rov_common.params import NodeParameters, Param, Rule, run_node
 from rov_common.qos import COMMANDS, LATCHED, QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
+from rov_common.spin import add_executor_argument, spinner
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
@@ -401,21 +401,13 @@ def main(args=None) -> None:
         'cmd_camera_tilt, cmd_gripper and engaged by u = G a (see docs/mapping.md). '
         'Parameters go after --ros-args -p name:=value; an invalid one stops the node '
         'with one line naming it.')
+    add_executor_argument(parser)
     try:
         own = remove_ros_args(sys.argv if args is None else args)[1:]
     except Exception:  # noqa: BLE001 - rcl's parser; run_node reports it in one line
         own = None
-    if own is not None:
-        parser.parse_args(own)
-    run_node(MappingNode, args, spin=_spin)
-
-
-def _spin(node: Node) -> None:
-    # The start-up heap (35,000 objects) out of the full GC passes, which would hold a
-    # command for several ms (docs/benchmarks.md).
-    gc.collect()
-    gc.freeze()
-    rclpy.spin(node)
+    executor = parser.parse_args(own).executor if own is not None else None
+    run_node(MappingNode, args, spin=spinner(executor))
 
 
 if __name__ == '__main__':

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import replace
-import gc
 import sys
 import time
 from typing import Any
@@ -16,10 +15,10 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray
 import numpy as np
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rov_common.params import NodeParameters, Param, ParameterError, run_node
 from rov_common.qos import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
+from rov_common.spin import add_executor_argument, spinner
 from sensor_msgs.msg import JointState
 
 from rov_teleop_perception.hysteresis import HandState, HandStateTracker, HysteresisConfig
@@ -174,42 +173,16 @@ class GestureNode(Node):
         self.diag_pub.publish(diag)
 
 
-class _Executor(SingleThreadedExecutor):
-    """SingleThreadedExecutor whose finaliser survives a Ctrl-C inside its constructor.
-
-    rclpy.spin builds its global executor on first use, right after 'model loaded'; a
-    Ctrl-C landing in that constructor left a half-built executor whose __del__ failed
-    with AttributeError '_sigint_gc'. The class default makes the finaliser a no-op then.
-    """
-
-    _sigint_gc = None
-
-
-def spin_safely(node: Node) -> None:
-    """Spin on an executor built here, so that Ctrl-C at any moment ends cleanly."""
-    executor = None
-    try:
-        executor = _Executor()
-        executor.add_node(node)
-        # The start-up heap (numpy, rclpy, message types) stays out of full GC passes,
-        # which would otherwise pause the node for milliseconds (docs/chain.md).
-        gc.collect()
-        gc.freeze()
-        executor.spin()
-    finally:
-        if executor is not None:
-            executor.shutdown()
-
-
 def main(args: list[str] | None = None) -> None:
     from rclpy.utilities import remove_ros_args
     argv = remove_ros_args(sys.argv if args is None else args)[1:]
-    argparse.ArgumentParser(
+    parser = argparse.ArgumentParser(
         prog='gesture_node', description=__doc__.splitlines()[0],
         epilog='Parameters (--ros-args -p name:=value): '
-               + ', '.join(p.name for p in PARAMS) + '; see docs/gesture.md.'
-    ).parse_args(argv)
-    run_node(GestureNode, args, spin=spin_safely)
+               + ', '.join(p.name for p in PARAMS) + '; see docs/gesture.md.')
+    add_executor_argument(parser)
+    opts = parser.parse_args(argv)
+    run_node(GestureNode, args, spin=spinner(opts.executor))
 
 
 if __name__ == '__main__':

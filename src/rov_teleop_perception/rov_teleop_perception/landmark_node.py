@@ -7,18 +7,17 @@ and summarised on /diagnostics.
 """
 import argparse
 from dataclasses import asdict, fields, replace
-import gc
 import threading
 import time
 
 import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
-import rclpy
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 from rov_common.params import NodeParameters, Param, run_node
 from rov_common.qos import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
+from rov_common.spin import add_executor_argument, spinner
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Header
 
@@ -488,15 +487,9 @@ def main(args=None) -> None:
                     'camera/video: -p source:=camera:0). Topics: hand/landmarks, head/pose, '
                     '~/debug_image, /diagnostics. Parameters: see docs/perception.md; '
                     f'hand_choice one of {", ".join(HAND_CHOICES)}.')
-    parser.parse_args(argv)
-
-    def spin(node: Node) -> None:
-        # MediaPipe and OpenCV leave a large start-up heap; keep it out of full GC passes,
-        # which would otherwise pause the node for tens of milliseconds (docs/chain.md).
-        gc.collect()
-        gc.freeze()
-        rclpy.spin(node)
-    run_node(LandmarkNode, args=args, spin=spin)
+    add_executor_argument(parser)
+    opts = parser.parse_args(argv)
+    run_node(LandmarkNode, args=args, spin=spinner(opts.executor))
 
 
 if __name__ == '__main__':

@@ -1,0 +1,104 @@
+"""One way for a node's process to spin: the executor and the start-up heap.
+
+- The executor: `events` (the default of the landmark, gesture, mapping and sim nodes),
+  rclpy's EventsExecutor (`rclpy.experimental.events_executor`), a C++ executor that
+  dispatches each ready callback from an event queue instead of rebuilding a wait set
+  of every entity at each wake-up; or `single`, rclpy's SingleThreadedExecutor (the
+  bridge's, whose coroutine services the EventsExecutor cannot run). A node's main
+  offers the choice as `--executor` (`add_executor_argument`); docs/architecture.md,
+  "Executors", says what each supports.
+- The start-up heap (rclpy, message types, numpy, MediaPipe, pymavlink's dialect) is
+  frozen out of the garbage collector's full passes before spinning: a full pass over
+  35,000-200,000 start-up objects holds the interpreter for several to tens of ms, with
+  a command or a frame waiting behind it (docs/benchmarks.md).
+"""
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+import gc
+
+from rclpy.context import Context
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+EXECUTORS = ('events', 'single')
+DEFAULT_EXECUTOR = 'events'
+# s; only bounds how late the loop notices a shutdown that did not wake it
+SPIN_ONCE_TIMEOUT = 0.5
+
+
+class _SingleThreaded(SingleThreadedExecutor):
+    """SingleThreadedExecutor whose finaliser survives a Ctrl-C inside its constructor.
+
+    A Ctrl-C landing in Executor.__init__ leaves a half-built executor whose __del__
+    fails with AttributeError '_sigint_gc'; the class default makes it a no-op then.
+    """
+
+    _sigint_gc = None
+
+
+def add_executor_argument(parser: argparse.ArgumentParser,
+                          default: str = DEFAULT_EXECUTOR) -> None:
+    """Offer --executor on a node's command line."""
+    parser.add_argument(
+        '--executor', choices=EXECUTORS, default=default,
+        help="rclpy executor: 'events' (EventsExecutor) or 'single' "
+             f'(SingleThreadedExecutor); default {default!r}')
+
+
+def make_executor(kind: str = DEFAULT_EXECUTOR) -> Executor:
+    """Return a new executor of this kind."""
+    if kind == 'events':
+        from rclpy.experimental.events_executor import EventsExecutor
+        return EventsExecutor()
+    if kind == 'single':
+        return _SingleThreaded()
+    raise ValueError(f'executor must be one of {", ".join(EXECUTORS)}, not {kind!r}')
+
+
+def freeze_startup_heap() -> None:
+    """Keep every object alive now out of the garbage collector's full passes."""
+    gc.collect()
+    gc.freeze()
+
+
+def spin(node: Node, kind: str | None = None) -> None:
+    """Freeze the start-up heap and spin the node until shutdown, Ctrl-C or SIGTERM.
+
+    KeyboardInterrupt and ExternalShutdownException propagate to the caller (run_node),
+    which destroys the node (the nodes' fail-safe stops run there) and shuts rclpy down.
+    """
+    kind = kind or DEFAULT_EXECUTOR
+    executor = None
+    try:
+        executor = make_executor(kind)
+        executor.add_node(node)
+        freeze_startup_heap()
+        if kind == 'events':
+            spin_events(executor, node.context)
+        else:
+            executor.spin()
+    finally:
+        if executor is not None:
+            executor.shutdown()
+
+
+def spin_events(executor: Executor, context: Context) -> None:
+    """Spin an EventsExecutor until its context shuts down (SIGINT, SIGTERM, shutdown).
+
+    Its own spin() (rclpy 7.1.6 here) dispatches no callback and keeps the interpreter
+    lock: a timer never fires and another thread blocks in publish (docs/architecture.md,
+    "Executors"). spin_once() dispatches the ready events or returns at the timeout,
+    without the lock while it waits, and a shutdown wakes it at once.
+    """
+    while context.ok():
+        executor.spin_once(timeout_sec=SPIN_ONCE_TIMEOUT)
+    raise ExternalShutdownException()
+
+
+def spinner(kind: str | None = None) -> Callable[[Node], None]:
+    """`spin` with this executor, in the form rov_common.params.run_node takes."""
+    def run(node: Node) -> None:
+        spin(node, kind)
+    return run
