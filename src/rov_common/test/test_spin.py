@@ -30,7 +30,7 @@ from rov_common.spin import EXECUTORS, make_executor, spin
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-pytestmark = [pytest.mark.node, pytest.mark.timeout(60)]
+pytestmark = pytest.mark.timeout(60)
 
 
 class Spun:
@@ -76,6 +76,7 @@ def unfreeze():
     gc.unfreeze()
 
 
+@pytest.mark.node
 @pytest.mark.parametrize('kind', EXECUTORS)
 def test_timers_on_ros_time_follow_the_clock_topic(rclpy_init, unfreeze, kind):
     node = Node('spin_probe', parameter_overrides=[Parameter('use_sim_time', value=True)])
@@ -105,11 +106,12 @@ def test_timers_on_ros_time_follow_the_clock_topic(rclpy_init, unfreeze, kind):
         run.finish()
 
 
+@pytest.mark.node
 @pytest.mark.parametrize('kind', EXECUTORS)
 def test_parameters_services_latched_state_and_threads(rclpy_init, unfreeze, kind):
     node = Node('spin_probe')
     applied: list[dict] = []
-    params = NodeParameters(node, [Param('rate', 25.0, 'rate', 'Hz', low=1.0, high=100.0)],
+    params = NodeParameters(node, [Param('mode', 'manual', 'mode', choices=('manual', 'hold'))],
                             on_change=applied.append)
     calls: list[int] = []
 
@@ -127,19 +129,18 @@ def test_parameters_services_latched_state_and_threads(rclpy_init, unfreeze, kin
         parameters = AsyncParameterClient(client, 'spin_probe')
         assert parameters.wait_for_services(10.0)
         results = []
-        for value in (50.0, 500.0):
-            future = parameters.set_parameters([Parameter('rate', value=value)])
+        for value in ('hold', 'sideways'):   # the on-set check refuses the second
+            future = parameters.set_parameters([Parameter('mode', value=value)])
             assert run.pump(future.done, 10.0)
             results.append(future.result().results[0])
         assert results[0].successful
-        assert not results[1].successful and 'rate=500.0' in results[1].reason
-        assert run.pump(lambda: params['rate'] == pytest.approx(50.0), 5.0)
-        assert [list(change) for change in applied] == [['rate']]
-        future = parameters.get_parameters(['rate'])
+        assert not results[1].successful and 'must be one of' in results[1].reason
+        assert run.pump(lambda: params['mode'] == 'hold', 5.0)  # applied after the set
+        assert [list(change) for change in applied] == [['mode']]
+        future = parameters.get_parameters(['mode'])
         assert run.pump(future.done, 10.0)
         value = future.result().values[0]
-        assert value.type == ParameterType.PARAMETER_DOUBLE
-        assert value.double_value == pytest.approx(50.0)
+        assert value.type == ParameterType.PARAMETER_STRING and value.string_value == 'hold'
 
         service = client.create_client(Trigger, '/spin_probe/trigger')
         assert service.wait_for_service(10.0)
@@ -165,6 +166,7 @@ def test_parameters_services_latched_state_and_threads(rclpy_init, unfreeze, kin
         run.finish()
 
 
+@pytest.mark.node
 def test_an_unknown_executor_is_refused():
     with pytest.raises(ValueError, match="not 'multi'"):
         make_executor('multi')
