@@ -22,6 +22,7 @@ from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Header
 
 from rov_teleop_perception.hands import HAND_CHOICES, Perceiver, Perception, PerceptionConfig
+from rov_teleop_perception.image_cdr import CdrError, parse_image
 from rov_teleop_perception.images import (
     compressed_msg_to_rgb,
     image_msg_to_rgb,
@@ -192,8 +193,10 @@ class LandmarkNode(Node):
             self._source_thread = threading.Thread(target=self._read_source, daemon=True,
                                                    name='landmark_source')
         else:
+            # Raw: the frame's bytes are read in place (image_cdr), not deserialised into
+            # Python objects in the executor's thread.
             self.create_subscription(Image, 'image_raw', self._on_image,
-                                     SENSOR, event_callbacks=QUIET_SUBSCRIPTION)
+                                     SENSOR, event_callbacks=QUIET_SUBSCRIPTION, raw=True)
             self.create_subscription(CompressedImage, 'image_raw/compressed',
                                      self._on_compressed, SENSOR,
                                      event_callbacks=QUIET_SUBSCRIPTION)
@@ -232,7 +235,12 @@ class LandmarkNode(Node):
             self._pending = (kind, payload, header, received_ns)
             self._cv.notify()
 
-    def _on_image(self, msg: Image) -> None:
+    def _on_image(self, data: bytes) -> None:
+        try:
+            msg = parse_image(data)
+        except CdrError as exc:
+            self._bad_image(f'image_raw: {exc}')
+            return
         self._offer('raw', msg, msg.header)
 
     def _on_compressed(self, msg: CompressedImage) -> None:
