@@ -25,6 +25,7 @@ Prints figures and the load average; asserts nothing.
 import argparse
 import os
 from pathlib import Path
+import re
 import sys
 import threading
 import time
@@ -246,14 +247,15 @@ def cpu_seconds(pid: int) -> float:
 def run_queue_wait(pid: int) -> dict[str, float]:
     """Time each thread of a process has spent runnable but waiting for a core so far (s).
 
-    From /proc/<pid>/task/*/schedstat (second field, ns), summed per thread name; a
-    thread that ended takes its share with it.
+    From /proc/<pid>/task/*/schedstat (second field, ns), summed per thread name (Python
+    threads all carry the process's name); a thread that ended takes its share with it.
     """
     out: dict[str, float] = {}
     for task in Path(f'/proc/{pid}/task').glob('*'):
         try:
             wait_ns = int((task / 'schedstat').read_text().split()[1])
-            name = (task / 'comm').read_text().strip()
+            # One row per kind of thread: mediapipe/1234 and dds.shm.7411 without their ids.
+            name = re.sub(r'[/.]?\d+$', '', (task / 'comm').read_text().strip())
         except (OSError, IndexError, ValueError):
             continue
         out[name] = out.get(name, 0.0) + wait_ns * 1e-9
