@@ -11,6 +11,7 @@
   <exec_depend>rov_common</exec_depend>
   <!-- landmark node, offline runner, recorder -->
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
@@ -31,7 +32,6 @@
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-yaml</test_depend>
   <test_depend>ament_index_python</test_depend>
-  <test_depend>builtin_interfaces</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
