@@ -148,6 +148,9 @@ def tier_of(item: pytest.Item) -> str:
 # node ids, which pytest 9 no longer allows.) test_parallel.py checks that every
 # whole-chain test is in SERIAL_GROUPS['chain'].
 WORKERS = 3
+UNIT_WORKERS = 2
+# The whole suite in parallel unless ROV_TEST_PARALLEL says otherwise (README, "Tests").
+PARALLEL_DEFAULT = '0'
 SERIAL_GROUPS = {
     'chain': ('src/rov_teleop_bringup/test/test_whole_chain.py',
               'src/rov_teleop_bringup/test/test_inputs.py',
@@ -167,18 +170,25 @@ def serial_group(nodeid: str) -> str | None:
 
 
 def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
-    """Give `-n auto` (./test.sh) its workers: WORKERS for the whole suite, else none.
+    """Give `-n auto` (./test.sh) its workers: WORKERS for the whole suite, else fewer.
 
-    A run narrowed by -m, -k or paths stays in one process: the unit tier's half minute
-    would grow by the workers' start-up, and a few selected tests gain nothing.
-    ROV_TEST_WORKERS overrides.
+    The unit tier alone (`-m unit` over the test paths) gets UNIT_WORKERS: it is ROS-free
+    and half its time is a few heavy files (the solver, the labelled video), so two
+    workers bring it from 31-33 s to about 22 s (docs/benchmarks.md). Any other run
+    narrowed by -m, -k or paths stays in one process: a few selected tests gain nothing
+    from the workers' start-up. The whole suite runs on WORKERS where ROV_TEST_PARALLEL
+    is 1 (PARALLEL_DEFAULT when unset), else serially. ROV_TEST_WORKERS overrides.
     """
     given = os.environ.get('ROV_TEST_WORKERS', '').strip()
     if given:
         return int(given)
-    narrowed = config.option.markexpr or config.option.keyword or \
-        config.args_source != pytest.Config.ArgsSource.TESTPATHS
-    return 0 if narrowed else WORKERS
+    whole = config.args_source == pytest.Config.ArgsSource.TESTPATHS and \
+        not config.option.keyword
+    markexpr = (config.option.markexpr or '').strip()
+    if whole and markexpr == 'unit':
+        return UNIT_WORKERS
+    parallel = os.environ.get('ROV_TEST_PARALLEL', PARALLEL_DEFAULT).strip() == '1'
+    return WORKERS if whole and not markexpr and parallel else 0
 
 
 def pytest_xdist_make_scheduler(config: pytest.Config, log):

@@ -7,10 +7,7 @@ cd "$(dirname "$0")"
 echo '[test] ruff check'
 ruff check .
 echo '[test] pytest'
-# ROV_TEST_PARALLEL=1: three xdist workers (about 9 min from a fresh clone instead of 21);
-# not the default yet, since under that load the golden comparisons and other timing
-# checks were seen to flake (docs/benchmarks.md, "In parallel").
-if [ "${ROV_TEST_PARALLEL:-0}" = 1 ]; then
-    set -- -n auto --dist loadfile "$@"
-fi
+# The root conftest.py gives `-n auto` its workers: three for the whole suite with
+# ROV_TEST_PARALLEL=1, two for `-m unit`, none (one process) for other narrowed runs.
+set -- -n auto --dist loadfile "$@"
 python -m pytest "$@"

@@ -83,9 +83,17 @@ def test_each_worker_leases_a_domain_of_its_own(synthetic_suite):
 
 
 def test_a_narrowed_run_stays_in_one_process(synthetic_suite):
-    done = run_pytest(synthetic_suite, '-q', '-m', 'unit')
+    done = run_pytest(synthetic_suite, '-q', '-m', 'unit or node')
     assert done.returncode == 0, done.stdout + done.stderr
     assert {r['worker'] for r in seen(synthetic_suite).values()} == {None}
+    assert '4 passed' in done.stdout, done.stdout
+
+
+def test_the_unit_tier_runs_on_two_workers(synthetic_suite):
+    # ROS-free, so it parallelises: ./test.sh -m unit within its 30 s (README, "Tests").
+    done = run_pytest(synthetic_suite, '-q', '-m', 'unit')
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert {r['worker'] for r in seen(synthetic_suite).values()} == {'gw0', 'gw1'}
     assert '4 passed' in done.stdout, done.stdout
 
 
