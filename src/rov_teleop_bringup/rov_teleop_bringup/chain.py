@@ -496,7 +496,12 @@ class ChainRun:
                     stdout=log if cfg.quiet else None,
                     stderr=subprocess.STDOUT if cfg.quiet else None,
                     stdin=subprocess.DEVNULL, env={**os.environ, **self.env,
-                                                   **self.player_env()})
+                                                   **self.player_env()},
+                    # Its own session, as every node has (rov_common.processes): with
+                    # autogroup scheduling the player otherwise shares one CPU share with
+                    # whatever started the run (a test session's workers), and an input
+                    # late by joy_timeout disengages the chain (docs/benchmarks.md).
+                    start_new_session=True)
                 ended = False
                 while player.poll() is None:
                     if self._end_session.is_set() and not ended:
