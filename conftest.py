@@ -8,6 +8,7 @@ mark wins; otherwise pytest_collection_modifyitems below reads what the test use
 """
 import ast
 from collections.abc import Callable, Iterator
+import contextlib
 import inspect
 import itertools
 import os
@@ -143,8 +144,10 @@ def tier_of(item: pytest.Item) -> str:
 # so a module-scoped fixture is set up once). What must not run beside its own kind is one
 # unit of work, its files one after another on one worker: the whole-chain runs (each
 # takes most of a core for a minute or more; two golden jobs beside a third run fail on
-# timing), and the tether's delivery and timing checks through the relay. These units
-# start first: they are the longest. (xdist's own `loadgroup` cannot be used: it renames
+# timing), and the tether's delivery and timing checks through the relay. The chain unit
+# starts first, with the golden jobs, which run alone (see `alone` below); the light files,
+# the tether unit and the rest follow (_schedule_rank). (xdist's own `loadgroup` cannot be
+# used: it renames
 # node ids, which pytest 9 no longer allows.) test_parallel.py checks that every
 # whole-chain test is in SERIAL_GROUPS['chain'].
 WORKERS = 3
@@ -217,9 +220,106 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         item.rov_tier = tier
         if tier not in {m.name for m in item.iter_markers()}:
             item.add_marker(getattr(pytest.mark, tier))
-    if hasattr(config, 'workerinput'):  # an xdist worker: the serial groups first
-        rank = {name: i for i, name in enumerate(SERIAL_GROUPS)}
-        items.sort(key=lambda item: rank.get(serial_group(item.nodeid), len(rank)))
+    if hasattr(config, 'workerinput'):  # an xdist worker: the order of the work units
+        items.sort(key=_schedule_rank(items))
+
+
+def _schedule_rank(items: list[pytest.Item]) -> Callable[[pytest.Item], tuple[int, int]]:
+    """Order the tests for the workers, who take units of work in this order.
+
+    The chain unit first, and in it the runs that must run alone (ALONE_FIXTURE, the
+    golden jobs): they start at once, while the other workers take the light files (unit
+    and node tiers only: in-process, no process of their own) and then the tether unit
+    and the rest, whose tests wait anyway while those runs go on (pytest_runtest_protocol).
+    """
+    light: dict[str, bool] = {}
+    for item in items:
+        path = item.nodeid.split('::', 1)[0]
+        light[path] = light.get(path, True) and getattr(item, 'rov_tier', '') in LIGHT_TIERS
+
+    def rank(item: pytest.Item) -> tuple[int, int]:
+        group = serial_group(item.nodeid)
+        if group == 'chain':
+            return 0, 0 if ALONE_FIXTURE in item.fixturenames else 1
+        if group is not None:
+            return 2, 0
+        return (1 if light[item.nodeid.split('::', 1)[0]] else 3), 0
+    return rank
+
+
+# -- runs that must run alone (the golden jobs) ------------------------------------------
+# The golden comparison holds the chain to 250 ms, and one input later than the mapping
+# node's joy_timeout (0.5 s) disengages it, which shifts the whole rest of the run. In a
+# parallel run the tests that need ALONE_FIXTURE (two_main_jobs) therefore run with no
+# process-starting test beside them: while the fixture's runs go on, a test of the e2e or
+# chain tier on another worker waits before it starts (outside its timeout), and the
+# fixture waits for those already running to end. Two locks make this a barrier no stream
+# of tests can starve: the gate (held exclusively by the alone run, shared for a moment by
+# each heavy test on its way in) and the run lock (shared by heavy tests while they run).
+# Light tests (in-process, in the test session's one CPU share) go on beside it, on one
+# worker at a time: a light test that finds the gate closed takes the light slot first.
+ALONE_FIXTURE = 'alone'
+LIGHT_TIERS = ('unit', 'node')
+
+
+def _barrier_files(config: pytest.Config) -> tuple[Path, Path] | None:
+    """Return the gate and run lock files of this parallel run, or None (not parallel)."""
+    if not hasattr(config, 'workerinput'):
+        return None
+    # Every worker's basetemp is <the run's basetemp>/popen-gwN: the parent is the run's.
+    base = config._tmp_path_factory.getbasetemp().parent
+    return base / 'alone.gate', base / 'alone.run', base / 'alone.light'
+
+
+class _Barrier:
+    """Hold the barrier's locks (fcntl.flock) for a run alone, a heavy or a light test."""
+
+    def __init__(self, config: pytest.Config, role: str) -> None:
+        self.files = _barrier_files(config)
+        self.role = role    # 'alone', 'heavy' or 'light'
+        self._held: list = []
+
+    def __enter__(self) -> '_Barrier':
+        if self.files is None:
+            return self
+        import fcntl
+        gate, run, light = (open(path, 'a') for path in self.files)  # noqa: SIM115
+        if self.role == 'alone':
+            fcntl.flock(gate, fcntl.LOCK_EX)
+            fcntl.flock(run, fcntl.LOCK_EX)
+            self._held = [gate, run]
+            light.close()
+        elif self.role == 'heavy':
+            fcntl.flock(gate, fcntl.LOCK_SH)
+            fcntl.flock(run, fcntl.LOCK_SH)
+            gate.close()  # through the gate: the next run alone may close it behind
+            self._held = [run]
+            light.close()
+        else:
+            try:
+                fcntl.flock(gate, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:   # a run alone: one light test at a time beside it
+                fcntl.flock(light, fcntl.LOCK_EX)
+                self._held = [light]
+            else:
+                light.close()
+            gate.close()
+            run.close()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for lock in reversed(self._held):
+            lock.close()  # closing the last descriptor releases the flock
+        self._held = []
+
+
+@pytest.fixture(scope='module')
+def alone(request: pytest.FixtureRequest) -> Callable[[], _Barrier]:
+    """Give a context manager inside which no e2e or chain test of another worker runs.
+
+    For runs held to real-time tolerances (the golden jobs); a no-op in a serial run.
+    """
+    return lambda: _Barrier(request.config, 'alone')
 
 
 # -- not importing what -m would deselect -----------------------------------------------
@@ -294,17 +394,20 @@ class RosInUnitTierError(RuntimeError):
     """A test of the unit tier initialised rclpy or started a workspace executable."""
 
 
-@pytest.hookimpl(wrapper=True)
+@pytest.hookimpl(wrapper=True, tryfirst=True)
 def pytest_runtest_protocol(item: pytest.Item, nextitem):
-    # A unit-tier test runs with ROS refused, so that the tier's promise ("no ROS") holds
-    # on every run, not only where the classification guessed right.
-    if getattr(item, 'rov_tier', None) != 'unit':
+    # Outermost (tryfirst), so that a wait at the barrier does not count in the timeout.
+    tier = getattr(item, 'rov_tier', None)
+    role = None if tier is None or ALONE_FIXTURE in item.fixturenames else \
+        'light' if tier in LIGHT_TIERS else 'heavy'
+    with contextlib.ExitStack() as stack:
+        if role is not None:
+            stack.enter_context(_Barrier(item.config, role))
+        # A unit-tier test runs with ROS refused, so that the tier's promise ("no ROS")
+        # holds on every run, not only where the classification guessed right.
+        if tier == 'unit':
+            stack.callback(_refuse_ros())
         return (yield)
-    undo = _refuse_ros()
-    try:
-        return (yield)
-    finally:
-        undo()
 
 
 def _refuse_ros() -> Callable[[], None]:

@@ -104,3 +104,78 @@ def test_every_whole_chain_test_runs_in_the_chain_group(request):
     for item in request.session.items:
         if getattr(item, 'rov_tier', None) == 'chain':
             assert conftest.serial_group(item.nodeid) == 'chain', item.nodeid
+
+
+ALONE = '''
+import json
+import time
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture(scope='module')
+def runs(alone):
+    with alone():
+        start = time.time()
+        time.sleep(2.0)
+        end = time.time()
+    out = Path(__file__).parent / 'seen'
+    out.mkdir(exist_ok=True)
+    (out / 'alone.json').write_text(json.dumps([start, end]))
+
+
+def test_reads_the_runs(runs):
+    pass
+'''
+
+TIMED = '''
+import json
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.{tier}
+
+
+@pytest.mark.parametrize('n', range({count}))
+def test_timed(n):
+    start = time.time()
+    time.sleep({seconds})
+    out = Path(__file__).parent / 'seen'
+    out.mkdir(exist_ok=True)
+    (out / f'{{Path(__file__).stem}}_{{n}}.json').write_text(json.dumps(
+        [start, time.time(), os.environ.get('PYTEST_XDIST_WORKER')]))
+'''
+
+
+def test_a_run_alone_has_no_heavy_test_and_one_light_worker_beside_it(tmp_path):
+    # The golden jobs' barrier (root conftest.py, `alone`): while the run goes on, an e2e
+    # test on another worker waits, and of the light tests one runs at a time.
+    shutil.copy(REPO / 'conftest.py', tmp_path / 'conftest.py')
+    (tmp_path / 'pytest.ini').write_text(
+        (REPO / 'pytest.ini').read_text().replace('testpaths = test src', 'testpaths = .'))
+    (tmp_path / 'test_alone.py').write_text(ALONE)
+    (tmp_path / 'test_heavy.py').write_text(TIMED.format(tier='e2e', count=6, seconds=0.3))
+    for name in ('one', 'two'):
+        (tmp_path / f'test_light_{name}.py').write_text(
+            TIMED.format(tier='unit', count=12, seconds=0.2))
+    done = run_pytest(tmp_path, '-q', workers='3')
+    assert done.returncode == 0, done.stdout + done.stderr
+    records = {p.stem: json.loads(p.read_text()) for p in (tmp_path / 'seen').glob('*.json')}
+    start, end = records.pop('alone')
+    assert len(records) == 30, sorted(records)
+
+    def during(record) -> bool:
+        return record[0] < end and record[1] > start
+    heavy = [r for name, r in records.items() if name.startswith('test_heavy')]
+    assert not any(during(r) for r in heavy), (start, end, heavy)
+    # Light tests that started beside the run: one after another, never two at once.
+    # (Those already through the barrier when the run began go on: their bodies may start
+    # a few ms after it, so the first 0.1 s is not judged.)
+    light = sorted(r for name, r in records.items()
+                   if name.startswith('test_light') and start + 0.1 <= r[0] < end)
+    assert light, (start, end, records)
+    assert all(a[1] <= b[0] + 0.01 for a, b in zip(light, light[1:])), (start, end, light)

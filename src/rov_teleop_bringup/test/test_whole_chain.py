@@ -62,8 +62,11 @@ class MainJob:
             out.parent / f'{out.name}.stderr'
         env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
         with open(self.stdout_path, 'w') as so, open(self.stderr_path, 'w') as se:
+            # Its own session (autogroup), as ./run.sh from a terminal would be: not one
+            # CPU share with the test workers beside it.
             self.proc = subprocess.Popen([DEMO, *args, '--out', str(out)], stdout=so,
-                                         stderr=se, stdin=subprocess.DEVNULL, env=env)
+                                         stderr=se, stdin=subprocess.DEVNULL, env=env,
+                                         start_new_session=True)
 
     @property
     def stdout(self) -> str:
@@ -135,13 +138,19 @@ def probe_graph(domain: int, settle: float = 2.0, timeout: float = 20.0) -> dict
 
 
 @pytest.fixture(scope='module')
-def two_main_jobs(tmp_path_factory):
+def two_main_jobs(tmp_path_factory, alone):
     """Start two main jobs at once on one host, and look into each one's graph.
 
     One runs every node in its own process, the other all composed in one process. Each
     must be a graph of its own; the tests that only read their results share these runs.
+    In a parallel run no other process-starting test runs beside them (the root
+    conftest's `alone`): they are compared with the golden at 250 ms.
     """
-    base = tmp_path_factory.mktemp('two_main_jobs')
+    with alone():
+        return run_two_main_jobs(tmp_path_factory.mktemp('two_main_jobs'))
+
+
+def run_two_main_jobs(base: Path) -> tuple[dict, dict, dict]:
     jobs = {'separate': MainJob(base / 'separate', '--session', str(SESSION)),
             'composed': MainJob(base / 'composed', '--composed', '--session', str(SESSION))}
     probes = {}
