@@ -143,22 +143,24 @@ def tier_of(item: pytest.Item) -> str:
 # The whole suite spreads over WORKERS processes, a test file at a time (`--dist loadfile`,
 # so a module-scoped fixture is set up once). What must not run beside its own kind is one
 # unit of work, its files one after another on one worker: the whole-chain runs (each
-# takes most of a core for a minute or more; two golden jobs beside a third run fail on
-# timing), and the tether's delivery and timing checks through the relay. The chain unit
-# starts first, with the golden jobs, which run alone (see `alone` below); the light files,
-# the tether unit and the rest follow (_schedule_rank). (xdist's own `loadgroup` cannot be
-# used: it renames
-# node ids, which pytest 9 no longer allows.) test_parallel.py checks that every
-# whole-chain test is in SERIAL_GROUPS['chain'].
+# takes most of a core for a minute or more) and the tether's delivery and timing checks
+# through the relay. The chain runs are the critical path (about 7 min one after another),
+# so they are two units, 'chain' (the golden jobs, then test_whole_chain's other runs) and
+# 'chain_b', which start at once: at most two chain runs at a time, and none beside the
+# golden jobs, which run alone (`alone` below; chain_b's first test waits for them). The
+# light files, the tether unit and the rest follow (_schedule_rank). (xdist's own
+# `loadgroup` cannot be used: it renames node ids, which pytest 9 no longer allows.)
+# test_parallel.py checks that every whole-chain test is in one of CHAIN_GROUPS.
 WORKERS = 3
 UNIT_WORKERS = 2
 # The whole suite in parallel unless ROV_TEST_PARALLEL says otherwise (README, "Tests").
-PARALLEL_DEFAULT = '0'
+PARALLEL_DEFAULT = '1'
+CHAIN_GROUPS = ('chain', 'chain_b')
 SERIAL_GROUPS = {
-    'chain': ('src/rov_teleop_bringup/test/test_whole_chain.py',
-              'src/rov_teleop_bringup/test/test_inputs.py',
-              'src/rov_teleop_bringup/test/test_console_chain.py',
-              'src/rov_teleop_bringup/test/test_tether_main_job.py'),
+    'chain': ('src/rov_teleop_bringup/test/test_whole_chain.py',),
+    'chain_b': ('src/rov_teleop_bringup/test/test_inputs.py',
+                'src/rov_teleop_bringup/test/test_console_chain.py',
+                'src/rov_teleop_bringup/test/test_tether_main_job.py'),
     'tether': ('src/rov_tether/test/',),
 }
 
@@ -239,8 +241,8 @@ def _schedule_rank(items: list[pytest.Item]) -> Callable[[pytest.Item], tuple[in
 
     def rank(item: pytest.Item) -> tuple[int, int]:
         group = serial_group(item.nodeid)
-        if group == 'chain':
-            return 0, 0 if ALONE_FIXTURE in item.fixturenames else 1
+        if group in CHAIN_GROUPS:
+            return 0, 0 if ALONE_FIXTURE in item.fixturenames else 1 + (group != 'chain')
         if group is not None:
             return 2, 0
         return (1 if light[item.nodeid.split('::', 1)[0]] else 3), 0

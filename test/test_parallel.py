@@ -103,7 +103,7 @@ def test_every_whole_chain_test_runs_in_the_chain_group(request):
     conftest = request.config.pluginmanager.get_plugin(str(REPO / 'conftest.py'))
     for item in request.session.items:
         if getattr(item, 'rov_tier', None) == 'chain':
-            assert conftest.serial_group(item.nodeid) == 'chain', item.nodeid
+            assert conftest.serial_group(item.nodeid) in conftest.CHAIN_GROUPS, item.nodeid
 
 
 ALONE = '''
