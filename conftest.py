@@ -153,8 +153,9 @@ def tier_of(item: pytest.Item) -> str:
 # test_parallel.py checks that every whole-chain test is in one of CHAIN_GROUPS.
 WORKERS = 3
 UNIT_WORKERS = 2
-# The whole suite in parallel unless ROV_TEST_PARALLEL says otherwise (README, "Tests").
-PARALLEL_DEFAULT = '1'
+# The whole suite runs in one process unless ROV_TEST_PARALLEL=1 (README, "Tests"): the
+# parallel run is not the default until it meets issue 9's 8 min (docs/benchmarks.md).
+PARALLEL_DEFAULT = '0'
 CHAIN_GROUPS = ('chain', 'chain_b')
 SERIAL_GROUPS = {
     'chain': ('src/rov_teleop_bringup/test/test_whole_chain.py',),
@@ -262,30 +263,41 @@ def _schedule_rank(items: list[pytest.Item]) -> Callable[[pytest.Item], tuple[in
 # worker at a time: a light test that finds the gate closed takes the light slot first.
 ALONE_FIXTURE = 'alone'
 LIGHT_TIERS = ('unit', 'node')
+# How long a heavy test waits for the run alone to be done, at most (s): a worker lost
+# before its end must not hold the others for ever.
+ALONE_WAIT_LIMIT = 600.0
 
 
-def _barrier_files(config: pytest.Config) -> tuple[Path, Path] | None:
-    """Return the gate and run lock files of this parallel run, or None (not parallel)."""
+def _barrier_files(config: pytest.Config) -> tuple[Path, ...] | None:
+    """Return the barrier's files of this parallel run (locks, done mark), or None."""
     if not hasattr(config, 'workerinput'):
         return None
     # Every worker's basetemp is <the run's basetemp>/popen-gwN: the parent is the run's.
     base = config._tmp_path_factory.getbasetemp().parent
-    return base / 'alone.gate', base / 'alone.run', base / 'alone.light'
+    return tuple(base / f'alone.{name}' for name in ('gate', 'run', 'light', 'done'))
 
 
 class _Barrier:
     """Hold the barrier's locks (fcntl.flock) for a run alone, a heavy or a light test."""
 
-    def __init__(self, config: pytest.Config, role: str) -> None:
+    def __init__(self, config: pytest.Config, role: str, after_alone: bool = False) -> None:
         self.files = _barrier_files(config)
         self.role = role    # 'alone', 'heavy' or 'light'
+        # A heavy test of a run that has a run alone waits until it is done: started at
+        # once on another worker, it would pass the gate before the run alone closes it,
+        # and the run alone would then wait for it (a minute for a chain run).
+        self.after_alone = after_alone
         self._held: list = []
 
     def __enter__(self) -> '_Barrier':
         if self.files is None:
             return self
         import fcntl
-        gate, run, light = (open(path, 'a') for path in self.files)  # noqa: SIM115
+        if self.role == 'heavy' and self.after_alone:
+            deadline = time.monotonic() + ALONE_WAIT_LIMIT
+            while not self.files[3].exists() and time.monotonic() < deadline:
+                time.sleep(0.5)
+        gate, run, light = (open(path, 'a') for path in self.files[:3])  # noqa: SIM115
         if self.role == 'alone':
             fcntl.flock(gate, fcntl.LOCK_EX)
             fcntl.flock(run, fcntl.LOCK_EX)
@@ -310,6 +322,8 @@ class _Barrier:
         return self
 
     def __exit__(self, *exc) -> None:
+        if self.files is not None and self.role == 'alone':
+            self.files[3].touch()
         for lock in reversed(self._held):
             lock.close()  # closing the last descriptor releases the flock
         self._held = []
@@ -404,12 +418,21 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem):
         'light' if tier in LIGHT_TIERS else 'heavy'
     with contextlib.ExitStack() as stack:
         if role is not None:
-            stack.enter_context(_Barrier(item.config, role))
+            stack.enter_context(_Barrier(item.config, role, _has_alone(item.session)))
         # A unit-tier test runs with ROS refused, so that the tier's promise ("no ROS")
         # holds on every run, not only where the classification guessed right.
         if tier == 'unit':
             stack.callback(_refuse_ros())
         return (yield)
+
+
+def _has_alone(session: pytest.Session) -> bool:
+    """Tell whether a test this session runs needs the run alone (ALONE_FIXTURE)."""
+    found = getattr(session, 'rov_has_alone', None)
+    if found is None:
+        found = any(ALONE_FIXTURE in item.fixturenames for item in session.items)
+        session.rov_has_alone = found
+    return found
 
 
 def _refuse_ros() -> Callable[[], None]:

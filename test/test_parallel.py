@@ -171,7 +171,9 @@ def test_a_run_alone_has_no_heavy_test_and_one_light_worker_beside_it(tmp_path):
     def during(record) -> bool:
         return record[0] < end and record[1] > start
     heavy = [r for name, r in records.items() if name.startswith('test_heavy')]
+    # Not beside the run, and not before it either: they wait until it is done.
     assert not any(during(r) for r in heavy), (start, end, heavy)
+    assert all(r[0] >= end for r in heavy), (start, end, heavy)
     # Light tests that started beside the run: one after another, never two at once.
     # (Those already through the barrier when the run began go on: their bodies may start
     # a few ms after it, so the first 0.1 s is not judged.)
