@@ -179,8 +179,8 @@ def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
     """Give `-n auto` (./test.sh) its workers: WORKERS for the whole suite, else fewer.
 
     The unit tier alone (`-m unit` over the test paths) gets UNIT_WORKERS: it is ROS-free
-    and half its time is a few heavy files (the solver, the labelled video), so two
-    workers bring it from 31-33 s to about 22 s (docs/benchmarks.md). Any other run
+    and parallelises: two workers bring it from 31-33 s to about 26 s where the machine
+    has a core free (no gain where it has none: docs/benchmarks.md). Any other run
     narrowed by -m, -k or paths stays in one process: a few selected tests gain nothing
     from the workers' start-up. The whole suite runs on WORKERS where ROV_TEST_PARALLEL
     is 1 (PARALLEL_DEFAULT when unset), else serially. ROV_TEST_WORKERS overrides.
