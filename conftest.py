@@ -8,6 +8,7 @@ mark wins; otherwise pytest_collection_modifyitems below reads what the test use
 """
 import ast
 from collections.abc import Callable, Iterator
+import contextlib
 import inspect
 import itertools
 import os
@@ -142,17 +143,25 @@ def tier_of(item: pytest.Item) -> str:
 # The whole suite spreads over WORKERS processes, a test file at a time (`--dist loadfile`,
 # so a module-scoped fixture is set up once). What must not run beside its own kind is one
 # unit of work, its files one after another on one worker: the whole-chain runs (each
-# takes most of a core for a minute or more; two golden jobs beside a third run fail on
-# timing), and the tether's delivery and timing checks through the relay. These units
-# start first: they are the longest. (xdist's own `loadgroup` cannot be used: it renames
-# node ids, which pytest 9 no longer allows.) test_parallel.py checks that every
-# whole-chain test is in SERIAL_GROUPS['chain'].
+# takes most of a core for a minute or more) and the tether's delivery and timing checks
+# through the relay. The chain runs are the critical path (about 7 min one after another),
+# so they are two units, 'chain' (the golden jobs, then test_whole_chain's other runs) and
+# 'chain_b', which start at once: at most two chain runs at a time, and none beside the
+# golden jobs, which run alone (`alone` below; chain_b's first test waits for them). The
+# light files, the tether unit and the rest follow (_schedule_rank). (xdist's own
+# `loadgroup` cannot be used: it renames node ids, which pytest 9 no longer allows.)
+# test_parallel.py checks that every whole-chain test is in one of CHAIN_GROUPS.
 WORKERS = 3
+UNIT_WORKERS = 2
+# The whole suite runs in one process unless ROV_TEST_PARALLEL=1 (README, "Tests"): the
+# parallel run is not the default until it meets issue 9's 8 min (docs/benchmarks.md).
+PARALLEL_DEFAULT = '0'
+CHAIN_GROUPS = ('chain', 'chain_b')
 SERIAL_GROUPS = {
-    'chain': ('src/rov_teleop_bringup/test/test_whole_chain.py',
-              'src/rov_teleop_bringup/test/test_inputs.py',
-              'src/rov_teleop_bringup/test/test_console_chain.py',
-              'src/rov_teleop_bringup/test/test_tether_main_job.py'),
+    'chain': ('src/rov_teleop_bringup/test/test_whole_chain.py',),
+    'chain_b': ('src/rov_teleop_bringup/test/test_inputs.py',
+                'src/rov_teleop_bringup/test/test_console_chain.py',
+                'src/rov_teleop_bringup/test/test_tether_main_job.py'),
     'tether': ('src/rov_tether/test/',),
 }
 
@@ -167,18 +176,25 @@ def serial_group(nodeid: str) -> str | None:
 
 
 def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
-    """Give `-n auto` (./test.sh) its workers: WORKERS for the whole suite, else none.
+    """Give `-n auto` (./test.sh) its workers: WORKERS for the whole suite, else fewer.
 
-    A run narrowed by -m, -k or paths stays in one process: the unit tier's half minute
-    would grow by the workers' start-up, and a few selected tests gain nothing.
-    ROV_TEST_WORKERS overrides.
+    The unit tier alone (`-m unit` over the test paths) gets UNIT_WORKERS: it is ROS-free
+    and parallelises: two workers bring it from 31-33 s to about 26 s where the machine
+    has a core free (no gain where it has none: docs/benchmarks.md). Any other run
+    narrowed by -m, -k or paths stays in one process: a few selected tests gain nothing
+    from the workers' start-up. The whole suite runs on WORKERS where ROV_TEST_PARALLEL
+    is 1 (PARALLEL_DEFAULT when unset), else serially. ROV_TEST_WORKERS overrides.
     """
     given = os.environ.get('ROV_TEST_WORKERS', '').strip()
     if given:
         return int(given)
-    narrowed = config.option.markexpr or config.option.keyword or \
-        config.args_source != pytest.Config.ArgsSource.TESTPATHS
-    return 0 if narrowed else WORKERS
+    whole = config.args_source == pytest.Config.ArgsSource.TESTPATHS and \
+        not config.option.keyword
+    markexpr = (config.option.markexpr or '').strip()
+    if whole and markexpr == 'unit':
+        return UNIT_WORKERS
+    parallel = os.environ.get('ROV_TEST_PARALLEL', PARALLEL_DEFAULT).strip() == '1'
+    return WORKERS if whole and not markexpr and parallel else 0
 
 
 def pytest_xdist_make_scheduler(config: pytest.Config, log):
@@ -207,9 +223,119 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         item.rov_tier = tier
         if tier not in {m.name for m in item.iter_markers()}:
             item.add_marker(getattr(pytest.mark, tier))
-    if hasattr(config, 'workerinput'):  # an xdist worker: the serial groups first
-        rank = {name: i for i, name in enumerate(SERIAL_GROUPS)}
-        items.sort(key=lambda item: rank.get(serial_group(item.nodeid), len(rank)))
+    if hasattr(config, 'workerinput'):  # an xdist worker: the order of the work units
+        items.sort(key=_schedule_rank(items))
+
+
+def _schedule_rank(items: list[pytest.Item]) -> Callable[[pytest.Item], tuple[int, int]]:
+    """Order the tests for the workers, who take units of work in this order.
+
+    The chain unit first, and in it the runs that must run alone (ALONE_FIXTURE, the
+    golden jobs): they start at once, while the other workers take the light files (unit
+    and node tiers only: in-process, no process of their own) and then the tether unit
+    and the rest, whose tests wait anyway while those runs go on (pytest_runtest_protocol).
+    """
+    light: dict[str, bool] = {}
+    for item in items:
+        path = item.nodeid.split('::', 1)[0]
+        light[path] = light.get(path, True) and getattr(item, 'rov_tier', '') in LIGHT_TIERS
+
+    def rank(item: pytest.Item) -> tuple[int, int]:
+        group = serial_group(item.nodeid)
+        if group in CHAIN_GROUPS:
+            return 0, 0 if ALONE_FIXTURE in item.fixturenames else 1 + (group != 'chain')
+        if group is not None:
+            return 2, 0
+        return (1 if light[item.nodeid.split('::', 1)[0]] else 3), 0
+    return rank
+
+
+# -- runs that must run alone (the golden jobs) ------------------------------------------
+# The golden comparison holds the chain to 250 ms, and one input later than the mapping
+# node's joy_timeout (0.5 s) disengages it, which shifts the whole rest of the run. In a
+# parallel run the tests that need ALONE_FIXTURE (two_main_jobs) therefore run with no
+# process-starting test beside them: while the fixture's runs go on, a test of the e2e or
+# chain tier on another worker waits before it starts (outside its timeout), and the
+# fixture waits for those already running to end. Two locks make this a barrier no stream
+# of tests can starve: the gate (held exclusively by the alone run, shared for a moment by
+# each heavy test on its way in) and the run lock (shared by heavy tests while they run).
+# Light tests (in-process, in the test session's one CPU share) go on beside it, on one
+# worker at a time: a light test that finds the gate closed takes the light slot first.
+ALONE_FIXTURE = 'alone'
+LIGHT_TIERS = ('unit', 'node')
+# How long a heavy test waits for the run alone to be done, at most (s): a worker lost
+# before its end must not hold the others for ever.
+ALONE_WAIT_LIMIT = 600.0
+
+
+def _barrier_files(config: pytest.Config) -> tuple[Path, ...] | None:
+    """Return the barrier's files of this parallel run (locks, done mark), or None."""
+    if not hasattr(config, 'workerinput'):
+        return None
+    # Every worker's basetemp is <the run's basetemp>/popen-gwN: the parent is the run's.
+    base = config._tmp_path_factory.getbasetemp().parent
+    return tuple(base / f'alone.{name}' for name in ('gate', 'run', 'light', 'done'))
+
+
+class _Barrier:
+    """Hold the barrier's locks (fcntl.flock) for a run alone, a heavy or a light test."""
+
+    def __init__(self, config: pytest.Config, role: str, after_alone: bool = False) -> None:
+        self.files = _barrier_files(config)
+        self.role = role    # 'alone', 'heavy' or 'light'
+        # A heavy test of a run that has a run alone waits until it is done: started at
+        # once on another worker, it would pass the gate before the run alone closes it,
+        # and the run alone would then wait for it (a minute for a chain run).
+        self.after_alone = after_alone
+        self._held: list = []
+
+    def __enter__(self) -> '_Barrier':
+        if self.files is None:
+            return self
+        import fcntl
+        if self.role == 'heavy' and self.after_alone:
+            deadline = time.monotonic() + ALONE_WAIT_LIMIT
+            while not self.files[3].exists() and time.monotonic() < deadline:
+                time.sleep(0.5)
+        gate, run, light = (open(path, 'a') for path in self.files[:3])  # noqa: SIM115
+        if self.role == 'alone':
+            fcntl.flock(gate, fcntl.LOCK_EX)
+            fcntl.flock(run, fcntl.LOCK_EX)
+            self._held = [gate, run]
+            light.close()
+        elif self.role == 'heavy':
+            fcntl.flock(gate, fcntl.LOCK_SH)
+            fcntl.flock(run, fcntl.LOCK_SH)
+            gate.close()  # through the gate: the next run alone may close it behind
+            self._held = [run]
+            light.close()
+        else:
+            try:
+                fcntl.flock(gate, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:   # a run alone: one light test at a time beside it
+                fcntl.flock(light, fcntl.LOCK_EX)
+                self._held = [light]
+            else:
+                light.close()
+            gate.close()
+            run.close()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.files is not None and self.role == 'alone':
+            self.files[3].touch()
+        for lock in reversed(self._held):
+            lock.close()  # closing the last descriptor releases the flock
+        self._held = []
+
+
+@pytest.fixture(scope='module')
+def alone(request: pytest.FixtureRequest) -> Callable[[], _Barrier]:
+    """Give a context manager inside which no e2e or chain test of another worker runs.
+
+    For runs held to real-time tolerances (the golden jobs); a no-op in a serial run.
+    """
+    return lambda: _Barrier(request.config, 'alone')
 
 
 # -- not importing what -m would deselect -----------------------------------------------
@@ -284,17 +410,29 @@ class RosInUnitTierError(RuntimeError):
     """A test of the unit tier initialised rclpy or started a workspace executable."""
 
 
-@pytest.hookimpl(wrapper=True)
+@pytest.hookimpl(wrapper=True, tryfirst=True)
 def pytest_runtest_protocol(item: pytest.Item, nextitem):
-    # A unit-tier test runs with ROS refused, so that the tier's promise ("no ROS") holds
-    # on every run, not only where the classification guessed right.
-    if getattr(item, 'rov_tier', None) != 'unit':
+    # Outermost (tryfirst), so that a wait at the barrier does not count in the timeout.
+    tier = getattr(item, 'rov_tier', None)
+    role = None if tier is None or ALONE_FIXTURE in item.fixturenames else \
+        'light' if tier in LIGHT_TIERS else 'heavy'
+    with contextlib.ExitStack() as stack:
+        if role is not None:
+            stack.enter_context(_Barrier(item.config, role, _has_alone(item.session)))
+        # A unit-tier test runs with ROS refused, so that the tier's promise ("no ROS")
+        # holds on every run, not only where the classification guessed right.
+        if tier == 'unit':
+            stack.callback(_refuse_ros())
         return (yield)
-    undo = _refuse_ros()
-    try:
-        return (yield)
-    finally:
-        undo()
+
+
+def _has_alone(session: pytest.Session) -> bool:
+    """Tell whether a test this session runs needs the run alone (ALONE_FIXTURE)."""
+    found = getattr(session, 'rov_has_alone', None)
+    if found is None:
+        found = any(ALONE_FIXTURE in item.fixturenames for item in session.items)
+        session.rov_has_alone = found
+    return found
 
 
 def _refuse_ros() -> Callable[[], None]:
