@@ -258,7 +258,15 @@ def test_bad_input_is_ignored_and_never_crashes(sim, gcs):
     intruder = Gcs(f'tcp:127.0.0.1:{port}', speed=SPEED, source_system=42)
     try:
         intruder.sticks = (1000, 0, 500, 0)
-        assert gcs.arm().result == M.MAV_RESULT_ACCEPTED
+        # The last of the 0xFE bytes claims a 254-byte frame: the parser waits for that
+        # many bytes before it can throw the false start away, as a firmware parser does,
+        # so the arm command sent next is only read once enough bytes followed it (one
+        # heartbeat a second: about 10 s). A GCS resends an unanswered command; so here.
+        ack = None
+        deadline = time.monotonic() + 40
+        while ack is None and time.monotonic() < deadline:
+            ack = gcs.arm(timeout=2)
+        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
         time.sleep(1.5)
         assert math.hypot(*local(gcs)[:2]) < 0.01
         # Out of range and non-finite fields: clamped or refused, nothing breaks.

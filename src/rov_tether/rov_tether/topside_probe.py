@@ -29,7 +29,7 @@ import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 from std_srvs.srv import SetBool, Trigger
 
@@ -49,7 +49,11 @@ class TopsideProbe(Node):
         bridge = plan.get('bridge', 'mavlink_bridge')
         group = ReentrantCallbackGroup()
         self.pub = self.create_publisher(TwistStamped, 'cmd_vel', qos.COMMANDS)
-        state_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        # vehicle/state is latched and published on change only: a volatile subscription
+        # that discovers the bridge after the connect never hears it, and the plan's
+        # clock (t0) would never start.
+        state_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(DiagnosticStatus, 'vehicle/state', self._on_state, state_qos)
         self.create_subscription(Imu, 'imu/data', self._on_imu, qos.SENSOR)
         self.arm = self.create_client(SetBool, f'/{bridge}/arm', callback_group=group)
