@@ -154,8 +154,8 @@ def tier_of(item: pytest.Item) -> str:
 WORKERS = 3
 UNIT_WORKERS = 2
 # The whole suite runs on WORKERS unless ROV_TEST_PARALLEL=0 (README, "Tests"): in
-# parallel it takes 9 min from a fresh clone instead of 21, and it has been green in every
-# fresh-clone run since the golden jobs run alone (docs/benchmarks.md, "In parallel").
+# parallel it takes 9-10 min from a fresh clone instead of 21; the golden jobs run alone
+# (docs/benchmarks.md, "After the merge: parallel by default").
 PARALLEL_DEFAULT = '1'
 CHAIN_GROUPS = ('chain', 'chain_b')
 SERIAL_GROUPS = {

@@ -261,7 +261,8 @@ def test_bad_input_is_ignored_and_never_crashes(sim, gcs):
         # The last of the 0xFE bytes claims a 254-byte frame: the parser waits for that
         # many bytes before it can throw the false start away, as a firmware parser does,
         # so the arm command sent next is only read once enough bytes followed it (one
-        # heartbeat a second: about 10 s). A GCS resends an unanswered command; so here.
+        # heartbeat a second: seconds; once, under load, more than the 10 s it waited).
+        # A GCS resends an unanswered command; so here.
         ack = None
         deadline = time.monotonic() + 40
         while ack is None and time.monotonic() < deadline:
