@@ -35,7 +35,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_perception import composite_frames, load, Samples  # noqa: E402
+from bench_perception import composite_frames, cpu_seconds, load, Samples  # noqa: E402
 
 XML = REPO / 'src' / 'rov_teleop_perception' / 'config' / 'fastdds_large_images.xml'
 STAGE_ROWS = (('capture', 'camera stamp -> landmark_node callback'),
@@ -233,15 +233,6 @@ def counter_delta(diags: list[dict[str, str]], key: str) -> int:
         return -1
     base = int(diags[first - 1][key]) if first > 0 else 0
     return int(diags[last][key]) - base
-
-
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process and its threads so far (s)."""
-    try:
-        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    except OSError:
-        return float('nan')
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def run_queue_wait(pid: int) -> dict[str, float]:

@@ -21,7 +21,7 @@ import threading
 import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_perception import load, Samples  # noqa: E402
+from bench_perception import cpu_seconds, load, Samples  # noqa: E402
 
 
 def relay(kind: str) -> None:
@@ -52,11 +52,6 @@ def relay(kind: str) -> None:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def measure(node, executor_kind: str, seconds: float, rate: float) -> dict:

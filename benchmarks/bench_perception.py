@@ -53,6 +53,15 @@ def load() -> str:
     return f'load average {one:.2f} (5 min {five:.2f})'
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process and its threads so far (s)."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except OSError:
+        return float('nan')
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 class Samples:
     """Latency samples in ms, with numpy percentiles."""
 
