@@ -3,6 +3,7 @@ from collections.abc import Callable
 import hashlib
 import math
 import socket
+import threading
 import time
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -341,9 +342,15 @@ def test_thin_profile_sends_fewer_bytes(fake_vehicle, bridge, wait):
             core.set_velocity(0.3, 0, 0, 0, 0)
             time.sleep(0.05)
         return core.link.tx_rate.rate(time.monotonic())
-    default = measure(CoreConfig())
-    thin = measure(CoreConfig(control_rate=5.0, send_immediately=False,
-                              suppress_unchanged=True, keepalive_period=2.0))
+    # Two links side by side: each rate is its own link's, and both only wait.
+    rates = side_by_side({
+        'default': lambda: measure(CoreConfig()),
+        'thin': lambda: measure(CoreConfig(control_rate=5.0, send_immediately=False,
+                                           suppress_unchanged=True, keepalive_period=2.0))})
+    default, thin = rates['default'], rates['thin']
+    for rate in rates.values():
+        if isinstance(rate, BaseException):
+            raise rate
     assert thin < default / 4
 
 
@@ -646,19 +653,15 @@ def _every_tick(seconds: float, tick: Callable[[int, int], None]) -> tuple[float
     return t0, time.monotonic() - t0
 
 
-def test_command_budget_sticks_at_5_hz_under_125_bytes_per_second(fake_vehicle, bridge, wait):
-    # Thin link: 5 Hz MANUAL_CONTROL (23 B) and a 0.25 Hz GCS heartbeat fit in 125 B/s.
+def _thin_sticks(fake_vehicle, bridge, wait) -> dict:
     vehicle, core = _thin_core(fake_vehicle, bridge, wait)
     t0, seconds = _every_tick(8.0, lambda i, now: core.set_velocity(
         0.01 * (i % 40), 0.0, 0.0, 0.1, now))
-    rate = len(vehicle.messages('MANUAL_CONTROL', t0)) / seconds
-    per_s = _bytes_from_bridge(vehicle, t0) / seconds
-    assert rate >= 4.5 and per_s <= 125.0, (rate, per_s)
+    return {'rate': len(vehicle.messages('MANUAL_CONTROL', t0)) / seconds,
+            'per_s': _bytes_from_bridge(vehicle, t0) / seconds}
 
 
-def test_command_budget_folds_tilt_gripper_and_depth_into_it(fake_vehicle, bridge, wait):
-    # The whole chain's commands (sticks changing all the time, head-tracked tilt, the
-    # gripper, a depth target): all get through, and the bytes stay within the budget.
+def _thin_everything(fake_vehicle, bridge, wait) -> dict:
     vehicle, core = _thin_core(fake_vehicle, bridge, wait)
 
     def tick(i: int, now: int) -> None:
@@ -668,21 +671,15 @@ def test_command_budget_folds_tilt_gripper_and_depth_into_it(fake_vehicle, bridg
         if i % 25 == 0:
             core.set_depth(-1.5, now)
     t0, seconds = _every_tick(10.0, tick)
-    per_s = _bytes_from_bridge(vehicle, t0) / seconds
     longs = vehicle.messages('COMMAND_LONG', t0)
-    tilts = [m for m in longs if m.command == mavlink.MAV_CMD_DO_MOUNT_CONTROL]
-    servos = [m for m in longs if m.command == mavlink.MAV_CMD_DO_SET_SERVO]
-    manual = len(vehicle.messages('MANUAL_CONTROL', t0)) / seconds
-    assert per_s <= 125.0, per_s
-    assert len(tilts) >= 2, len(tilts)  # about one aux turn a second, shared by three kinds
-    assert len({round(m.param2) for m in servos}) >= 2, [m.param2 for m in servos]  # both ways
-    assert vehicle.messages('SET_POSITION_TARGET_GLOBAL_INT', t0)
-    assert manual >= 2.5, manual  # the sticks still go at least every other tick
+    return {'per_s': _bytes_from_bridge(vehicle, t0) / seconds,
+            'tilts': [m for m in longs if m.command == mavlink.MAV_CMD_DO_MOUNT_CONTROL],
+            'servos': [m for m in longs if m.command == mavlink.MAV_CMD_DO_SET_SERVO],
+            'depths': vehicle.messages('SET_POSITION_TARGET_GLOBAL_INT', t0),
+            'manual': len(vehicle.messages('MANUAL_CONTROL', t0)) / seconds}
 
 
-def test_command_budget_keepalive_wins_over_a_busy_tilt(fake_vehicle, bridge, wait):
-    # Sticks held still while the head-tracked tilt changes every tick: the MANUAL_CONTROL
-    # keepalive still goes at least every keepalive_period (else FS_PILOT_TIMEOUT fires).
+def _thin_busy_tilt(fake_vehicle, bridge, wait) -> dict:
     vehicle, core = _thin_core(fake_vehicle, bridge, wait)
     core.set_velocity(0.2, 0.0, 0.0, 0.0, time.time_ns())
     time.sleep(0.5)
@@ -693,7 +690,80 @@ def test_command_budget_keepalive_wins_over_a_busy_tilt(fake_vehicle, bridge, wa
     t0, _ = _every_tick(8.0, tick)
     times = [t for t, m in list(vehicle.received)
              if m.get_type() == 'MANUAL_CONTROL' and t >= t0]
-    gaps = [b - a for a, b in zip([t0] + times, times + [time.monotonic()], strict=True)]
+    return {'gaps': [b - a for a, b in zip([t0] + times, times + [time.monotonic()],
+                                           strict=True)],
+            'longs': len([m for t, m in list(vehicle.received)
+                          if m.get_type() == 'COMMAND_LONG' and t >= t0])}
+
+
+THIN_RUNS = {'sticks': _thin_sticks, 'everything': _thin_everything,
+             'busy tilt': _thin_busy_tilt}
+
+
+@pytest.fixture(scope='module')
+def thin_runs() -> dict:
+    """Hold what each thin-link run measured (or the error it raised), once per module."""
+    return {}
+
+
+def thin_run(name: str, thin_runs: dict, fake_vehicle, bridge, wait) -> dict:
+    """Return what a thin-link run measured, running all of them on first use.
+
+    The runs are 8-10 s of real time each on their own vehicle, bridge and socket, and
+    they only wait (about 0.1 s of CPU a second): side by side they take the longest
+    one's time instead of the sum.
+    """
+    if not thin_runs:
+        thin_runs.update(side_by_side({key: (lambda run=run: run(fake_vehicle, bridge, wait))
+                                       for key, run in THIN_RUNS.items()}))
+    result = thin_runs[name]
+    if isinstance(result, BaseException):
+        raise result
+    return result
+
+
+def side_by_side(runs: dict[str, Callable[[], object]]) -> dict[str, object]:
+    """Call each run on a thread of its own; return its result or the exception it raised."""
+    results: dict[str, object] = {}
+
+    def call(key: str, run: Callable[[], object]) -> None:
+        try:
+            results[key] = run()
+        except BaseException as err:  # noqa: BLE001 - handed to the test that asks for it
+            results[key] = err
+    threads = [threading.Thread(target=call, args=item, daemon=True) for item in runs.items()]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    return results
+
+
+def test_command_budget_sticks_at_5_hz_under_125_bytes_per_second(thin_runs, fake_vehicle,
+                                                                  bridge, wait):
+    # Thin link: 5 Hz MANUAL_CONTROL (23 B) and a 0.25 Hz GCS heartbeat fit in 125 B/s.
+    run = thin_run('sticks', thin_runs, fake_vehicle, bridge, wait)
+    rate, per_s = run['rate'], run['per_s']
+    assert rate >= 4.5 and per_s <= 125.0, (rate, per_s)
+
+
+def test_command_budget_folds_tilt_gripper_and_depth_into_it(thin_runs, fake_vehicle, bridge,
+                                                             wait):
+    # The whole chain's commands (sticks changing all the time, head-tracked tilt, the
+    # gripper, a depth target): all get through, and the bytes stay within the budget.
+    run = thin_run('everything', thin_runs, fake_vehicle, bridge, wait)
+    per_s, tilts, servos, manual = run['per_s'], run['tilts'], run['servos'], run['manual']
+    assert per_s <= 125.0, per_s
+    assert len(tilts) >= 2, len(tilts)  # about one aux turn a second, shared by three kinds
+    assert len({round(m.param2) for m in servos}) >= 2, [m.param2 for m in servos]  # both ways
+    assert run['depths']
+    assert manual >= 2.5, manual  # the sticks still go at least every other tick
+
+
+def test_command_budget_keepalive_wins_over_a_busy_tilt(thin_runs, fake_vehicle, bridge, wait):
+    # Sticks held still while the head-tracked tilt changes every tick: the MANUAL_CONTROL
+    # keepalive still goes at least every keepalive_period (else FS_PILOT_TIMEOUT fires).
+    run = thin_run('busy tilt', thin_runs, fake_vehicle, bridge, wait)
+    gaps = run['gaps']
     assert max(gaps) < 2.0 + 0.5, gaps  # keepalive_period plus a tick or two of budget
-    assert len([m for _, m in list(vehicle.received) if m.get_type() == 'COMMAND_LONG' and
-                _ >= t0]) >= 10  # and the tilt kept going
+    assert run['longs'] >= 10  # and the tilt kept going
