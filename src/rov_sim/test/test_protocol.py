@@ -1,4 +1,5 @@
 """sim_server as a real process, driven by pymavlink over real sockets as a GCS would."""
+from concurrent.futures import ThreadPoolExecutor
 import math
 import os
 import socket
@@ -48,12 +49,17 @@ def gcs(sim):
 
 def sim_rate(gcs, kind, wall):
     """Messages per simulated second, timed by the vehicle's own time_boot_ms."""
+    return sim_rates(gcs, [kind], wall)[kind]
+
+
+def sim_rates(gcs, kinds, wall):
+    """Messages per simulated second of each kind, all counted over one window."""
     def boot_ms():
         return gcs.get('ATTITUDE').time_boot_ms
-    c0, t0 = gcs.counts.get(kind, 0), boot_ms()
+    c0, t0 = {k: gcs.counts.get(k, 0) for k in kinds}, boot_ms()
     time.sleep(wall)
-    c1, t1 = gcs.counts.get(kind, 0), boot_ms()
-    return (c1 - c0) / ((t1 - t0) / 1000.0)
+    c1, t1 = {k: gcs.counts.get(k, 0) for k in kinds}, boot_ms()
+    return {k: (c1[k] - c0[k]) / ((t1 - t0) / 1000.0) for k in kinds}
 
 
 def test_heartbeat_is_an_ardusub_submarine_with_default_streams(gcs):
@@ -67,9 +73,11 @@ def test_heartbeat_is_an_ardusub_submarine_with_default_streams(gcs):
     assert gcs.get('SCALED_PRESSURE2').press_abs == pytest.approx(1024.0, abs=0.5)
     assert gcs.get('SYS_STATUS').voltage_battery > 13000
     assert gcs.get('NAMED_VALUE_FLOAT:CamTilt').value == pytest.approx(0.5)
-    assert sim_rate(gcs, 'ATTITUDE', 1.5) == pytest.approx(10, rel=0.25)
-    assert sim_rate(gcs, 'HEARTBEAT', 2.0) == pytest.approx(1, rel=0.5)
-    assert sim_rate(gcs, 'GLOBAL_POSITION_INT', 1.5) == pytest.approx(3, rel=0.35)
+    # One window for the three (each at least as long as it needs on its own).
+    rates = sim_rates(gcs, ['ATTITUDE', 'HEARTBEAT', 'GLOBAL_POSITION_INT'], 2.0)
+    assert rates['ATTITUDE'] == pytest.approx(10, rel=0.25)
+    assert rates['HEARTBEAT'] == pytest.approx(1, rel=0.5)
+    assert rates['GLOBAL_POSITION_INT'] == pytest.approx(3, rel=0.35)
 
 
 def test_arm_disarm_and_modes(gcs):
@@ -298,8 +306,10 @@ def test_signing_required_when_a_key_is_given(ros_process, free_port, tmp_path):
                  accept_unverified=True)
     signed = Gcs(f'tcp:127.0.0.1:{port}', speed=SPEED, signing_key=KEY)
     try:
-        assert unsigned.arm(timeout=3) is None  # ignored: no answer
-        assert forged.arm(timeout=3) is None
+        # Each waits 3 s for an answer that must not come: both wait at once.
+        with ThreadPoolExecutor(2) as pool:
+            refused = [pool.submit(client.arm, timeout=3) for client in (unsigned, forged)]
+            assert [future.result() for future in refused] == [None, None]  # ignored
         assert not signed.armed()
         ack = signed.arm()
         assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
@@ -313,19 +323,18 @@ def test_signing_required_when_a_key_is_given(ros_process, free_port, tmp_path):
 
 
 def test_message_intervals_and_data_streams(gcs):
+    # The three settings touch different messages: set all, then watch one window.
     ack = gcs.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 500_000)
     assert ack.result == M.MAV_RESULT_ACCEPTED
-    time.sleep(0.5)
-    assert sim_rate(gcs, 'ATTITUDE', 2.0) == pytest.approx(2.0, rel=0.35)
     gcs.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_VFR_HUD, -1)
-    time.sleep(0.3)
-    count = gcs.counts['VFR_HUD']
-    time.sleep(1.0)
-    assert gcs.counts['VFR_HUD'] == count
     with gcs.lock:
         gcs.conn.mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_POSITION, 10, 1)
     time.sleep(0.5)
-    assert sim_rate(gcs, 'GLOBAL_POSITION_INT', 2.0) == pytest.approx(10, rel=0.3)
+    count = gcs.counts['VFR_HUD']
+    rates = sim_rates(gcs, ['ATTITUDE', 'GLOBAL_POSITION_INT'], 2.0)
+    assert gcs.counts['VFR_HUD'] == count
+    assert rates['ATTITUDE'] == pytest.approx(2.0, rel=0.35)
+    assert rates['GLOBAL_POSITION_INT'] == pytest.approx(10, rel=0.3)
     assert gcs.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 1000).result == \
         M.MAV_RESULT_UNSUPPORTED
 
