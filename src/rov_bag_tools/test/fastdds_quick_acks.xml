@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS profile for the bag_play processes of the round-trip tests (the tests pass it
+  Fast DDS profile for the bag_play processes of the replay tests (the tests pass it
   as FASTRTPS_DEFAULT_PROFILES_FILE to those processes only).
   bag_play waits, before it exits, until its reliable subscribers acknowledged every
   sample (BagPlayer.wait_for_acks: exiting would lose what they have not). A reader
