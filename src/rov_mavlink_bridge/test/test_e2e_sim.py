@@ -177,9 +177,10 @@ def test_drive_turn_depth_tilt_grip(procs, free_port, operator):
     assert 0.5 < turned < 1.6, turned
 
     # commands stop: the bridge goes neutral within its 0.5 s timeout and the sim stops
-    op.spin_until(lambda: False, 2.5)
-    twist = op.latest['odom'].twist.twist
-    assert abs(twist.linear.x) < 0.1 and abs(twist.angular.z) < 0.1
+    def stopped() -> bool:
+        twist = op.latest['odom'].twist.twist
+        return abs(twist.linear.x) < 0.1 and abs(twist.angular.z) < 0.1
+    assert op.spin_until(stopped, 2.5), op.latest['odom'].twist.twist
 
     # depth 1.5 m in ALT_HOLD, the target published as the mapping node does
     answer = op.call(op.modes['alt_hold'], Trigger.Request())
@@ -290,12 +291,13 @@ def test_thin_profile_over_udp_with_a_mavros_url(procs, free_port, operator):
     assert answer.success, answer.message
     op.spin_until(lambda: False, 1.0)
     before_counts = dict(op.counts)
-    op.spin_until(lambda: False, 3.0)
+    before = yaw(op.latest['imu/data'].orientation)
+    # The stream rates are counted over the same 3 s as the turn: steering changes what
+    # ATTITUDE says, not how often it comes.
+    op.spin_until(lambda: False, 3.0, publish=lambda: op.drive(wz=-0.6))  # turn right
     imu_rate = (op.counts['imu/data'] - before_counts['imu/data']) / 3.0
     assert 0.5 <= imu_rate <= 2.0, imu_rate  # ATTITUDE asked for at 1 Hz (default 10)
     assert op.counts.get('odom', 0) == before_counts.get('odom', 0)  # position: stopped
-    before = yaw(op.latest['imu/data'].orientation)
-    op.spin_until(lambda: False, 3.0, publish=lambda: op.drive(wz=-0.6))  # turn right
     turned = math.remainder(yaw(op.latest['imu/data'].orientation) - before, 2 * math.pi)
     assert -2.2 < turned < -0.6, turned
 

@@ -159,6 +159,10 @@ def test_commands_flow_while_a_service_waits(running, wait):
     pub = tester.create_publisher(TwistStamped, 'cmd_vel', 10)
     assert arm.wait_for_service(10)
     assert wait(lambda: bridge.link.state.connected and pub.get_subscription_count() > 0, 10)
+    # The service must still be waiting when the command has gone through (0.3 s plus at
+    # most the 2 s wait below): it waits ack_timeout for the ACK, then as long for the
+    # heartbeat, so 1.5 s (3 s in all) is enough; the default 3 s (6 s) only took longer.
+    assert bridge.set_parameters([Parameter('ack_timeout', value=1.5)])[0].successful
     vehicle.ack_result = None  # never answers: the service waits its full ack_timeout
     result = arm.call_async(SetBool.Request(data=True))
     time.sleep(0.3)
