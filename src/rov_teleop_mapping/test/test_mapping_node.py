@@ -89,14 +89,22 @@ def rig(make_rig):
     return make_rig()
 
 
-def drive(executor, operator, seconds, **inputs):
+def drive(executor, operator, seconds, until=None, **inputs):
+    """Send the inputs at 25 Hz for seconds, or until until() holds (checked each send).
+
+    until: what the test asserts next, where it only has to come true (a filter that
+    converges, a state that is reached): the drive ends when it does, never later than
+    the fixed time the assertion once waited for.
+    """
     end = time.monotonic() + seconds
     stamp = inputs.pop('stamp', 1000)
     while time.monotonic() < end:
         operator.send(stamp, **inputs)
-        until = time.monotonic() + 0.04
-        while time.monotonic() < until:
+        pause = time.monotonic() + 0.04
+        while time.monotonic() < pause:
             executor.spin_once(timeout_sec=0.01)
+        if until is not None and until():
+            return
 
 
 class StallWatch:
@@ -137,16 +145,26 @@ def wait(executor, predicate, timeout=10.0):
 @pytest.mark.node
 def test_engaged_commands_disengage_and_stale(rig):
     mapping, op, ex = rig
-    drive(ex, op, 2.5, pitch=-0.3, yaw=0.4, fwd=0.6, openness=1.0)
+    yaw_rate = (0.4 - 0.08) * 0.6 / 0.52
+    pitch_tilt = 0.25 / 0.45 * math.pi / 4
+
+    def converged() -> bool:
+        vel, tilt, grip = (op.last(t) for t in ('cmd_vel', 'cmd_camera_tilt', 'cmd_gripper'))
+        return vel is not None and tilt is not None and grip is not None and \
+            vel.twist.linear.x > 0.25 and \
+            vel.twist.angular.z == pytest.approx(yaw_rate, rel=0.05) and \
+            tilt.position[0] == pytest.approx(pitch_tilt, rel=0.05) and \
+            grip.velocity[0] == pytest.approx(1.0, rel=0.05)
+    drive(ex, op, 2.5, until=converged, pitch=-0.3, yaw=0.4, fwd=0.6, openness=1.0)
     assert wait(ex, lambda: op.last('engaged') is not None and op.last('engaged').data)
     assert wait(ex, lambda: op.last('cmd_vel') and op.last('cmd_vel').twist.linear.x > 0.25)
     vel = op.last('cmd_vel')
     assert vel.header.frame_id == 'base_link'
     assert vel.header.stamp.sec == 1000      # the newest input that caused it: head pose
-    assert vel.twist.angular.z == pytest.approx((0.4 - 0.08) * 0.6 / 0.52, rel=0.05)
+    assert vel.twist.angular.z == pytest.approx(yaw_rate, rel=0.05)
     tilt = op.last('cmd_camera_tilt')
     assert tilt.name == ['camera_tilt']
-    assert tilt.position[0] == pytest.approx(0.25 / 0.45 * math.pi / 4, rel=0.05)   # + up
+    assert tilt.position[0] == pytest.approx(pitch_tilt, rel=0.05)   # + up
     grip = op.last('cmd_gripper')
     assert grip.name == ['gripper'] and grip.velocity[0] == pytest.approx(1.0, rel=0.05)
     assert grip.header.stamp.sec == 999      # joy (999) is newer than the hand (998)
@@ -160,7 +178,7 @@ def test_engaged_commands_disengage_and_stale(rig):
     assert op.last('cmd_camera_tilt').position[0] == pytest.approx(tilt.position[0], abs=0.05)
 
     # Engaged again, then every input goes silent: neutral within the timeouts.
-    drive(ex, op, 1.5, fwd=0.6)
+    drive(ex, op, 1.5, until=lambda: op.last('engaged').data, fwd=0.6)
     assert op.last('engaged').data
     silent_at = time.monotonic()
     with StallWatch() as stalls:
@@ -185,7 +203,7 @@ def test_depth_setpoint_waits_for_a_measurement(rig):
     assert cmd.header.frame_id == 'odom' and cmd.point.z == pytest.approx(-1.5)
     joy = Joy(axes=[0.0, 0.0, 0.0, 0.0, -1.0], buttons=[0, 0, 0, 0, 1])   # stick down
     end = time.monotonic() + 2.0
-    while time.monotonic() < end:
+    while time.monotonic() < end and not op.last('cmd_depth').point.z < -1.7:
         op.joy.publish(joy)
         wait(ex, lambda: False, timeout=0.04)
     assert op.last('cmd_depth').point.z < -1.7                # deeper, z up
@@ -194,12 +212,15 @@ def test_depth_setpoint_waits_for_a_measurement(rig):
 @pytest.mark.node
 def test_nan_and_no_face_stop_yaw(rig):
     mapping, op, ex = rig
-    drive(ex, op, 2.0, yaw=0.5, fwd=0.3)
-    assert op.last('cmd_vel').twist.angular.z > 0.3
-    drive(ex, op, 0.3, face=False, fwd=0.3)
+    def yawing() -> bool:
+        return op.last('cmd_vel') is not None and op.last('cmd_vel').twist.angular.z > 0.3
+    drive(ex, op, 2.0, until=yawing, yaw=0.5, fwd=0.3)
+    assert yawing()
+    drive(ex, op, 0.3, until=lambda: op.last('cmd_vel').twist.angular.z == 0.0 and
+          op.last('cmd_vel').twist.linear.x > 0.0, face=False, fwd=0.3)
     assert op.last('cmd_vel').twist.angular.z == 0.0
     assert op.last('cmd_vel').twist.linear.x > 0.0
-    drive(ex, op, 1.0, yaw=0.5, fwd=0.3)
+    drive(ex, op, 1.0, until=yawing, yaw=0.5, fwd=0.3)   # yawing again before the NaN
     nan_head = PoseStamped()
     nan_head.pose.orientation.w = math.nan
     op.head.publish(nan_head)
@@ -264,7 +285,8 @@ def test_executable_as_process_twist_option(ros_process, rclpy_init):
     executor.add_node(node)
     try:
         assert wait(executor, lambda: op.got['engaged'], timeout=30.0), proc.output()
-        drive(executor, op, 2.0, fwd=1.0)
+        drive(executor, op, 2.0, until=lambda: op.last('cmd_vel') is not None and
+              op.last('cmd_vel').linear.x > 0.3, fwd=1.0)
         assert wait(executor, lambda: op.last('cmd_vel').linear.x > 0.3, timeout=10.0)
         assert op.last('engaged').data
     finally:
