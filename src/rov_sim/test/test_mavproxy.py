@@ -65,7 +65,12 @@ def test_mavproxy_sees_a_submarine_and_arms_it(ros_process, free_port, tmp_path)
         if observer is not None:
             observer.close()
         if proc.poll() is None:
+            # 'exit' alone (MAVProxy's requireexit setting is off) left it running until
+            # the kill 10 s later. SIGTERM sets its stop event (quit_handler) and the
+            # closed input frees the input loop blocked on it: it ends in about 0.5 s.
             say('exit')
+            proc.stdin.close()
+            proc.terminate()
             try:
                 proc.wait(10)
             except subprocess.TimeoutExpired:
