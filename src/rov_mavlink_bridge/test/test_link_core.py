@@ -696,8 +696,10 @@ def _thin_busy_tilt(fake_vehicle, bridge, wait) -> dict:
                           if m.get_type() == 'COMMAND_LONG' and t >= t0])}
 
 
-THIN_RUNS = {'sticks': _thin_sticks, 'everything': _thin_everything,
-             'busy tilt': _thin_busy_tilt}
+# The runs that go side by side. _thin_everything runs alone, as before: its bytes come
+# close to the 125 B/s it asserts (120-124 B/s seen alone), depending on how many of its
+# ticks come late, and beside the other two it twice reached 126.4 B/s.
+THIN_RUNS = {'sticks': _thin_sticks, 'busy tilt': _thin_busy_tilt}
 
 
 @pytest.fixture(scope='module')
@@ -709,9 +711,8 @@ def thin_runs() -> dict:
 def thin_run(name: str, thin_runs: dict, fake_vehicle, bridge, wait) -> dict:
     """Return what a thin-link run measured, running all of them on first use.
 
-    The runs are 8-10 s of real time each on their own vehicle, bridge and socket, and
-    they only wait (about 0.1 s of CPU a second): side by side they take the longest
-    one's time instead of the sum.
+    The runs are 8 s of real time each on their own vehicle, bridge and socket, and they
+    only wait (about 0.1 s of CPU a second): side by side they take 8 s, not 16.
     """
     if not thin_runs:
         thin_runs.update(side_by_side({key: (lambda run=run: run(fake_vehicle, bridge, wait))
@@ -747,11 +748,10 @@ def test_command_budget_sticks_at_5_hz_under_125_bytes_per_second(thin_runs, fak
     assert rate >= 4.5 and per_s <= 125.0, (rate, per_s)
 
 
-def test_command_budget_folds_tilt_gripper_and_depth_into_it(thin_runs, fake_vehicle, bridge,
-                                                             wait):
+def test_command_budget_folds_tilt_gripper_and_depth_into_it(fake_vehicle, bridge, wait):
     # The whole chain's commands (sticks changing all the time, head-tracked tilt, the
     # gripper, a depth target): all get through, and the bytes stay within the budget.
-    run = thin_run('everything', thin_runs, fake_vehicle, bridge, wait)
+    run = _thin_everything(fake_vehicle, bridge, wait)
     per_s, tilts, servos, manual = run['per_s'], run['tilts'], run['servos'], run['manual']
     assert per_s <= 125.0, per_s
     assert len(tilts) >= 2, len(tilts)  # about one aux turn a second, shared by three kinds
