@@ -15,11 +15,13 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+import contextlib
 import gc
 
 from rclpy.context import Context
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 EXECUTORS = ('events', 'single')
@@ -75,13 +77,31 @@ def spin(node: Node, kind: str | None = None) -> None:
         executor = make_executor(kind)
         executor.add_node(node)
         freeze_startup_heap()
-        if kind == 'events':
-            spin_events(executor, node.context)
-        else:
-            executor.spin()
+        with _ended_by_shutdown(node.context):
+            if kind == 'events':
+                spin_events(executor, node.context)
+            else:
+                executor.spin()
     finally:
         if executor is not None:
             executor.shutdown()
+
+
+@contextlib.contextmanager
+def _ended_by_shutdown(context: Context) -> Iterator[None]:
+    """Turn a callback's RCLError after the context shut down into the shutdown it is.
+
+    A signal shuts the context down from rclpy's handler while a callback may be running:
+    that callback's next publish fails ("publisher's context is invalid"). The node is
+    ending anyway, so it ends as from any other shutdown, not with a traceback and a
+    non-zero exit; the same error while the context is still up is a real one.
+    """
+    try:
+        yield
+    except _rclpy.RCLError:
+        if context.ok():
+            raise
+        raise ExternalShutdownException() from None
 
 
 def spin_events(executor: Executor, context: Context) -> None:

@@ -167,6 +167,37 @@ def test_parameters_services_latched_state_and_threads(rclpy_init, unfreeze, kin
 
 
 @pytest.mark.node
+@pytest.mark.parametrize('kind', EXECUTORS)
+def test_a_callback_caught_by_the_shutdown_ends_the_spin_as_a_shutdown(rclpy_init, unfreeze,
+                                                                         kind):
+    """A signal shuts the context down while a timer runs: its publish fails, the node ends.
+
+    The race a SIGINT can hit in a node (the mapping node's timer publishing as rclpy's
+    handler shuts the context down), made certain: the callback shuts down, then publishes.
+    """
+    node = Node('spin_probe')
+    pub = node.create_publisher(String, 'stream', SENSOR)
+
+    def tick() -> None:
+        rclpy.shutdown()
+        pub.publish(String(data='after'))
+    node.create_timer(0.05, tick)
+    ended: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            spin(node, kind)
+        except BaseException as err:  # noqa: BLE001 - the test reads how it ended
+            ended.append(err)
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(20.0)
+    assert not thread.is_alive(), 'spin did not end'
+    assert [type(e) for e in ended] == [ExternalShutdownException], ended
+    node.destroy_node()
+
+
+@pytest.mark.node
 def test_an_unknown_executor_is_refused():
     with pytest.raises(ValueError, match="not 'multi'"):
         make_executor('multi')
