@@ -235,6 +235,25 @@ def cmdline(pid: int) -> str:
         return ''
 
 
+def first_seconds_of(session: Path, seconds: float, out: Path) -> Path:
+    """Write a session's first seconds as a session of its own: every topic, with its QoS."""
+    from rov_bag_tools.bagio import BagReader, BagWriter
+    with BagReader(session) as reader:
+        writer = BagWriter(out, compress=False, flush_interval=3600.0)
+        try:
+            for info in reader.topics.values():
+                writer.add_topic(info.name, info.msgtype, info.qos)
+            start = None
+            for msg in reader.messages():
+                start = msg.stamp_ns if start is None else start
+                if msg.stamp_ns - start > seconds * 1e9:
+                    break
+                writer.write(msg.topic, msg.stamp_ns, msg.data)
+        finally:
+            writer.close()
+    return out
+
+
 def test_main_job_against_a_vehicle_it_does_not_start_survives_a_bridge_crash(
         tmp_path, free_port):
     # --connection: the demo starts no simulator and talks to whatever listens there,
@@ -249,7 +268,10 @@ def test_main_job_against_a_vehicle_it_does_not_start_survives_a_bridge_crash(
                                 '--config', str(world)], stdout=subprocess.PIPE, text=True)
     try:
         assert 'sim ready' in vehicle.stdout.readline()
-        job = MainJob(tmp_path / 'demo', '--session', str(SESSION),
+        # The session's first 50 s: the respawn at 25 s, then the drive on to 4.6 m (the
+        # golden run's track; 2.9 m before the crash), which the checks below read.
+        session = first_seconds_of(SESSION, 50.0, tmp_path / 'session_50s')
+        job = MainJob(tmp_path / 'demo', '--session', str(session),
                       '--connection', f'tcp:127.0.0.1:{port}')
         # While the operator only tilts the camera (25-30 s), so the path hardly changes.
         assert job.wait_for(lambda: job.session_time() >= 25.0, 200), job.failure()
