@@ -288,6 +288,9 @@ class _Barrier:
         # once on another worker, it would pass the gate before the run alone closes it,
         # and the run alone would then wait for it (a minute for a chain run).
         self.after_alone = after_alone
+        # A light test that found a run alone going on and took the light slot to run
+        # beside it (test_parallel.py reads this off the test item).
+        self.beside_alone = False
         self._held: list = []
 
     def __enter__(self) -> '_Barrier':
@@ -316,6 +319,7 @@ class _Barrier:
             except BlockingIOError:   # a run alone: one light test at a time beside it
                 fcntl.flock(light, fcntl.LOCK_EX)
                 self._held = [light]
+                self.beside_alone = True
             else:
                 light.close()
             gate.close()
@@ -419,7 +423,8 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem):
         'light' if tier in LIGHT_TIERS else 'heavy'
     with contextlib.ExitStack() as stack:
         if role is not None:
-            stack.enter_context(_Barrier(item.config, role, _has_alone(item.session)))
+            barrier = stack.enter_context(_Barrier(item.config, role, _has_alone(item.session)))
+            item.rov_beside_alone = barrier.beside_alone
         # A unit-tier test runs with ROS refused, so that the tier's promise ("no ROS")
         # holds on every run, not only where the classification guessed right.
         if tier == 'unit':

@@ -141,13 +141,14 @@ pytestmark = pytest.mark.{tier}
 
 
 @pytest.mark.parametrize('n', range({count}))
-def test_timed(n):
+def test_timed(n, request):
     start = time.time()
     time.sleep({seconds})
     out = Path(__file__).parent / 'seen'
     out.mkdir(exist_ok=True)
     (out / f'{{Path(__file__).stem}}_{{n}}.json').write_text(json.dumps(
-        [start, time.time(), os.environ.get('PYTEST_XDIST_WORKER')]))
+        [start, time.time(), os.environ.get('PYTEST_XDIST_WORKER'),
+         getattr(request.node, 'rov_beside_alone', False)]))
 '''
 
 
@@ -174,10 +175,9 @@ def test_a_run_alone_has_no_heavy_test_and_one_light_worker_beside_it(tmp_path):
     # Not beside the run, and not before it either: they wait until it is done.
     assert not any(during(r) for r in heavy), (start, end, heavy)
     assert all(r[0] >= end for r in heavy), (start, end, heavy)
-    # Light tests that started beside the run: one after another, never two at once.
-    # (Those already through the barrier when the run began go on: their bodies may start
-    # a few ms after it, so the first 0.1 s is not judged.)
-    light = sorted(r for name, r in records.items()
-                   if name.startswith('test_light') and start + 0.1 <= r[0] < end)
+    # Light tests that found the run going on ran beside it one after another, never two
+    # at once. (Those already through the barrier when the run began go on: on a loaded
+    # machine their bodies may start well after it, so each test says which it was.)
+    light = sorted(r for name, r in records.items() if name.startswith('test_light') and r[3])
     assert light, (start, end, records)
     assert all(a[1] <= b[0] + 0.01 for a, b in zip(light, light[1:])), (start, end, light)
