@@ -5,6 +5,8 @@ and gesture nodes (and the landmark node for a video or a camera), arms the vehi
 replays the operator session through the chain, then prints what the vehicle did and
 writes plots of the run. With --console the operator console (rov_teleop_console) runs
 beside the chain for the whole run, and its URL is printed before the session starts.
+SIGUSR1 ends the replay where it is: the run then ends as at the session's end (the tail
+recorded, the summary and plots written), for a caller that has seen what it needed.
 
 Each run is its own ROS graph: a free ROS domain leased for the run (ROS_DOMAIN_ID, where
 the user set it, wins), printed in the summary. Inputs are checked before any node
@@ -99,6 +101,7 @@ def main(args: list[str] | None = None) -> None:
         print(f'operator console: {url}', flush=True)
     try:
         run = ChainRun(config, progress=stderr_progress)
+        signal.signal(signal.SIGUSR1, lambda *_: run.end_session())
         bag = run.run()
     except ChainError as err:
         sys.exit(f'teleop_demo: {err}')

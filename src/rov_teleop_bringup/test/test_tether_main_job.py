@@ -20,6 +20,9 @@ from rov_tether.main_job import loopback_reason, MainJobTether, sweep_stale
 from rov_tether import netns
 
 SESSION = Path(__file__).resolve().parents[3] / 'bags' / 'operator_session'
+# What the bridge logs when the vehicle's STATUSTEXT says the bundled session's grasp is
+# over (released at about 56 s of its 72): its checks have their data from then on.
+RELEASED = 'vehicle: Gripper: released sample'
 NAMES = re.compile(r'vehicle in (rov-m\d+x[0-9a-f]+), topside in (topside-m\d+x[0-9a-f]+)')
 
 
@@ -88,7 +91,12 @@ def test_the_namespaces_go_after_sigterm_and_after_a_killed_runner(can_netns, tm
     killed = start_demo(tmp_path / 'killed', '--session', str(SESSION), '--tether', 'clean')
     left = wait_for_text(tmp_path / 'killed' / 'stderr', NAMES, killed, 60)
     assert left, (tmp_path / 'killed' / 'stderr').read_text()
-    time.sleep(1.0)  # the runner is past the namespaces, starting its nodes
+    # The runner is past the namespaces and has started its nodes (the recorder comes last).
+    deadline = time.monotonic() + 30
+    while not (tmp_path / 'killed' / 'logs' / 'bag_record.log').exists():
+        assert killed.poll() is None and time.monotonic() < deadline, \
+            (tmp_path / 'killed' / 'stderr').read_text()
+        time.sleep(0.05)
     killed.kill()
     killed.wait(10)
     assert set(left.groups()) <= namespaces()
@@ -113,8 +121,20 @@ def test_the_main_job_runs_across_namespaces_through_a_lossy_tether(can_netns, t
     # two golden jobs it made them fail on timing under load.
     out = tmp_path / 'lossy'
     proc = start_demo(out, '--session', str(SESSION), '--tether', 'lossy')
+    bridge_log = out / 'logs' / 'mavlink_bridge.log'
     try:
-        code = proc.wait(360)
+        # Once the sample is released the rest of the session (backing off, idle) adds
+        # nothing the checks read: SIGUSR1 ends the replay there, and the run ends as at
+        # the session's end (its tail recorded). A STATUSTEXT lost on the lossy link only
+        # means the whole session plays.
+        deadline, ended = time.monotonic() + 360, False
+        while proc.poll() is None and time.monotonic() < deadline:
+            if not ended and bridge_log.is_file() and RELEASED in bridge_log.read_text(
+                    errors='replace'):
+                proc.send_signal(signal.SIGUSR1)
+                ended = True
+            time.sleep(0.2)
+        code = proc.wait(max(1.0, deadline - time.monotonic()))
     finally:
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)

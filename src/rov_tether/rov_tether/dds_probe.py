@@ -3,6 +3,7 @@
     python -m rov_tether.dds_probe --role rov|topside
                                    --stream best_effort:5 --stream reliable:30
                                    --seconds 20 --out result.json
+                                   [--warmup 6 [--warmup-after-data 1 --linger 2]]
 
 Each `--stream QOS:DEPTH` is a pair of topics, `tether_probe/<qos>_<depth>/telemetry` and
 `.../cmd_vel`, so that several QoS settings cross the same tether at the same time (the
@@ -18,12 +19,16 @@ namespaces), so that, per stream:
   the window is not a loss); `missing` lists the lost sequence numbers;
 - command freshness = at each 25 Hz control tick on the rov side, the age of the newest
   command it holds (what a bridge there would send to the vehicle).
-Writes a JSON summary at the end; stops by itself.
+The window of `--seconds` starts after `--warmup` s of discovery, or with
+`--warmup-after-data S` sooner: S s after every stream has had a sample. Writes a JSON
+summary at the end of the window, keeps publishing `--linger` s more (the peer's window
+may have started a little later), then stops by itself.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -180,6 +185,10 @@ class DdsProbe(Node):
         for s in self.streams.values():
             s.clear()
 
+    def has_data(self) -> bool:
+        """Whether every stream has received a sample (its peer is discovered)."""
+        return all(s.seqs for s in self.streams.values())
+
     def summary(self, settle: float) -> dict:
         settle_samples = int(round(settle / TELEMETRY_PERIOD))
         return {'role': self.role, 'settle_s': settle,
@@ -195,6 +204,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--seconds', type=float, default=20.0)
     p.add_argument('--warmup', type=float, default=5.0,
                    help='seconds for discovery before measuring (samples then are dropped)')
+    p.add_argument('--warmup-after-data', type=float, default=None, metavar='S',
+                   help='end the warmup S s after every stream has had a sample (at '
+                   '--warmup at the latest); default: the whole --warmup')
+    p.add_argument('--linger', type=float, default=0.0, metavar='S',
+                   help='s to go on publishing after the window (for the peer)')
     p.add_argument('--settle', type=float, default=1.5,
                    help='s: samples this much older than the newest count as settled')
     p.add_argument('--out', required=True)
@@ -207,14 +221,24 @@ def main(argv: list[str] | None = None) -> int:
         executor.add_node(node)
         print('dds_probe ready', flush=True)
         warm = time.monotonic() + args.warmup
+        early = args.warmup_after_data is not None
         while time.monotonic() < warm:
             executor.spin_once(timeout_sec=0.05)
+            if early and node.has_data():
+                early = False
+                warm = min(warm, time.monotonic() + args.warmup_after_data)
         node.clear()
         end = time.monotonic() + args.seconds
         while rclpy.ok() and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
-        with open(args.out, 'w', encoding='utf-8') as out:
+        # Whole or not at all: a caller may take the file's existence for the window's end.
+        part = f'{args.out}.part'
+        with open(part, 'w', encoding='utf-8') as out:
             json.dump(node.summary(args.settle), out)
+        os.replace(part, args.out)
+        linger = time.monotonic() + args.linger
+        while rclpy.ok() and time.monotonic() < linger:
+            executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

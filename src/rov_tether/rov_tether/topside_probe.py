@@ -13,7 +13,14 @@ arrivals, one JSON line each with the wall time:
 
 Plan time 0 is the first `vehicle/state` that says connected (line {"ev": "t0"}); outside
 every command segment it publishes a zero command, as a mapping node with the dead-man
-button up does. It stops by itself after `duration` s.
+button up does. It stops by itself after `duration` s, then spins `grace` s more (default
+8) for answers still on the way.
+
+Optional keys, for a caller that can tell when it has what it came for:
+- a request with `"after": S` instead of `"at"` is asked S s after the answer to the one
+  before it (requests then run one at a time, in the plan's order);
+- `"end_when_answered": true` ends the plan at the last answer (at `duration` at most);
+- `"grace_until_answered": true` ends the grace once no answer is outstanding.
 """
 from __future__ import annotations
 
@@ -59,7 +66,12 @@ class TopsideProbe(Node):
         self.arm = self.create_client(SetBool, f'/{bridge}/arm', callback_group=group)
         self.modes = {m: self.create_client(Trigger, f'/{bridge}/set_mode/{m}',
                                             callback_group=group) for m in MODES}
-        self.pending = sorted(plan.get('requests', []), key=lambda r: r['at'])
+        requests = list(plan.get('requests', []))
+        # In time order, unless some follow their predecessor's answer: then as written.
+        self.pending = (sorted(requests, key=lambda r: r['at'])
+                        if all('at' in r for r in requests) else requests)
+        self.outstanding = 0  # requests asked and not answered yet
+        self.last_answer: float | None = None  # plan time of the newest answer
         self.create_timer(1.0 / float(plan.get('rate', 25.0)), self._tick)
 
     def write(self, record: dict[str, Any]) -> None:
@@ -98,7 +110,8 @@ class TopsideProbe(Node):
                 self.finished = True
             return
         t = now - self.t0
-        if t > float(self.plan.get('duration', 30.0)):
+        if t > float(self.plan.get('duration', 30.0)) or (
+                self.plan.get('end_when_answered') and self.answered()):
             self.finished = True
             return
         vx, wz = self._command(t)
@@ -110,8 +123,20 @@ class TopsideProbe(Node):
         self.pub.publish(msg)
         self.write({'ev': 'cmd', 'vx': vx, 'wz': wz,
                     'stamp': round(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, 6)})
-        while self.pending and self.pending[0]['at'] <= t:
+        while self.pending and self._due(self.pending[0], t):
             self._request(self.pending.pop(0))
+
+    def answered(self) -> bool:
+        """Whether every request of the plan has been asked and answered."""
+        return not self.pending and self.outstanding == 0
+
+    def _due(self, item: dict[str, Any], t: float) -> bool:
+        if 'after' not in item:
+            return item['at'] <= t
+        if self.outstanding:
+            return False
+        previous = self.last_answer if self.last_answer is not None else 0.0
+        return t >= previous + float(item['after'])
 
     def _request(self, item: dict[str, Any]) -> None:
         call = item['call']
@@ -121,12 +146,16 @@ class TopsideProbe(Node):
         else:
             client, request = self.modes[call], Trigger.Request()
         if not client.service_is_ready():
+            self.last_answer = time.monotonic() - self.t0
             self.write({'ev': 'request', 'call': call, 'asked': asked, 'success': False,
                         'message': 'service not available', 'answered': asked})
             return
         future = client.call_async(request)
+        self.outstanding += 1
 
         def done(fut) -> None:
+            self.outstanding -= 1
+            self.last_answer = time.monotonic() - self.t0
             result = fut.result()
             self.write({'ev': 'request', 'call': call, 'asked': round(asked, 4),
                         'answered': round(time.time(), 4),
@@ -158,7 +187,8 @@ def main(argv: list[str] | None = None) -> int:
                 executor.spin_once(timeout_sec=0.05)
                 if node.finished:
                     grace = grace or time.monotonic() + float(plan.get('grace', 8.0))
-                    if time.monotonic() > grace:
+                    if time.monotonic() > grace or (plan.get('grace_until_answered')
+                                                    and node.outstanding == 0):
                         break
             node.write({'ev': 'end'})
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -27,7 +27,9 @@ def domain():
 
 
 def test_discovery_and_data_cross_a_clean_tether(can_netns, tmp_path):
-    result = dds_run(tmp_path, 'clean', ['reliable:5'], domain(), seconds=6, warmup=6)
+    # The window opens 1 s after the first data (6 s of warmup at most).
+    result = dds_run(tmp_path, 'clean', ['reliable:5'], domain(), seconds=6, warmup=6,
+                     warmup_after_data=1.0)
     print(json.dumps(result, indent=1))
     assert result['rov'] and result['topside'], result
     rov = result['rov']['streams']['reliable_5']
@@ -46,7 +48,7 @@ def test_best_effort_under_loss_is_fresh_and_deep_reliable_repairs_everything(
     # Samples newer than `settle` may still be under repair when the window closes.
     result = dds_run(tmp_path, 'lossy', ['best_effort:5', 'reliable:5', 'reliable:40'],
                      domain(), seconds=20, warmup=8, settle=2.5,
-                     fastdds_profile=tether_fastdds_profile())
+                     fastdds_profile=tether_fastdds_profile(), warmup_after_data=1.0)
     print(json.dumps(result, indent=1))
     assert result['rov'] and result['topside'], result
     streams = result['topside']['streams']

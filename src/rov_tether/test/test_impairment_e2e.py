@@ -57,12 +57,17 @@ def test_outage_neutral_no_stale_command_and_back_in_2s(tether_rig, tmp_path):
     probe = rig.start_topside_probe({
         'duration': 32, 'requests': SETUP + [{'at': 2.0, 'call': 'arm'},
                                              {'at': 7.0, 'call': 'alt_hold'}],
-        'commands': [{'from': 8, 'to': 16, 'vx': 0.3}, {'from': 19, 'to': 30, 'wz': 0.5}]})
+        'commands': [{'from': 8, 'to': 16, 'vx': 0.3}, {'from': 19, 'to': 30, 'wz': 0.5}],
+        'grace_until_answered': True})  # every answer is in long before the plan ends
     wait_for(lambda: first(rig.topside_records(), 0, ev='t0'), 60, 'the vehicle to connect')
-    rig.relay.restart_schedule()
+    asked = rig.relay.restart_schedule()
     assert probe.wait(90) is not None, probe.tail()
-    time.sleep(0.5)
-    stats = rig.relay.counters()
+
+    def restarted():
+        counters = rig.relay.counters()
+        outages = counters.get('outages')
+        return counters if outages and outages[0]['start'] >= asked - 0.01 else None
+    stats = wait_for(restarted, 10, "the relay's counters with the restarted outage")
     window = stats['outages'][0]
     start, end = window['start'], window['end']
     packets = mavlink_packets(rig.relay.trace(), 'commands')
@@ -118,10 +123,18 @@ def test_outage_neutral_no_stale_command_and_back_in_2s(tether_rig, tmp_path):
     print(json.dumps(report, indent=1))
 
 
-def _requests(n, first_at=1.0, spacing=4.5):
-    calls = []
-    for i in range(n):
-        calls.append({'at': first_at + i * spacing, 'call': 'arm' if i % 2 == 0 else 'disarm'})
+# A request is asked this long after the answer to the one before it. The bridge answers
+# only after the ACK (or ack_timeout) and the heartbeat that shows the change, so every
+# re-send of a request left before its answer: 1 s covers its 250 ms at most across the
+# link, and the relay keeps the order of packets sent over 100 ms (its jitter) apart.
+AFTER_ANSWER = 1.0
+ACK_TIMEOUT = 3.0  # the bridge's ack_timeout: a request takes twice that at most
+
+
+def _requests(n, first_at=1.0):
+    calls = [{'at': first_at, 'call': 'arm'}]
+    for i in range(1, n):
+        calls.append({'after': AFTER_ANSWER, 'call': 'arm' if i % 2 == 0 else 'disarm'})
     return calls
 
 
@@ -140,9 +153,13 @@ def _vehicle_armed(vehicle, t):
 
 def _arm_disarm_run(tether_rig, tmp_path, n):
     rig = tether_rig('lossy', sim_config=VEHICLE, bridge_params=BRIDGE)
-    probe = rig.start_topside_probe({'duration': 2 + n * 4.5, 'requests': _requests(n),
-                                     'grace': 12})
-    assert probe.wait(60 + n * 5) is not None, probe.tail()
+    # One request at a time, each once the one before has its answer; the plan ends at the
+    # last answer. duration and grace are bounds only.
+    duration = 2 + n * (2 * ACK_TIMEOUT + AFTER_ANSWER)
+    probe = rig.start_topside_probe({'duration': duration, 'requests': _requests(n),
+                                     'grace': 12, 'end_when_answered': True,
+                                     'grace_until_answered': True})
+    assert probe.wait(30 + duration + 30) is not None, probe.tail()
     topside = rig.topside_records()
     return rig, [r for r in topside if r['ev'] == 'request'], rig.vehicle_records()
 
@@ -191,6 +208,7 @@ def test_thin_link_commands_fit_and_the_vehicle_follows(tether_rig, tmp_path):
         t = 26 + i * 0.1
         commands.append({'from': t, 'to': t + 0.1, 'wz': 0.4 + 0.005 * i})
     probe = rig.start_topside_probe({'duration': 34, 'commands': commands, 'grace': 10,
+                                     'grace_until_answered': True,
                                      'requests': [{'at': 4, 'call': 'arm'},
                                                   {'at': 7, 'call': 'arm'},
                                                   {'at': 10, 'call': 'alt_hold'},
