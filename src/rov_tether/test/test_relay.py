@@ -96,7 +96,11 @@ def test_udp_loss_is_seeded(echo):
         for i in range(100):
             client.sendto(b'%03d' % i, relay.listen_address)
             time.sleep(0.002)
-        collect(client, time.monotonic() + 1.0, 1000)
+        # The loss is decided as a packet comes in: once all 100 are in, the count is made.
+        deadline = time.monotonic() + 10
+        while relay.stats()['directions']['forward']['received'] < 100:
+            assert time.monotonic() < deadline, relay.stats()['directions']['forward']
+            time.sleep(0.02)
         relay.stop()
         thread.join(3)
         relay.close()
@@ -178,7 +182,12 @@ def test_cli_counters_trace_and_schedule_restart(echo, tmp_path):
                         duration=30)
     client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        time.sleep(2.0)  # the first scheduled outage (0.5 - 1.5 s) has passed
+        # The first scheduled outage (0.5 - 1.5 s after the relay's start) has passed.
+        deadline = time.monotonic() + 10
+        while not relay.counters().get('outages') or time.time() <= relay.counters()[
+                'outages'][0]['end']:
+            assert time.monotonic() < deadline, 'the first outage never passed'
+            time.sleep(0.05)
         asked = relay.restart_schedule()
         deadline = time.monotonic() + 5
         while not relay.counters().get('outages') or relay.counters()['outages'][0][
