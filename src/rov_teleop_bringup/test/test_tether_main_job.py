@@ -20,9 +20,9 @@ from rov_tether.main_job import loopback_reason, MainJobTether, sweep_stale
 from rov_tether import netns
 
 SESSION = Path(__file__).resolve().parents[3] / 'bags' / 'operator_session'
-# What the bridge logs when the vehicle's STATUSTEXT says the bundled session's grasp is
-# over (released at about 56 s of its 72): its checks have their data from then on.
-RELEASED = 'vehicle: Gripper: released sample'
+# What the bridge logs when the vehicle's STATUSTEXT says the bundled session's sample has
+# landed in the drop zone (about 58 s of its 72): the checks have their data from then on.
+DELIVERED = 'vehicle: Gripper: delivered sample'
 NAMES = re.compile(r'vehicle in (rov-m\d+x[0-9a-f]+), topside in (topside-m\d+x[0-9a-f]+)')
 
 
@@ -123,13 +123,13 @@ def test_the_main_job_runs_across_namespaces_through_a_lossy_tether(can_netns, t
     proc = start_demo(out, '--session', str(SESSION), '--tether', 'lossy')
     bridge_log = out / 'logs' / 'mavlink_bridge.log'
     try:
-        # Once the sample is released the rest of the session (backing off, idle) adds
+        # Once the sample is delivered the rest of the session (backing off, idle) adds
         # nothing the checks read: SIGUSR1 ends the replay there, and the run ends as at
         # the session's end (its tail recorded). A STATUSTEXT lost on the lossy link only
         # means the whole session plays.
         deadline, ended = time.monotonic() + 360, False
         while proc.poll() is None and time.monotonic() < deadline:
-            if not ended and bridge_log.is_file() and RELEASED in bridge_log.read_text(
+            if not ended and bridge_log.is_file() and DELIVERED in bridge_log.read_text(
                     errors='replace'):
                 proc.send_signal(signal.SIGUSR1)
                 ended = True
