@@ -100,6 +100,16 @@ class _Command:
     sent: bool = True  # whether its latency has been recorded
 
 
+def budget_burst(cfg: CoreConfig) -> float:
+    """Return the bytes the command budget may save up, beyond its steady command_budget.
+
+    A burst of one COMMAND_LONG (45 B) on top of a tick's share; no more. So over any
+    window of T s the budgeted commands stay within command_budget * T + this, plus one
+    keepalive sent on credit (_tick_budgeted).
+    """
+    return 48.0 + cfg.command_budget / cfg.control_rate
+
+
 class BridgeCore:
     """Commands in (SI, REP 103), MAVLink out; telemetry depth tracked for depth pursuit."""
 
@@ -562,9 +572,7 @@ class BridgeCore:
         cfg = self.config
         dt = now - self._tokens_time if self._tokens_time else 0.0
         self._tokens_time = now
-        # A burst of one COMMAND_LONG (45 B) on top of a tick's share; no more saved up.
-        cap = 48.0 + cfg.command_budget / cfg.control_rate
-        self._tokens = min(cap, self._tokens + cfg.command_budget * dt)
+        self._tokens = min(budget_burst(cfg), self._tokens + cfg.command_budget * dt)
         vel_fresh = now - self._vel.received <= cfg.stale_timeout
         mc = self._vel.value if vel_fresh else NEUTRAL
         if not vel_fresh and not self._stale_reported and self._vel.received > 0:
