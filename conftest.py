@@ -151,10 +151,13 @@ def tier_of(item: pytest.Item) -> str:
 # light files, the tether unit and the rest follow (_schedule_rank). (xdist's own
 # `loadgroup` cannot be used: it renames node ids, which pytest 9 no longer allows.)
 # test_parallel.py checks that every whole-chain test is in one of CHAIN_GROUPS.
-WORKERS = 3
+# Four: with the real-time waits taken out of the e2e files, a fourth worker fills the
+# cores the waits left idle (pytest 6 min 36 s against 7 min 21-29 s on three, 14:11;
+# docs/benchmarks.md, "Where the wall time went").
+WORKERS = 4
 UNIT_WORKERS = 2
 # The whole suite runs on WORKERS unless ROV_TEST_PARALLEL=0 (README, "Tests"): in
-# parallel it takes 9-10 min from a fresh clone instead of 21; the golden jobs run alone
+# parallel it takes 7-8 min from a fresh clone instead of 21; the golden jobs run alone
 # (docs/benchmarks.md, "After the merge: parallel by default").
 PARALLEL_DEFAULT = '1'
 CHAIN_GROUPS = ('chain', 'chain_b')

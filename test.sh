@@ -7,7 +7,7 @@ cd "$(dirname "$0")"
 echo '[test] ruff check'
 ruff check .
 echo '[test] pytest'
-# The root conftest.py gives `-n auto` its workers: three for the whole suite (one process
+# The root conftest.py gives `-n auto` its workers: four for the whole suite (one process
 # with ROV_TEST_PARALLEL=0), two for `-m unit`, none for other narrowed runs.
 set -- -n auto --dist loadfile "$@"
 python -m pytest "$@"
