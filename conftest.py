@@ -152,8 +152,8 @@ def tier_of(item: pytest.Item) -> str:
 # `loadgroup` cannot be used: it renames node ids, which pytest 9 no longer allows.)
 # test_parallel.py checks that every whole-chain test is in one of CHAIN_GROUPS.
 # Four: with the real-time waits taken out of the e2e files, a fourth worker fills the
-# cores the waits left idle (pytest 6 min 36 s against 7 min 21-29 s on three, 14:11;
-# docs/benchmarks.md, "Where the wall time went").
+# cores the waits left idle (pytest 6 min 32-36 s against 7 min 21 s to 8 min 9 s on
+# three; docs/benchmarks.md, "Where the wall time went").
 WORKERS = 4
 UNIT_WORKERS = 2
 # The whole suite runs on WORKERS unless ROV_TEST_PARALLEL=0 (README, "Tests"): in
@@ -231,7 +231,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         items.sort(key=_schedule_rank(items))
 
 
-def _schedule_rank(items: list[pytest.Item]) -> Callable[[pytest.Item], tuple[int, int]]:
+def _schedule_rank(items: list[pytest.Item]) -> Callable[[pytest.Item], tuple[int, float]]:
     """Order the tests for the workers, who take units of work in this order.
 
     The chain unit first, and in it the runs that must run alone (ALONE_FIXTURE, the
@@ -240,17 +240,26 @@ def _schedule_rank(items: list[pytest.Item]) -> Callable[[pytest.Item], tuple[in
     and the rest, whose tests wait anyway while those runs go on (pytest_runtest_protocol).
     """
     light: dict[str, bool] = {}
+    # The longest timeout a file's tests ask for (0 where none sets one): of the light
+    # files and of the rest, those that ask more go first, so that no worker is left alone
+    # at the end with a long one (the labelled video in test_offline took the last 9 s of
+    # the unit tier's 22 on one worker while the other stood idle).
+    asks: dict[str, float] = {}
     for item in items:
         path = item.nodeid.split('::', 1)[0]
         light[path] = light.get(path, True) and getattr(item, 'rov_tier', '') in LIGHT_TIERS
+        mark = item.get_closest_marker('timeout')
+        asked = float(mark.args[0]) if mark is not None and mark.args else 0.0
+        asks[path] = max(asks.get(path, 0.0), asked)
 
-    def rank(item: pytest.Item) -> tuple[int, int]:
+    def rank(item: pytest.Item) -> tuple[int, float]:
         group = serial_group(item.nodeid)
         if group in CHAIN_GROUPS:
             return 0, 0 if ALONE_FIXTURE in item.fixturenames else 1 + (group != 'chain')
         if group is not None:
             return 2, 0
-        return (1 if light[item.nodeid.split('::', 1)[0]] else 3), 0
+        path = item.nodeid.split('::', 1)[0]
+        return (1 if light[path] else 3), -asks[path]
     return rank
 
 
