@@ -240,10 +240,12 @@ def _schedule_rank(items: list[pytest.Item]) -> Callable[[pytest.Item], tuple[in
     and the rest, whose tests wait anyway while those runs go on (pytest_runtest_protocol).
     """
     light: dict[str, bool] = {}
-    # The longest timeout a file's tests ask for (0 where none sets one): of the light
-    # files and of the rest, those that ask more go first, so that no worker is left alone
-    # at the end with a long one (the labelled video in test_offline took the last 9 s of
-    # the unit tier's 22 on one worker while the other stood idle).
+    # In a run of the unit tier alone, the files whose tests ask the longest timeouts (0
+    # where none sets one) go first, so that no worker is left alone at the end with a long
+    # one (the labelled video in test_offline took the last 9 s of the tier's 22 on one
+    # worker while the other stood idle). Not in the whole suite: there it moved the
+    # CPU-heavy files beside the tether's timing checks, which failed twice (ci20, ci21).
+    by_asks = bool(items) and (items[0].config.option.markexpr or '').strip() == 'unit'
     asks: dict[str, float] = {}
     for item in items:
         path = item.nodeid.split('::', 1)[0]
@@ -259,7 +261,7 @@ def _schedule_rank(items: list[pytest.Item]) -> Callable[[pytest.Item], tuple[in
         if group is not None:
             return 2, 0
         path = item.nodeid.split('::', 1)[0]
-        return (1 if light[path] else 3), -asks[path]
+        return (1 if light[path] else 3), -asks[path] if by_asks else 0
     return rank
 
 
