@@ -27,18 +27,20 @@ def domain():
 
 
 def test_discovery_and_data_cross_a_clean_tether(can_netns, tmp_path):
-    # The window opens 1 s after the first data (6 s of warmup at most). The history is
-    # deep enough (1.6 s at 25 Hz) to ride over a probe that a loaded machine does not run
-    # for a few hundred ms: with 5 samples (0.2 s) such a stall overwrote 6 % of the
-    # commands in a full parallel suite (ci20), which says nothing about the tether.
-    result = dds_run(tmp_path, 'clean', ['reliable:40'], domain(), seconds=6, warmup=6,
+    # The window opens 1 s after the first data (6 s of warmup at most).
+    result = dds_run(tmp_path, 'clean', ['reliable:5'], domain(), seconds=6, warmup=6,
                      warmup_after_data=1.0)
     print(json.dumps(result, indent=1))
     assert result['rov'] and result['topside'], result
-    rov = result['rov']['streams']['reliable_40']
-    topside = result['topside']['streams']['reliable_40']
+    rov = result['rov']['streams']['reliable_5']
+    topside = result['topside']['streams']['reliable_5']
     assert topside['delivered'] >= 0.95 and topside['received'] > 30  # telemetry
-    assert rov['delivered'] >= 0.95 and rov['received'] > 80  # commands
+    # Commands: the rov side keeps the newest only (keep-last 1, as the bridge does), so
+    # a probe that a loaded machine leaves unscheduled for a few hundred ms has commands
+    # overwritten while the tether drops none (0.92-0.94 delivered in two parallel
+    # suites, ci20 and ci21). What a bridge there needs is a fresh command at every tick.
+    assert rov['received'] > 80 and rov['delivered'] >= 0.8, rov
+    assert rov['stale_over_500ms'] == 0 and rov['freshness_ms_p50'] < 100, rov
     # Everything went through the relay: it forwarded the probes' frames both ways.
     assert result['relay']['commands']['forwarded'] > 100
     assert result['relay']['telemetry']['forwarded'] > 100
