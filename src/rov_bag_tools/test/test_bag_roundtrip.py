@@ -21,11 +21,6 @@ pytestmark = pytest.mark.e2e
 RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 # Best effort like sensor data, with room for a burst while the test's executor catches up.
 BEST_EFFORT_DEEP = QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
-# For bag_play: a 100 ms writer heartbeat, so that its wait for the reliable subscribers'
-# acknowledgements before it exits takes 0.1 s instead of Fast DDS's 3 s (the file says
-# more). test_loop_and_clock keeps the defaults.
-QUICK_ACKS = {'FASTRTPS_DEFAULT_PROFILES_FILE':
-              str(Path(__file__).with_name('fastdds_quick_acks.xml'))}
 
 
 def log(proc) -> str:
@@ -96,7 +91,8 @@ def record_session(node, ros_process, out: Path, storage: str, chat: str, joy: s
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_record_then_replay_at_rate_1_and_10(rclpy_init, ros_process, tmp_path, storage):
+def test_record_then_replay_at_rate_1_and_10(rclpy_init, ros_process, tmp_path, storage,
+                                              quick_acks):
     node = rclpy.create_node(f'roundtrip_{storage}')
     ns = fresh_namespace(f'rt_{storage}')
     chat, joy = f'{ns}/chat', f'{ns}/joy'
@@ -124,7 +120,7 @@ def test_record_then_replay_at_rate_1_and_10(rclpy_init, ros_process, tmp_path, 
     for rate in (1.0, 10.0):
         collector.got.clear()
         play = ros_process('rov_bag_tools', 'bag_play', str(out), '--rate', str(rate),
-                           '--wait-subscribers', '1', '--no-progress', env=QUICK_ACKS)
+                           '--wait-subscribers', '1', '--no-progress', env=quick_acks)
         assert wait_for(lambda p=play: not p.alive(), 60.0, node), log(play)
         # Take what is still queued in this process's executor.
         wait_for(lambda: len(collector.got) >= 60, 5.0, node)
@@ -154,14 +150,15 @@ def feature_bag(tmp_path) -> Path:
     return out
 
 
-def test_remap_topics_filter_and_start_offset(rclpy_init, ros_process, feature_bag):
+def test_remap_topics_filter_and_start_offset(rclpy_init, ros_process, feature_bag,
+                                              quick_acks):
     node = rclpy.create_node('features')
     collector = Collector(node, {'/feat/moved': (String, RELIABLE),
                                  '/feat/b': (String, RELIABLE)})
     play = ros_process('rov_bag_tools', 'bag_play', str(feature_bag),
                        '--remap', 'feat/a:=/feat/moved',
                        '--topics', '/feat/a', '--start-offset', '1.0', '--rate', '4',
-                       '--wait-subscribers', '1', '--no-progress', env=QUICK_ACKS)
+                       '--wait-subscribers', '1', '--no-progress', env=quick_acks)
     assert wait_for(lambda: not play.alive(), 60.0, node), log(play)
     wait_for(lambda: len(collector.got) >= 10, 5.0, node)
     wait_for(lambda: False, 0.3, node)  # and nothing from /feat/b arrives late
@@ -192,7 +189,8 @@ def test_loop_and_clock(rclpy_init, ros_process, feature_bag):
 @pytest.mark.parametrize(('storage', 'sig'), [('mcap', signal.SIGKILL),
                                               ('sqlite3', signal.SIGKILL),
                                               ('mcap', signal.SIGTERM)])
-def test_killed_recorder_leaves_readable_data(rclpy_init, ros_process, tmp_path, storage, sig):
+def test_killed_recorder_leaves_readable_data(rclpy_init, ros_process, tmp_path, storage, sig,
+                                              quick_acks):
     node = rclpy.create_node(f'killed_{storage}_{sig.name}')
     ns = fresh_namespace(f'kill_{storage}_{sig.name.lower()}')
     chat, joy = f'{ns}/chat', f'{ns}/joy'
@@ -209,7 +207,7 @@ def test_killed_recorder_leaves_readable_data(rclpy_init, ros_process, tmp_path,
     if sig == signal.SIGKILL:
         collector = Collector(node, {chat: (String, RELIABLE)})
         play = ros_process('rov_bag_tools', 'bag_play', str(out), '--topics', chat, '--rate', '20',
-                           '--wait-subscribers', '1', '--no-progress', env=QUICK_ACKS)
+                           '--wait-subscribers', '1', '--no-progress', env=quick_acks)
         assert wait_for(lambda: not play.alive(), 60.0, node), log(play)
         wait_for(lambda: len(collector.got) >= len(sent[chat]), 5.0, node)
         assert play.stop() == 0, log(play)
@@ -217,7 +215,8 @@ def test_killed_recorder_leaves_readable_data(rclpy_init, ros_process, tmp_path,
         assert collector.strings(chat) == [m.data for m in sent[chat]]
 
 
-def test_restamp_makes_a_recorded_session_look_live(rclpy_init, ros_process, tmp_path):
+def test_restamp_makes_a_recorded_session_look_live(rclpy_init, ros_process, tmp_path,
+                                                    quick_acks):
     # Header stamps from 2023 become stamps from now; their spacing stays exact, and
     # messages without a header (and the bag's own data) are untouched.
     from geometry_msgs.msg import PoseStamped
@@ -235,7 +234,7 @@ def test_restamp_makes_a_recorded_session_look_live(rclpy_init, ros_process, tmp
     before = node.get_clock().now().nanoseconds
     play = ros_process('rov_bag_tools', 'bag_play', str(bag), '--restamp',
                        '--wait-subscribers', '1',
-                       '--no-progress', env=QUICK_ACKS)
+                       '--no-progress', env=quick_acks)
     assert wait_for(lambda: len(collector.of('/head/pose')) == 10, 30.0, node), log(play)
     assert play.stop() == 0, log(play)
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec

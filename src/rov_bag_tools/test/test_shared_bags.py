@@ -34,11 +34,6 @@ DECODABLE = {'sqlite3_v4_zstd_file', 'sqlite3_v4_zstd_message', 'sqlite3_v8_topi
              'mcap_v4_wbag_5files', 'mcap_v5_convert_a', 'mcap_v7_cdr_test',
              'mcap_v8_topics_services'}
 BAGS = sorted(TRUE_COUNTS)
-# For bag_play: a 100 ms writer heartbeat, so that its wait for the reliable subscribers'
-# acknowledgements before it exits takes 0.1 s instead of Fast DDS's 3 s
-# (fastdds_quick_acks.xml says more).
-QUICK_ACKS = {'FASTRTPS_DEFAULT_PROFILES_FILE':
-              str(Path(__file__).with_name('fastdds_quick_acks.xml'))}
 
 
 def tool(name: str) -> str:
@@ -155,7 +150,7 @@ def wait_until(node, predicate, timeout: float) -> bool:
 @pytest.mark.shared_data
 @pytest.mark.timeout(180)
 @pytest.mark.parametrize('name', BAGS)
-def test_replay_delivers_the_true_counts(rosbag2, rclpy_init, ros_process, name):
+def test_replay_delivers_the_true_counts(rosbag2, rclpy_init, ros_process, name, quick_acks):
     """Replay through Fast DDS into a subscriber; count per topic against the README."""
     import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -180,7 +175,7 @@ def test_replay_delivers_the_true_counts(rosbag2, rclpy_init, ros_process, name)
     rate = max(1.0, span)
     play = ros_process('rov_bag_tools', 'bag_play', str(rosbag2 / name), '--rate', str(rate),
                        '--no-progress', '--wait-subscribers', '1', '--wait-timeout', '60',
-                       '--remap', *remaps, env=QUICK_ACKS)
+                       '--remap', *remaps, env=quick_acks)
     want = {t: counts[t] for t in playable}
     wait_until(node, lambda: not play.alive(), 120.0)
     wait_until(node, lambda: got == want, 10.0)
