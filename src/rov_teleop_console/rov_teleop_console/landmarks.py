@@ -24,17 +24,15 @@ def pose_array_xy(cdr: bytes | memoryview) -> np.ndarray:
     """Return the (n, 2) position x, y of a serialized PoseArray's poses."""
     try:
         reader = CdrReader(cdr)
-        if not reader.little_endian:
-            raise LandmarkError('not a little-endian CDR message')
         reader.stamp()
         reader.string()     # frame_id
         count = reader.u32()
         # no padding after the count of an empty sequence
         start = reader.take(count * POSE_DOUBLES * 8, 8) if count else 0
-    except LandmarkError:
-        raise
     except CdrError as err:
         raise LandmarkError(str(err)) from None
+    if not reader.little_endian:
+        raise LandmarkError('not a little-endian CDR message')
     if not count:
         return np.empty((0, 2))
     poses = np.frombuffer(reader.view, '<f8', count * POSE_DOUBLES, start)
