@@ -228,10 +228,11 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         if tier not in {m.name for m in item.iter_markers()}:
             item.add_marker(getattr(pytest.mark, tier))
     if hasattr(config, 'workerinput'):  # an xdist worker: the order of the work units
-        items.sort(key=_schedule_rank(items))
+        items.sort(key=_schedule_rank(items, config))
 
 
-def _schedule_rank(items: list[pytest.Item]) -> Callable[[pytest.Item], tuple[int, float]]:
+def _schedule_rank(items: list[pytest.Item], config: pytest.Config
+                   ) -> Callable[[pytest.Item], tuple[int, float]]:
     """Order the tests for the workers, who take units of work in this order.
 
     The chain unit first, and in it the runs that must run alone (ALONE_FIXTURE, the
@@ -245,7 +246,7 @@ def _schedule_rank(items: list[pytest.Item]) -> Callable[[pytest.Item], tuple[in
     # one (the labelled video in test_offline took the last 9 s of the tier's 22 on one
     # worker while the other stood idle). Not in the whole suite: there it moved the
     # CPU-heavy files beside the tether's timing checks, which failed twice (ci20, ci21).
-    by_asks = bool(items) and (items[0].config.option.markexpr or '').strip() == 'unit'
+    by_asks = (config.option.markexpr or '').strip() == 'unit'
     asks: dict[str, float] = {}
     for item in items:
         path = item.nodeid.split('::', 1)[0]
