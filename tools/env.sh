@@ -35,13 +35,14 @@ if [ ! -x "$ROV_VENV/bin/python" ] || \
     return "${PIPESTATUS[0]}"
   }
   # uv (pinned in requirements-installer.txt) installs the same pinned set as pip does,
-  # in 5-40 s (cache warm or cold) where pip took 80-90 s (docs/benchmarks.md, "Test
-  # suite"). It leaves the 11,000 modules uncompiled: Python compiles the 2,500 that
-  # the project imports on first use (PYTHONDONTWRITEBYTECODE below). It does not read pip's
-  # configuration, so it is given pip's flat wheel folders (--find-links: this machine's
-  # CPU build of torch lies in one) and constraint files. pip's extra indexes are not
-  # passed: uv takes a package only from the first index that has it, which would pin
-  # every such package to that index's versions. ROV_INSTALLER=pip installs with pip.
+  # in 9-13 s with its cache and 28 s without, where pip took 80-90 s (docs/benchmarks.md,
+  # "Where the wall time went"). It leaves the 11,000 modules uncompiled: Python compiles
+  # the 2,500 that the project imports on first use (PYTHONDONTWRITEBYTECODE below). It
+  # does not read pip's configuration, so it is given pip's flat wheel folders
+  # (--find-links: this machine's CPU build of torch lies in one) and constraint files.
+  # pip's extra indexes are not passed: uv takes a package only from the first index that
+  # has it, which would pin every such package to that index's versions.
+  # ROV_INSTALLER=pip installs with pip.
   _rov_uv_args=()
   if [ "${ROV_INSTALLER:-uv}" = uv ]; then
     echo "[env] 2/4 installing the installer (uv)"
