@@ -407,6 +407,15 @@ def row(name: str, s: Samples, note: str = '') -> str:
     return (f'| {name} | {s.n} | {s.p(50):.1f} | {s.p(99):.1f} | {s.max():.1f} | {note} |')
 
 
+def cpu_wakeup_request(landmark_params: dict):
+    """Return the landmark node's CPU wake-up request (its parameter); None: it asks none."""
+    from rov_common.cpu_latency import CpuLatencyRequest
+    from rov_teleop_perception.landmark_node import landmark_params as declared
+    default = next(p.default for p in declared() if p.name == 'cpu_wakeup_latency')
+    max_us = int(landmark_params.get('cpu_wakeup_latency', default))
+    return CpuLatencyRequest(max_us) if max_us >= 0 else None
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--quick', action='store_true',
@@ -460,8 +469,19 @@ def main() -> int:
 
     alone_result = {}
     if not opts.no_alone:
-        alone_result = alone(frames_rgb, opts.fps, warmup, opts.legacy)
-        print(f'MediaPipe alone done; {load()}')
+        # MediaPipe alone under the same CPU wake-up request as the landmark node will make
+        # (its parameter), so that the ratio compares like with like.
+        wakeup = cpu_wakeup_request(opts.landmark_params)
+        held = 'not asked'
+        if wakeup is not None:
+            wakeup.hold()
+            held = wakeup.status()
+        try:
+            alone_result = alone(frames_rgb, opts.fps, warmup, opts.legacy)
+        finally:
+            if wakeup is not None:
+                wakeup.release()
+        print(f'MediaPipe alone done (CPU wake-up latency {held}); {load()}')
     observer, sent, measured = run_chain(opts, frames_bgr, warmup)
     print(f'chain done; {load()}')
     for name in opts.profile:
@@ -519,7 +539,8 @@ def main() -> int:
     print(f'frames: {sent} published ({measured} measured); landmark_node while measuring: '
           f'received {received}, processed {processed}, dropped {dropped} (newest-frame '
           f'drops); hand/landmarks for {len(observer.first["hand/landmarks"])} measured '
-          f'frames')
+          f'frames; CPU wake-up latency '
+          f'{observer.diags[-1].get("cpu_wakeup_latency", "?") if observer.diags else "?"}')
     if observer.cpu:
         print('CPU while measuring (share of one core): ' + ', '.join(
             f'{name} {share:.0%}' for name, share in observer.cpu.items())

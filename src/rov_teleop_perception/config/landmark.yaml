@@ -20,4 +20,5 @@ landmark_node:
     focal_length_px: 0.0        # 0 = image width
     source_image_rate: 0.0      # Hz: republish a source's frames on image_raw/compressed
     publish_debug_image: false
+    cpu_wakeup_latency: 0       # us; 0: CPUs poll between frames (needs root); -1: no request
     diagnostics_period: 1.0     # s

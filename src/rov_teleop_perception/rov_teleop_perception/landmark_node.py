@@ -15,6 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
+from rov_common.cpu_latency import CpuLatencyRequest, MAX_US
 from rov_common.params import NodeParameters, Param, run_node
 from rov_common.qos import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
 from rov_common.spin import add_executor_argument, spinner
@@ -130,6 +131,13 @@ def landmark_params() -> list[Param]:
               'with --console); 0: never', unit='Hz', low=0.0, high=60.0, read_only=True),
         Param('publish_debug_image', False, 'publish an annotated image on ~/debug_image '
               '(landmarks, label, head axes)'),
+        Param('cpu_wakeup_latency', 0, 'while the node runs, ask Linux (PM QoS, '
+              '/dev/cpu_dma_latency) to keep every CPU able to wake within this many us; 0: '
+              'the CPUs poll instead of halting between frames, which took the chain from '
+              'camera to MAVLink several ms faster and 15 % less CPU here (docs/perception.md)'
+              ', at the cost of power. Needs root or a udev rule; refused, the node runs on '
+              'and says so in /diagnostics. -1: no request', unit='us', low=-1, high=MAX_US,
+              read_only=True),
         Param('diagnostics_period', 1.0, 'period of /diagnostics and of the dropped-frames '
               'log', unit='s', low=0.1, high=60.0, read_only=True),
     ]
@@ -154,6 +162,7 @@ class LandmarkNode(Node):
         self._config = PerceptionConfig(**{k: self._params[k] for k in CONFIG_FIELDS})
         self._config_version = 0
         self._debug = bool(self._params['publish_debug_image'])
+        self._cpu_latency = self._request_cpu_latency(int(self._params['cpu_wakeup_latency']))
 
         self._cv = threading.Condition()
         self._pending: tuple[str, object, Header, int] | None = None
@@ -211,6 +220,19 @@ class LandmarkNode(Node):
             f'landmark node: frames from {self._source or "image_raw(/compressed)"}, '
             f'mirror={self._config.mirror}, hand_choice={self._config.hand_choice}, '
             f'face={self._config.enable_face}')
+
+    def _request_cpu_latency(self, max_us: int) -> CpuLatencyRequest | None:
+        if max_us < 0:
+            return None
+        request = CpuLatencyRequest(max_us)
+        if request.hold():
+            self.get_logger().info(f'CPU wake-up latency {request.status()}')
+        else:
+            self.get_logger().warning(
+                f'CPU wake-up latency request refused ({request.error}): every frame pays '
+                'each wake-up from idle in full; grant write access to /dev/cpu_dma_latency, '
+                'or set cpu_wakeup_latency to -1 to not ask')
+        return request
 
     # --- parameters -------------------------------------------------------------
     def _on_params_changed(self, changed: dict) -> None:
@@ -470,6 +492,8 @@ class LandmarkNode(Node):
         values = {**stats, 'frames_dropped_recent': recent['frames_dropped'],
                   'bad_images_recent': recent['bad_images'],
                   'processing_ms_mean': round(mean_ms, 2), 'last_bad_image': last_bad,
+                  'cpu_wakeup_latency': (self._cpu_latency.status() if self._cpu_latency
+                                         else 'not asked'),
                   **stage_summary(stage_ms)}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         diag = DiagnosticArray(status=[status])
@@ -483,6 +507,8 @@ class LandmarkNode(Node):
         self._worker.join(timeout=5.0)
         if self._source_thread is not None and self._source_thread.is_alive():
             self._source_thread.join(timeout=2.0)
+        if self._cpu_latency is not None:
+            self._cpu_latency.release()
         super().destroy_node()
 
 

@@ -30,6 +30,7 @@ class Harness:
         self.executor.add_node(self.node)
         self.executor.add_node(self.probe)
         self._spin = spin
+        self._closed = False
         self.hands: list[PoseArray] = []
         self.heads: list[PoseStamped] = []
         self.debug: list[Image] = []
@@ -95,6 +96,9 @@ class Harness:
         return {}
 
     def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
         self.executor.remove_node(self.node)
         self.executor.remove_node(self.probe)
         self.node.destroy_node()

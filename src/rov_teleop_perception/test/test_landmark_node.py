@@ -181,6 +181,7 @@ def test_unreadable_source_is_reported_not_fatal(harness, tmp_path):
     ('pad_fraction', 2.0, 'must be in [0, 1]'),
     ('hand_search_interval', 0, 'must be in [1, 300] frames'),
     ('max_num_hands', 'two', 'must be of type int'),
+    ('cpu_wakeup_latency', -2, 'must be in [-1, '),
 ])
 def test_bad_start_up_parameter_is_one_line_naming_it(rclpy_init, name, value, rule):
     from rov_common.params import ParameterError
@@ -221,6 +222,29 @@ def test_per_stage_latency_is_on_diagnostics(harness):
     # One frame: the parts add up to the total (each is measured on its own clock read).
     assert total == pytest.approx(parts, abs=2.0)
     assert float(values['models_ms_max']) >= float(values['hands_ms_max']) - 0.5
+
+
+def test_cpu_wakeup_request_is_held_while_the_node_runs(harness):
+    """By default the node asks for CPUs that poll between frames, and says whether it got it."""
+    import os
+
+    from rov_common.cpu_latency import current_limit_us, DEVICE
+    h = harness(diagnostics_period=0.2)
+    assert h.spin(lambda: 'cpu_wakeup_latency' in h.latest_diag_values(), 10)
+    status = h.latest_diag_values()['cpu_wakeup_latency']
+    if os.access(DEVICE, os.W_OK):
+        assert status == 'held at 0 us'
+        assert current_limit_us() == 0
+    else:
+        assert status.startswith('not held: cannot open'), status
+    h.close()
+    assert not h.node._cpu_latency.held     # the request ends with the node
+
+
+def test_no_cpu_wakeup_request_when_told_not_to(harness):
+    h = harness(diagnostics_period=0.2, cpu_wakeup_latency=-1)
+    assert h.spin(lambda: 'cpu_wakeup_latency' in h.latest_diag_values(), 10)
+    assert h.latest_diag_values()['cpu_wakeup_latency'] == 'not asked'
 
 
 def test_stage_summary_percentiles():
