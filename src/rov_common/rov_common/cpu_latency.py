@@ -5,11 +5,11 @@ the file open, asks the kernel not to let any CPU enter an idle state whose wake
 longer than that. 0 means the CPUs poll instead of halting. The request ends when the
 file is closed, so a process that dies takes its request with it: nothing is left set.
 
-Why it matters here (docs/benchmarks.md, "Waking up"): every node of the chain sleeps for
-most of each 33 ms camera period. On this project's machine (a virtual machine whose idle
-CPUs halt) a piece of Python work that takes 14 us back to back took 558 us at p50 right
-after a 33 ms sleep, and 64 us with a request of 0 held; MediaPipe's models and every DDS
-hop pay the same price after each frame's idle gap.
+Why it matters here (docs/perception.md, "Waking up between frames"): every node of the
+chain sleeps for most of each 33 ms camera period. On this project's machine (a virtual
+machine whose idle CPUs halt) a small piece of Python work ran about 50 times slower
+right after a 33 ms sleep than back to back, and about 10 times slower with a request of
+0 held; MediaPipe's models and every DDS hop pay the same price after each frame's gap.
 
 The cost is power: a polling CPU never rests. A topside computer on mains power can
 afford it; one on battery may not, so every user of this module can turn it off.

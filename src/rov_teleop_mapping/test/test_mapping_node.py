@@ -420,7 +420,10 @@ def test_head_pose_at_once_still_waits_too_soon_leaves_when_the_interval_ends(ma
 
 @pytest.mark.node
 def test_a_new_hand_state_sends_the_gripper_at_once(make_rig):
-    mapping, op, ex = make_rig(rate=1.0, hand_timeout=2.0)
+    # The dead-man is held once, for the whole test: at the default joy_timeout (0.5 s) a
+    # loaded machine let it run out before the third hand state (a disengage is no hand
+    # command), which is not what this test is about.
+    mapping, op, ex = make_rig(rate=1.0, hand_timeout=2.0, joy_timeout=5.0)
     log = record_publishes(mapping)
     end = time.monotonic() + 0.5
     while time.monotonic() < end:       # engaged; the 1 Hz ticks are all that publish
