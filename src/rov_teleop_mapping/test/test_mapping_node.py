@@ -12,7 +12,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rov_common.qos import LATCHED
-from rov_teleop_mapping.mapping_node import MappingNode
+from rov_teleop_mapping.mapping_node import MappingNode, TICK_GRACE
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
@@ -117,6 +117,7 @@ class StallWatch:
 
     def __init__(self) -> None:
         self.worst = 0.0
+        self.stalls: list[float] = []   # every stall over 10 ms
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
@@ -124,7 +125,13 @@ class StallWatch:
         while not self._stop.is_set():
             start = time.monotonic()
             time.sleep(0.005)
-            self.worst = max(self.worst, time.monotonic() - start - 0.005)
+            stall = time.monotonic() - start - 0.005
+            self.worst = max(self.worst, stall)
+            if stall > 0.01:
+                self.stalls.append(stall)
+
+    def count_over(self, seconds: float) -> int:
+        return sum(stall >= seconds for stall in self.stalls)
 
     def __enter__(self) -> 'StallWatch':
         self._thread.start()
@@ -382,7 +389,15 @@ def test_stream_at_the_rate_not_once_per_input(make_rig):
     caused = topic_times(log, 'cmd_camera_tilt', by_input=True)
     gaps = [b - a for a, b in zip(caused, caused[1:])]
     assert len(times) <= 2.0 / interval + 3, len(times)
-    assert len(caused) >= len(times) - 3                      # the head drives the stream
+    # The head drives the stream: a tick goes out only where no tilt did for a period.
+    ticks = [(t, t - prev) for (prev, t) in zip(times, times[1:]) if t not in caused]
+    assert all(gap >= 1.0 / rate - 1e-3 for _, gap in ticks), ticks
+    # So ticks are rare: at most 3, and one more for each time this process (node and
+    # test, one thread) stood still long enough for a tick to fall due: 1 + TICK_GRACE
+    # periods after a head-caused tilt, which the head's own come min_interval apart from.
+    due = (1.0 + TICK_GRACE) / rate - interval
+    assert len(caused) >= len(times) - 3 - stalls.count_over(due), \
+        (len(caused), len(times), stalls.stalls)
     assert min(gaps) >= interval - 1e-3, min(gaps)
     # No pause, beside any time the whole process (node and test) was not running.
     assert max(b - a for a, b in zip(times, times[1:])) <= 1.5 / rate + 0.25 + stalls.worst
