@@ -13,6 +13,7 @@ both see the same moment of the machine. The figure the chain's classify / map /
 stages add beyond their work. Prints figures and the load average; asserts nothing.
 """
 import argparse
+from contextlib import contextmanager
 import os
 from pathlib import Path
 import subprocess
@@ -103,6 +104,34 @@ def measure(node, executor_kind: str, seconds: float, rate: float) -> dict:
     return {'one': one, 'two': two, 'cpu_ms': cpu, 'sent': count}
 
 
+@contextmanager
+def spun_node(name: str):
+    """Yield a node of this process in a leased ROS domain, spun on a background thread."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rov_common.domains import isolated_domain
+    domain, lease = isolated_domain()  # the lease is held until this process ends
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    rclpy.init()
+    node = rclpy.create_node(name)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spinning = True
+
+    def spin() -> None:
+        while spinning:
+            executor.spin_once(timeout_sec=0.05)
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    try:
+        yield node
+    finally:
+        spinning = False
+        thread.join(2.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--relay', metavar='EXECUTOR', help=argparse.SUPPRESS)
@@ -113,36 +142,15 @@ def main() -> int:
     if opts.relay:
         relay(opts.relay)
         return 0
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rov_common.domains import isolated_domain
-    domain, lease = isolated_domain()  # the lease is held until this process ends
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
-    print(f'bench_hop {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}: '
-          f'{os.cpu_count()} cores, {load()}; {opts.rate:g} Hz for {opts.seconds:g} s, '
-          f'{opts.rounds} rounds per executor, domain {os.environ["ROS_DOMAIN_ID"]}')
-    rclpy.init()
-    node = rclpy.create_node('bench_hop')
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    spinning = True
-
-    def spin() -> None:
-        while spinning:
-            executor.spin_once(timeout_sec=0.05)
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    results: dict[str, list[dict]] = {'single': [], 'events': []}
-    try:
+    with spun_node('bench_hop') as node:
+        print(f'bench_hop {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}: '
+              f'{os.cpu_count()} cores, {load()}; {opts.rate:g} Hz for {opts.seconds:g} s, '
+              f'{opts.rounds} rounds per executor, domain {os.environ["ROS_DOMAIN_ID"]}')
+        results: dict[str, list[dict]] = {'single': [], 'events': []}
         for _ in range(opts.rounds):
             for kind in results:
                 results[kind].append(measure(node, kind, opts.seconds, opts.rate))
                 print(f'  {kind} done; {load()}')
-    finally:
-        spinning = False
-        thread.join(2.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
     print()
     print('| relay executor | round | n | one hop p50 | p99 | max | there and back p50 | p99 '
           '| relay CPU per message (ms) |')

@@ -21,13 +21,12 @@ import json
 import os
 from pathlib import Path
 import sys
-import threading
 import time
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_hop import measure  # noqa: E402
+from bench_hop import measure, spun_node  # noqa: E402
 from bench_perception import load, Samples  # noqa: E402
 
 PERIODS_MS = (1000.0 / 30.0, 5.0, 0.0)
@@ -66,29 +65,13 @@ def main() -> int:
     parser.add_argument('--count', type=int, default=300, help='samples per period')
     parser.add_argument('--hop-seconds', type=float, default=10.0)
     opts = parser.parse_args()
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rov_common.cpu_latency import CpuLatencyRequest
-    from rov_common.domains import isolated_domain
-    domain, lease = isolated_domain()  # the lease is held until this process ends
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
     driver = Path('/sys/devices/system/cpu/cpuidle/current_driver')
-    print(f'bench_wakeup {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}: '
-          f'{os.cpu_count()} cores, {load()}; cpuidle driver '
-          f'{driver.read_text().strip() if driver.exists() else "unknown"}')
-    rclpy.init()
-    node = rclpy.create_node('bench_wakeup')
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    spinning = True
-
-    def spin() -> None:
-        while spinning:
-            executor.spin_once(timeout_sec=0.05)
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
     work_rows, hop_rows = [], []
-    try:
+    with spun_node('bench_wakeup') as node:
+        print(f'bench_wakeup {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}: '
+              f'{os.cpu_count()} cores, {load()}; cpuidle driver '
+              f'{driver.read_text().strip() if driver.exists() else "unknown"}')
         for round_ in range(1, opts.rounds + 1):
             for ask in (None, 0):
                 request = CpuLatencyRequest(ask) if ask is not None else None
@@ -106,11 +89,6 @@ def main() -> int:
                     if request is not None:
                         request.release()
                 print(f'  round {round_}, request {label} done; {load()}')
-    finally:
-        spinning = False
-        thread.join(2.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
     print()
     print('| request | round | sleep before (ms) | work p50 (us) | p99 | again p50 | again p99 |')
     print('| --- | --- | --- | --- | --- | --- | --- |')
