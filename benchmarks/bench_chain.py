@@ -212,6 +212,34 @@ class Observer:
         return Samples([(tb[s] - ta[s]) * 1e-6 for s in ta if s in tb])
 
 
+def print_slowest(observer: Observer, share: float = 0.01) -> None:
+    """Print the slowest frames (camera stamp -> the later of cmd_vel and cmd_gripper) by hop.
+
+    Tells whether a tail is one stage's (and which) or the whole machine's, and from the
+    offsets into the run whether the slow frames come together (a stall of the machine)
+    or one by one.
+    """
+    first = observer.first
+    vel, grip = first['cmd_vel'], first['cmd_gripper']
+    frames = sorted((max(vel[s], grip[s]), s) for s in vel if s in grip)
+    if not frames:
+        return
+    start = min(observer.published)
+    worst = frames[-max(1, round(share * len(frames))):][::-1]
+    print()
+    print(f'| slowest {share:.0%} of frames: at (s into the run) | camera -> hand/landmarks '
+          '| -> hand/state | -> cmd_gripper | camera -> head/pose | -> cmd_vel |')
+    print('| --- | --- | --- | --- | --- | --- |')
+
+    def ms(topic: str, stamp: int) -> str:
+        ns = first[topic].get(stamp)
+        return '-' if ns is None else f'{ns * 1e-6:.1f}'
+    for _, stamp in worst:
+        print(f'| {(stamp - start) * 1e-9:.2f} | {ms("hand/landmarks", stamp)} | '
+              f'{ms("hand/state", stamp)} | {ms("cmd_gripper", stamp)} | '
+              f'{ms("head/pose", stamp)} | {ms("cmd_vel", stamp)} |')
+
+
 def diag_stages(diags: list[dict[str, str]]) -> dict[str, tuple[int, float, float]]:
     """n, median of the windows' p50 and worst window p99 of each landmark_node stage."""
     windows = [d for d in diags if d.get('_measuring') == '1' and 'latency_samples' in d]
@@ -532,6 +560,7 @@ def main() -> int:
     if cmd.n and end_to_end.n:
         print(f'| send | - | {end_to_end.p(50) - cmd.p(50):.1f} | - | bridge: socket p50 - '
               f'cmd_vel p50 |')
+    print_slowest(observer)
     print()
     received = counter_delta(observer.diags, 'frames_received')
     processed = counter_delta(observer.diags, 'frames_processed')
