@@ -42,11 +42,20 @@ def console_and_peer(rclpy_init):
     executor = MultiThreadedExecutor(2)
     executor.add_node(console)
     executor.add_node(peer)
-    thread = threading.Thread(target=executor.spin, daemon=True)
+    spinning = threading.Event()
+    spinning.set()
+
+    def spin() -> None:
+        while spinning.is_set():
+            executor.spin_once(timeout_sec=0.05)
+    thread = threading.Thread(target=spin, daemon=True)
     thread.start()
     yield console, peer, calls
-    executor.shutdown()
+    # The spin ends before the executor does: shutting it down under a running spin()
+    # destroyed the guard condition a callback in flight was about to trigger.
+    spinning.clear()
     thread.join(5)
+    executor.shutdown()
     console.destroy_node()
     peer.destroy_node()
 
