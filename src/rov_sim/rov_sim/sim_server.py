@@ -218,6 +218,17 @@ class SimServer:
         with self.lock:
             return self.sim.snapshot()
 
+    def _catch_up_too_long(self, behind_wall: float, speed: float) -> bool:
+        """Tell whether a backlog is too long to step through in one burst.
+
+        A burst steps faster than any client can answer. Bounded by 1 s of wall time, it
+        could still cover more simulated time than FS_PILOT_TIMEOUT at a high speed, and
+        fire the pilot-input failsafe (a disarm) on the simulator's own stall: at --speed
+        10 a 0.3 s stall of its process did (sim_demo, a loaded CI run). So it is bounded
+        by half that timeout of simulated time too; at speed 1 the wall bound still decides.
+        """
+        return behind_wall > 1.0 or behind_wall * speed > 0.5 * self.config.fs_pilot_timeout
+
     def run(self, duration: float | None = None) -> None:
         """Step until stop() or until `duration` simulated seconds have passed."""
         self.wall_started = time.monotonic()
@@ -241,7 +252,7 @@ class SimServer:
             if now < due:
                 self._poll(min(due - now, 0.05))
                 continue
-            if now - due > 1.0:
+            if self._catch_up_too_long(now - due, speed):
                 # Far behind the wall clock (a stall, or too fast a speed): re-anchor
                 # rather than burst through the backlog.
                 self._anchor = (now, self.sim.time)

@@ -40,3 +40,30 @@ def test_loop_survives_live_changes_and_reads_from_another_thread():
         server.stop()
         thread.join(5.0)
         server.close()
+
+
+@pytest.mark.timeout(30)
+def test_a_stall_at_high_speed_pauses_the_world_instead_of_firing_the_pilot_failsafe():
+    # At 10x a 0.5 s stall of the simulator's process is 5 s of simulated time. Stepped
+    # through in one burst, faster than any client can answer, it outlasted FS_PILOT_TIMEOUT
+    # (3 s) and disarmed the vehicle (sim_demo, a loaded CI run). The burst is bounded by
+    # half that timeout: the simulated world slips behind instead.
+    server = SimServer(make_config({'tcp_port': 0, 'speed': 10.0}))
+    server.open()
+    thread = threading.Thread(target=server.run)
+    thread.start()
+    try:
+        time.sleep(0.3)
+        with server.lock:       # the loop cannot step: the process stood still
+            before = server.sim.time
+            time.sleep(0.5)
+        time.sleep(0.2)         # the catch-up, if any, is long over
+        after = server.snapshot().time
+        limit = 0.5 * server.config.fs_pilot_timeout
+        # What 0.2 s at 10x adds (2 s), one bounded burst, and slack for the loop's pace.
+        assert after - before <= 2.0 + limit + 0.5, (before, after)
+        assert after - before >= 1.0, 'the loop went on after the stall'
+    finally:
+        server.stop()
+        thread.join(5.0)
+        server.close()
