@@ -97,6 +97,10 @@ class Mission:
                 self.pace()
             if predicate():
                 return
+            failsafe = next((t for t in self.gcs.texts if 'failsafe' in t), None)
+            if failsafe is not None:
+                # Nothing the script does brings a disarmed vehicle back: say why at once.
+                raise MissionError(f'{failsafe} while waiting to {what}')
             if control is not None:
                 control()
             time.sleep(0.01)

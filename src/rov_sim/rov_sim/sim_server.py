@@ -224,8 +224,9 @@ class SimServer:
         A burst steps faster than any client can answer. Bounded by 1 s of wall time, it
         could still cover more simulated time than FS_PILOT_TIMEOUT at a high speed, and
         fire the pilot-input failsafe (a disarm) on the simulator's own stall: at --speed
-        10 a 0.3 s stall of its process did (sim_demo, a loaded CI run). So it is bounded
-        by half that timeout of simulated time too; at speed 1 the wall bound still decides.
+        10 a 0.3 s stall of its process is enough (the likely end of a sim_demo run in a
+        loaded CI rehearsal). So it is bounded by half that timeout of simulated time too;
+        at speed 1 the wall bound still decides.
         """
         return behind_wall > 1.0 or behind_wall * speed > 0.5 * self.config.fs_pilot_timeout
 
