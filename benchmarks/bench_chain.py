@@ -288,6 +288,7 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import qos_profile_sensor_data
+    from rov_common.spin import spinning_in_background
     from rov_teleop_bringup.chain import (
         BRIDGE,
         ChainConfig,
@@ -354,60 +355,51 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
         observer.out = out
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        spinning = threading.Event()
-        spinning.set()
+        with spinning_in_background(executor):
+            deadline = time.monotonic() + 30.0
+            while image_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            joy = Joy(axes=[0.0] * 8, buttons=[0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0])
+            pids = {p.name: p.proc.pid for p in run.processes}
+            pids['bench (camera + observer)'] = os.getpid()
+            cpu0: dict[str, float] = {}
+            t_cpu0 = 0.0
+            def send(i: int, msg) -> int:
+                msg.header.stamp = node.get_clock().now().to_msg()
+                msg.header.frame_id = 'operator_camera'
+                image_pub.publish(msg)
+                joy_pub.publish(joy)
+                return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
-        def spin() -> None:
-            while spinning.is_set():
-                executor.spin_once(timeout_sec=0.05)
-        thread = threading.Thread(target=spin, daemon=True)
-        thread.start()
-        deadline = time.monotonic() + 30.0
-        while image_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
-            time.sleep(0.05)
-        joy = Joy(axes=[0.0] * 8, buttons=[0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0])
-        pids = {p.name: p.proc.pid for p in run.processes}
-        pids['bench (camera + observer)'] = os.getpid()
-        cpu0: dict[str, float] = {}
-        t_cpu0 = 0.0
-        def send(i: int, msg) -> int:
-            msg.header.stamp = node.get_clock().now().to_msg()
-            msg.header.frame_id = 'operator_camera'
-            image_pub.publish(msg)
-            joy_pub.publish(joy)
-            return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-
-        # Until the node has loaded its models and answers, frames go round the warm-up
-        # part of the list; then the whole list is played once, the same frames as alone.
-        start = time.monotonic()
-        i = 0
-        while not observer.started.is_set() and time.monotonic() - start < 120.0:
-            pace(1.0 / opts.fps, start, i)
-            send(i, msgs[i % max(1, warmup)])
-            i += 1
-        start = time.monotonic()
-        for i, msg in enumerate(msgs):
-            pace(1.0 / opts.fps, start, i)
-            if i == warmup:
-                observer.measuring = True
-                cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
-                wait0 = {name: run_queue_wait(pid) for name, pid in pids.items()}
-                t_cpu0 = time.monotonic()
-            stamp = send(i, msg)
-            if observer.measuring:
-                observer.published.add(stamp)
-        observer.cpu = {name: (cpu_seconds(pid) - cpu0[name]) / (time.monotonic() - t_cpu0)
-                        for name, pid in pids.items()}
-        frames = len(msgs) - warmup
-        for name, pid in pids.items():
-            now = run_queue_wait(pid)
-            observer.wait[name] = {thread: (seconds - wait0[name].get(thread, 0.0)) * 1e3
-                                   / frames for thread, seconds in now.items()}
-        time.sleep(1.5)     # the last frames' commands and one more diagnostics period
-        observer.measuring = False
-        time.sleep(0.2)
-        spinning.clear()
-        thread.join()
+            # Until the node has loaded its models and answers, frames go round the warm-up
+            # part of the list; then the whole list is played once, the same frames as alone.
+            start = time.monotonic()
+            i = 0
+            while not observer.started.is_set() and time.monotonic() - start < 120.0:
+                pace(1.0 / opts.fps, start, i)
+                send(i, msgs[i % max(1, warmup)])
+                i += 1
+            start = time.monotonic()
+            for i, msg in enumerate(msgs):
+                pace(1.0 / opts.fps, start, i)
+                if i == warmup:
+                    observer.measuring = True
+                    cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+                    wait0 = {name: run_queue_wait(pid) for name, pid in pids.items()}
+                    t_cpu0 = time.monotonic()
+                stamp = send(i, msg)
+                if observer.measuring:
+                    observer.published.add(stamp)
+            observer.cpu = {name: (cpu_seconds(pid) - cpu0[name]) / (time.monotonic() - t_cpu0)
+                            for name, pid in pids.items()}
+            frames = len(msgs) - warmup
+            for name, pid in pids.items():
+                now = run_queue_wait(pid)
+                observer.wait[name] = {thread: (seconds - wait0[name].get(thread, 0.0)) * 1e3
+                                       / frames for thread, seconds in now.items()}
+            time.sleep(1.5)     # the last frames' commands and one more diagnostics period
+            observer.measuring = False
+            time.sleep(0.2)
         node.destroy_node()
         rclpy.try_shutdown()
         return observer, len(msgs), len(msgs) - warmup

@@ -112,22 +112,15 @@ def spun_node(name: str):
     from rov_common.domains import isolated_domain
     domain, lease = isolated_domain()  # the lease is held until this process ends
     os.environ['ROS_DOMAIN_ID'] = str(domain)
+    from rov_common.spin import spinning_in_background
     rclpy.init()
     node = rclpy.create_node(name)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    spinning = True
-
-    def spin() -> None:
-        while spinning:
-            executor.spin_once(timeout_sec=0.05)
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
     try:
-        yield node
+        with spinning_in_background(executor):
+            yield node
     finally:
-        spinning = False
-        thread.join(2.0)
         node.destroy_node()
         rclpy.try_shutdown()
 

@@ -18,6 +18,7 @@ import argparse
 from collections.abc import Callable, Iterator
 import contextlib
 import gc
+import threading
 
 from rclpy.context import Context
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
@@ -122,3 +123,27 @@ def spinner(kind: str | None = None) -> Callable[[Node], None]:
     def run(node: Node) -> None:
         spin(node, kind)
     return run
+
+
+@contextlib.contextmanager
+def spinning_in_background(executor: Executor, period: float = 0.05) -> Iterator[None]:
+    """Spin `executor` on a daemon thread for the length of a `with` block.
+
+    For a test's or a benchmark's own nodes, beside the work of its main thread. The spin
+    has ended when the block has: an executor shut down under a running spin() had its
+    guard condition destroyed while a callback in flight was about to trigger it
+    (InvalidHandle in the spin thread).
+    """
+    running = threading.Event()
+    running.set()
+
+    def loop() -> None:
+        while running.is_set():
+            executor.spin_once(timeout_sec=period)
+    thread = threading.Thread(target=loop, daemon=True, name='spinning_in_background')
+    thread.start()
+    try:
+        yield
+    finally:
+        running.clear()
+        thread.join(5.0)

@@ -5,7 +5,6 @@ command.
 """
 import json
 import math
-import threading
 import time
 import urllib.request
 
@@ -18,6 +17,7 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rov_common.qos import SENSOR
+from rov_common.spin import spinning_in_background
 from rov_teleop_console.console_node import ConsoleNode
 from rov_teleop_console.testing.browser import wait_for
 from sensor_msgs.msg import CompressedImage, JointState
@@ -42,19 +42,8 @@ def console_and_peer(rclpy_init):
     executor = MultiThreadedExecutor(2)
     executor.add_node(console)
     executor.add_node(peer)
-    spinning = threading.Event()
-    spinning.set()
-
-    def spin() -> None:
-        while spinning.is_set():
-            executor.spin_once(timeout_sec=0.05)
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    yield console, peer, calls
-    # The spin ends before the executor does: shutting it down under a running spin()
-    # destroyed the guard condition a callback in flight was about to trigger.
-    spinning.clear()
-    thread.join(5)
+    with spinning_in_background(executor):
+        yield console, peer, calls
     executor.shutdown()
     console.destroy_node()
     peer.destroy_node()
