@@ -23,6 +23,7 @@ an MJPEG camera gives it) on image_raw/compressed with the defaults.
 Prints figures and the load average; asserts nothing.
 """
 import argparse
+import contextlib
 import os
 from pathlib import Path
 import re
@@ -492,15 +493,9 @@ def main() -> int:
         # MediaPipe alone under the same CPU wake-up request as the landmark node will make
         # (its parameter), so that the ratio compares like with like.
         wakeup = cpu_wakeup_request(opts.landmark_params)
-        held = 'not asked'
-        if wakeup is not None:
-            wakeup.hold()
-            held = wakeup.status()
-        try:
+        with wakeup if wakeup is not None else contextlib.nullcontext():
+            held = wakeup.status() if wakeup is not None else 'not asked'
             alone_result = alone(frames_rgb, opts.fps, warmup, opts.legacy)
-        finally:
-            if wakeup is not None:
-                wakeup.release()
         print(f'MediaPipe alone done (CPU wake-up latency {held}); {load()}')
     observer, sent, measured = run_chain(opts, frames_bgr, warmup)
     print(f'chain done; {load()}')

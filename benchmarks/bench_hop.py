@@ -110,9 +110,9 @@ def spun_node(name: str):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rov_common.domains import isolated_domain
+    from rov_common.spin import spinning_in_background
     domain, lease = isolated_domain()  # the lease is held until this process ends
     os.environ['ROS_DOMAIN_ID'] = str(domain)
-    from rov_common.spin import spinning_in_background
     rclpy.init()
     node = rclpy.create_node(name)
     executor = SingleThreadedExecutor()
