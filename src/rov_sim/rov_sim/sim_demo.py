@@ -97,7 +97,7 @@ class Mission:
                 self.pace()
             if predicate():
                 return
-            failsafe = next((t for t in self.gcs.texts if 'failsafe' in t), None)
+            failsafe = self.text_with('failsafe')
             if failsafe is not None:
                 # Nothing the script does brings a disarmed vehicle back: say why at once.
                 raise MissionError(f'{failsafe} while waiting to {what}')
@@ -155,8 +155,9 @@ class Mission:
         self.until(lambda: abs(self.pose()[2] - depth) < tolerance, 60,
                    f'reach depth {depth:.1f} m')
 
-    def texts(self, needle: str) -> bool:
-        return any(needle in t for t in self.gcs.texts)
+    def text_with(self, needle: str) -> str | None:
+        """Return the first STATUSTEXT from the vehicle that contains needle, or None."""
+        return next((t for t in self.gcs.texts if needle in t), None)
 
     def run(self) -> None:
         gcs = self.gcs
@@ -180,7 +181,7 @@ class Mission:
         self.hold_depth(floor, tolerance=0.03)
         self.say(f'down at {floor:.2f} m, camera tilted -35 deg')
         gcs.gripper(True)
-        self.until(lambda: self.texts(f'grasped {obj.id}'), 10, 'grasp')
+        self.until(lambda: self.text_with(f'grasped {obj.id}'), 10, 'grasp')
         self.say('grasped (DO_GRIPPER grab)')
         gcs.tilt(0)
         self.hold_depth(CRUISE_DEPTH)
@@ -188,9 +189,9 @@ class Mission:
         self.goto_jaws(cfg.drop_zone_x, cfg.drop_zone_y)
         self.say('over the drop zone')
         gcs.gripper(False)
-        self.until(lambda: self.texts(f'released {obj.id}'), 10, 'release')
+        self.until(lambda: self.text_with(f'released {obj.id}'), 10, 'release')
         self.say('released (DO_GRIPPER release)')
-        self.until(lambda: self.texts(f'delivered {obj.id}'), 60, 'object on the floor in the '
+        self.until(lambda: self.text_with(f'delivered {obj.id}'), 60, 'object on the floor in the '
                    'zone')
         self.say('object delivered')
         gcs.depth_target = None
