@@ -3,8 +3,8 @@
 - Every parameter is declared with a descriptor: description, unit, range, read-only
   where it cannot change live.
 - An invalid value at start-up raises ParameterError with one line naming the node, the
-  parameter, the value and the rule; `run_node` turns that into a non-zero exit. Never a
-  silent fallback to the defaults.
+  parameter, the value and the rule; rov_common.entry turns that into a non-zero exit.
+  Never a silent fallback to the defaults.
 - A live change is validated in the on-set callback (nothing is applied there) and
   applied in the post-set callback, after rclpy has accepted it.
 """
@@ -13,7 +13,6 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 import math
-import sys
 from typing import Any
 
 from rcl_interfaces.msg import (
@@ -22,15 +21,14 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-import rclpy
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
 )
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-import rclpy.utilities
+
+from rov_common.rclpy_compat import parameter_overrides
 
 Value = bool | int | float | str | list
 # A rule returns what is wrong with a value (a short phrase), or None where it is fine.
@@ -134,7 +132,7 @@ class NodeParameters:
         self._check = check
         self._on_change = on_change
         self.values: dict[str, Any] = {}
-        overrides = getattr(node, '_parameter_overrides', {})
+        overrides = parameter_overrides(node)
         for param in params:
             given = overrides.get(param.name)
             if (param.kind is float and given is not None
@@ -206,38 +204,6 @@ class NodeParameters:
             self._on_change(proposed)
 
 
-def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
-             spin: Callable[[Node], None] | None = None) -> None:
-    """Run one node the Jazzy way; a bad parameter or argument exits 1 with one line.
-
-    init, build the node, spin until Ctrl-C or an external shutdown, then destroy the node
-    and shut down. `spin` replaces rclpy.spin(node) where a node needs its own executor.
-    """
-    problem = params_file_problem(sys.argv if args is None else args)
-    if problem:
-        sys.exit(f'{_program()}: {problem}')
-    try:
-        rclpy.init(args=args)
-    except Exception as err:  # noqa: BLE001 - rcl's argument and parameter-file errors
-        message = str(err).strip().splitlines()[0] if str(err).strip() else repr(err)
-        sys.exit(f'{_program()}: invalid ROS arguments: {message}')
-    node = None
-    failure = None
-    try:
-        node = make_node()
-        (spin or rclpy.spin)(node)
-    except ParameterError as err:
-        failure = str(err)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if failure:
-        sys.exit(failure)
-
-
 def params_file_problem(argv: Sequence[str]) -> str | None:
     """Return what is wrong with a --params-file argument, or None.
 
@@ -264,23 +230,6 @@ def params_file_problem(argv: Sequence[str]) -> str | None:
             if content is not None and not isinstance(content, dict):
                 return f'parameter file {path} must hold a mapping of node names'
     return None
-
-
-def user_args(argv: Sequence[str], prog: str) -> list[str]:
-    """Return the arguments outside --ros-args; a bad ROS argument exits with one line."""
-    problem = params_file_problem(argv)
-    if problem:
-        sys.exit(f'{prog}: {problem}')
-    try:
-        return rclpy.utilities.remove_ros_args(list(argv))[1:]
-    except Exception as err:  # noqa: BLE001 - rcl's argument parser errors
-        text = str(err).strip().splitlines()[0] if str(err).strip() else repr(err)
-        sys.exit(f'{prog}: invalid ROS arguments: {text.split(", at /")[0]}')
-
-
-def _program() -> str:
-    import os
-    return os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else 'node'
 
 
 def positive(value: Any) -> str | None:

@@ -3,10 +3,11 @@
 - The executor: `events` (the default of the landmark, gesture, mapping and sim nodes),
   rclpy's EventsExecutor (`rclpy.experimental.events_executor`), a C++ executor that
   dispatches each ready callback from an event queue instead of rebuilding a wait set
-  of every entity at each wake-up; or `single`, rclpy's SingleThreadedExecutor (the
-  bridge's, whose coroutine services the EventsExecutor cannot run). A node's main
-  offers the choice as `--executor` (`add_executor_argument`); docs/architecture.md,
-  "Executors", says what each supports.
+  of every entity at each wake-up; `single`, rclpy's SingleThreadedExecutor (the
+  bridge's, whose coroutine services the EventsExecutor cannot run, and the composed
+  process's); or `multi`, rclpy's MultiThreadedExecutor (offered by the composed
+  process). A program's main (rov_common.entry) offers the choice as `--executor`;
+  docs/architecture.md, "Executors", says what each supports.
 - The start-up heap (rclpy, message types, numpy, MediaPipe, pymavlink's dialect) is
   frozen out of the garbage collector's full passes before spinning: a full pass over
   35,000-200,000 start-up objects holds the interpreter for several to tens of ms, with
@@ -15,18 +16,26 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator, Sequence
 import contextlib
 import gc
 import threading
 
 from rclpy.context import Context
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.executors import (
+    Executor,
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
 from rclpy.node import Node
 
-EXECUTORS = ('events', 'single')
+from rov_common.rclpy_compat import RCLError
+
+EXECUTORS = ('events', 'single', 'multi')
 DEFAULT_EXECUTOR = 'events'
+# threads of the 'multi' executor
+MULTI_THREADS = 4
 # s; only bounds how late the loop notices a shutdown that did not wake it
 SPIN_ONCE_TIMEOUT = 0.5
 
@@ -41,13 +50,17 @@ class _SingleThreaded(SingleThreadedExecutor):
     _sigint_gc = None
 
 
+_EXECUTOR_HELP = {'events': 'EventsExecutor', 'single': 'SingleThreadedExecutor',
+                  'multi': f'MultiThreadedExecutor, {MULTI_THREADS} threads'}
+
+
 def add_executor_argument(parser: argparse.ArgumentParser,
-                          default: str = DEFAULT_EXECUTOR) -> None:
+                          default: str = DEFAULT_EXECUTOR,
+                          choices: Sequence[str] = ('events', 'single')) -> None:
     """Offer --executor on a node's command line."""
-    parser.add_argument(
-        '--executor', choices=EXECUTORS, default=default,
-        help="rclpy executor: 'events' (EventsExecutor) or 'single' "
-             f'(SingleThreadedExecutor); default {default!r}')
+    named = ', '.join(f"'{kind}' ({_EXECUTOR_HELP[kind]})" for kind in choices)
+    parser.add_argument('--executor', choices=tuple(choices), default=default,
+                        help=f'rclpy executor: {named}; default {default!r}')
 
 
 def make_executor(kind: str = DEFAULT_EXECUTOR) -> Executor:
@@ -57,6 +70,8 @@ def make_executor(kind: str = DEFAULT_EXECUTOR) -> Executor:
         return EventsExecutor()
     if kind == 'single':
         return _SingleThreaded()
+    if kind == 'multi':
+        return MultiThreadedExecutor(num_threads=MULTI_THREADS)
     raise ValueError(f'executor must be one of {", ".join(EXECUTORS)}, not {kind!r}')
 
 
@@ -66,21 +81,25 @@ def freeze_startup_heap() -> None:
     gc.freeze()
 
 
-def spin(node: Node, kind: str | None = None) -> None:
-    """Freeze the start-up heap and spin the node until shutdown, Ctrl-C or SIGTERM.
+def spin(nodes: Node | Sequence[Node], kind: str | None = None) -> None:
+    """Freeze the start-up heap and spin the nodes until shutdown, Ctrl-C or SIGTERM.
 
-    KeyboardInterrupt and ExternalShutdownException propagate to the caller (run_node),
-    which destroys the node (the nodes' fail-safe stops run there) and shuts rclpy down.
+    KeyboardInterrupt and ExternalShutdownException propagate to the caller
+    (rov_common.entry), which destroys the nodes (their fail-safe stops run there) and
+    shuts rclpy down.
     """
     kind = kind or DEFAULT_EXECUTOR
     executor = None
     try:
+        nodes = [nodes] if isinstance(nodes, Node) else list(nodes)
         executor = make_executor(kind)
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
+        context = nodes[0].context
         freeze_startup_heap()
-        with _ended_by_shutdown(node.context):
+        with _ended_by_shutdown(context):
             if kind == 'events':
-                spin_events(executor, node.context)
+                spin_events(executor, context)
             else:
                 executor.spin()
     finally:
@@ -99,7 +118,7 @@ def _ended_by_shutdown(context: Context) -> Iterator[None]:
     """
     try:
         yield
-    except _rclpy.RCLError:
+    except RCLError:
         if context.ok():
             raise
         raise ExternalShutdownException() from None
@@ -116,13 +135,6 @@ def spin_events(executor: Executor, context: Context) -> None:
     while context.ok():
         executor.spin_once(timeout_sec=SPIN_ONCE_TIMEOUT)
     raise ExternalShutdownException()
-
-
-def spinner(kind: str | None = None) -> Callable[[Node], None]:
-    """`spin` with this executor, in the form rov_common.params.run_node takes."""
-    def run(node: Node) -> None:
-        spin(node, kind)
-    return run
 
 
 @contextlib.contextmanager

@@ -72,16 +72,17 @@ def test_live_change_is_validated_then_applied(rclpy_init):
     node.destroy_node()
 
 
-def test_run_node_exits_non_zero_with_one_line(tmp_path):
+def test_a_node_main_exits_non_zero_with_one_line(tmp_path):
     script = tmp_path / 'probe.py'
     script.write_text(
         'from rclpy.node import Node\n'
-        'from rov_common.params import NodeParameters, Param, run_node\n'
+        'from rov_common.entry import node_main\n'
+        'from rov_common.params import NodeParameters, Param\n'
         'class Probe(Node):\n'
         '    def __init__(self):\n'
         '        super().__init__("probe")\n'
         '        NodeParameters(self, [Param("rate", 25.0, "rate", "Hz", 1.0, 100.0)])\n'
-        'run_node(Probe)\n')
+        'node_main(Probe, description="probe")\n')
     for ros_args, words in ((['-p', 'rate:=-5.0'], 'rate=-5.0'),
                             (['-p', 'rate:=fast'], "rate='fast'"),
                             (['--params-file', str(tmp_path / 'missing.yaml')],

@@ -26,11 +26,13 @@ from rclpy.parameter_client import AsyncParameterClient
 from rosgraph_msgs.msg import Clock as ClockMsg
 from rov_common.params import NodeParameters, Param
 from rov_common.qos import LATCHED, SENSOR
-from rov_common.spin import EXECUTORS, make_executor, spin
+from rov_common.spin import make_executor, spin
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.timeout(60)
+# the executors a node offers (--executor); 'multi' is the composed process's
+NODE_EXECUTORS = ('events', 'single')
 
 
 class Spun:
@@ -77,7 +79,7 @@ def unfreeze():
 
 
 @pytest.mark.node
-@pytest.mark.parametrize('kind', EXECUTORS)
+@pytest.mark.parametrize('kind', NODE_EXECUTORS)
 def test_timers_on_ros_time_follow_the_clock_topic(rclpy_init, unfreeze, kind):
     node = Node('spin_probe', parameter_overrides=[Parameter('use_sim_time', value=True)])
     ros_ticks: list[int] = []
@@ -107,7 +109,7 @@ def test_timers_on_ros_time_follow_the_clock_topic(rclpy_init, unfreeze, kind):
 
 
 @pytest.mark.node
-@pytest.mark.parametrize('kind', EXECUTORS)
+@pytest.mark.parametrize('kind', NODE_EXECUTORS)
 def test_parameters_services_latched_state_and_threads(rclpy_init, unfreeze, kind):
     node = Node('spin_probe')
     applied: list[dict] = []
@@ -167,7 +169,7 @@ def test_parameters_services_latched_state_and_threads(rclpy_init, unfreeze, kin
 
 
 @pytest.mark.node
-@pytest.mark.parametrize('kind', EXECUTORS)
+@pytest.mark.parametrize('kind', NODE_EXECUTORS)
 def test_a_callback_caught_by_the_shutdown_ends_the_spin_as_a_shutdown(rclpy_init, unfreeze,
                                                                          kind):
     """A signal shuts the context down while a timer runs: its publish fails, the node ends.
@@ -199,8 +201,8 @@ def test_a_callback_caught_by_the_shutdown_ends_the_spin_as_a_shutdown(rclpy_ini
 
 @pytest.mark.node
 def test_an_unknown_executor_is_refused():
-    with pytest.raises(ValueError, match="not 'multi'"):
-        make_executor('multi')
+    with pytest.raises(ValueError, match="not 'threads'"):
+        make_executor('threads')
 
 
 @pytest.mark.e2e

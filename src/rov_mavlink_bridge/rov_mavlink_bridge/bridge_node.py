@@ -1,8 +1,6 @@
 """ROS 2 node around BridgeCore: command topics in, vehicle state and telemetry out."""
-import argparse
 import functools
 import math
-import sys
 import threading
 import time
 
@@ -13,7 +11,8 @@ from rcl_interfaces.msg import Log
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.task import Future
-from rov_common.params import NodeParameters, Param, run_node, user_args
+from rov_common.entry import node_main
+from rov_common.params import NodeParameters, Param
 from rov_common.qos import (
     COMMANDS_SUBSCRIBER,
     EVENTS,
@@ -23,7 +22,6 @@ from rov_common.qos import (
     QUIET_SUBSCRIPTION,
     SENSOR,
 )
-from rov_common.spin import spinner
 from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
@@ -762,15 +760,12 @@ class BridgeNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    argv = user_args(sys.argv if args is None else args, 'bridge_node')
-    parser = argparse.ArgumentParser(
-        prog='bridge_node',
-        description='ROS 2 <-> ArduSub MAVLink bridge. Parameters go after --ros-args, e.g. '
-                    'bridge_node --ros-args -p connection:=udpin:0.0.0.0:14550 '
-                    '--params-file bridge.yaml. See docs/rov_mavlink_bridge.md.')
-    parser.parse_args(argv)
-    # SingleThreadedExecutor, not the EventsExecutor of the other nodes: the arm and
+    # SingleThreadedExecutor only, not the EventsExecutor of the other nodes: the arm and
     # set_mode services are coroutines (they await the vehicle's answer from a worker
     # thread), and rclpy 7.1.6's EventsExecutor raises TypeError on a coroutine service
     # callback and stops spinning (docs/architecture.md, "Executors").
-    run_node(BridgeNode, args, spin=spinner('single'))
+    node_main(BridgeNode, args, executor=None, description=(
+        'ROS 2 <-> ArduSub MAVLink bridge. Parameters go after --ros-args, e.g. bridge_node '
+        '--ros-args -p connection:=udpin:0.0.0.0:14550 --params-file bridge.yaml. See '
+        'docs/rov_mavlink_bridge.md.'))
+

@@ -5,9 +5,7 @@ publishes what a test needs to check them: ~/odom, ~/joint_states, ~/objects, ~/
 """
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 import threading
 from typing import Any
 
@@ -15,15 +13,13 @@ from geometry_msgs.msg import Pose, PoseArray
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rov_common.angles import quaternion_from_euler
+from rov_common.entry import node_main
 from rov_common.params import (
     NodeParameters,
     Param,
     ParameterError,
-    run_node,
-    user_args,
 )
 from rov_common.qos import LATCHED, SENSOR
-from rov_common.spin import add_executor_argument, spinner
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -153,14 +149,9 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    argv = sys.argv if args is None else args
-    parser = argparse.ArgumentParser(
-        prog='sim_node', description='Simulated BlueROV2 (ArduSub over MAVLink) with ROS '
-        'ground truth. Settings are ROS parameters (--ros-args -p tcp_port:=5760 ...); '
-        'see docs/rov_sim.md.')
-    add_executor_argument(parser)
-    opts = parser.parse_args(user_args(argv, 'sim_node'))
-    run_node(SimNode, args, spin=spinner(opts.executor))
+    node_main(SimNode, args, description=(
+        'Simulated BlueROV2 (ArduSub over MAVLink) with ROS ground truth. Settings are ROS '
+        'parameters (--ros-args -p tcp_port:=5760 ...); see docs/rov_sim.md.'))
 
 
 if __name__ == '__main__':

@@ -14,13 +14,11 @@ console started later); /rosout brings the bridge's and the mapping node's warni
 """
 from __future__ import annotations
 
-import argparse
 import concurrent.futures
 import math
 import os
 from pathlib import Path
 import queue
-import sys
 from typing import Any
 
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
@@ -29,12 +27,12 @@ from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import Log
-import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rov_common.angles import euler_from_quaternion, unit_quaternion
-from rov_common.params import NodeParameters, Param, ParameterError, run_node
+from rov_common.entry import node_main
+from rov_common.params import NodeParameters, Param, ParameterError
 from rov_common.qos import LATCHED, LOG, QUIET_SUBSCRIPTION, SENSOR
 from sensor_msgs.msg import BatteryState, CompressedImage, Image, Imu, JointState
 from std_msgs.msg import Bool, Float64, String
@@ -482,12 +480,8 @@ class ConsoleNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    argv = sys.argv if args is None else args
-    parser = argparse.ArgumentParser(
-        prog='console_node',
-        description='The operator console: a web page served by this node (open the URL it '
-                    'prints). Parameters go after --ros-args, e.g. console_node --ros-args '
-                    '-p port:=8080 -p bind_address:=0.0.0.0 --params-file console.yaml. See '
-                    'docs/console.md.')
-    parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    run_node(ConsoleNode, args)
+    node_main(ConsoleNode, args, executor=None, description=(
+        'The operator console: a web page served by this node (open the URL it prints). '
+        'Parameters go after --ros-args, e.g. console_node --ros-args -p port:=8080 -p '
+        'bind_address:=0.0.0.0 --params-file console.yaml. See docs/console.md.'))
+

@@ -10,21 +10,18 @@ an input lost or stale) goes out at once on every topic, whatever the schedule.
 """
 from __future__ import annotations
 
-import argparse
 from dataclasses import fields
 import math
-import sys
 from typing import Any
 
 from geometry_msgs.msg import PointStamped, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.node import Node
-from rclpy.utilities import remove_ros_args
 from rov_common.angles import yaw_from_quaternion
-from rov_common.params import NodeParameters, Param, Rule, run_node
+from rov_common.entry import node_main
+from rov_common.params import NodeParameters, Param, Rule
 from rov_common.qos import COMMANDS, LATCHED, QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
-from rov_common.spin import add_executor_argument, spinner
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
@@ -395,19 +392,11 @@ class MappingNode(Node):
             self._last_engaged = cmd.engaged
 
 
-def main(args=None) -> None:
-    parser = argparse.ArgumentParser(
-        description='Mapping node: head pose, hand state and joy to cmd_vel, cmd_depth, '
-        'cmd_camera_tilt, cmd_gripper and engaged by u = G a (see docs/mapping.md). '
-        'Parameters go after --ros-args -p name:=value; an invalid one stops the node '
-        'with one line naming it.')
-    add_executor_argument(parser)
-    try:
-        own = remove_ros_args(sys.argv if args is None else args)[1:]
-    except Exception:  # noqa: BLE001 - rcl's parser; run_node reports it in one line
-        own = None
-    executor = parser.parse_args(own).executor if own is not None else None
-    run_node(MappingNode, args, spin=spinner(executor))
+def main(args: list[str] | None = None) -> None:
+    node_main(MappingNode, args, description=(
+        'Mapping node: head pose, hand state and joy to cmd_vel, cmd_depth, cmd_camera_tilt, '
+        'cmd_gripper and engaged by u = G a (see docs/mapping.md). Parameters go after '
+        '--ros-args -p name:=value; an invalid one stops the node with one line naming it.'))
 
 
 if __name__ == '__main__':

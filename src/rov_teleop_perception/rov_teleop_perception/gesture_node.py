@@ -6,9 +6,7 @@ stamp) and ``/diagnostics``. See docs/gesture.md and docs/interfaces.md.
 """
 from __future__ import annotations
 
-import argparse
 from dataclasses import replace
-import sys
 import time
 from typing import Any
 
@@ -16,9 +14,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray
 import numpy as np
 from rclpy.node import Node
-from rov_common.params import NodeParameters, Param, ParameterError, run_node
+from rov_common.entry import node_main
+from rov_common.params import NodeParameters, Param, ParameterError
 from rov_common.qos import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
-from rov_common.spin import add_executor_argument, spinner
 from sensor_msgs.msg import JointState
 
 from rov_teleop_perception.hysteresis import HandState, HandStateTracker, HysteresisConfig
@@ -174,15 +172,9 @@ class GestureNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    from rclpy.utilities import remove_ros_args
-    argv = remove_ros_args(sys.argv if args is None else args)[1:]
-    parser = argparse.ArgumentParser(
-        prog='gesture_node', description=__doc__.splitlines()[0],
-        epilog='Parameters (--ros-args -p name:=value): '
-               + ', '.join(p.name for p in PARAMS) + '; see docs/gesture.md.')
-    add_executor_argument(parser)
-    opts = parser.parse_args(argv)
-    run_node(GestureNode, args, spin=spinner(opts.executor))
+    node_main(GestureNode, args, description=__doc__.splitlines()[0],
+               epilog='Parameters (--ros-args -p name:=value): '
+                      + ', '.join(p.name for p in PARAMS) + '; see docs/gesture.md.')
 
 
 if __name__ == '__main__':

@@ -5,7 +5,6 @@ on it, so a slow model drops old frames (counted) instead of building a queue. E
 frame's time in each stage (capture, queue, decode, hands, face, publish) is measured
 and summarised on /diagnostics.
 """
-import argparse
 from dataclasses import asdict, fields, replace
 import threading
 import time
@@ -14,11 +13,10 @@ import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
 from rclpy.node import Node
-from rclpy.utilities import remove_ros_args
 from rov_common.cpu_latency import CpuLatencyRequest, MAX_US
-from rov_common.params import NodeParameters, Param, run_node
+from rov_common.entry import node_main
+from rov_common.params import NodeParameters, Param
 from rov_common.qos import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
-from rov_common.spin import add_executor_argument, spinner
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Header
 
@@ -512,18 +510,12 @@ class LandmarkNode(Node):
         super().destroy_node()
 
 
-def main(args=None) -> None:
-    import sys
-    argv = remove_ros_args(args if args is not None else sys.argv)[1:]
-    parser = argparse.ArgumentParser(
-        prog='landmark_node',
-        description='MediaPipe hand landmarks and head pose from image_raw (or a local '
-                    'camera/video: -p source:=camera:0). Topics: hand/landmarks, head/pose, '
-                    '~/debug_image, /diagnostics. Parameters: see docs/perception.md; '
-                    f'hand_choice one of {", ".join(HAND_CHOICES)}.')
-    add_executor_argument(parser)
-    opts = parser.parse_args(argv)
-    run_node(LandmarkNode, args=args, spin=spinner(opts.executor))
+def main(args: list[str] | None = None) -> None:
+    node_main(LandmarkNode, args, description=(
+        'MediaPipe hand landmarks and head pose from image_raw (or a local camera/video: '
+        '-p source:=camera:0). Topics: hand/landmarks, head/pose, ~/debug_image, '
+        '/diagnostics. Parameters: see docs/perception.md; hand_choice one of '
+        f'{", ".join(HAND_CHOICES)}.'))
 
 
 if __name__ == '__main__':

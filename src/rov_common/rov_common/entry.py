@@ -1,0 +1,250 @@
+"""One entry point for every node of the suite: `node_main(SimNode, args, description=..)`.
+
+What it does, in order, so that a node's `main` is three lines:
+
+- arguments: the program's own options (`--executor` where it offers a choice, more from
+  `options`) before `--ros-args`; a bad ROS argument or parameter file, or a bad
+  parameter value at start-up (rov_common.params.ParameterError), exits 1 with one line;
+- `rclpy.init`, then the nodes built and spun on the chosen executor
+  (rov_common.spin), the Jazzy shape: `except (KeyboardInterrupt,
+  ExternalShutdownException)`, `finally` destroy the nodes (their fail-safe stops run
+  there: the bridge sends neutral) and `rclpy.try_shutdown()`;
+- one way to stop: SIGINT, SIGTERM and SIGHUP all shut the context down from a watcher
+  thread (woken by the signal through `signal.set_wakeup_fd`, so a spin blocked in C
+  notices at once), and so does the death of the process that started this one
+  (`os.getppid()` changes: a main job killed without a chance to clean up). If the
+  process has not ended `STOP_DEADLINE` s after the stop, it exits anyway (code 0 where
+  the nodes were destroyed and only the interpreter's exit lingered, else 1): a node
+  ends within 2 s whatever its peers are doing;
+- Python `logging` (the console's web server, the simulator's MAVLink vehicle, the
+  tether relay) goes to the first node's rclpy logger, so those lines reach /rosout.
+
+Exit codes: 0 after a stop, 1 for a bad argument or parameter or a forced exit.
+"""
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Sequence
+import logging
+import os
+import select
+import signal
+import sys
+import threading
+import time
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+import rclpy.utilities
+
+from rov_common.params import ParameterError, params_file_problem
+from rov_common.spin import add_executor_argument, DEFAULT_EXECUTOR, spin
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+# s from a stop (signal, parent gone) to a forced exit where the nodes have not ended
+STOP_DEADLINE = 1.8
+# s between looks at the parent process
+PARENT_PERIOD = 0.2
+
+Made = Node | Sequence[Node]
+
+
+def node_main(make: Callable[..., Made], args: list[str] | None = None, *, description: str,
+         epilog: str | None = None, prog: str | None = None,
+         executor: str | None = DEFAULT_EXECUTOR,
+         executors: Sequence[str] = ('events', 'single'),
+         options: Callable[[argparse.ArgumentParser], None] | None = None) -> None:
+    """Parse the arguments, then run the nodes `make` builds until a stop; exit.
+
+    make: a Node class or a function returning a node or a list of nodes; it is given the
+    parsed options where `options` adds some. executor: the default executor (None: the
+    program offers no choice and runs 'single'); executors: the choices of --executor
+    (one: no option).
+    """
+    argv = list(sys.argv if args is None else args)
+    prog = prog or _program(argv)
+    parser = argparse.ArgumentParser(prog=prog, description=description, epilog=epilog)
+    kind = executor or 'single'
+    if executor is not None and len(executors) > 1:
+        add_executor_argument(parser, default=executor, choices=executors)
+    if options is not None:
+        options(parser)
+    opts = parser.parse_args(user_args(argv, prog))
+    kind = getattr(opts, 'executor', kind)
+    sys.exit(run(lambda: make(opts) if options is not None else make(), argv, kind, prog))
+
+
+def run(make: Callable[[], Made], argv: Sequence[str], kind: str = DEFAULT_EXECUTOR,
+        prog: str = 'node') -> int | str:
+    """Init rclpy, build and spin the nodes until a stop, clean up; return the exit status.
+
+    The status is 0, or a one-line message (exit 1) for a bad ROS argument or parameter.
+    """
+    try:
+        # No rclpy signal handlers: StopWatch below answers SIGINT, SIGTERM and SIGHUP
+        # the same way (rclpy's own answer only SIGINT and SIGTERM).
+        rclpy.init(args=list(argv), signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as err:  # noqa: BLE001 - rcl's argument and parameter-file errors
+        message = str(err).strip().splitlines()[0] if str(err).strip() else repr(err)
+        return f'{prog}: invalid ROS arguments: {message}'
+    context = rclpy.get_default_context()
+    watch = StopWatch(context)
+    nodes: list[Node] = []
+    routed = None
+    failure: int | str = 0
+    try:
+        made = make()
+        nodes = [made] if isinstance(made, Node) else list(made)
+        routed = route_logging(nodes)
+        watch.node = nodes[0]
+        spin(nodes, kind)
+    except ParameterError as err:
+        failure = str(err)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if context.ok() and not watch.stopping:
+            raise
+        # A stop during start-up: what was being built failed on the shut-down context.
+    finally:
+        if routed is not None:
+            logging.getLogger().removeHandler(routed)
+        # Reverse order: in a composed process the bridge sends neutral to a simulator
+        # that is still there.
+        for node in reversed(nodes):
+            node.destroy_node()
+        rclpy.try_shutdown()
+        watch.close()
+    return failure
+
+
+class StopWatch:
+    """SIGINT, SIGTERM, SIGHUP and the parent's death: each shuts the context down once.
+
+    The Python-level handlers do nothing themselves: Python writes the signal's number
+    to a wakeup pipe from its C handler at once, whatever the main thread is doing (an
+    executor waiting in C runs no Python handler until it wakes), and the watcher thread
+    reading that pipe shuts the context down, which wakes the executor.
+    """
+
+    def __init__(self, context: Context) -> None:
+        self.context = context
+        self.node: Node | None = None
+        self.stopping = ''
+        self._parent = os.getppid()
+        self._read, self._write = os.pipe()
+        os.set_blocking(self._write, False)
+        self._closed = threading.Event()  # the nodes are destroyed
+        self._previous = {sig: signal.signal(sig, self._noted) for sig in STOP_SIGNALS}
+        self._previous_fd = signal.set_wakeup_fd(self._write, warn_on_full_buffer=False)
+        self._thread = threading.Thread(target=self._watch, daemon=True, name='stop_watch')
+        self._thread.start()
+
+    @staticmethod
+    def _noted(signum, frame) -> None:
+        """Python-level handler: the wakeup pipe has told the watcher already."""
+
+    def _watch(self) -> None:
+        while not self._closed.is_set():
+            ready, _, _ = select.select([self._read], [], [], PARENT_PERIOD)
+            if self._closed.is_set():
+                return
+            if ready:
+                data = os.read(self._read, 64)
+                signums = [b for b in data if b in STOP_SIGNALS]
+                if signums:
+                    self.stop(signal.Signals(signums[0]).name)
+            elif os.getppid() != self._parent:
+                self.stop('the parent process ended')
+
+    def stop(self, why: str) -> None:
+        """Shut the context down (once), and exit anyway if the nodes are not gone soon."""
+        if self.stopping:
+            return
+        self.stopping = why
+        if self.node is not None:
+            try:
+                self.node.get_logger().info(f'stopping: {why}')
+            except Exception:  # noqa: BLE001 - a logger of a node being destroyed
+                pass
+        self.context.try_shutdown()
+        threading.Thread(target=self._deadline, daemon=True, name='stop_deadline').start()
+
+    def _deadline(self) -> None:
+        # A daemon thread: a process that ends in time ends it too. It outlives close()
+        # on purpose, for an exit held up after the clean-up (a thread someone forgot to
+        # make a daemon, which the interpreter waits for).
+        time.sleep(STOP_DEADLINE)
+        cleaned = self._closed.is_set()
+        print(f'{_program(sys.argv)}: still running {STOP_DEADLINE} s after the stop '
+              f'({self.stopping}), {"after" if cleaned else "before"} the clean-up: '
+              'exiting now', file=sys.stderr, flush=True)
+        os._exit(0 if cleaned else 1)
+
+    def close(self) -> None:
+        """Put the handlers back once the nodes are gone."""
+        self._closed.set()
+        if threading.current_thread() is threading.main_thread():
+            signal.set_wakeup_fd(self._previous_fd)
+            for sig, previous in self._previous.items():
+                signal.signal(sig, previous)
+        os.close(self._write)
+        self._thread.join(1.0)
+        os.close(self._read)
+
+
+class RosoutHandler(logging.Handler):
+    """Send Python logging records to a node's rclpy logger, so they reach /rosout."""
+
+    def __init__(self, node: Node) -> None:
+        super().__init__()
+        self.logger = node.get_logger()
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            text = f'{record.name}: {self.format(record)}'
+            if record.levelno >= logging.ERROR:
+                self.logger.error(text)
+            elif record.levelno >= logging.WARNING:
+                self.logger.warning(text)
+            elif record.levelno >= logging.INFO:
+                self.logger.info(text)
+            else:
+                self.logger.debug(text)
+        except Exception:  # noqa: BLE001 - logging never raises into the caller
+            self.handleError(record)
+
+
+def route_logging(nodes: Sequence[Node], level: int = logging.INFO) -> logging.Handler:
+    """Route Python logging to the first node's logger; returns the handler (on root).
+
+    The nodes' own packages log from `level` up (Python's default, WARNING, would keep
+    the vehicle's and the console's INFO lines out); other libraries keep WARNING.
+    """
+    handler = RosoutHandler(nodes[0])
+    logging.getLogger().addHandler(handler)
+    for node in nodes:
+        package = logging.getLogger(type(node).__module__.split('.')[0])
+        if package.level == logging.NOTSET:
+            package.setLevel(level)
+    return handler
+
+
+def user_args(argv: Sequence[str], prog: str) -> list[str]:
+    """Return the arguments outside --ros-args; a bad ROS argument exits with one line."""
+    problem = params_file_problem(argv)
+    if problem:
+        sys.exit(f'{prog}: {problem}')
+    try:
+        return rclpy.utilities.remove_ros_args(list(argv))[1:]
+    except Exception as err:  # noqa: BLE001 - rcl's argument parser errors
+        text = str(err).strip().splitlines()[0] if str(err).strip() else repr(err)
+        sys.exit(f'{prog}: invalid ROS arguments: {text.split(", at /")[0]}')
+
+
+def _program(argv: Sequence[str]) -> str:
+    return os.path.basename(argv[0]) if argv and argv[0] else 'node'
+
