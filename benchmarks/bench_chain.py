@@ -294,9 +294,7 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
         BRIDGE,
         ChainConfig,
         ChainRun,
-        config_file,
         executable,
-        EXECUTABLES,
         free_port,
         Process,
         SIM,
@@ -310,9 +308,11 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
     run.log_dir.mkdir(parents=True, exist_ok=True)
     run.take_domain()
     os.environ['ROS_DOMAIN_ID'] = str(run.domain_id)
-    params = run.node_params(free_port())
+    port = free_port()
+    launched = run.launched(port)  # launch/teleop.launch.xml, as the run reads it
+    params = run.node_params(port)
     params['landmark_node'] = {'diagnostics_period': 1.0, **opts.landmark_params}
-    files = [config_file(name) for name in params if name != SIM]
+    files = [f for node in launched if node.name != SIM for f in node.param_files]
     files += run.sim_param_files()
     files.append(run.write_params(params))
     ros = ['--ros-args']
@@ -324,19 +324,17 @@ def run_chain(opts, frames_bgr: list[np.ndarray], warmup: int) -> tuple[Observer
             [executable('rov_teleop_bringup', 'teleop_composed'), '--landmarks', *ros],
             run.log_dir / 'teleop_composed.log', run.env))
     else:
-        for name in EXECUTABLES:
-            if name in params:
-                package, exe, _ = EXECUTABLES[name]
-                argv = [executable(package, exe)]
-                if opts.executor and name != BRIDGE:  # the bridge has one executor only
-                    argv += ['--executor', opts.executor]
-                argv += ros
-                if name in opts.profile:
-                    # Its main thread under cProfile (written when SIGINT ends it).
-                    argv = [sys.executable, '-m', 'cProfile', '-o',
-                            str(out / f'{name}.prof'), *argv]
-                run.processes.append(Process(name, argv, run.log_dir / f'{name}.log',
-                                             run.env))
+        for node in launched:
+            name = node.name
+            argv = [executable(node.package, node.executable)]
+            if opts.executor and name != BRIDGE:  # the bridge has one executor only
+                argv += ['--executor', opts.executor]
+            argv += [*ros, *node.ros_args()]
+            if name in opts.profile:
+                # Its main thread under cProfile (written when SIGINT ends it).
+                argv = [sys.executable, '-m', 'cProfile', '-o',
+                        str(out / f'{name}.prof'), *argv]
+            run.processes.append(Process(name, argv, run.log_dir / f'{name}.log', run.env))
     if opts.transport == 'jpeg':
         msgs = [CompressedImage(format='jpeg', data=cv2.imencode(
             '.jpg', f, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes()) for f in frames_bgr]

@@ -1,18 +1,27 @@
 """Start and stop the suite's executables as real processes, and find free resources.
 
 Used by the runners in rov_teleop_bringup (the main job, the chain regression) and by
-the tests: a child process whose output goes to a file, stopped like Ctrl-C; an unused
-loopback port; an executable resolved the way `ros2 run` resolves it.
+the tests: a child process whose output goes to a file, stopped like Ctrl-C, several
+stopped at once (`stop_all`); an unused loopback port; an executable resolved the way
+`ros2 run` resolves it.
+
+A child runs in a session of its own (a Ctrl-C or SIGHUP to the starter's terminal or
+process group is the starter's to handle, and it stops its children in order), and is
+sent SIGTERM by the kernel when the thread that started it ends (`PR_SET_PDEATHSIG`):
+a starter killed without a chance to clean up (SIGKILL, a crash) leaves nothing running.
+Start children from a thread that lives as long as they should (the main thread).
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
+import ctypes
 import os
 from pathlib import Path
 import re
 import signal
 import socket
 import subprocess
+import time
 
 # Fast DDS's own log lines ("<date> [RTPS_TRANSPORT_SHM Error] Failed init_port ..."),
 # in colour or not. Its shared-memory ports are host-wide, across ROS domains, so two
@@ -26,6 +35,19 @@ def program_lines(output: str) -> list[str]:
     """Return the non-blank lines of a process's output, less the middleware's own log."""
     return [line for line in output.splitlines()
             if line.strip() and not _MIDDLEWARE_LOG.match(line)]
+
+
+_PR_SET_PDEATHSIG = 1
+try:
+    _prctl = ctypes.CDLL(None, use_errno=True).prctl
+except (OSError, AttributeError):  # not Linux
+    _prctl = None
+
+
+def end_with_parent() -> None:
+    """In a child before exec (preexec_fn): get SIGTERM when the parent's thread ends."""
+    if _prctl is not None:
+        _prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
 
 
 def executable(package: str, name: str) -> str:
@@ -54,7 +76,7 @@ class Process:
         self.proc = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL,
                                      env={**os.environ, **(env or {})},
-                                     start_new_session=True)
+                                     start_new_session=True, preexec_fn=end_with_parent)
 
     @property
     def pid(self) -> int:
@@ -78,15 +100,11 @@ class Process:
 
     def stop(self, timeout: float = 10.0) -> int:
         """SIGINT, then SIGKILL if it does not end in time; returns the exit code."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.kill()
+        return stop_all([self], timeout)[0]
+
+    def _close_log(self) -> None:
         if not self._log.closed:
             self._log.close()
-        return self.proc.returncode
 
     def output(self) -> str:
         if not self._log.closed:
@@ -95,3 +113,23 @@ class Process:
 
     def tail(self, chars: int = 3000) -> str:
         return self.output()[-chars:]
+
+
+def stop_all(processes: Iterable[Process], timeout: float = 10.0) -> list[int]:
+    """SIGINT every process at once, SIGKILL what has not ended in `timeout` s.
+
+    Returns the exit codes in order. At once, not one after another: a run's nodes end
+    in about the time of the slowest, not of their sum.
+    """
+    processes = list(processes)
+    for proc in processes:
+        if proc.proc.poll() is None:
+            proc.proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout
+    for proc in processes:
+        try:
+            proc.proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        proc._close_log()
+    return [proc.proc.returncode for proc in processes]

@@ -1,6 +1,9 @@
 <launch>
   <!-- The whole teleoperation chain. Against the simulator by default; for a vehicle:
-       ros2 launch rov_teleop_bringup teleop.launch.xml use_sim:=false connection:=udpin:0.0.0.0:14550 -->
+       ros2 launch rov_teleop_bringup teleop.launch.xml use_sim:=false connection:=udpin:0.0.0.0:14550
+       The main job (teleop_demo) and the composed process read this file too
+       (rov_teleop_bringup.graph): it is the one description of the graph. The vehicle side
+       comes first, so there is a vehicle to talk to. -->
   <arg name="use_sim" default="true" description="start rov_sim as the vehicle"/>
   <arg name="connection" default="tcp:127.0.0.1:5760"
        description="MAVLink URL of the vehicle (pymavlink or mavros style)"/>
@@ -18,14 +21,14 @@
     <param from="$(find-pkg-share rov_mavlink_bridge)/config/bridge.yaml"/>
     <param name="connection" value="$(var connection)"/>
   </node>
-  <node pkg="rov_teleop_perception" exec="landmark_node" name="landmark_node"
-        if="$(var camera)">
-    <param from="$(find-pkg-share rov_teleop_perception)/config/landmark.yaml"/>
+  <node pkg="rov_teleop_mapping" exec="mapping_node" name="mapping_node">
+    <param from="$(find-pkg-share rov_teleop_mapping)/config/mapping.yaml"/>
   </node>
   <node pkg="rov_teleop_perception" exec="gesture_node" name="gesture_node">
     <param from="$(find-pkg-share rov_teleop_perception)/config/gesture.yaml"/>
   </node>
-  <node pkg="rov_teleop_mapping" exec="mapping_node" name="mapping_node">
-    <param from="$(find-pkg-share rov_teleop_mapping)/config/mapping.yaml"/>
+  <node pkg="rov_teleop_perception" exec="landmark_node" name="landmark_node"
+        if="$(var camera)">
+    <param from="$(find-pkg-share rov_teleop_perception)/config/landmark.yaml"/>
   </node>
 </launch>

@@ -17,6 +17,13 @@ video or camera is opened and one frame read. While the session plays, the runne
 supervises the nodes: a bridge that dies is started again (as the launch file respawns
 it) and counted, any other node that dies, or a perception source the landmark node
 reports unusable, stops the run at once.
+
+A run stops one way, at its end, on an error or on `interrupt` (the main job's SIGINT,
+SIGTERM and SIGHUP): the operator input (bag_play) first, then, once the mapping node has
+gone neutral on the lost input, every node at once (the bridge sends neutral to the
+vehicle as it stops), then the recorder, which closes the run bag, then the tether's
+namespaces. Every process of the run gets SIGTERM from the kernel if the runner dies
+without that chance (rov_common.processes).
 """
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -33,8 +40,10 @@ import time
 
 from ament_index_python.packages import get_package_share_directory
 from rov_common.domains import DomainLease, isolated_domain
-from rov_common.processes import executable, free_port, Process
+from rov_common.processes import end_with_parent, executable, free_port, Process, stop_all
 import yaml
+
+from rov_teleop_bringup.graph import launch_nodes, launch_path, LaunchNode
 
 # What a run records: the session's inputs (to align on), every command, what the
 # vehicle reports and the simulator's ground truth.
@@ -48,15 +57,8 @@ RECORDED_TOPICS = [
 ]
 SIM = 'sim_node'
 BRIDGE = 'mavlink_bridge'
-# node name -> (package, executable, parameter file in share/<package>/config), the
-# same as launch/teleop.launch.xml starts them.
-EXECUTABLES = {
-    SIM: ('rov_sim', 'sim_node', 'sim.yaml'),
-    BRIDGE: ('rov_mavlink_bridge', 'bridge_node', 'bridge.yaml'),
-    'mapping_node': ('rov_teleop_mapping', 'mapping_node', 'mapping.yaml'),
-    'gesture_node': ('rov_teleop_perception', 'gesture_node', 'gesture.yaml'),
-    'landmark_node': ('rov_teleop_perception', 'landmark_node', 'landmark.yaml'),
-}
+# Which nodes, their parameter files, remappings and respawns: launch/teleop.launch.xml,
+# read by rov_teleop_bringup.graph (ChainRun.launched).
 # How long the chain may take to come up: the vehicle to be seen by the bridge, and every
 # session topic to have its subscribers before the player starts (so no frame is lost).
 NODE_START_TIMEOUT = 60.0
@@ -68,10 +70,15 @@ IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 CAMERA_VIEW_RATE = 15.0
 # How often the runner looks at its nodes while the session plays (s).
 SUPERVISE_PERIOD = 0.2
-# A bridge that keeps dying is not respawned for ever: the run then fails.
+# A bridge that keeps dying is not respawned for ever: the run then fails. (Whether a node
+# respawns, and after how long, is the launch file's respawn and respawn_delay.)
 MAX_BRIDGE_RESPAWNS = 5
-# Like the launch file's respawn_delay: give the dead bridge's sockets time to close.
-RESPAWN_DELAY = 1.0
+# The stop (s): the player's end, the mapping node's neutral after its input is lost (its
+# joy_timeout is 0.5 s), the nodes' own stop (2 s each, at once), the recorder's close.
+STOP_PLAYER = 1.0
+STOP_NEUTRAL = 1.0
+STOP_NODES = 2.0
+STOP_RECORDER = 1.5
 
 
 def default_session() -> Path:
@@ -81,8 +88,10 @@ def default_session() -> Path:
 
 def config_file(node: str) -> Path:
     """Return the installed default parameter file of one of the chain's nodes."""
-    package, _, name = EXECUTABLES[node]
-    return Path(get_package_share_directory(package)) / 'config' / name
+    for launched in launch_nodes({'use_sim': True, 'camera': True}):
+        if launched.name == node:
+            return launched.param_files[0]
+    raise KeyError(f'{node} is not a node of {launch_path()}')
 
 
 def world_for(session: Path) -> Path | None:
@@ -165,6 +174,35 @@ def played_topics(session: Path, topics: Sequence[str] | None = None) -> dict[st
     return {t: kind for t, kind in sorted(found.items()) if topics is None or t in topics}
 
 
+def session_position(session: Path, run_bag: Path,
+                     topic: str = '/joy') -> tuple[float | None, float]:
+    """Return (how far the run got into the session, the session's length), in s of it.
+
+    How far: from the session's start to the last message of `topic` the run recorded
+    (header stamps: the player restamps them keeping their spacing, whatever its rate);
+    None where the run recorded none (stopped before the session started).
+    """
+    from rov_bag_tools.bagio import BagError, BagReader
+    try:
+        with BagReader(session) as played:
+            length = played.duration_ns * 1e-9
+            first = next(iter(played.messages([topic])), None)
+            offset = (first.stamp_ns - played.start_ns) * 1e-9 if first else 0.0
+        with BagReader(run_bag) as run:
+            stamps = [_stamp_ns(run.decode(m)) for m in run.messages([topic])]
+    except (BagError, OSError, StopIteration):
+        return None, 0.0
+    stamps = [t for t in stamps if t]
+    if not stamps:
+        return None, length
+    return offset + (max(stamps) - min(stamps)) * 1e-9, length
+
+
+def _stamp_ns(msg) -> int:
+    stamp = msg.header.stamp
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 def subscribers_to_wait_for(topic: str) -> int:
     """Return how many subscribers a played topic has once the chain is up.
 
@@ -216,10 +254,16 @@ class ChainConfig:
     # With a video or camera: the landmark node publishes its frames as
     # image_raw/compressed (CAMERA_VIEW_RATE), for the operator console to show.
     publish_camera: bool = False
+    # Start the operator console in the run's graph on this TCP port (0: a free one).
+    console_port: int | None = None
 
 
 class ChainError(RuntimeError):
     """The chain could not be brought up or the session could not be played."""
+
+
+class ChainStoppedError(ChainError):
+    """The run was stopped before its end (ChainRun.interrupt: a signal to the main job)."""
 
 
 class ChainRun:
@@ -242,6 +286,11 @@ class ChainRun:
         self.tether = None  # rov_tether.main_job.MainJobTether
         self.tether_counters: dict[str, object] | None = None
         self._end_session = threading.Event()
+        # Why the run was stopped before its end (interrupt), and whether it is already
+        # taking itself down (a stop then only waits for that to finish).
+        self.stopped_by: str | None = None
+        self._taking_down = False
+        self.console_url: str | None = None
 
     def end_session(self) -> None:
         """End the replay where it is, from any thread; the run then ends as at its end.
@@ -250,6 +299,17 @@ class ChainRun:
         what it waits for): the tail is still recorded and the nodes stop as usual.
         """
         self._end_session.set()
+
+    def interrupt(self, why: str) -> None:
+        """Stop the run now, as a signal to the main job does; from its main thread only.
+
+        Raises ChainStoppedError into whatever the runner is doing (as Ctrl-C does), unless it
+        is already taking the run down: that then goes on to its end.
+        """
+        if self.stopped_by is None:
+            self.stopped_by = why
+        if not self._taking_down:
+            raise ChainStoppedError(why)
 
     def player_env(self) -> dict[str, str]:
         """Return what the player needs beyond the run's environment.
@@ -315,16 +375,27 @@ class ChainRun:
         return [t for t, kind in self.played.items() if kind in IMAGE_TYPES]
 
     # -- nodes ------------------------------------------------------------------------
+    def launch_args(self, port: int = 0) -> dict[str, object]:
+        """Return the launch file's arguments for this run."""
+        return {'use_sim': self.config.connection is None,
+                'camera': bool(self.config.video or self.images),
+                'connection': self.connection(port)}
+
+    def connection(self, port: int) -> str:
+        """Return the bridge's MAVLink URL (port: the simulator's TCP port)."""
+        if self.tether is not None:
+            return self.tether.bridge_connection
+        return self.config.connection or f'tcp:127.0.0.1:{port}'
+
+    def launched(self, port: int = 0) -> list[LaunchNode]:
+        """Return the nodes the launch file starts for this run, in its order."""
+        return launch_nodes(self.launch_args(port))
+
     def node_params(self, port: int) -> dict[str, dict[str, object]]:
         """Parameters per node name, as one ROS parameter file serves them all."""
-        connection = self.config.connection or f'tcp:127.0.0.1:{port}'
-        if self.tether is not None:
-            connection = self.tether.bridge_connection
         params: dict[str, dict[str, object]] = {
-            BRIDGE: {'connection': connection},
-            'mapping_node': {},
-            'gesture_node': {},
-        }
+            node.name: dict(node.params) for node in self.launched(port)}
+        params[BRIDGE]['connection'] = self.connection(port)
         if self.config.connection is None:
             params[SIM] = {'tcp_port': port, 'udp_port': 0}
             if self.tether is not None:
@@ -336,8 +407,6 @@ class ChainRun:
                                            'camera:')}
             if self.config.publish_camera:
                 params['landmark_node']['source_image_rate'] = CAMERA_VIEW_RATE
-        elif self.images:
-            params['landmark_node'] = {}   # it subscribes to the played image topics
         for node, extra in self.config.extra_params.items():
             params.setdefault(node, {}).update(extra)
         return params
@@ -347,7 +416,8 @@ class ChainRun:
         if self.config.connection is not None:
             return []
         world = self.config.world or world_for(self.config.session)
-        return [config_file(SIM)] + ([world] if world else [])
+        sim = [n for n in self.launched() if n.name == SIM]
+        return [*(sim[0].param_files if sim else ()), *([world] if world else [])]
 
     def write_params(self, params: dict[str, dict[str, object]]) -> Path:
         path = self.log_dir / 'params.yaml'
@@ -356,30 +426,45 @@ class ChainRun:
         return path
 
     def start_nodes(self) -> None:
-        params = self.node_params(free_port())
-        files = [config_file(node) for node in params if node != SIM]
+        port = free_port()
+        launched = self.launched(port)
+        params = self.node_params(port)
+        files = [f for node in launched if node.name != SIM for f in node.param_files]
         files += self.sim_param_files()
         files.append(self.write_params(params))
         ros = ['--ros-args']
         for path in files:
             ros += ['--params-file', str(path)]
         if self.config.composed:
-            argv = [executable('rov_teleop_bringup', 'teleop_composed')]
-            if SIM not in params:
-                argv.append('--no-sim')
-            if 'landmark_node' in params:
-                argv.append('--landmarks')
+            # The composed process reads the launch file too, with the same arguments.
+            args = self.launch_args(port)
+            argv = [executable('rov_teleop_bringup', 'teleop_composed'),
+                    *(['--no-sim'] if not args['use_sim'] else []),
+                    *(['--landmarks'] if args['camera'] else [])]
             self.processes.append(Process('teleop_composed', argv + ros,
                                           self.log_dir / 'teleop_composed.log', self.env))
             return
-        for node in EXECUTABLES:  # vehicle side first, so there is a vehicle to talk to
-            if node in params:
-                package, exe, _ = EXECUTABLES[node]
-                argv = [executable(package, exe), *ros]
-                if node == SIM and self.tether is not None:
-                    argv = self.tether.vehicle_argv(argv)  # the vehicle's own host
-                self.processes.append(Process(node, argv, self.log_dir / f'{node}.log',
-                                              self.env))
+        for node in launched:  # the launch file's order: the vehicle side first
+            argv = [executable(node.package, node.executable), *ros, *node.ros_args()]
+            if node.name == SIM and self.tether is not None:
+                argv = self.tether.vehicle_argv(argv)  # the vehicle's own host
+            self.processes.append(Process(node.name, argv,
+                                          self.log_dir / f'{node.name}.log', self.env))
+
+    def start_console(self) -> str:
+        """Start the operator console in the run's graph; return its URL once it serves."""
+        proc = Process('console_node', [
+            executable('rov_teleop_console', 'console_node'), '--ros-args', '-p',
+            f'port:={self.config.console_port}'], self.log_dir / 'console_node.log', self.env)
+        self.processes.append(proc)
+        deadline = time.monotonic() + NODE_START_TIMEOUT
+        while time.monotonic() < deadline and proc.alive():
+            for line in proc.output().splitlines():
+                if line.startswith('console: http'):
+                    self.console_url = line.split(' ', 1)[1].strip()
+                    return self.console_url
+            time.sleep(0.1)
+        raise ChainError(f'the console did not start:\n{proc.tail(2000)}')
 
     def check_alive(self) -> None:
         for proc in self.processes:
@@ -389,16 +474,17 @@ class ChainRun:
 
     def supervise(self) -> None:
         """Respawn a dead bridge; raise ChainError for any other dead node or bad source."""
+        respawning = {n.name: n.respawn_delay for n in self.launched() if n.respawn}
         for i, proc in enumerate(self.processes):
             if proc.alive():
                 continue
-            if proc.name == BRIDGE and self.config.respawn_bridge and \
-                    self.bridge_respawns < MAX_BRIDGE_RESPAWNS:
+            if proc.name == BRIDGE and proc.name in respawning and \
+                    self.config.respawn_bridge and self.bridge_respawns < MAX_BRIDGE_RESPAWNS:
                 self.bridge_respawns += 1
                 code = proc.stop()
                 self.progress(f'{BRIDGE} exited with code {code}: respawning it '
                               f'(respawn {self.bridge_respawns})')
-                time.sleep(RESPAWN_DELAY)
+                time.sleep(respawning[proc.name])
                 self.processes[i] = Process(
                     BRIDGE, proc.argv,
                     self.log_dir / f'{BRIDGE}.respawn{self.bridge_respawns}.log', self.env)
@@ -471,6 +557,8 @@ class ChainRun:
                 self.tether.enter_topside()
             self.progress('starting nodes' + (' (composed)' if cfg.composed else ''))
             self.start_nodes()
+            if cfg.console_port is not None:
+                self.progress(f'operator console: {self.start_console()}')
             recorder = Process('bag_record', [
                 executable('rov_bag_tools', 'bag_record'), '--out', str(self.bag_path),
                 '--topics', *RECORDED_TOPICS], self.log_dir / 'bag_record.log', self.env)
@@ -501,7 +589,7 @@ class ChainRun:
                     # autogroup scheduling the player otherwise shares one CPU share with
                     # whatever started the run (a test session's workers), and an input
                     # late by joy_timeout disengages the chain (docs/benchmarks.md).
-                    start_new_session=True)
+                    start_new_session=True, preexec_fn=end_with_parent)
                 ended = False
                 while player.poll() is None:
                     if self._end_session.is_set() and not ended:
@@ -517,13 +605,16 @@ class ChainRun:
                 self.supervise()
                 self._client.spin(min(SUPERVISE_PERIOD, max(0.0, deadline - time.monotonic())))
         finally:
+            self._taking_down = True
+            # The operator input stops first; the commands go neutral on its loss.
             if player is not None and player.poll() is None:
                 player.send_signal(signal.SIGINT)
                 try:
-                    player.wait(10)
+                    player.wait(STOP_PLAYER)
                 except subprocess.TimeoutExpired:
                     player.kill()
                     player.wait()
+                self.wait_neutral()
             if self._client is not None:
                 self._client.close()
                 self._client = None
@@ -539,7 +630,7 @@ class ChainRun:
     @functools.cached_property
     def node_names(self) -> list[str]:
         """Return the names of the chain's nodes this run starts."""
-        return list(self.node_params(0))
+        return [node.name for node in self.launched()]
 
     def start_tether(self) -> None:
         from rov_tether.main_job import DDS_ENV, MainJobTether
@@ -567,11 +658,20 @@ class ChainRun:
             self.progress(f'tether: removed {name}, left by a run that did not clean up')
         self.progress(f'tether {self.config.tether} {self.tether.describe()}')
 
+    def wait_neutral(self) -> None:
+        """Give the mapping node the time to go neutral on its lost input (STOP_NEUTRAL)."""
+        client = self._client
+        deadline = time.monotonic() + STOP_NEUTRAL
+        while client is not None and client.engaged is not False and \
+                time.monotonic() < deadline:
+            client.spin(0.05)
+
     def stop(self) -> None:
+        """Stop every node at once, then the recorder, then the tether."""
+        self._taking_down = True
         # Recorder last, so it sees the neutral commands the nodes send as they stop.
-        for proc in [p for p in self.processes if p.name != 'bag_record'] + [
-                p for p in self.processes if p.name == 'bag_record']:
-            proc.stop()
+        stop_all([p for p in self.processes if p.name != 'bag_record'], STOP_NODES)
+        stop_all([p for p in self.processes if p.name == 'bag_record'], STOP_RECORDER)
         if self.tether is not None and self.tether_counters is None:
             self.tether_counters = self.tether.stop()  # leaves and removes the namespaces
             for key, value in getattr(self, '_saved_env', {}).items():

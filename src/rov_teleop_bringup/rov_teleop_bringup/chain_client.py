@@ -14,6 +14,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rov_common.qos import LATCHED
+from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
 
 # Above the bridge's longest answer: an ACK wait and a heartbeat wait of ack_timeout each
@@ -44,6 +45,9 @@ class VehicleClient:
         # current state.
         self.node.create_subscription(DiagnosticStatus, 'vehicle/state', self._on_state,
                                       LATCHED)
+        # The mapping node's engaged state (latched, on change): None until it is heard.
+        self.engaged: bool | None = None
+        self.node.create_subscription(Bool, 'engaged', self._on_engaged, LATCHED)
         if watch_source:
             self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
 
@@ -67,6 +71,9 @@ class VehicleClient:
 
     def _on_state(self, msg: DiagnosticStatus) -> None:
         self.state = {kv.key: kv.value for kv in msg.values}
+
+    def _on_engaged(self, msg: Bool) -> None:
+        self.engaged = msg.data
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

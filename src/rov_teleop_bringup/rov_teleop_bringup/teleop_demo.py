@@ -4,9 +4,14 @@ Starts the simulator (or connects to another MAVLink vehicle), the bridge, the m
 and gesture nodes (and the landmark node for a video or a camera), arms the vehicle,
 replays the operator session through the chain, then prints what the vehicle did and
 writes plots of the run. With --console the operator console (rov_teleop_console) runs
-beside the chain for the whole run, and its URL is printed before the session starts.
+in the run's graph for the whole run, and its URL is printed before the session starts.
 SIGUSR1 ends the replay where it is: the run then ends as at the session's end (the tail
 recorded, the summary and plots written), for a caller that has seen what it needed.
+
+SIGINT (Ctrl-C), SIGTERM and SIGHUP stop the run one way (ChainRun.interrupt): the
+operator input first, the commands neutral, every process of the run ended, the tether's
+namespaces removed, the run bag closed; one line says where in the session it stopped,
+and the exit code is 128 + the signal's number.
 
 Each run is its own ROS graph: a free ROS domain leased for the run (ROS_DOMAIN_ID, where
 the user set it, wins), printed in the summary. Inputs are checked before any node
@@ -18,13 +23,14 @@ import json
 from pathlib import Path
 import signal
 import sys
-import time
 
 from rov_teleop_bringup.chain import (
     ChainConfig,
     ChainError,
     ChainRun,
+    ChainStoppedError,
     default_session,
+    session_position,
     stderr_progress,
 )
 from rov_teleop_bringup.session_report import plot, summarise, World
@@ -62,21 +68,14 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def start_console(port: int, log_dir: Path):
-    """Start console_node (loopback only) and return (process, URL)."""
-    from rov_common.processes import executable, Process
-    log_dir.mkdir(parents=True, exist_ok=True)
-    proc = Process('console_node', [executable('rov_teleop_console', 'console_node'),
-                                    '--ros-args', '-p', f'port:={port}'],
-                   log_dir / 'console_node.log')
-    deadline = time.monotonic() + 30.0
-    while time.monotonic() < deadline and proc.alive():
-        for line in proc.output().splitlines():
-            if line.startswith('console: http'):
-                return proc, line.split(' ', 1)[1]
-        time.sleep(0.1)
-    proc.stop()
-    sys.exit(f'teleop_demo: the console did not start:\n{proc.output()[-2000:]}')
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def progress(text: str) -> None:
+    """Say what the run does on stderr; the console's URL goes to stdout too."""
+    if text.startswith('operator console: '):
+        print(text, flush=True)
+    stderr_progress(text)
 
 
 def main(args: list[str] | None = None) -> None:
@@ -88,28 +87,24 @@ def main(args: list[str] | None = None) -> None:
                          video=video, quiet=False, tether=opts.tether,
                          play_topics=['/joy'] if video else None,
                          # the console shows the camera of a --video or --camera run
-                         publish_camera=opts.console)
-    if opts.tether:
-        if opts.console:
-            config.tether_loopback = ("the console serves on this host's loopback, outside "
-                                      'a topside namespace')
-        # A stop by SIGTERM runs the same clean-up as Ctrl-C: the tether's namespaces go.
-        signal.signal(signal.SIGTERM, _stop_on_sigterm)
-    console = None
-    if opts.console:
-        console, url = start_console(opts.console_port, opts.out / 'logs')
-        print(f'operator console: {url}', flush=True)
+                         publish_camera=opts.console,
+                         # started by the run, in its graph (its ROS domain)
+                         console_port=opts.console_port if opts.console else None)
+    if opts.tether and opts.console:
+        config.tether_loopback = ("the console serves on this host's loopback, outside "
+                                  'a topside namespace')
+    run = ChainRun(config, progress=progress)
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, lambda signum, _: run.interrupt(signal.Signals(signum).name))
+    signal.signal(signal.SIGUSR1, lambda *_: run.end_session())
     try:
-        run = ChainRun(config, progress=stderr_progress)
-        signal.signal(signal.SIGUSR1, lambda *_: run.end_session())
         bag = run.run()
+    except ChainStoppedError:
+        stopped(run)
     except ChainError as err:
         sys.exit(f'teleop_demo: {err}')
-    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM with a tether: the run cleaned up
-        sys.exit('teleop_demo: interrupted; the run was stopped')
-    finally:
-        if console is not None:
-            console.stop()
+    if run.stopped_by:  # a signal while the run was ending: stopped all the same
+        stopped(run)
     world = World.from_params(*run.sim_param_files())
     summary, series = summarise(bag, world)
     summary.domain_id, summary.domain_source = run.domain_id, run.domain_source
@@ -127,8 +122,16 @@ def main(args: list[str] | None = None) -> None:
     print(f'\nplots: {png}\nrun bag: {bag}\nlogs: {opts.out / "logs"}')
 
 
-def _stop_on_sigterm(signum, frame) -> None:
-    raise KeyboardInterrupt
+def stopped(run: ChainRun) -> None:
+    """Say in one line where the session was stopped, and exit 128 + the signal's number."""
+    at, length = session_position(run.config.session, run.bag_path)
+    where = (f'at {at:.1f} s of the {length:.1f} s session' if at is not None
+             else 'before the session started')
+    bag = run.bag_path if (run.bag_path / 'metadata.yaml').is_file() else 'none'
+    print(f'teleop_demo: interrupted by {run.stopped_by} {where} '
+          f'({run.config.session.name}); every process of the run stopped; run bag: {bag}',
+          file=sys.stderr, flush=True)
+    sys.exit(128 + signal.Signals[run.stopped_by].value)
 
 
 def tether_text(stats: dict) -> str:
