@@ -131,6 +131,7 @@ class BridgeCore:
         self._measured_stamp: dict[str, int] = {}
         self.depth: float | None = None  # m, + down, from the configured source
         self.depth_reached = False
+        self._depth_arrival_said = False
         self.manual_sent = 0
         self.period_errors = Samples(2000)  # s, actual minus planned send time
         self.pilot_timeout = ParamSync(link, 'FS_PILOT_TIMEOUT', config.pilot_timeout,
@@ -638,11 +639,18 @@ class BridgeCore:
         if self._depth.value is None or now - self._depth.received > cfg.stale_timeout:
             return
         target = -self._depth.value['alt']
-        if self.depth is not None and abs(self.depth - target) <= cfg.depth_tolerance:
+        error = abs(self.depth - target) if self.depth is not None else None
+        if error is not None and error <= cfg.depth_tolerance:
             if not self.depth_reached:
                 self.depth_reached = True
-                self.on_event('info', f'depth target {target:.2f} m reached')
+                # Said once per arrival: a target that moves with the stick, the vehicle
+                # following within tolerance, is not a new arrival at every command.
+                if not self._depth_arrival_said:
+                    self._depth_arrival_said = True
+                    self.on_event('info', f'depth target {target:.2f} m reached')
             return
+        if error is not None and error > 2 * cfg.depth_tolerance:
+            self._depth_arrival_said = False  # away from the target: the next arrival is news
         self.depth_reached = False
         if cfg.depth_rate > 0 and now - self._last_depth_send >= 1.0 / cfg.depth_rate:
             self._send_depth(now)
