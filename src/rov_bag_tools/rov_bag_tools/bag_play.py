@@ -59,6 +59,10 @@ class PlayOptions:
     # looks live to the nodes: latencies measured from stamps become meaningful, and the
     # spacing of the stamps (what deterministic replay relies on) is kept exactly.
     restamp: bool = False
+    # Paced topic -> the topic whose message carrying the same header stamp says that its
+    # consumer took it (e.g. /image_raw -> /hand/landmarks). See BagPlayer._hold.
+    pace: dict[str, str] = field(default_factory=dict)
+    pace_timeout: float = 2.0
 
 
 @dataclass
@@ -77,6 +81,11 @@ class PlaySummary:
     salvage: str = ''  # what --recover accepted as lost
     # Reliable topics whose subscribers had not acknowledged everything at the end.
     unacked: list[str] = field(default_factory=list)
+    # --pace: seconds the replay was held for the consumers, how often, and how many
+    # paced messages were never answered within --pace-timeout.
+    held_seconds: float = 0.0
+    holds: int = 0
+    pace_timeouts: int = 0
 
     @property
     def complete(self) -> bool:
@@ -107,6 +116,10 @@ class PlaySummary:
         if self.unacked:
             lines.append('  not acknowledged by every reliable subscriber at the end: '
                          + ', '.join(self.unacked))
+        if self.holds or self.pace_timeouts:
+            lines.append(f'  paced: held {self.held_seconds:.2f} s in {self.holds} waits for '
+                         f'the consumers, {self.pace_timeouts} messages unanswered within '
+                         'the timeout')
         return '\n'.join(lines)
 
 
@@ -135,6 +148,30 @@ def parse_remaps(items: Sequence[str]) -> dict[str, str]:
             raise BagError(f'bad remap {item!r}: write it as from:=to')
         remap[_absolute(source)] = target
     return remap
+
+
+def parse_pace(items: Sequence[str]) -> dict[str, str]:
+    """Parse TOPIC=ANSWER items (a played topic and the topic its consumer answers on)."""
+    pace = {}
+    for item in items:
+        topic, sep, answer = item.partition('=')
+        if not sep or not topic or not answer:
+            raise BagError(f'bad --pace {item!r}: write it as topic=answer, e.g. '
+                           '/image_raw=/hand/landmarks')
+        pace[_absolute(topic)] = _absolute(answer)
+    return pace
+
+
+def header_stamp_ns(data: bytes) -> int | None:
+    """Return the header stamp of a serialised message that starts with std_msgs/Header.
+
+    CDR: a 4-byte encapsulation (byte 1 odd: little endian), then int32 sec, uint32 nanosec.
+    """
+    if len(data) < 12:
+        return None
+    order = 'little' if data[1] & 1 else 'big'
+    sec = int.from_bytes(data[4:8], order, signed=True)
+    return sec * 10**9 + int.from_bytes(data[8:12], order)
 
 
 def parse_wait_for(items: Sequence[str]) -> dict[str, int]:
@@ -217,6 +254,18 @@ class BagPlayer(Node):
         self.summary: PlaySummary | None = None
         self.published = 0
         self.error: BagError | None = None
+        not_paceable = [t for t in opts.pace if t not in by_name
+                        or by_name[t] not in self._header_types]
+        if not_paceable:
+            raise BagError(f'--pace: {", ".join(not_paceable)} is not a played topic whose '
+                           'messages carry a std_msgs/Header')
+        self._pace = {by_name[t]: answer for t, answer in opts.pace.items()}
+        self._pacer: _Pacer | None = None
+        # Seconds the replay was held for its consumers: replay() runs on a clock that
+        # stops meanwhile, so the rest of the bag keeps its spacing after a hold.
+        self._held = 0.0
+        self._holds = 0
+        self._pace_timeouts = 0
 
     # -- helpers --------------------------------------------------------------------------
     def stop(self) -> None:
@@ -226,7 +275,31 @@ class BagPlayer(Node):
     def _wait(self, seconds: float) -> bool:
         return self._stop.wait(min(seconds, 0.2)) or not self.context.ok()
 
+    def _replay_clock(self) -> float:
+        return time.monotonic() - self._held
+
+    def _hold(self, topic: str) -> None:
+        """Wait until the consumer answered the topic's previous message (--pace).
+
+        The replay's clock stops meanwhile: everything after it goes out that much later,
+        so a consumer slower than the bag's rate takes every message instead of the newest
+        of several. Header stamps keep the bag's spacing (restamped or not): stamp-based
+        latencies then include the time held, which the summary reports.
+        """
+        if self._pacer is None:
+            return
+        start = time.monotonic()
+        answered = self._pacer.wait(topic, self.options.pace_timeout, self._stop)
+        waited = time.monotonic() - start
+        if answered is None:
+            return
+        self._held += waited
+        self._holds += waited > 0.0005
+        self._pace_timeouts += not answered
+
     def _publish(self, msg: Message) -> None:
+        if msg.topic in self._pace:
+            self._hold(msg.topic)
         self.published += 1
         pub = self._bag_pubs[msg.topic]
         unacked = self._unacked.get(msg.topic)
@@ -241,12 +314,16 @@ class BagPlayer(Node):
             unacked[0] += 1
         cls = self._header_types.get(msg.topic) if self.options.restamp else None
         if cls is None:
+            if self._pacer is not None and msg.topic in self._pace:
+                self._pacer.expect(msg.topic, header_stamp_ns(msg.data))
             pub.publish(msg.data)
             return
         decoded = deserialize_message(msg.data, cls)
         stamp = decoded.header.stamp
         ns = stamp.sec * 10**9 + stamp.nanosec + self._stamp_offset_ns
         stamp.sec, stamp.nanosec = divmod(ns, 10**9)
+        if self._pacer is not None and msg.topic in self._pace:
+            self._pacer.expect(msg.topic, ns)
         pub.publish(decoded)
 
     def _publish_clock(self, stamp_ns: int) -> None:
@@ -287,6 +364,8 @@ class BagPlayer(Node):
             raise BagError(f'--start-offset {opts.start_offset:g} s is past the end of the bag '
                            f'({reader.duration_ns / 1e9:.3f} s long)')
         self.wait_for_subscribers()
+        if self._pace and self._pacer is None:
+            self._pacer = _Pacer(self, self._pace, opts.wait_timeout)
         origin = reader.start_ns + int(opts.start_offset * 1e9)
         self._stamp_offset_ns = self.get_clock().now().nanoseconds - origin
         summary = PlaySummary(skipped=dict(self.skipped))
@@ -308,7 +387,7 @@ class BagPlayer(Node):
                                origin, opts.rate,
                                clock_period=1.0 / opts.clock_hz if opts.clock_hz > 0 else 0.0,
                                publish_clock=self._publish_clock if self._clock_pub else None,
-                               wait=self._wait,
+                               wait=self._wait, now=self._replay_clock,
                                on_progress=progress if bar is not None else None)
                 summary.loops += 1
                 if summary.loops == 1 and not stats.stopped and opts.start_offset == 0:
@@ -337,6 +416,8 @@ class BagPlayer(Node):
                 bar.n = bar.total if not summary.stopped else bar.n
                 bar.close()
         summary.wall_seconds = time.monotonic() - started
+        summary.held_seconds, summary.holds = self._held, self._holds
+        summary.pace_timeouts = self._pace_timeouts
         self.summary = summary
         summary.unacked = self.wait_for_acks()
         return summary
@@ -356,6 +437,12 @@ class BagPlayer(Node):
                 late.append(pub.topic_name)
         return late
 
+    def destroy_node(self) -> None:
+        if self._pacer is not None:
+            self._pacer.close()
+            self._pacer = None
+        super().destroy_node()
+
     def start(self) -> threading.Thread:
         """Play on a background thread (for in-process use); join it or call stop()."""
         def run() -> None:
@@ -374,6 +461,97 @@ def _why_not(reader: BagReader, msgtype: str) -> str:
     where = ('its definition is known (bag_info --decode reads it)'
              if msgtype in store.fielddefs else 'and the bag carries no definition of it')
     return f'no Python module {pkg} is installed to publish it; {where}'
+
+
+class _Pacer:
+    """The answers of --pace: a node of its own, spun on its own thread.
+
+    Its subscriptions take the answer topics raw and keep the header stamps seen; the
+    player's thread waits on them. Separate from the player node so that a caller who
+    spins the player (BagPlayer.start() in a process of its own) is not disturbed.
+    """
+
+    def __init__(self, player: BagPlayer, pace: dict[str, str], timeout: float) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+        self.pace = pace
+        self.node = Node(f'{player.get_name()}_pace', context=player.context)
+        self.executor = SingleThreadedExecutor(context=player.context)
+        self.executor.add_node(self.node)
+        self._seen: dict[str, set[int]] = {answer: set() for answer in pace.values()}
+        self._expected: dict[str, int | None] = {}
+        self._cond = threading.Condition()
+        self._closed = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name='bag_play_pace', daemon=True)
+        self._thread.start()
+        # Best effort depth 100: matches reliable and best-effort answers alike.
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+        deadline = time.monotonic() + timeout
+        subs = []
+        for answer in self._seen:
+            msgtype = self._discover(answer, deadline)
+            subs.append(self.node.create_subscription(
+                import_message_type(msgtype), answer,
+                lambda data, a=answer: self._answer(a, data), qos, raw=True))
+        # A subscription that has not matched its publisher yet would miss the first answer.
+        while any(sub.get_publisher_count() == 0 for sub in subs):
+            if time.monotonic() > deadline:
+                raise BagError('--pace: no publisher of ' + ', '.join(
+                    sub.topic_name for sub in subs if sub.get_publisher_count() == 0))
+            time.sleep(0.02)
+
+    def _discover(self, topic: str, deadline: float) -> str:
+        while True:
+            types = dict(self.node.get_topic_names_and_types())
+            if types.get(topic):
+                return types[topic][0]
+            if time.monotonic() > deadline:
+                raise BagError(f'--pace: nothing publishes {topic} (waited for its publisher)')
+            time.sleep(0.05)
+
+    def _spin(self) -> None:
+        while not self._closed.is_set() and self.node.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except ExternalShutdownException:
+                return
+
+    def _answer(self, topic: str, data: bytes) -> None:
+        stamp = header_stamp_ns(data)
+        with self._cond:
+            seen = self._seen[topic]
+            seen.add(stamp)
+            if len(seen) > 1000:  # only the newest few matter
+                seen.difference_update(sorted(seen)[:500])
+            self._cond.notify_all()
+
+    def expect(self, topic: str, stamp_ns: int | None) -> None:
+        """Note the stamp of the paced message just published."""
+        self._expected[topic] = stamp_ns
+
+    def wait(self, topic: str, timeout: float, stop: threading.Event) -> bool | None:
+        """Wait for the answer to the topic's previous message.
+
+        Returns None when there was no previous message, True when it was answered, False
+        when `timeout` passed (the message or its answer was lost) or the player stops.
+        """
+        stamp = self._expected.get(topic)
+        if stamp is None:
+            return None
+        seen = self._seen[self.pace[topic]]
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while stamp not in seen:
+                left = deadline - time.monotonic()
+                if left <= 0 or stop.is_set():
+                    return False
+                self._cond.wait(min(left, 0.1))
+        return True
+
+    def close(self) -> None:
+        self._closed.set()
+        self._thread.join(1.0)
+        self.executor.shutdown(timeout_sec=0.5)
+        self.node.destroy_node()
 
 
 class _Progress:
@@ -422,6 +600,14 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
                         'the loss (named with counts); without it such a bag is refused')
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=True,
                         help='show a progress bar on stderr (default on)')
+    parser.add_argument('--pace', nargs='+', default=[], metavar='TOPIC=ANSWER',
+                        help='publish the next TOPIC message only once its consumer '
+                        'answered the previous one: a message on ANSWER with the same '
+                        'header stamp (e.g. /image_raw=/hand/landmarks). The whole replay '
+                        'waits meanwhile, so a slow consumer takes every message')
+    parser.add_argument('--pace-timeout', type=float, default=2.0, metavar='S',
+                        help='longest wait for one answer of --pace (default 2): a lost '
+                        'message or answer holds the replay that long, and is counted')
     parser.add_argument('--restamp', action='store_true',
                         help='shift every header stamp so the first message is stamped '
                         'with the clock at the start of playing (the spacing is kept): the '
@@ -431,6 +617,8 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         parser.error('--rate must be > 0')
     if args.start_offset < 0:
         parser.error('--start-offset must be >= 0')
+    if args.pace_timeout <= 0:
+        parser.error('--pace-timeout must be > 0')
     if args.clock < 0 or args.wait_subscribers < 0 or args.wait_timeout <= 0:
         parser.error('--clock and --wait-subscribers must be >= 0, --wait-timeout > 0')
     return args
@@ -445,7 +633,8 @@ def main(args: list[str] | None = None) -> int:
                               clock_hz=cli.clock, wait_subscribers=cli.wait_subscribers,
                               wait_for=parse_wait_for(cli.wait_for),
                               wait_timeout=cli.wait_timeout, progress=cli.progress,
-                              restamp=cli.restamp)
+                              restamp=cli.restamp, pace=parse_pace(cli.pace),
+                              pace_timeout=cli.pace_timeout)
         reader = BagReader(cli.bag, recover=cli.recover)
     except BagError as err:
         print(f'bag_play: error: {err}', file=sys.stderr)

@@ -1,5 +1,6 @@
 """bag_record and bag_play as real processes against real publishers and subscribers."""
 from pathlib import Path
+import re
 import signal
 import time
 import uuid
@@ -241,3 +242,72 @@ def test_restamp_makes_a_recorded_session_look_live(rclpy_init, ros_process, tmp
               for m in (deserialize_message(d, PoseStamped) for d in collector.of('/head/pose'))]
     assert before <= stamps[0] <= node.get_clock().now().nanoseconds
     assert [s - stamps[0] for s in stamps] == [i * 33_000_000 for i in range(10)]
+
+
+def test_pace_holds_the_replay_until_the_consumer_answered(rclpy_init, ros_process, tmp_path,
+                                                           quick_acks):
+    # A consumer slower than the bag (it answers each frame 0.1 s after taking it, the
+    # bag has one every 10 ms) still takes every frame, one at a time: with --pace the
+    # player sends the next only once the last was answered. The /joy messages between
+    # the frames keep their place in the bag's order, and the stamps their spacing.
+    from geometry_msgs.msg import PoseStamped
+    from rov_bag_tools.bagio import SENSOR_QOS
+    bag = tmp_path / 'frames'
+    frames = 12
+    with BagWriter(bag) as writer:
+        writer.add_topic('/frames', 'geometry_msgs/msg/PoseStamped', [SENSOR_QOS])
+        writer.add_topic('/joy', 'sensor_msgs/msg/Joy', [RELIABLE_QOS])
+        for i in range(frames):
+            t = 1_700_000_000 * 10**9 + i * 10_000_000
+            msg = PoseStamped()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 10**9)
+            writer.write('/frames', t, serialize_message(msg))
+            joy = Joy(axes=[float(i)])
+            writer.write('/joy', t + 5_000_000, serialize_message(joy))
+    node = rclpy.create_node('pace_consumer')
+    answers = node.create_publisher(PoseStamped, '/answers', 10)
+    got: list[tuple[str, int]] = []   # (topic, frame stamp or joy axis), in arrival order
+    node.create_subscription(PoseStamped, '/frames', lambda m: got.append(
+        ('frame', m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)), BEST_EFFORT_DEEP)
+    node.create_subscription(Joy, '/joy', lambda m: got.append(('joy', int(m.axes[0]))),
+                             RELIABLE)
+    play = ros_process('rov_bag_tools', 'bag_play', str(bag), '--restamp', '--pace',
+                       '/frames=/answers', '--wait-subscribers', '1', '--no-progress',
+                       env=quick_acks)
+    answered: list[int] = []
+    unanswered_at_arrival = []
+    deadline = time.monotonic() + 60
+    while play.alive() and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.02)
+        stamps = [s for kind, s in got if kind == 'frame']
+        for stamp in stamps[len(answered):]:
+            # Frames taken but not answered yet: only the one just taken, ever.
+            unanswered_at_arrival.append(len(stamps) - len(answered))
+            time.sleep(0.1)   # the slow model
+            msg = PoseStamped()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
+            answers.publish(msg)
+            answered.append(stamp)
+    assert not play.alive(), log(play)
+    assert play.stop() == 0, log(play)
+    stamps = [s for kind, s in got if kind == 'frame']
+    assert len(stamps) == frames, log(play)
+    assert set(unanswered_at_arrival) == {1}, unanswered_at_arrival
+    assert [s - stamps[0] for s in stamps] == [i * 10_000_000 for i in range(frames)]
+    assert [v for kind, v in got if kind == 'joy'] == list(range(frames))
+    # Each joy message came after its frame and before the next one.
+    assert [kind for kind, _ in got] == ['frame', 'joy'] * frames, got
+    assert re.search(r'paced: held \d+\.\d+ s in \d+ waits for the consumers, 0 messages '
+                     'unanswered', log(play)), log(play)
+
+
+def test_pace_refuses_a_topic_without_header(tmp_path, ros_process):
+    bag = tmp_path / 'plain'
+    with BagWriter(bag) as writer:
+        writer.add_topic('/chatter', 'std_msgs/msg/String', [RELIABLE_QOS])
+        writer.write('/chatter', 1, serialize_message(String(data='x')))
+    play = ros_process('rov_bag_tools', 'bag_play', str(bag), '--pace', '/chatter=/answer',
+                       '--no-progress')
+    assert wait_for(lambda: not play.alive(), 30.0), log(play)
+    assert play.stop() == 2, log(play)
+    assert '/chatter is not a played topic whose messages carry a std_msgs/Header' in log(play)

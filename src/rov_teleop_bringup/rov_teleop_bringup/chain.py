@@ -63,6 +63,9 @@ NODE_START_TIMEOUT = 60.0
 # Session topics of camera images bring the landmark node in. The run does not record
 # them: they are the session's, and large.
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
+# What the landmark node publishes for every frame it processed, with the frame's stamp:
+# the player sends a session's next camera frame once it came (bag_play --pace).
+PACE_ANSWER = '/hand/landmarks'
 # Frames per second of a video or camera the landmark node republishes for the console
 # (ChainConfig.publish_camera): the console's own max_fps.
 CAMERA_VIEW_RATE = 15.0
@@ -492,7 +495,11 @@ class ChainRun:
                      '--restamp', '--wait-timeout', str(NODE_START_TIMEOUT),
                      *(['--wait-for', *(f'{t}={subscribers_to_wait_for(t)}'
                                         for t in self.played)] if self.played else []),
-                     *(['--topics', *cfg.play_topics] if cfg.play_topics else [])],
+                     *(['--topics', *cfg.play_topics] if cfg.play_topics else []),
+                     # Every played camera frame is processed, however slow the machine:
+                     # the next one waits for the landmarks of the last (PACE_ANSWER).
+                     *(['--pace', *(f'{t}={PACE_ANSWER}' for t in self.images)]
+                       if self.images else [])],
                     stdout=log if cfg.quiet else None,
                     stderr=subprocess.STDOUT if cfg.quiet else None,
                     stdin=subprocess.DEVNULL, env={**os.environ, **self.env,

@@ -376,9 +376,12 @@ def test_main_job_on_an_image_session_bag_matches_the_perception_core(tmp_path, 
         compared += 1
         chain_open = values['hand_open_probability'] >= 0.5
         agreed += chain_open == (label_at(records, stamp)['label'] == 'open')
-    # The landmark node drops frames it cannot keep up with (it works on the newest),
-    # so the chain classifies a part of them; every hand it saw must be classified.
-    assert compared > 100, f'only {compared} hand states from the chain'
+    # The player sends a frame only once the landmark node answered the last one (the
+    # chain's bag_play --pace), so a slow machine takes longer instead of dropping frames:
+    # the hand shows in every frame, and every one is classified (a few may be lost in
+    # best-effort transport).
+    played = (out / 'logs' / 'bag_play.log').read_text(errors='replace')
+    assert compared > 0.9 * 493, f'only {compared} hand states from the chain:\n{played[-600:]}'
     assert agreed >= 0.95 * compared, f'{agreed}/{compared} frames agree with offline'
     speeds = [v['gripper'] for v in series['cmd_gripper'].values]
     assert max(speeds) > 0.3 and min(speeds) < -0.3, 'the hand opened and closed the gripper'
