@@ -410,15 +410,17 @@ def test_pilot_timeout_the_vehicle_does_not_take_is_reported_with_its_value(
     assert status.vehicle_value == pytest.approx(2.0) and 'holds 2' in status.detail
 
 
-def drive_changing_commands(core, seconds: float, hz: float) -> int:
-    """Give the core a new cmd_vel at about hz for seconds; return how many it got."""
+def drive_changing_commands(core, count: int, hz: float) -> float:
+    """Give the core `count` new cmd_vel, scheduled at hz; return the seconds it took.
+
+    Scheduled against one start (a late wake-up sends the next one sooner), so a loaded
+    machine still gives every command, at about hz, where a sleep per command gave fewer.
+    """
     t0 = time.monotonic()
-    i = 0
-    while time.monotonic() - t0 < seconds:
+    for i in range(count):
         core.set_velocity(0.01 * (i % 50), 0.0, 0.0, 0.0, time.time_ns())
-        i += 1
-        time.sleep(1 / hz)
-    return i
+        time.sleep(max(0.0, t0 + (i + 1) / hz - time.monotonic()))
+    return time.monotonic() - t0
 
 
 def test_immediate_sends_stay_at_the_control_rate(fake_vehicle, bridge, wait):
@@ -428,10 +430,11 @@ def test_immediate_sends_stay_at_the_control_rate(fake_vehicle, bridge, wait):
     assert wait(lambda: core.link.state.connected, 10)
     time.sleep(0.3)
     t0 = time.monotonic()
-    i = drive_changing_commands(core, seconds=2.0, hz=110.0)
+    seconds = drive_changing_commands(core, count=220, hz=110.0)
     sent = vehicle.messages('MANUAL_CONTROL', t0)
-    rate = len(sent) / 2.0
-    assert i > 120 and 20 <= rate <= 28, (i, rate)
+    rate = len(sent) / seconds
+    # The commands came several times faster than the control rate; the link kept it.
+    assert 220 / seconds > 2 * 25.0 and 20 <= rate <= 28, (seconds, rate)
     gaps = [b - a for (a, _), (b, _) in zip(
         [(t, m) for t, m in vehicle.received if m.get_type() == 'MANUAL_CONTROL' and t >= t0],
         [(t, m) for t, m in vehicle.received if m.get_type() == 'MANUAL_CONTROL' and t >= t0][1:],
@@ -467,15 +470,15 @@ def test_a_fast_stream_stays_within_the_rate_over_any_window_and_the_keepalive_f
     assert wait(lambda: core.link.state.connected, 10)
     time.sleep(0.3)
     t0 = time.monotonic()
-    i = drive_changing_commands(core, seconds=2.0, hz=110.0)
+    seconds = drive_changing_commands(core, count=220, hz=110.0)
     stopped = time.monotonic()
     time.sleep(1.2)
     times = [t for t, _ in manual_controls(vehicle, t0)]
     # Any 1 s window: the rate plus the limit's burst of 1.5, and room for deliveries that
     # a loaded machine bunches up on the receiving side.
     most = max(sum(1 for u in times if t <= u < t + 1.0) for t in times)
-    assert i > 120 and most <= 30 + 5, (i, most)
-    assert len([t for t in times if t < stopped]) >= 2.0 * 30 * 0.5   # it did use the rate
+    assert 220 / seconds > 2 * 30.0 and most <= 30 + 5, (seconds, most)
+    assert len([t for t in times if t < stopped]) >= seconds * 30 * 0.5   # it used the rate
     # Commands stopped: the last one (then neutral, once stale) is repeated at the rate.
     repeats = [t for t in times if stopped + 0.1 <= t < stopped + 1.1]
     assert 12 <= len(repeats) <= 30 + 5, len(repeats)
