@@ -3,20 +3,18 @@
 The tests import the packages from the colcon install space (test.sh sources
 install/setup.sh), so they exercise what `ros2 run` would start.
 
-Every test gets a tier (README, "Tests"): an explicit `unit`, `node`, `e2e` or `chain`
-mark wins; otherwise pytest_collection_modifyitems below reads what the test uses.
+Every test module states its tier (README, "Test tiers"): `unit`, `node`, `e2e` or
+`chain`; a module that does not fails its collection.
 """
 import ast
 from collections.abc import Callable, Iterator
 import contextlib
-import inspect
 import itertools
 import os
 from pathlib import Path
 import random
 import re
 import time
-import types
 
 import pytest
 
@@ -48,95 +46,46 @@ os.environ.setdefault('TF_CPP_MIN_LOG_LEVEL', '2')
 
 
 # -- tiers ----------------------------------------------------------------------------
-# What a test's code (its function, the module's helpers it calls, its fixtures) names,
-# and the tier that implies; the first that matches wins.
-_TIER_PATTERNS = [
-    # the whole chain, in rov_teleop_bringup's tests only
-    ('chain', re.compile(r'\b(ChainRun|teleop_demo|chain_regress|teleop_composed|DEMO)\b')),
-    # processes: workspace executables, subprocesses
-    ('e2e', re.compile(r'\b(subprocess|Popen|ros_process|start_process|executable\(|'
-                       r'Process\()')),
-    # rclpy in the test's own process
-    ('node', re.compile(r'\b(rclpy|rclpy_init|spin_once|create_node)\b')),
-]
+# Every test module states its tier at its top: `pytestmark = pytest.mark.unit` (or node,
+# e2e, chain). A test of another tier than its module's says so with its own mark (on the
+# function or its class); the closest tier mark wins, and the farther ones are dropped from
+# that test's markers, so that it is in exactly one tier (`-m` selects it under that one
+# only). A module that states no tier fails its collection (pytest_make_collect_report).
+TIER_HELP = ('states no test tier: put `pytestmark = pytest.mark.unit` (or node, e2e, '
+             'chain) at its top (README, "Test tiers")')
 
 
-def _source(obj) -> str:
-    try:
-        return inspect.getsource(obj)
-    except (OSError, TypeError):
-        return ''
-
-
-def _names(code: types.CodeType) -> set[str]:
-    names = set(code.co_names)
-    for const in code.co_consts:
-        if isinstance(const, types.CodeType):
-            names |= _names(const)
-    return names
-
-
-def _code_of(obj) -> types.CodeType | None:
-    obj = inspect.unwrap(obj)
-    if inspect.isclass(obj):
-        return None
-    return getattr(obj, '__code__', None)
-
-
-def _used_source(func, module) -> str:
-    """Return the source of func and of the module-level code it reaches, transitively."""
-    texts = [_source(func)]
-    module_text = _source(module) if module is not None else ''
-    todo = [func]
-    seen = {id(func)}
-    while todo:
-        obj = todo.pop()
-        code = _code_of(obj)
-        if code is None:
-            names: set[str] = set()
-            for member in vars(obj).values() if inspect.isclass(obj) else ():
-                member_code = _code_of(member) if callable(member) else None
-                if member_code is not None:
-                    names |= _names(member_code)
-        else:
-            names = _names(code)
-        for name in names:
-            value = getattr(module, name, None) if module is not None else None
-            if value is None or id(value) in seen:
-                continue
-            seen.add(id(value))
-            if (inspect.isfunction(value) or inspect.isclass(value)) and \
-                    getattr(value, '__module__', None) == module.__name__:
-                texts.append(_source(value))
-                todo.append(value)
-            elif isinstance(value, (str, Path)):
-                # a module constant, e.g. DEMO = executable(...): its assignment counts
-                texts += re.findall(rf'^{re.escape(name)}\s*=.*$', module_text, re.M)
-    return '\n'.join(texts)
-
-
-def tier_of(item: pytest.Item) -> str:
-    """Return the tier a test belongs to: its explicit mark, else what its code uses."""
+def tier_of(item: pytest.Item) -> str | None:
+    """Return the tier a test belongs to: its closest tier mark, or None where it has none."""
     for marker in item.iter_markers():
         if marker.name in TIERS:
             return marker.name
-    func = getattr(item, 'function', None)
-    module = getattr(item, 'module', None)
-    text = [_used_source(func, module) if func is not None else '']
-    info = getattr(item, '_fixtureinfo', None)
-    for name in getattr(item, 'fixturenames', ()):
-        text.append(name)
-        for fixturedef in (info.name2fixturedefs.get(name, ()) if info else ()):
-            fixture_module = inspect.getmodule(fixturedef.func)
-            text.append(_used_source(fixturedef.func, fixture_module))
-    text = '\n'.join(text)
-    in_bringup = 'rov_teleop_bringup' in Path(str(item.path)).parts
-    for tier, pattern in _TIER_PATTERNS:
-        if tier == 'chain' and not in_bringup:
-            continue
-        if pattern.search(text):
-            return tier
-    return 'unit'
+    return None
+
+
+def _in_one_tier(item: pytest.Item, tier: str) -> None:
+    """Drop the tier marks other than tier from item's markers (the closest one won)."""
+    if {m.name for m in item.iter_markers()} & set(TIERS) == {tier}:
+        return
+    markers_with_node = item.iter_markers_with_node
+
+    def only_its_tier(name: str | None = None):
+        return ((node, mark) for node, mark in markers_with_node(name)
+                if mark.name not in TIERS or mark.name == tier)
+    item.iter_markers_with_node = only_its_tier
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_make_collect_report(collector: pytest.Collector):
+    report = yield
+    if isinstance(collector, pytest.Module) and report.passed and \
+            not {m.name for m in collector.own_markers} & set(TIERS):
+        report.outcome = 'failed'
+        path = collector.path
+        report.longrepr = f'{path.relative_to(REPO) if path.is_relative_to(REPO) else path} ' \
+            f'{TIER_HELP}'
+        report.result = []
+    return report
 
 
 # -- parallel runs (pytest-xdist, ./test.sh) -------------------------------------------
@@ -225,8 +174,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         tier = tier_of(item)
         item.rov_tier = tier
-        if tier not in {m.name for m in item.iter_markers()}:
-            item.add_marker(getattr(pytest.mark, tier))
+        if tier is not None:
+            _in_one_tier(item, tier)
     if hasattr(config, 'workerinput'):  # an xdist worker: the order of the work units
         items.sort(key=_schedule_rank(items, config))
 

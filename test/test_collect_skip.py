@@ -30,7 +30,7 @@ def test_module_tiers_come_from_a_module_level_pytestmark(root_conftest, tmp_pat
     mixed = write(tmp_path, 'test_b.py', 'import pytest\npytestmark = pytest.mark.node\n\n'
                   '@pytest.mark.unit\ndef test_x():\n    pass\n')
     assert tiers(mixed) == {'node', 'unit'}
-    # No module-level tier (inferred per test), a tier only on a test, or unreadable:
+    # No module-level tier (its collection fails), a tier only on a test, or unreadable:
     # nothing is certain, the module is imported.
     assert tiers(write(tmp_path, 'test_c.py', 'pytestmark = []\n')) is None
     assert tiers(write(tmp_path, 'test_d.py', '@pytest.mark.e2e\ndef test_y():\n  pass\n')) \

@@ -21,8 +21,11 @@ REPO = Path(__file__).resolve().parents[1]
 TESTS = '''
 import json
 import os
-import os
 from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.unit
 
 
 def record(name):
@@ -112,6 +115,8 @@ import time
 from pathlib import Path
 
 import pytest
+
+pytestmark = pytest.mark.chain
 
 
 @pytest.fixture(scope='module')

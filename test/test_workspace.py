@@ -16,6 +16,8 @@ from catkin_pkg.package import parse_package
 import pytest
 import yaml
 
+pytestmark = pytest.mark.unit
+
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ['rov_teleop_perception', 'rov_teleop_mapping', 'rov_mavlink_bridge', 'rov_sim',
             'rov_common', 'rov_bag_tools', 'rov_teleop_bringup', 'rov_teleop_console',
@@ -33,6 +35,7 @@ def all_executables() -> list[tuple[str, str]]:
     return [(pkg, exe) for pkg in PACKAGES for exe in console_scripts(pkg)]
 
 
+@pytest.mark.e2e
 def test_colcon_sees_every_package_as_ament_python():
     out = subprocess.run(['colcon', 'list', '--base-paths', str(REPO / 'src')],
                          capture_output=True, text=True, check=True).stdout
@@ -41,6 +44,7 @@ def test_colcon_sees_every_package_as_ament_python():
         pkg: '(ros.ament_python)' for pkg in PACKAGES}
 
 
+@pytest.mark.node
 @pytest.mark.parametrize('package', PACKAGES)
 def test_package_xml_is_format_3_and_installed(package):
     share = Path(get_package_share_directory(package))
@@ -53,6 +57,7 @@ def test_package_xml_is_format_3_and_installed(package):
     assert marker.is_file(), 'ament index marker missing: ros2 run could not find the package'
 
 
+@pytest.mark.e2e
 def test_every_executable_is_where_ros2_run_looks_and_starts():
     executables = all_executables()
     assert len(executables) >= 12
@@ -125,6 +130,7 @@ def test_parameter_files_are_ros_parameter_yaml(package):
     assert checked, f'{package} installs no parameter file'
 
 
+@pytest.mark.e2e
 def test_colcon_test_runs_the_package_tests_with_pytest(tmp_path):
     # As a ROS user tests one package: `colcon test`, then `colcon test-result`. Run
     # from the repository root, where colcon reads colcon.meta. One quick test file is
