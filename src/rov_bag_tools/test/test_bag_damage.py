@@ -16,6 +16,8 @@ from ament_index_python.packages import get_package_prefix
 import pytest
 from rov_bag_tools.bagio import BagError, BagReader, BagWriter, jazzy_typestore, RELIABLE_QOS
 
+pytestmark = pytest.mark.e2e
+
 REPO = Path(__file__).resolve().parents[3]
 COUNT = 4000
 

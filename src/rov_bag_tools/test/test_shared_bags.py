@@ -12,6 +12,8 @@ from ament_index_python.packages import get_package_prefix
 import pytest
 from rov_bag_tools.bagio import BagError, BagReader, import_message_type
 
+pytestmark = pytest.mark.unit
+
 SERVICES = {'/test_topic1': 1, '/test_topic2': 1, '/test_service1/_service_event': 4,
             '/test_service2/_service_event': 4, '/events/write_split': 0}
 CDR_TEST = {'/test_topic': 3, '/array_topic': 4, '/clock': 0, '/parameter_events': 0}

@@ -30,7 +30,7 @@ from rov_common.spin import EXECUTORS, make_executor, spin
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.node, pytest.mark.timeout(60)]
 
 
 class Spun:

@@ -17,6 +17,8 @@ from rov_mavlink_bridge.bridge_core import BridgeCore, CoreConfig
 from rov_mavlink_bridge.connection import LinkSpec
 from rov_mavlink_bridge.vehicle_link import VehicleLink
 
+pytestmark = pytest.mark.node
+
 FLOOD_SECONDS = 3.0
 
 

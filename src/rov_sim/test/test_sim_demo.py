@@ -2,7 +2,10 @@
 import json
 import subprocess
 
+import pytest
 from rov_common.processes import executable
+
+pytestmark = pytest.mark.e2e
 
 
 def test_sim_demo_delivers_the_object_and_writes_plot_and_summary(tmp_path):

@@ -2,7 +2,10 @@
 import json
 import subprocess
 
+import pytest
 from rov_common.processes import executable
+
+pytestmark = pytest.mark.e2e
 
 
 def test_sim_demo_as_fast_as_possible_delivers_the_object(tmp_path):

@@ -4,6 +4,8 @@ import copy
 import pytest
 from rov_teleop_bringup.golden import compare, report, Series, Tolerances
 
+pytestmark = pytest.mark.unit
+
 
 def stamped(values, dt=0.033):
     s = Series('stamped')

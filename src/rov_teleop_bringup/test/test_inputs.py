@@ -15,6 +15,8 @@ from rov_common.processes import executable
 from rov_teleop_bringup.chain import ChainConfig, ChainError, ChainRun
 from rov_teleop_bringup.session_report import RunSummary
 
+pytestmark = pytest.mark.e2e
+
 REPO = Path(__file__).resolve().parents[3]
 SESSION = REPO / 'bags' / 'operator_session'
 
@@ -66,6 +68,7 @@ def test_a_truncated_session_is_refused_with_a_remedy_it_has(tmp_path):
     assert '--recover' not in line, 'teleop_demo has no --recover'
 
 
+@pytest.mark.chain
 def test_a_source_the_landmark_node_cannot_use_stops_the_run_at_once(tmp_path):
     # The video passes the runner's check; the landmark node is then pointed elsewhere,
     # as a camera that stops or a file that vanishes would leave it.

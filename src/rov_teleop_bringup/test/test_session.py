@@ -19,6 +19,8 @@ from rov_teleop_bringup.session import (
     write_session,
 )
 
+pytestmark = pytest.mark.unit
+
 REPO = Path(__file__).resolve().parents[3]
 
 
@@ -193,6 +195,7 @@ def test_joy_indices_follow_the_mapping_config(tmp_path):
     assert mapping_defaults(tmp_path / 'absent.yaml') == {}
 
 
+@pytest.mark.e2e
 def test_session_generate_executable(tmp_path):
     exe = executable('rov_teleop_bringup', 'session_generate')
     out = tmp_path / 'operator_session'

@@ -19,6 +19,8 @@ from rov_tether.main_job import loopback_reason, MainJobTether, sweep_stale
 
 from rov_tether import netns
 
+pytestmark = pytest.mark.e2e
+
 SESSION = Path(__file__).resolve().parents[3] / 'bags' / 'operator_session'
 # What the bridge logs when the vehicle's STATUSTEXT says the bundled session's sample has
 # landed in the drop zone (about 58 s of its 72): the checks have their data from then on.

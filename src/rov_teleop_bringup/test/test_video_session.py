@@ -7,6 +7,8 @@ import pytest
 from rov_bag_tools.bagio import BagError, BagReader, jazzy_typestore
 from rov_teleop_bringup.video_session import IMAGE_TOPIC, write_video_session
 
+pytestmark = pytest.mark.unit
+
 
 def make_video(path: Path, frames: int = 45, fps: float = 15.0, size=(320, 800)) -> Path:
     """Write a small synthetic portrait clip: a bright square moving over grey."""

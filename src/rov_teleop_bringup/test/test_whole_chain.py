@@ -32,7 +32,7 @@ GOLDEN = REPO / 'bags' / 'operator_session_golden'
 RUN_TIMEOUT = 400.0
 CHAIN_NODES = ('sim_node', 'mavlink_bridge', 'mapping_node', 'gesture_node')
 # A whole-chain run takes 80-200 s here, and the shared fixture runs two at once.
-pytestmark = pytest.mark.timeout(600)
+pytestmark = [pytest.mark.chain, pytest.mark.timeout(600)]
 
 
 def check_against_golden(bag: Path, world: World) -> None:
@@ -207,6 +207,7 @@ def test_main_job_composed_in_one_process_matches_golden(two_main_jobs):
     check_against_golden(job.out / 'run_bag', session_world())
 
 
+@pytest.mark.unit
 def test_golden_bag_is_committed_and_aligned():
     if not (GOLDEN / 'metadata.yaml').is_file():
         pytest.fail(f'no golden run at {GOLDEN}: bless one (see bags/README.md)')

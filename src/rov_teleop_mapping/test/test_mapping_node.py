@@ -17,7 +17,7 @@ from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.node, pytest.mark.timeout(120)]
 
 
 class Operator:

@@ -7,7 +7,7 @@ from rov_common.params import ParameterError
 from rov_common.processes import program_lines
 from rov_teleop_mapping.mapping_node import MappingNode, PARAMS
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.node, pytest.mark.timeout(60)]
 
 A_MIN_ABOVE_A_MAX = '[0.6, -0.6, -1.0, -1.0, -0.5]'   # a_max[0] is 0.5
 

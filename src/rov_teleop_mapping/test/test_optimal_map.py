@@ -18,7 +18,7 @@ from rov_teleop_mapping.map_solver import (
 from rov_teleop_mapping.optimal_map import default_task_file, load_tasks, parse_task
 import torch
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.unit, pytest.mark.timeout(240)]
 torch.set_num_threads(1)
 SMALL = [Task((0.0, 0.0, 0.0, 0.0), (2.0, 1.0, 0.8, 0.5), 8.0),
          Task((0.0, 0.0, 0.0, 1.0), (1.5, -1.0, -0.6, 0.5), 8.0)]

@@ -18,6 +18,8 @@ from rov_teleop_perception.head_pose import (
     solve_head_pose,
 )
 
+pytestmark = pytest.mark.unit
+
 K = camera_matrix(640, 480)
 AT = np.array([0.04, -0.02, 0.65])     # head centre, camera optical frame (m)
 

@@ -7,6 +7,8 @@ import cv2
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.node
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from landmark_harness import Harness, stamp_key  # noqa: E402
 from rov_teleop_perception.head_pose import matrix_to_euler  # noqa: E402

@@ -12,6 +12,8 @@ from rov_teleop_perception.images import (
 )
 from sensor_msgs.msg import CompressedImage, Image
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.fixture
 def rgb() -> np.ndarray:
@@ -45,6 +47,7 @@ def test_alpha_encodings_and_row_padding(rgb):
     np.testing.assert_array_equal(raw_to_rgb(7, 11, 'bgra8', 44, bgra.tobytes()), rgb)
 
 
+@pytest.mark.node
 def test_data_as_rclpy_gives_it(rgb):
     """A message that went through rclpy holds data as array.array: decoding must accept it."""
     import array

@@ -3,13 +3,17 @@ from pathlib import Path
 import xml.etree.ElementTree as ET
 
 from ament_index_python.packages import get_package_share_directory
+import pytest
 from rclpy.parameter import Parameter
 from rov_teleop_perception.landmark_node import LandmarkNode
 import yaml
 
+pytestmark = pytest.mark.unit
+
 SHARE = Path(get_package_share_directory('rov_teleop_perception'))
 
 
+@pytest.mark.node
 def test_yaml_lists_every_parameter_with_its_default(rclpy_init):
     params = yaml.safe_load((SHARE / 'config' / 'landmark.yaml').read_text())
     values = params['landmark_node']['ros__parameters']

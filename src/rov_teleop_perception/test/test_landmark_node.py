@@ -8,6 +8,8 @@ import pytest
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import CompressedImage
 
+pytestmark = pytest.mark.node
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from landmark_harness import Harness, stamp_key  # noqa: E402
 from rov_teleop_perception.hands import choose_hand, Hand  # noqa: E402
@@ -150,6 +152,7 @@ def test_debug_image_has_the_frame_stamp(harness):
     assert (img.width, img.height, img.encoding) == (200, 150, 'rgb8')
 
 
+@pytest.mark.unit
 def test_choose_hand():
     def hand(label: str, score: float, size: float) -> Hand:
         pts = np.zeros((21, 3))
@@ -247,6 +250,7 @@ def test_no_cpu_wakeup_request_when_told_not_to(harness):
     assert h.latest_diag_values()['cpu_wakeup_latency'] == 'not asked'
 
 
+@pytest.mark.unit
 def test_stage_summary_percentiles():
     from rov_teleop_perception.landmark_node import stage_summary
     values = stage_summary({'hands': [float(i) for i in range(1, 101)], 'total': [5.0]})

@@ -10,7 +10,7 @@ from rov_teleop_perception.hands import Hand, Perception
 from rov_teleop_perception.head_pose import camera_matrix, project_model, solve_head_pose
 from rov_teleop_perception.offline import check_labels, frame_record, read_labels, run
 
-pytestmark = pytest.mark.timeout(300)
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(300)]
 
 KEYS = {'index', 'name', 'stamp', 'hand_found', 'handedness', 'hand_score', 'label',
         'probability', 'openness', 'hand_open', 'vetoed', 'face_found', 'head_yaw',

@@ -13,6 +13,8 @@ from rov_teleop_perception.openness import (
 )
 from rov_teleop_perception.preprocess import LandmarkError
 
+pytestmark = pytest.mark.unit
+
 
 def synthetic_hand(curl: float) -> np.ndarray:
     """Build a hand facing the camera, fingers up, each folded by curl (0 straight, 1 fist).

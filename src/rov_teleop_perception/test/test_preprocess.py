@@ -12,6 +12,8 @@ from rov_teleop_perception.preprocess import (
     validate_features,
 )
 
+pytestmark = pytest.mark.unit
+
 
 def test_every_real_row_is_reproduced_from_unfloored_pixels(real_rows):
     features, _ = real_rows

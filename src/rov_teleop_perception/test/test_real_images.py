@@ -6,10 +6,13 @@ import cv2
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.unit
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from landmark_harness import Harness  # noqa: E402
 
 
+@pytest.mark.node
 @pytest.mark.shared_data
 def test_hand_photos_found_and_classified(rclpy_init, spin, shared_data):
     from rov_teleop_perception.gesture_model import GestureClassifier

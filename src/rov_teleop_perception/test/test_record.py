@@ -6,6 +6,8 @@ import pytest
 from rov_teleop_perception.preprocess import preprocess_landmarks
 from rov_teleop_perception.record import csv_row, is_bag, parse_label
 
+pytestmark = pytest.mark.e2e
+
 
 def hand_pixels(seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
@@ -45,6 +47,7 @@ def read_csv(path) -> np.ndarray:
     return np.loadtxt(path, delimiter=',', ndmin=2)
 
 
+@pytest.mark.unit
 def test_labels_and_rows():
     assert parse_label('open') == 0 and parse_label('0') == 0
     assert parse_label('Closed') == 1 and parse_label('1') == 1

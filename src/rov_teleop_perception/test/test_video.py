@@ -6,6 +6,8 @@ import sys
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.e2e
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from landmark_harness import Harness  # noqa: E402
 
@@ -29,6 +31,7 @@ def check_video_labels(labels: dict[int, str | None], n_frames: int) -> None:
     assert rate >= 0.8, f'the first fist frames are closed in only {rate:.0%}'
 
 
+@pytest.mark.node
 @pytest.mark.shared_data
 def test_video_as_image_stream_through_the_node(rclpy_init, spin, shared_data):
     from rov_teleop_perception.gesture_model import GestureClassifier
