@@ -265,7 +265,7 @@ class _Barrier:
             deadline = time.monotonic() + ALONE_WAIT_LIMIT
             while not self.files[3].exists() and time.monotonic() < deadline:
                 time.sleep(0.5)
-        gate, run, light = (open(path, 'a') for path in self.files[:3])  # noqa: SIM115
+        gate, run, light = (open(path, 'a') for path in self.files[:3])
         if self.role == 'alone':
             fcntl.flock(gate, fcntl.LOCK_EX)
             fcntl.flock(run, fcntl.LOCK_EX)

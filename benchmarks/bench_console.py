@@ -32,7 +32,7 @@ import threading
 import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_perception import cpu_seconds  # noqa: E402
+from bench_perception import cpu_seconds
 
 
 def percentile(values: list[float], q: float) -> float:

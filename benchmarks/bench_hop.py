@@ -22,7 +22,7 @@ import threading
 import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_perception import cpu_seconds, load, Samples  # noqa: E402
+from bench_perception import cpu_seconds, load, Samples
 
 
 def relay(kind: str) -> None:

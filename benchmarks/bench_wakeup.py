@@ -26,8 +26,8 @@ import time
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_hop import measure, spun_node  # noqa: E402
-from bench_perception import load, Samples  # noqa: E402
+from bench_hop import measure, spun_node
+from bench_perception import load, Samples
 
 PERIODS_MS = (1000.0 / 30.0, 5.0, 0.0)
 

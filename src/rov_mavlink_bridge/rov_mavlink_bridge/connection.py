@@ -251,19 +251,19 @@ class SerialLink:
             if not ready:
                 return b''
             return self.port.read(4096)
-        except Exception as err:  # noqa: BLE001 - pyserial raises its own exception types
+        except Exception as err:  # pyserial raises its own exception types
             raise LinkError(f'serial read failed: {err}') from err
 
     def write(self, data: bytes) -> int:
         try:
             return self.port.write(data) or 0
-        except Exception as err:  # noqa: BLE001
+        except Exception as err:
             raise LinkError(f'serial write failed: {err}') from err
 
     def close(self) -> None:
         try:
             self.port.close()
-        except Exception:  # noqa: BLE001, S110 - closing a dead port may fail; nothing to do
+        except Exception:  # noqa: BLE001 - closing a dead port may fail; nothing to do
             pass
 
 
@@ -278,6 +278,6 @@ def open_transport(spec: LinkSpec) -> Transport:
     if spec.kind == 'serial':
         try:
             return SerialLink(spec.device, spec.baud)
-        except Exception as err:  # noqa: BLE001
+        except Exception as err:
             raise LinkError(f'cannot open {spec.device}: {err}') from err
     raise ValueError(f'unknown link kind {spec.kind!r}')

@@ -12,7 +12,7 @@ import threading
 import time
 
 os.environ.setdefault('MAVLINK20', '1')
-from pymavlink import mavutil  # noqa: E402 - must follow MAVLINK20
+from pymavlink import mavutil
 
 # ArduSub mode numbers by name, from pymavlink.
 MODES = {name: number for number, name in mavutil.mode_mapping_sub.items()}

@@ -215,7 +215,7 @@ class ConsoleServer:
         site = web.TCPSite(self._runner, self.policy.bind, self.policy.port,
                            reuse_address=True)
         await site.start()
-        server = site._server  # noqa: SLF001 - the only way to learn an ephemeral port
+        server = site._server  # private, but the only way to learn an ephemeral port
         self.port = server.sockets[0].getsockname()[1] if server and server.sockets \
             else self.policy.port
         self._tasks = [asyncio.ensure_future(self._encode_frames()),

@@ -23,7 +23,7 @@ def default_task_file() -> Path:
     try:
         from ament_index_python.packages import get_package_share_directory
         path = Path(get_package_share_directory('rov_teleop_mapping')) / 'config'
-    except Exception:   # not installed: run from the source tree
+    except (ImportError, LookupError):   # not installed: run from the source tree
         path = Path(__file__).resolve().parent.parent / 'config'
     return path / 'reach_tasks.yaml'
 

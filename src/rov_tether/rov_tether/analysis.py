@@ -12,7 +12,7 @@ import os
 from typing import Any
 
 os.environ.setdefault('MAVLINK20', '1')
-from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 
 @dataclass(frozen=True)

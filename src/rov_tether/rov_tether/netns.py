@@ -118,7 +118,7 @@ class TwoHosts:
             kill_inside(name)
             _ip('netns', 'delete', name, check=False)
 
-    def __enter__(self) -> TwoHosts:  # noqa: D105
+    def __enter__(self) -> TwoHosts:
         return self.create()
 
     def __exit__(self, *exc) -> None:

@@ -23,7 +23,7 @@ import sys
 import time
 
 os.environ.setdefault('MAVLINK20', '1')
-from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 PROBE_SYSTEM = 253  # not the GCS (255): the vehicle must not take our messages as sticks
 
