@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
-# The whole test suite: set up (or reuse) the environment, build, lint, run every test.
+# The whole test suite: set up (or reuse) the environment, build, lint, type-check the
+# ROS-free cores, run every test.
 # Extra arguments go to pytest, e.g. ./test.sh -k bridge -x
 set -eo pipefail
 cd "$(dirname "$0")"
 . tools/env.sh
 echo '[test] ruff check'
 ruff check .
+echo '[test] mypy (the ROS-free cores that mypy.ini lists)'
+python -m mypy
 echo '[test] pytest'
 # The root conftest.py gives `-n auto` its workers: four for the whole suite (one process
 # with ROV_TEST_PARALLEL=0), two for `-m unit`, none for other narrowed runs.

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from rov_bag_tools.bagtypes import BagError, normalize_type, parse_qos_profiles, QosSpec
 
@@ -40,7 +41,7 @@ class BagMetadata:
     ros_distro: str = ''
 
 
-def _int(value: object, what: str) -> int:
+def _int(value: Any, what: str) -> int:
     if isinstance(value, dict):
         value = value.get('nanoseconds', value.get('nanoseconds_since_epoch', 0))
     try:

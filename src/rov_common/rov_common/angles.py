@@ -58,4 +58,4 @@ def unit_quaternion(q: Sequence[float], tol: float = 0.1) -> Quaternion | None:
     norm = math.sqrt(sum(c * c for c in q))
     if abs(norm - 1.0) > tol:
         return None
-    return tuple(c / norm for c in q)
+    return (q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm)

@@ -9,6 +9,7 @@ from dataclasses import dataclass, replace
 import math
 import threading
 import time
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -202,7 +203,8 @@ class VehicleLink:
         if not lock.acquire(timeout=timeout):
             return CommandOutcome(None, 0, time.monotonic() - started)
         attempts = 0
-        waiter = {'event': threading.Event(), 'result': None, 'progress': False}
+        waiter: dict[str, Any] = {'event': threading.Event(), 'result': None,
+                                  'progress': False}
         try:
             if not self.state.connected:
                 return CommandOutcome(None, 0, time.monotonic() - started)
@@ -280,8 +282,11 @@ class VehicleLink:
             if self.heartbeat_period and now >= next_heartbeat:
                 self._send_heartbeat()
                 next_heartbeat = now + self.heartbeat_period
+            transport = self._transport
+            if transport is None:   # closed by a sender since the check above
+                continue
             try:
-                data = self._transport.read(min(0.05, max(0.0, next_heartbeat - now)))
+                data = transport.read(min(0.05, max(0.0, next_heartbeat - now)))
             except LinkError as err:
                 self._close(str(err))
                 continue

@@ -10,7 +10,7 @@ of frames cannot starve telemetry, and the other way round.
 from __future__ import annotations
 
 import asyncio
-from typing import Any
+from typing import Any, cast
 
 
 class ClientQueue:
@@ -47,7 +47,7 @@ class ClientQueue:
             self._ready.clear()
             return None
         _, kind = min(waiting)
-        _, item = self._slots[kind]
+        _, item = cast(tuple[int, Any], self._slots[kind])
         self._slots[kind] = None
         if not any(slot is not None for slot in self._slots.values()):
             self._ready.clear()

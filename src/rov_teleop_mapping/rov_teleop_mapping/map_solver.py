@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+from typing import cast
 
 import numpy as np
 import torch
@@ -214,7 +215,7 @@ def solve(tasks: list[Task], weights: Weights | None = None, scales: Scales | No
     for _ in range(iterations):
         opt.zero_grad()
         terms = cost_terms(gains(), torch.tanh(z), tasks_t, weights, scales)
-        loss = sum(terms.values()).sum()
+        loss = cast(torch.Tensor, sum(terms.values())).sum()
         loss.backward()
         opt.step()
         sched.step()

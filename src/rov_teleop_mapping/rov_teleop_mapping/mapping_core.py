@@ -329,7 +329,7 @@ class MappingCore:
             (self._sources[HEAD], c.head_timeout), (self._sources[JOY], c.joy_timeout),
             (self._sources[HAND], c.hand_timeout),
             (self._odom, c.odom_timeout if self.yaw_mode == 'heading' else None))
-            if timeout is not None and src.fresh(now, timeout)]
+            if timeout is not None and src.received is not None and src.fresh(now, timeout)]
         return min(deadlines, default=None)
 
     def step(self, now: float) -> Command:

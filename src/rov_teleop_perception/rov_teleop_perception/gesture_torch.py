@@ -45,9 +45,10 @@ class GestureMLP(nn.Module):
         """Switch the dropout layers off (the settling phase) or back to their rates."""
         for module in self.net:
             if isinstance(module, nn.Dropout):
+                # trained_p: the rate it was built with (an attribute of ours on the layer)
                 if not hasattr(module, 'trained_p'):
-                    module.trained_p = module.p
-                module.p = module.trained_p if enabled else 0.0
+                    module.trained_p = module.p  # type: ignore[assignment]
+                module.p = float(module.trained_p) if enabled else 0.0  # type: ignore[arg-type]
 
 
 def count_parameters(model: nn.Module) -> int:

@@ -147,14 +147,15 @@ class HandState:
 
     def named_values(self) -> tuple[list[str], list[float]]:
         """hand/state names and positions (docs/interfaces.md); both empty for no hand."""
-        if not self.seen:
+        p_open = self.p_open
+        if p_open is None:     # not seen
             return [], []
         names, values = [], []
         if self.is_open is not None:
             names.append('hand_open')
             values.append(1.0 if self.is_open else 0.0)
         names.append('hand_open_probability')
-        values.append(float(self.p_open))
+        values.append(float(p_open))
         if self.openness is not None:
             names.append('hand_openness')
             values.append(float(self.openness))

@@ -62,7 +62,7 @@ def hand_openness(points: np.ndarray) -> float:
 
     Raises LandmarkError (a ValueError) for a wrong shape, NaN/inf or a degenerate palm.
     """
-    return ratio_to_openness(openness_ratio(points))
+    return float(ratio_to_openness(openness_ratio(points)))
 
 
 def calibrate(features: np.ndarray, labels: np.ndarray) -> tuple[float, float]:

@@ -64,7 +64,7 @@ def percentiles(values: list[float], qs: Iterable[float] = (0.5, 0.99)) -> list[
     ordered = sorted(values)
     if not ordered:
         return [None for _ in qs]
-    out = []
+    out: list[float | None] = []
     for q in qs:
         pos = q * (len(ordered) - 1)
         low = int(pos)
