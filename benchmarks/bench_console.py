@@ -32,6 +32,9 @@ import threading
 import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+# The console's browser support is test support, in its test folder (not installed).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / 'rov_teleop_console'
+                       / 'test'))
 from bench_perception import cpu_seconds
 
 
@@ -167,8 +170,8 @@ class Camera:
 
 
 def bench_page(seconds: float, fps: float, profiled: bool = False) -> None:
+    from console_testing.browser import ensure_chromium, open_chromium, wait_for
     from rov_common.processes import free_port
-    from rov_teleop_console.testing.browser import ensure_chromium, open_chromium, wait_for
     reason = ensure_chromium()
     if reason:
         raise SystemExit(f'no browser: {reason}')
@@ -232,9 +235,9 @@ def chain_latency(stalled: bool, out: Path) -> dict[str, float]:
     import base64
     import socket
 
+    from console_testing.browser import open_chromium, wait_for
     from rov_common.processes import free_port
     from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
-    from rov_teleop_console.testing.browser import open_chromium, wait_for
     port = free_port()
     out.mkdir(parents=True, exist_ok=True)
     console = start_console(port, out / 'console.log')

@@ -20,14 +20,11 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-aiohttp</exec_depend>
-  <!-- pytest, selenium: rov_teleop_console.testing, the test support installed with the
-       package (its browser fixtures drive Debian's chromium and chromium-driver for this
-       package's tests, rov_teleop_bringup's console chain test and
-       benchmarks/bench_console.py); the node never imports it. -->
-  <exec_depend>python3-pytest</exec_depend>
-  <exec_depend>python3-selenium</exec_depend>
-
   <test_depend>python3-pytest</test_depend>
+  <!-- selenium: test/console_testing, the test support (not installed): its browser
+       fixtures drive Debian's chromium and chromium-driver for this package's tests,
+       rov_teleop_bringup's console chain test and benchmarks/bench_console.py. -->
+  <test_depend>python3-selenium</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -8,7 +8,7 @@ simulator, and that a client which connects and never reads is dropped; the run'
 command latency is printed for the benchmark's comparison (bench_console.py --chain).
 
 The browser, start_console and out_dir fixtures are the console package's own
-(rov_teleop_console.testing.fixtures, brought in by this folder's conftest.py).
+(console_testing.fixtures, brought in by this folder's conftest.py).
 """
 import base64
 from collections import deque
@@ -19,6 +19,7 @@ import subprocess
 import threading
 import time
 
+from console_testing.browser import wait_for
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 import pytest
@@ -29,7 +30,6 @@ from rclpy.node import Node
 from rov_common.processes import executable
 from rov_common.qos import LATCHED, SENSOR
 from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
-from rov_teleop_console.testing.browser import wait_for
 from selenium.webdriver.common.by import By
 from sensor_msgs.msg import JointState
 

@@ -10,6 +10,7 @@ they stop.
 import threading
 import time
 
+from console_testing.browser import wait_for
 import cv2
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, PoseStamped
@@ -19,7 +20,6 @@ from rcl_interfaces.msg import Log
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rov_common.qos import LATCHED, LOG, SENSOR
-from rov_teleop_console.testing.browser import wait_for
 from selenium.webdriver.common.by import By
 from sensor_msgs.msg import CompressedImage, JointState
 from std_msgs.msg import Bool

@@ -8,6 +8,7 @@ import math
 import time
 import urllib.request
 
+from console_testing.browser import wait_for
 import cv2
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
@@ -19,7 +20,6 @@ from rclpy.node import Node
 from rov_common.qos import SENSOR
 from rov_common.spin import spinning_in_background
 from rov_teleop_console.console_node import ConsoleNode
-from rov_teleop_console.testing.browser import wait_for
 from sensor_msgs.msg import CompressedImage, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
@@ -187,7 +187,7 @@ def test_the_node_does_not_import_the_test_support():
     import subprocess
     import sys
     code = ('import sys, rov_teleop_console.console_node; bad = [m for m in sys.modules if '
-            'm.startswith(("selenium", "pytest", "rov_teleop_console.testing"))]; '
+            'm.startswith(("selenium", "pytest", "console_testing"))]; '
             'print(bad); sys.exit(1 if bad else 0)')
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           timeout=60)

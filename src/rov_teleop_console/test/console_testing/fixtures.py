@@ -1,8 +1,8 @@
 """Pytest fixtures for tests that load the console in a browser.
 
-Import them into a conftest.py or a test module (`from rov_teleop_console.testing.fixtures
-import browser, out_dir, start_console`). `start_console` uses the root conftest's
-`ros_process` fixture.
+Import them into a conftest.py (`from console_testing.fixtures import browser, out_dir,
+start_console`, with src/rov_teleop_console/test on sys.path). `start_console` uses the
+root conftest's `ros_process` fixture.
 """
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -10,7 +10,7 @@ import shutil
 
 import pytest
 
-from rov_teleop_console.testing.browser import ensure_chromium, open_chromium, wait_for
+from console_testing.browser import ensure_chromium, open_chromium, wait_for
 
 
 @pytest.fixture
