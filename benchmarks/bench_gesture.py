@@ -148,9 +148,9 @@ def main() -> None:
 
 
 def bench_model(clf, features: np.ndarray) -> None:
+    from rov_gesture_training.gesture_torch import to_module
     from rov_teleop_perception.datasets import integer_scales, row_to_pixels
     from rov_teleop_perception.features import featurise
-    from rov_teleop_perception.gesture_torch import to_module
     from rov_teleop_perception.openness import hand_openness
     from rov_teleop_perception.preprocess import preprocess_landmarks
     import torch

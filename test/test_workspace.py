@@ -21,7 +21,7 @@ pytestmark = pytest.mark.unit
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ['rov_teleop_perception', 'rov_teleop_mapping', 'rov_mavlink_bridge', 'rov_sim',
             'rov_common', 'rov_bag_tools', 'rov_teleop_bringup', 'rov_teleop_console',
-            'rov_tether']
+            'rov_tether', 'rov_gesture_training']
 SUBST = re.compile(r'\$\(find-pkg-share ([A-Za-z0-9_]+)\)')
 VAR = re.compile(r'\$\(var ([A-Za-z0-9_]+)\)')
 
@@ -208,8 +208,9 @@ def test_package_xml_declares_every_import(package):
     for scope, folder, declared in (('exec', root / package, run),
                                     ('test', root / 'test', test)):
         for name in sorted(_imports(folder) if folder.is_dir() else ()):
+            # (console_testing: the console's test support, in its test folder)
             if name in sys.stdlib_module_names or name == package or name in (
-                    'conftest', 'landmark_harness', 'netns'):
+                    'conftest', 'landmark_harness', 'netns', 'console_testing'):
                 continue
             if name in declared or ROSDEP_KEYS.get(name) in declared:
                 continue

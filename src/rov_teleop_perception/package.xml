@@ -20,18 +20,17 @@
   <exec_depend>python3-protobuf</exec_depend>
   <!-- mediapipe 0.10.14 and rosbags come from PyPI (requirements-ros.txt): no rosdep
        keys, declared as pip_depend below -->
-  <!-- gesture node, model and tools -->
+  <!-- gesture node and model (.npz weights run with numpy; training and torch are
+       rov_gesture_training's) -->
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <!-- torch: training and evaluation tools only; the nodes load .npz weights with numpy -->
-  <exec_depend>python3-torch</exec_depend>
-  <exec_depend>python3-tqdm</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-yaml</test_depend>
   <test_depend>ament_index_python</test_depend>
+  <!-- matplotlib's sample portrait: a real face for the head-pose node test -->
+  <test_depend>python3-matplotlib</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -27,8 +27,6 @@ setup(
         'console_scripts': [
             'landmark_node = rov_teleop_perception.landmark_node:main',
             'gesture_node = rov_teleop_perception.gesture_node:main',
-            'train_gesture = rov_teleop_perception.train:main',
-            'evaluate_gesture = rov_teleop_perception.evaluate:main',
             'perception_offline = rov_teleop_perception.offline:main',
             'record_landmarks = rov_teleop_perception.record:main',
         ],

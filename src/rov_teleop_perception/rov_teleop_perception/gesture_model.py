@@ -2,7 +2,7 @@
 
 The paper's network (Padrao et al.): 42 inputs, Dropout 0.2, Dense 20 ReLU, Dropout 0.4,
 Dense 10 ReLU, Dense 2 softmax; 1,092 parameters. Class 0 = open, 1 = closed, as in the
-CSV. Training (train.py, with torch in gesture_torch.py) writes the weights as a plain
+CSV. Training (rov_gesture_training, with torch) writes the weights as a plain
 ``.npz`` (``layer<i>.weight`` of shape (out, in) and ``layer<i>.bias``, no pickles) beside a
 JSON of the training metadata (same stem, ``.json``). This module imports numpy only, so
 the gesture node and the offline runner start without torch; dropout is the identity at
@@ -227,8 +227,3 @@ class GestureClassifier:
     def predict(self, batch: np.ndarray) -> np.ndarray:
         """(N, 42) preprocessed -> (N,) class indices (0 open, 1 closed)."""
         return np.argmax(self.predict_proba(batch), axis=1)
-
-    def predict_proba_torch(self, batch: np.ndarray) -> np.ndarray:
-        """Run the torch reference of predict_proba (imports torch; tests and tools)."""
-        from rov_teleop_perception.gesture_torch import torch_proba
-        return torch_proba(self, batch)

@@ -1,8 +1,10 @@
-"""The paper's network, the shipped .npz model, torch/numpy agreement, bad model files."""
+"""The shipped .npz models, the numpy pass, bad model files; the run-time path has no torch.
+
+The torch side (the network as trained, numpy against torch) is rov_gesture_training's.
+"""
 import json
 import subprocess
 import sys
-import zipfile
 
 import numpy as np
 import pytest
@@ -15,16 +17,7 @@ from rov_teleop_perception.gesture_model import (
     ModelError,
     SHIPPED_MODELS,
 )
-from rov_teleop_perception.gesture_torch import (
-    convert_state_dict,
-    count_parameters,
-    GestureMLP,
-    to_classifier,
-    to_module,
-)
 from rov_teleop_perception.preprocess import LandmarkError
-import torch
-from torch import nn
 
 pytestmark = [pytest.mark.unit, pytest.mark.timeout(120)]
 
@@ -32,18 +25,6 @@ pytestmark = [pytest.mark.unit, pytest.mark.timeout(120)]
 @pytest.fixture(scope='module')
 def clf():
     return GestureClassifier.load()
-
-
-def test_architecture_is_the_papers():
-    model = GestureMLP()
-    assert count_parameters(model) == 1092
-    layers = list(model.net)
-    kinds = [type(m) for m in layers]
-    assert kinds == [nn.Dropout, nn.Linear, nn.ReLU, nn.Dropout, nn.Linear, nn.ReLU,
-                     nn.Linear]
-    assert (layers[0].p, layers[3].p) == (0.2, 0.4)
-    assert [(m.in_features, m.out_features) for m in layers if isinstance(m, nn.Linear)] \
-        == [(42, 20), (20, 10), (10, 2)]
 
 
 def test_shipped_model_is_the_papers_network_as_plain_arrays(clf):
@@ -118,34 +99,6 @@ def test_distance_features_ignore_rotation_and_mirror(distances, real_rows):
     assert np.allclose(singles, featurise('distances', rows), atol=1e-15)
 
 
-def test_distances_numpy_agrees_with_torch(distances, real_rows):
-    features, _ = real_rows
-    rows = features[::5]
-    reference = distances.predict_proba_torch(rows)
-    assert np.allclose(distances.predict_proba(rows), reference, atol=1e-5)
-    singles = np.array([distances.p_open_features(r) for r in rows[:200]])
-    assert np.allclose(singles, reference[:200, 0], atol=1e-5)
-    assert to_classifier(to_module(distances), features='distances').digest() == \
-        distances.digest()
-
-
-def test_numpy_pass_agrees_with_torch(clf, real_rows):
-    features, _ = real_rows
-    rng = np.random.default_rng(0)
-    noisy = np.vstack([features, rng.uniform(-1, 1, (500, 42))])
-    reference = clf.predict_proba_torch(noisy)
-    fast = clf.predict_proba(noisy)
-    assert np.allclose(fast, reference, atol=1e-5)
-    assert np.allclose(fast.sum(axis=1), 1.0)
-    singles = np.array([clf.p_open_features(row) for row in noisy[:300]])
-    assert np.allclose(singles, reference[:300, 0], atol=1e-5)
-
-
-def test_torch_module_round_trip(clf):
-    again = to_classifier(to_module(clf))
-    assert again.digest() == clf.digest()
-
-
 def test_predict_proba_open_on_pixels_of_real_rows(clf, real_rows):
     features, labels = real_rows
     idx = np.arange(0, len(labels), 7)
@@ -193,8 +146,6 @@ def bad_model_files(tmp_path, clf):
     text.write_text('not a model\n')
     noise = tmp_path / 'noise.npz'
     noise.write_bytes(np.random.default_rng(1).bytes(4000))
-    pt = tmp_path / 'old.pt'
-    torch.save(to_module(clf).state_dict(), pt)
     bare = tmp_path / 'bare.npy'
     np.save(bare, np.zeros(3))
     other = tmp_path / 'other.npz'
@@ -206,8 +157,9 @@ def bad_model_files(tmp_path, clf):
     meta = tmp_path / 'meta.npz'
     meta.write_bytes(DEFAULT_MODEL_PATH.read_bytes())
     meta.with_suffix('.json').write_text('{not json')
-    return [(text, 'not an .npz'), (noise, 'not an .npz'), (pt, 'train_gesture --convert'),
-            (bare, 'not an .npz'), (other, 'layer<i>.weight'), (shapes, 'expected (n, 42)'),
+    # (A torch .pt file: rov_gesture_training's test_gesture_torch.py, which has torch.)
+    return [(text, 'not an .npz'), (noise, 'not an .npz'), (bare, 'not an .npz'),
+            (other, 'layer<i>.weight'), (shapes, 'expected (n, 42)'),
             (cut, 'not an .npz'), (meta, 'not JSON')]
 
 
@@ -217,15 +169,6 @@ def test_garbage_model_files_give_one_clear_error(tmp_path, clf):
             GestureClassifier.load(path)
         message = str(info.value)
         assert '\n' not in message and says in message and path.name in message, message
-
-
-def test_a_torch_model_converts_to_the_same_classifier(tmp_path, clf):
-    pt = tmp_path / 'old.pt'
-    torch.save(to_module(clf).state_dict(), pt)
-    pt.with_suffix('.json').write_text('{"note": "old"}')
-    converted = GestureClassifier.load(convert_state_dict(pt, tmp_path / 'new.npz'))
-    assert converted.digest() == clf.digest() and converted.metadata == {'note': 'old'}
-    assert zipfile.is_zipfile(tmp_path / 'new.npz')
 
 
 def test_run_time_path_does_not_import_torch():

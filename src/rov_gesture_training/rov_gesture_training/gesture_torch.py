@@ -1,19 +1,25 @@
 """The gesture network in torch, for training and as the reference of the numpy pass.
 
-Only train.py, evaluate.py (leave-one-recording-out retrains) and the tests import this
-module; the run-time classifier (gesture_model.py) reads the exported numpy weights.
+Only the training (training.py, train_gesture --convert) and the tests import this module;
+the run-time classifier (rov_teleop_perception.gesture_model) reads the exported numpy
+weights and never imports it.
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
+from rov_teleop_perception.features import FEATURE_SIZES, featurise, LANDMARKS
+from rov_teleop_perception.gesture_model import (
+    GestureClassifier,
+    metadata_path,
+    ModelError,
+    PAPER_LAYERS,
+)
+from rov_teleop_perception.preprocess import validate_features
 import torch
 from torch import nn
-
-from rov_teleop_perception.features import FEATURE_SIZES, featurise, LANDMARKS
-from rov_teleop_perception.gesture_model import GestureClassifier, PAPER_LAYERS
-from rov_teleop_perception.preprocess import validate_features
 
 
 class GestureMLP(nn.Module):
@@ -89,9 +95,6 @@ def torch_proba(clf: GestureClassifier, batch: np.ndarray) -> np.ndarray:
 
 def convert_state_dict(pt_path: str | Path, npz_path: str | Path) -> Path:
     """Convert an older torch state_dict model (.pt) and its JSON to the .npz format."""
-    import json
-
-    from rov_teleop_perception.gesture_model import metadata_path, ModelError
     try:
         state = torch.load(pt_path, map_location='cpu', weights_only=True)
         weights = [k for k in state if k.endswith('.weight')]

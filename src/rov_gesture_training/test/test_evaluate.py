@@ -3,7 +3,7 @@ import json
 
 import numpy as np
 import pytest
-from rov_teleop_perception.evaluate import compute_metrics, confusion_matrix, format_metrics
+from rov_gesture_training.metrics import compute_metrics, confusion_matrix, format_metrics
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(300)]
 
@@ -27,7 +27,7 @@ def json_block(text: str) -> dict:
 
 def test_shipped_model_on_each_recording(shared_data, ros_process):
     for name in NAMES:
-        proc = ros_process('rov_teleop_perception', 'evaluate_gesture', csv(shared_data, name),
+        proc = ros_process('rov_gesture_training', 'evaluate_gesture', csv(shared_data, name),
                            '--json')
         out = run_to_end(proc)
         assert proc.proc.returncode == 0, out
@@ -41,13 +41,13 @@ def test_shipped_model_on_each_recording(shared_data, ros_process):
 
 
 def test_explicit_split_of_one_file(shared_data, ros_process):
-    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', csv(shared_data, NAMES[0]),
+    proc = ros_process('rov_gesture_training', 'evaluate_gesture', csv(shared_data, NAMES[0]),
                        '--split', 'train', '--seed', '42', '--val-fraction', '0.25')
     out = run_to_end(proc)
     assert proc.proc.returncode == 0, out
     assert 'samples: 2321' in out and 'confusion matrix (rows true, columns predicted):' in out
     # The shipped model trained on every row: no split of its own to rebuild.
-    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', csv(shared_data, NAMES[1]),
+    proc = ros_process('rov_gesture_training', 'evaluate_gesture', csv(shared_data, NAMES[1]),
                        '--split', 'validation')
     assert run_to_end(proc) and proc.proc.returncode == 2
     assert 'no split' in proc.output()
@@ -56,7 +56,7 @@ def test_explicit_split_of_one_file(shared_data, ros_process):
 def test_loro_report_prints_the_table_and_writes_json(shared_data, ros_process, tmp_path):
     """A short LORO run (20 epochs): the report's shape, not the recipe's score."""
     out_json = tmp_path / 'loro.json'
-    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', '--loro',
+    proc = ros_process('rov_gesture_training', 'evaluate_gesture', '--loro',
                        *(csv(shared_data, n) for n in NAMES), '--epochs', '20',
                        '--json-out', str(out_json), '--no-progress')
     out = run_to_end(proc)
@@ -79,7 +79,7 @@ def test_loro_report_prints_the_table_and_writes_json(shared_data, ros_process, 
 
 
 def test_loro_needs_two_recordings(shared_data, ros_process):
-    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', '--loro',
+    proc = ros_process('rov_gesture_training', 'evaluate_gesture', '--loro',
                        csv(shared_data, NAMES[1]))
     assert run_to_end(proc) and proc.proc.returncode == 2
     assert 'two or more CSV files' in proc.output()
@@ -88,7 +88,7 @@ def test_loro_needs_two_recordings(shared_data, ros_process):
 def test_bad_input_exits_with_a_message(tmp_path, ros_process):
     bad = tmp_path / 'bad.csv'
     bad.write_text('0,1,2\n')
-    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', str(bad))
+    proc = ros_process('rov_gesture_training', 'evaluate_gesture', str(bad))
     out = run_to_end(proc)
     assert proc.proc.returncode == 2
     assert 'bad.csv:1: expected 43 values' in out
@@ -100,7 +100,7 @@ def test_garbage_model_file_gives_one_line(tmp_path, ros_process):
     for name, content in (('garbage.npz', b'\x00garbage' * 50), ('old.pt', b'PK\x03\x04xx')):
         model = tmp_path / name
         model.write_bytes(content)
-        proc = ros_process('rov_teleop_perception', 'evaluate_gesture', str(ok),
+        proc = ros_process('rov_gesture_training', 'evaluate_gesture', str(ok),
                            '--model', str(model))
         out = run_to_end(proc)
         assert proc.proc.returncode == 2, out
@@ -110,7 +110,7 @@ def test_garbage_model_file_gives_one_line(tmp_path, ros_process):
 
 
 def test_help_names_no_absolute_path(ros_process):
-    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', '--help')
+    proc = ros_process('rov_gesture_training', 'evaluate_gesture', '--help')
     out = run_to_end(proc)
     assert proc.proc.returncode == 0
     assert '--loro' in out and '../shared/data/keypoints/' in out
@@ -134,9 +134,9 @@ def test_metrics():
 @pytest.mark.timeout(120)
 def test_loro_over_seeds_reports_the_rows_no_seed_gets_right(shared_data):
     """Two seeds of a short run, kazuhito00's fold only: per-seed scores and their overlap."""
+    from rov_gesture_training.loro import format_over_seeds, over_seeds
+    from rov_gesture_training.training import TrainConfig
     from rov_teleop_perception.datasets import load_keypoint_csvs
-    from rov_teleop_perception.loro import format_over_seeds, over_seeds
-    from rov_teleop_perception.train import TrainConfig
     recordings = [load_keypoint_csvs([csv(shared_data, n)]) for n in NAMES]
     result = over_seeds(recordings, TrainConfig(epochs=4), (1, 2),
                         held_out_names=('kazuhito00',))
@@ -156,7 +156,7 @@ def test_loro_over_seeds_reports_the_rows_no_seed_gets_right(shared_data):
 
 
 def test_held_out_must_name_a_recording(shared_data, ros_process):
-    proc = ros_process('rov_teleop_perception', 'evaluate_gesture', '--loro',
+    proc = ros_process('rov_gesture_training', 'evaluate_gesture', '--loro',
                        *(csv(shared_data, n) for n in NAMES), '--held-out', 'nobody')
     out = run_to_end(proc)
     assert proc.proc.returncode == 2, out

@@ -14,10 +14,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from rov_teleop_perception.augment import AUGMENTATIONS, config_with
 from rov_teleop_perception.datasets import KeypointDataset
-from rov_teleop_perception.evaluate import compute_metrics
+
+from rov_gesture_training.augment import AUGMENTATIONS, config_with
+from rov_gesture_training.metrics import compute_metrics
+from rov_gesture_training.training import merge, train_model
 
 
 def recording_name(data: KeypointDataset) -> str:
@@ -47,7 +48,6 @@ def leave_one_recording_out(recordings: list[KeypointDataset], config: Any,
 
     ``held_out_names``: only the folds that leave out these recordings (all if empty).
     """
-    from rov_teleop_perception.train import merge, train_model
     folds = []
     for i, held_out in enumerate(recordings):
         if held_out_names and recording_name(held_out) not in held_out_names:

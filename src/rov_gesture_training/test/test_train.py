@@ -4,7 +4,9 @@ import json
 
 import numpy as np
 import pytest
-from rov_teleop_perception.augment import config_with
+from rov_gesture_training.augment import config_with
+from rov_gesture_training.train import main
+from rov_gesture_training.training import train_classifier, train_model, TrainConfig
 from rov_teleop_perception.datasets import (
     DatasetError,
     display_path,
@@ -14,7 +16,6 @@ from rov_teleop_perception.datasets import (
     stratified_split,
 )
 from rov_teleop_perception.gesture_model import GestureClassifier
-from rov_teleop_perception.train import main, train_classifier, train_model, TrainConfig
 
 pytestmark = [pytest.mark.unit, pytest.mark.timeout(240)]
 
@@ -117,7 +118,7 @@ def test_metadata_paths_are_relative_never_absolute(shared_data, tmp_path, monke
 
 
 def test_convert_an_older_torch_model(tmp_path, capsys):
-    from rov_teleop_perception.gesture_torch import GestureMLP
+    from rov_gesture_training.gesture_torch import GestureMLP
     import torch
     pt = tmp_path / 'old.pt'
     torch.save(GestureMLP().state_dict(), pt)
@@ -177,7 +178,7 @@ def test_help_names_no_absolute_path(capsys):
 def test_augmentation_changes_rows_but_keeps_them_normalised(real_data):
     rows = real_data.features[:200]
     rng = np.random.default_rng(0)
-    from rov_teleop_perception.augment import augment_rows
+    from rov_gesture_training.augment import augment_rows
     for names in (('mirror',), ('rotation',), ('aspect',), ('scale',), ('jitter',)):
         out = augment_rows(rows, config_with(names, probability=1.0), rng)
         assert out.shape == rows.shape and np.all(np.isfinite(out))

@@ -17,67 +17,33 @@ These two train (torch); scoring a model file needs numpy only.
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 import json
 from pathlib import Path
 import sys
-from typing import Any
-
-import numpy as np
 
 from rov_teleop_perception.datasets import (
     DatasetError,
     KeypointDataset,
     load_keypoint_csvs,
-    NUM_CLASSES,
     stratified_split,
 )
+from rov_teleop_perception.gesture_model import GestureClassifier, ModelError
 
-CLASS_LABELS = ('open', 'closed')
-
-
-def confusion_matrix(labels: np.ndarray, predicted: np.ndarray,
-                     num_classes: int = NUM_CLASSES) -> np.ndarray:
-    """Counts[true, predicted]."""
-    matrix = np.zeros((num_classes, num_classes), dtype=np.int64)
-    np.add.at(matrix, (np.asarray(labels, dtype=np.int64),
-                       np.asarray(predicted, dtype=np.int64)), 1)
-    return matrix
-
-
-def compute_metrics(labels: np.ndarray, predicted: np.ndarray) -> dict[str, Any]:
-    """Accuracy, per-class precision/recall/support and the confusion matrix."""
-    matrix = confusion_matrix(labels, predicted)
-    total = int(matrix.sum())
-    per_class = {}
-    for cls, name in enumerate(CLASS_LABELS):
-        tp = int(matrix[cls, cls])
-        predicted_n = int(matrix[:, cls].sum())
-        support = int(matrix[cls].sum())
-        per_class[name] = {
-            'precision': tp / predicted_n if predicted_n else 0.0,
-            'recall': tp / support if support else 0.0,
-            'support': support,
-        }
-    return {
-        'samples': total,
-        'accuracy': float(np.trace(matrix)) / total if total else 0.0,
-        'per_class': per_class,
-        'confusion_matrix': matrix.tolist(),
-        'class_names': list(CLASS_LABELS),
-    }
-
-
-def format_metrics(metrics: dict[str, Any]) -> str:
-    """Human-readable report of compute_metrics' result."""
-    lines = [f"samples: {metrics['samples']}", f"accuracy: {metrics['accuracy']:.4f}"]
-    for name, values in metrics['per_class'].items():
-        lines.append(f"  {name:<7} precision {values['precision']:.4f}  "
-                     f"recall {values['recall']:.4f}  support {values['support']}")
-    lines.append('confusion matrix (rows true, columns predicted):')
-    lines.append('          ' + ''.join(f'{n:>9}' for n in CLASS_LABELS))
-    for name, row in zip(CLASS_LABELS, metrics['confusion_matrix'], strict=True):
-        lines.append(f'  {name:<8}' + ''.join(f'{v:>9d}' for v in row))
-    return '\n'.join(lines)
+from rov_gesture_training.augment import config_with
+from rov_gesture_training.loro import (
+    ablation,
+    format_ablation,
+    format_loro,
+    format_over_seeds,
+    format_per_recording,
+    leave_one_recording_out,
+    over_seeds,
+    recording_name,
+    score_each,
+)
+from rov_gesture_training.metrics import compute_metrics, format_metrics
+from rov_gesture_training.training import merge, parse_list, train_model, TrainConfig
 
 
 def select_split(data: KeypointDataset, split: str, seed: int,
@@ -138,21 +104,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run_loro(args: argparse.Namespace) -> int:
     """--loro and --ablation: train per fold, print the table, write the JSON."""
-    from dataclasses import replace
-
-    from rov_teleop_perception.augment import config_with
-    from rov_teleop_perception.loro import (
-        ablation,
-        format_ablation,
-        format_loro,
-        format_over_seeds,
-        format_per_recording,
-        leave_one_recording_out,
-        over_seeds,
-        recording_name,
-        score_each,
-    )
-    from rov_teleop_perception.train import merge, parse_list, train_model, TrainConfig
     recordings = [load_keypoint_csvs([p]) for p in args.csv]
     if len(recordings) < 2:
         raise ValueError('--loro and --ablation need two or more CSV files (recordings)')
@@ -227,7 +178,6 @@ def main(argv: list[str] | None = None) -> int:
         except (DatasetError, ValueError, OSError) as exc:
             print(f'evaluate_gesture: error: {exc}', file=sys.stderr)
             return 2
-    from rov_teleop_perception.gesture_model import GestureClassifier, ModelError
     try:
         clf = GestureClassifier.load(args.model)
         data = load_keypoint_csvs(args.csv)

@@ -1,0 +1,1 @@
+"""Training and evaluation of the hand-gesture classifier (torch); see docs/gesture.md."""
