@@ -37,7 +37,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'session_generate = rov_teleop_bringup.session:main',
+            'session_generate = rov_teleop_bringup.session_generate:main',
             'teleop_demo = rov_teleop_bringup.teleop_demo:main',
             'teleop_composed = rov_teleop_bringup.teleop_composed:main',
             'chain_regress = rov_teleop_bringup.chain_regress:main',
