@@ -1,19 +1,25 @@
 """The gesture network in torch, for training and as the reference of the numpy pass.
 
-Only train.py, evaluate.py (leave-one-recording-out retrains) and the tests import this
-module; the run-time classifier (gesture_model.py) reads the exported numpy weights.
+Only the training (training.py, train_gesture --convert) and the tests import this module;
+the run-time classifier (rov_teleop_perception.gesture_model) reads the exported numpy
+weights and never imports it.
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
+from rov_teleop_perception.features import FEATURE_SIZES, featurise, LANDMARKS
+from rov_teleop_perception.gesture_model import (
+    GestureClassifier,
+    metadata_path,
+    ModelError,
+    PAPER_LAYERS,
+)
+from rov_teleop_perception.preprocess import validate_features
 import torch
 from torch import nn
-
-from rov_teleop_perception.features import FEATURE_SIZES, featurise, LANDMARKS
-from rov_teleop_perception.gesture_model import GestureClassifier, PAPER_LAYERS
-from rov_teleop_perception.preprocess import validate_features
 
 
 class GestureMLP(nn.Module):
@@ -45,9 +51,10 @@ class GestureMLP(nn.Module):
         """Switch the dropout layers off (the settling phase) or back to their rates."""
         for module in self.net:
             if isinstance(module, nn.Dropout):
+                # trained_p: the rate it was built with (an attribute of ours on the layer)
                 if not hasattr(module, 'trained_p'):
-                    module.trained_p = module.p
-                module.p = module.trained_p if enabled else 0.0
+                    module.trained_p = module.p  # type: ignore[assignment]
+                module.p = float(module.trained_p) if enabled else 0.0  # type: ignore[arg-type]
 
 
 def count_parameters(model: nn.Module) -> int:
@@ -88,9 +95,6 @@ def torch_proba(clf: GestureClassifier, batch: np.ndarray) -> np.ndarray:
 
 def convert_state_dict(pt_path: str | Path, npz_path: str | Path) -> Path:
     """Convert an older torch state_dict model (.pt) and its JSON to the .npz format."""
-    import json
-
-    from rov_teleop_perception.gesture_model import metadata_path, ModelError
     try:
         state = torch.load(pt_path, map_location='cpu', weights_only=True)
         weights = [k for k in state if k.endswith('.weight')]
