@@ -34,7 +34,5 @@
 
   <export>
     <build_type>ament_python</build_type>
-    <!-- No rosdep key: pip-installed from requirements-ros.txt (a test checks both). -->
-    <pip_depend>rosbags</pip_depend>
   </export>
 </package>

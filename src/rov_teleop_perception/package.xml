@@ -9,6 +9,8 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rov_common</exec_depend>
+  <!-- record_landmarks reads bags with its reader -->
+  <exec_depend>rov_bag_tools</exec_depend>
   <!-- landmark node, offline runner, recorder -->
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>

@@ -1,6 +1,6 @@
 """Compare what a replayed session produced with its golden recording.
 
-ROS-free: works on rosbag2 files through `rosbags`. Each compared topic is turned into
+ROS-free: reads rosbag2 files with rov_bag_tools' BagReader. Each compared topic is turned into
 named float signals; how it is compared depends on what determines it:
 
 - commands carry the stamp of the camera frame (or gamepad message) that caused them, so
@@ -25,8 +25,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import get_typestore, Stores
+from rov_bag_tools.bagio import BagReader, BagWriter
 from rov_common.angles import yaw_from_quaternion
 
 Signals = dict[str, float]
@@ -160,18 +159,18 @@ def load_series(bag: Path, reference_topic: str = 'head/pose') -> dict[str, Seri
     the receive time of its first message, as the stamps of all of them place it
     (session_zero).
     """
-    store = get_typestore(Stores.ROS2_JAZZY)
     series: dict[str, Series] = {}
     t0: float | None = None
     stamp0: float | None = None
     receipts: list[tuple[float, float]] = []
-    with AnyReader([Path(bag)], default_typestore=store) as reader:
-        for conn, timestamp, raw in reader.messages():
-            topic_is_reference = conn.topic.rstrip('/').endswith(reference_topic)
-            key = _topic_key(conn.topic)
+    with BagReader(bag) as reader:
+        for raw in reader.messages():
+            topic_is_reference = raw.topic.rstrip('/').endswith(reference_topic)
+            key = _topic_key(raw.topic)
             if key is None and not topic_is_reference:
                 continue
-            msg = reader.deserialize(raw, conn.msgtype)
+            msg = reader.decode(raw)
+            timestamp = raw.stamp_ns
             if topic_is_reference:
                 if t0 is None:
                     t0 = timestamp * 1e-9
@@ -436,7 +435,6 @@ def write_golden(run_bag: Path, golden: Path, reference_topic: str = 'head/pose'
     """
     import shutil
 
-    from rov_bag_tools.bagio import BagReader, BagWriter
     if golden.exists():
         shutil.rmtree(golden)
     written = 0

@@ -10,8 +10,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import get_typestore, Stores
+from rov_bag_tools.bagio import BagReader
 
 from rov_teleop_bringup.golden import EXTRACTORS, load_series, Series
 
@@ -77,15 +76,9 @@ def _percentile(values: list[float], q: float) -> float:
 
 def _raw_topic(bag: Path, *suffixes: str) -> list[tuple[float, Any]]:
     """Return (receive time s, message) of the topics ending in any of the suffixes."""
-    store = get_typestore(Stores.ROS2_JAZZY)
-    out = []
-    with AnyReader([bag], default_typestore=store) as reader:
-        conns = [c for c in reader.connections if c.topic.endswith(suffixes)]
-        if not conns:
-            return out  # (an empty selection means every topic to rosbags)
-        for conn, stamp, raw in reader.messages(connections=conns):
-            out.append((stamp * 1e-9, reader.deserialize(raw, conn.msgtype)))
-    return out
+    with BagReader(bag) as reader:
+        topics = [name for name in reader.topics if name.endswith(suffixes)]
+        return [(raw.stamp_ns * 1e-9, reader.decode(raw)) for raw in reader.messages(topics)]
 
 
 def _vehicle_odom(bag: Path) -> Series:

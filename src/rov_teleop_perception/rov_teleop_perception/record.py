@@ -45,25 +45,22 @@ def bag_landmarks(path: Path, topic: str = 'hand/landmarks') -> Iterator[np.ndar
     Messages with no poses (no hand) are skipped; any other pose count is reported on
     stderr and skipped. The topic matches with or without a namespace prefix.
     """
-    from rosbags.highlevel import AnyReader, AnyReaderError
-    from rosbags.typesys import get_typestore, Stores
+    from rov_bag_tools.bagio import BagError, BagReader
     want = '/' + topic.strip('/')
-    reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
     try:
-        reader.open()
-    except AnyReaderError as exc:
+        reader = BagReader(path)
+    except BagError as exc:
         raise SourceError(f'cannot read the bag {path}: {exc}') from None
     try:
-        conns = [c for c in reader.connections
-                 if c.topic == want or c.topic.endswith(want)]
-        if not conns:
-            topics = sorted({c.topic for c in reader.connections})
-            raise SourceError(f'no topic {want} in {path} (topics: {", ".join(topics)})')
-        for conn in conns:
-            if conn.msgtype != 'geometry_msgs/msg/PoseArray':
-                raise SourceError(f'{conn.topic} holds {conn.msgtype}, not PoseArray')
-        for conn, _t, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
+        names = [name for name in reader.topics if name == want or name.endswith(want)]
+        if not names:
+            raise SourceError(f'no topic {want} in {path} (topics: '
+                              f'{", ".join(sorted(reader.topics))})')
+        for name in names:
+            if reader.topics[name].msgtype != 'geometry_msgs/msg/PoseArray':
+                raise SourceError(f'{name} holds {reader.topics[name].msgtype}, not PoseArray')
+        for raw in reader.messages(names):
+            msg = reader.decode(raw)
             if not msg.poses:
                 continue
             if len(msg.poses) != 21:
@@ -71,6 +68,8 @@ def bag_landmarks(path: Path, topic: str = 'hand/landmarks') -> Iterator[np.ndar
                       file=sys.stderr)
                 continue
             yield np.array([(p.position.x, p.position.y, p.position.z) for p in msg.poses])
+    except BagError as exc:
+        raise SourceError(f'cannot read the bag {path}: {exc}') from None
     finally:
         reader.close()
 
