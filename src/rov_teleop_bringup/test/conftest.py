@@ -1,7 +1,7 @@
 """Fixtures of the bringup tests: the console's browser fixtures, and the user's environment.
 
 One Chromium set-up for every test that loads the console: the console package's test
-support (rov_teleop_console.testing), not a copy.
+support (src/rov_teleop_console/test/console_testing), not a copy.
 
 `user_env`: the environment a user starts `./run.sh` with. Nothing the root conftest
 sets for the test run (the leased ROS_DOMAIN_ID above all: with it the main job's tests
@@ -10,9 +10,12 @@ it itself) and nothing of the venv or the install space on PATH.
 """
 import os
 from pathlib import Path
+import sys
 
 import pytest
-from rov_teleop_console.testing.fixtures import browser, out_dir, start_console  # noqa: F401
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / 'rov_teleop_console' / 'test'))
+from console_testing.fixtures import browser, out_dir, start_console  # noqa: F401
 
 REPO = Path(__file__).resolve().parents[3]
 # What a user may set for run.sh and tools/env.sh (their documented overrides).

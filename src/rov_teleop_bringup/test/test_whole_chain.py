@@ -32,7 +32,7 @@ GOLDEN = REPO / 'bags' / 'operator_session_golden'
 RUN_TIMEOUT = 400.0
 CHAIN_NODES = ('sim_node', 'mavlink_bridge', 'mapping_node', 'gesture_node')
 # A whole-chain run takes 80-200 s here, and the shared fixture runs two at once.
-pytestmark = pytest.mark.timeout(600)
+pytestmark = [pytest.mark.chain, pytest.mark.timeout(600)]
 
 
 def check_against_golden(bag: Path, world: World) -> None:
@@ -207,6 +207,7 @@ def test_main_job_composed_in_one_process_matches_golden(two_main_jobs):
     check_against_golden(job.out / 'run_bag', session_world())
 
 
+@pytest.mark.unit
 def test_golden_bag_is_committed_and_aligned():
     if not (GOLDEN / 'metadata.yaml').is_file():
         pytest.fail(f'no golden run at {GOLDEN}: bless one (see bags/README.md)')
@@ -376,9 +377,12 @@ def test_main_job_on_an_image_session_bag_matches_the_perception_core(tmp_path, 
         compared += 1
         chain_open = values['hand_open_probability'] >= 0.5
         agreed += chain_open == (label_at(records, stamp)['label'] == 'open')
-    # The landmark node drops frames it cannot keep up with (it works on the newest),
-    # so the chain classifies a part of them; every hand it saw must be classified.
-    assert compared > 100, f'only {compared} hand states from the chain'
+    # The player sends a frame only once the landmark node answered the last one (the
+    # chain's bag_play --pace), so a slow machine takes longer instead of dropping frames:
+    # the hand shows in every frame, and every one is classified (a few may be lost in
+    # best-effort transport).
+    played = (out / 'logs' / 'bag_play.log').read_text(errors='replace')
+    assert compared > 0.9 * 493, f'only {compared} hand states from the chain:\n{played[-600:]}'
     assert agreed >= 0.95 * compared, f'{agreed}/{compared} frames agree with offline'
     speeds = [v['gripper'] for v in series['cmd_gripper'].values]
     assert max(speeds) > 0.3 and min(speeds) < -0.3, 'the hand opened and closed the gripper'

@@ -12,7 +12,7 @@ import os
 from typing import Any
 
 os.environ.setdefault('MAVLINK20', '1')
-from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ def percentiles(values: list[float], qs: Iterable[float] = (0.5, 0.99)) -> list[
     ordered = sorted(values)
     if not ordered:
         return [None for _ in qs]
-    out = []
+    out: list[float | None] = []
     for q in qs:
         pos = q * (len(ordered) - 1)
         low = int(pos)
