@@ -45,7 +45,7 @@ from rov_common.spin import add_executor_argument, DEFAULT_EXECUTOR, spin
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 # s from a stop (signal, parent gone) to a forced exit where the nodes have not ended
-STOP_DEADLINE = 1.8
+STOP_DEADLINE = 1.5
 # s between looks at the parent process
 PARENT_PERIOD = 0.2
 
