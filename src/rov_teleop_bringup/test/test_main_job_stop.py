@@ -24,7 +24,7 @@ import pytest
 from rov_bag_tools.bagio import BagReader
 from rov_common.domains import domain_in_use
 from rov_teleop_bringup.graph import launch_nodes
-from rov_teleop_console.testing.browser import wait_for
+from console_testing.browser import wait_for
 from selenium.webdriver.common.by import By
 
 from rov_tether import netns
