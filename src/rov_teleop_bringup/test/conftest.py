@@ -15,7 +15,7 @@ import sys
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / 'rov_teleop_console' / 'test'))
-from console_testing.fixtures import browser, out_dir, start_console  # noqa: E402, F401
+from console_testing.fixtures import browser, out_dir, start_console  # noqa: F401
 
 REPO = Path(__file__).resolve().parents[3]
 # What a user may set for run.sh and tools/env.sh (their documented overrides).

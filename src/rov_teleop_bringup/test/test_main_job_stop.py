@@ -20,11 +20,11 @@ import socket
 import subprocess
 import time
 
+from console_testing.browser import wait_for
 import pytest
 from rov_bag_tools.bagio import BagReader
 from rov_common.domains import domain_in_use
 from rov_teleop_bringup.graph import launch_nodes
-from console_testing.browser import wait_for
 from selenium.webdriver.common.by import By
 
 from rov_tether import netns
