@@ -19,7 +19,7 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ['rov_teleop_perception', 'rov_teleop_mapping', 'rov_mavlink_bridge', 'rov_sim',
             'rov_common', 'rov_bag_tools', 'rov_teleop_bringup', 'rov_teleop_console',
-            'rov_tether']
+            'rov_tether', 'rov_video']
 SUBST = re.compile(r'\$\(find-pkg-share ([A-Za-z0-9_]+)\)')
 VAR = re.compile(r'\$\(var ([A-Za-z0-9_]+)\)')
 
@@ -197,7 +197,7 @@ def test_package_xml_declares_every_import(package):
               if line.strip() and not line.startswith('#')}
     assert {p.lower() for p in pip_only} <= pinned, 'pip_depend not in requirements-ros.txt'
     pip_modules = {'mediapipe': 'mediapipe', 'rosbags': 'rosbags', 'mcap': 'mcap',
-                   'torch': 'torch', 'ai_edge_litert': 'ai-edge-litert'}
+                   'torch': 'torch', 'ai_edge_litert': 'ai-edge-litert', 'av': 'av'}
     missing = []
     for scope, folder, declared in (('exec', root / package, run),
                                     ('test', root / 'test', test)):

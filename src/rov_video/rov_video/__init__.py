@@ -1,0 +1,1 @@
+"""The ROV camera as a BlueROV2 streams it: H.264 in RTP over UDP, sent and received."""
