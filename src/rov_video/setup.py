@@ -24,6 +24,7 @@ setup(
     entry_points={
         'console_scripts': [
             'video_send = rov_video.send_cli:main',
+            'video_node = rov_video.video_node:main',
         ],
     },
 )

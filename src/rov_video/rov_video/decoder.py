@@ -52,11 +52,14 @@ class H264Decoder:
             return []
         try:
             frames = self._context.decode(av.Packet(data))
+            if any(f.is_corrupt for f in frames):
+                # FFmpeg concealed damage; what follows would smear it: wait for an IDR.
+                raise ValueError('the decoder flagged the picture corrupt')
             out = [DecodedFrame(f.to_ndarray(format='bgr24'), bool(f.key_frame))
                    for f in frames]
         except (av.FFmpegError, ValueError) as exc:
             self.errors += 1
-            self.last_error = f'{type(exc).__name__}: {exc}'
+            self.last_error = f'decode: {type(exc).__name__}: {exc}'
             self.reset()
             return []
         self._need_keyframe = False
