@@ -4,8 +4,8 @@
 one thread reads every datagram, reassembles access units (rtp_h264), decodes them
 (decoder) and, at a capped rate, JPEG-encodes the picture for viewers. Decoded frames wait
 in a short queue for the consumer (`frames()`); a consumer too slow loses the oldest
-(counted), never the newest. `notify` is called after each frame, from the thread, so a
-ROS node can wake its executor (a guard condition) instead of polling.
+(counted), never the newest. `notify` is called after each frame, from the thread: a ROS
+node takes the frames and publishes them there, or wakes another thread.
 
 Nothing that arrives can stop the thread: malformed packets, loss, a sender that
 restarts (new SSRC or a sequence jump), a new frame size, garbage the decoder refuses; each

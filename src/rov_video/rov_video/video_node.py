@@ -1,8 +1,9 @@
 """video_node: the ROV's RTP/H.264 stream in, the camera topics out (docs/video.md).
 
 A thin node around `RtpH264Receiver`: the receiver's thread reads UDP (5600 on every
-interface by default, where QGroundControl listens), reassembles and decodes; it wakes the
-executor through a guard condition, and the callback only builds and publishes messages:
+interface by default, where QGroundControl listens), reassembles, decodes and publishes
+(as the landmark node's worker does: no hop through the executor, which keeps only the
+diagnostics timer and the parameter services, and works the same with either executor):
 - camera/image_raw (sensor_msgs/Image, bgr8),
 - camera/image_raw/compressed (sensor_msgs/CompressedImage, jpeg; rate-capped, or off),
 - camera/camera_info (sensor_msgs/CameraInfo of the frame's size, from a camera_info
@@ -114,11 +115,10 @@ class VideoNode(Node):
                                                event_callbacks=QUIET_PUBLISHER)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10,
                                                event_callbacks=QUIET_PUBLISHER)
-        self._wake = self.create_guard_condition(self._publish_frames)
         try:
             self._receiver = RtpH264Receiver(
                 p['port'], p['address'], clock_ns=lambda: self.get_clock().now().nanoseconds,
-                notify=self._wake.trigger,
+                notify=self._publish_frames,
                 capture_time_extension_id=p['capture_time_extension_id'],
                 use_capture_time=p['use_capture_time'], jpeg_quality=p['jpeg_quality'],
                 jpeg_max_fps=0.0)
@@ -160,7 +160,8 @@ class VideoNode(Node):
             self._receiver.jpeg_quality = int(changed['jpeg_quality'])
 
     def _publish_frames(self) -> None:
-        # JPEG only while someone looks (the console), encoded on the receiver's thread.
+        # On the receiver's thread, after each decoded frame. JPEG only while someone
+        # looks (the console); the setting applies from the next frame.
         wanted = self._params['jpeg_max_fps'] > 0 and self._pub_jpeg.get_subscription_count()
         self._receiver.jpeg_max_fps = self._params['jpeg_max_fps'] if wanted else 0.0
         for frame in self._receiver.frames():

@@ -1,0 +1,158 @@
+"""End to end over real UDP: video_send (a process) -> video_node (a process) -> rclpy here.
+
+Real footage (../shared/data/rov_videos/kazuhito00_fish.mp4) is encoded and sent the way
+a BlueROV2 sends its camera; the frames that come out are compared with the file's by
+PSNR. A sender that stops and another that starts in portrait are followed by the same
+video_node.
+"""
+from pathlib import Path
+import time
+
+import cv2
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import pytest
+import rclpy
+from rclpy.node import Node
+from rov_common.processes import free_port
+from rov_common.qos import SENSOR
+from sensor_msgs.msg import CameraInfo, Image
+
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(240)]
+
+FOOTAGE = Path('rov_videos') / 'kazuhito00_fish.mp4'
+# x264 ultrafast at crf 23 on this footage gives 33-36 dB against the file's frames; a
+# wrong frame (another instant, a shifted or mis-sized picture) is below 22 dB.
+MIN_PSNR_DB = 30.0
+
+
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    mse = np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2)
+    return 99.0 if mse == 0 else float(10 * np.log10(255.0 ** 2 / mse))
+
+
+def read_frames(path: Path, count: int) -> list[np.ndarray]:
+    capture = cv2.VideoCapture(str(path))
+    frames = []
+    while len(frames) < count:
+        ok, frame = capture.read()
+        if not ok:
+            break
+        frames.append(frame)
+    capture.release()
+    return frames
+
+
+class Viewer:
+    def __init__(self) -> None:
+        self.node = Node('video_viewer')
+        self.images: list[tuple[float, Image]] = []
+        self.infos: list[CameraInfo] = []
+        self.diags: list[dict[str, str]] = []
+        self.node.create_subscription(Image, 'camera/image_raw',
+                                      lambda m: self.images.append((time.monotonic(), m)),
+                                      SENSOR)
+        self.node.create_subscription(CameraInfo, 'camera/camera_info', self.infos.append,
+                                      SENSOR)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, 10)
+
+    def _diag(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.startswith('video_node'):
+                self.diags.append({kv.key: kv.value for kv in status.values})
+
+
+def image_array(msg: Image) -> np.ndarray:
+    return np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.width, 3)
+
+
+@pytest.fixture
+def viewer(rclpy_init):
+    v = Viewer()
+    yield v
+    v.node.destroy_node()
+
+
+def start_node(ros_process, spin, viewer):
+    port = free_port('udp')
+    node = ros_process('rov_video', 'video_node',
+                       params={'port': port, 'address': '127.0.0.1',
+                               'diagnostics_period': 0.5})
+    # Up and discovered: its diagnostics arrive.
+    assert spin(viewer.node, lambda: viewer.diags or not node.alive(), 60), node.tail()
+    assert node.alive(), node.tail()
+    assert spin(viewer.node, lambda: viewer.node.count_publishers('camera/image_raw') > 0, 30)
+    return node, port
+
+
+@pytest.mark.shared_data
+def test_real_footage_sent_as_a_bluerov2_sends_it_comes_out_frame_for_frame(
+        shared_data, ros_process, spin, viewer):
+    footage = shared_data / FOOTAGE
+    if not footage.is_file():
+        pytest.skip(f'{footage} is absent')
+    count = 90
+    sources = read_frames(footage, count)
+    assert len(sources) == count
+    node, port = start_node(ros_process, spin, viewer)
+    sender = ros_process('rov_video', 'video_send', str(footage), '--to', f'127.0.0.1:{port}',
+                         '--frames', str(count))
+    assert spin(viewer.node, lambda: sender.proc.poll() is not None, 120), sender.tail()
+    assert sender.proc.returncode == 0, sender.tail()
+    # Every frame sent was decoded and published by the node...
+    assert spin(viewer.node, lambda: viewer.diags
+                and viewer.diags[-1]['frames_published'] == str(count), 20), viewer.diags[-1:]
+    # ...but a 640x360 bgr8 Image is 691 kB: between processes Fast DDS sends it as
+    # fragmented best-effort UDP (it exceeds the shared-memory segment), and a part of
+    # them is lost on a busy host (docs/video.md). The ones that arrive must be right.
+    images = [image_array(m) for _, m in viewer.images]
+    assert len(images) >= 5, f'{len(images)} of {count} frames arrived over DDS'
+    # Which source frame each one is: the nearest at a quarter size, then PSNR at full.
+    small = np.stack([cv2.resize(s, (160, 90), interpolation=cv2.INTER_AREA)
+                      for s in sources]).astype(np.float32)
+    matches = []
+    for image in images:
+        assert image.shape == (360, 640, 3)
+        thumb = cv2.resize(image, (160, 90), interpolation=cv2.INTER_AREA).astype(np.float32)
+        best = int(np.argmin(((small - thumb) ** 2).mean(axis=(1, 2, 3))))
+        matches.append((best, psnr(image, sources[best])))
+    print(f'{len(images)} frames over DDS, PSNR {min(m[1] for m in matches):.1f}-'
+          f'{max(m[1] for m in matches):.1f} dB')
+    indices = [m[0] for m in matches]
+    assert indices == sorted(set(indices)), 'frames out of order or repeated'
+    worst = min(m[1] for m in matches)
+    assert worst >= MIN_PSNR_DB, f'worst PSNR {worst:.1f} dB'
+    assert node.alive()
+    last = viewer.diags[-1]
+    assert last['packets_lost'] == last['decode_errors'] == last['frames_dropped'] == '0'
+    assert last['frames_decoded'] == str(count)
+    assert viewer.infos[-1].width == 640 and viewer.infos[-1].height == 360
+
+
+def test_a_sender_that_restarts_in_portrait_is_followed_by_the_same_node(
+        tmp_path, ros_process, spin, viewer):
+    # A synthetic clip (no shared data needed): moving bars, 320x240.
+    clip = tmp_path / 'bars.avi'
+    writer = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*'MJPG'), 30, (320, 240))
+    for t in range(40):
+        frame = np.zeros((240, 320, 3), np.uint8)
+        frame[:, (4 * t) % 320:(4 * t) % 320 + 40] = (40, 200, 250)
+        writer.write(frame)
+    writer.release()
+    node, port = start_node(ros_process, spin, viewer)
+    first = ros_process('rov_video', 'video_send', str(clip), '--to', f'127.0.0.1:{port}')
+    assert spin(viewer.node, lambda: first.proc.poll() is not None, 60), first.tail()
+    assert spin(viewer.node, lambda: viewer.images, 10)
+    landscape = len(viewer.images)
+    second = ros_process('rov_video', 'video_send', str(clip), '--to', f'127.0.0.1:{port}',
+                         '--size', '180x320')
+    assert spin(viewer.node, lambda: second.proc.poll() is not None, 60), second.tail()
+    assert spin(viewer.node, lambda: len(viewer.images) > landscape
+                and viewer.images[-1][1].width == 180, 10)
+    sizes = [(m.width, m.height) for _, m in viewer.images]
+    assert sizes[0] == (320, 240) and sizes[-1] == (180, 320)
+    assert spin(viewer.node, lambda: viewer.diags[-1]['size'] == '180x320'
+                and int(viewer.diags[-1]['restarts']) >= 1, 10)
+    assert viewer.diags[-1]['internal_errors'] == '0'
+    assert (viewer.infos[-1].width, viewer.infos[-1].height) == (180, 320)
+    assert node.alive() and rclpy.ok()
