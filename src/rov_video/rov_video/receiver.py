@@ -49,6 +49,7 @@ class ReceivedFrame:
     rtp_timestamp: int
     ssrc: int
     keyframe: bool
+    decode_ms: float = 0.0  # the decoder's time on this frame's access unit
     jpeg: bytes | None = None  # the picture as JPEG, when one was due
 
 
@@ -242,12 +243,14 @@ class RtpH264Receiver:
                 self._last_error = self._decoder.last_error
             if not decoded:
                 continue
-            self._decode_ms.append((done - start) / 1e6)
+            decode_ms = (done - start) / 1e6
+            self._decode_ms.append(decode_ms)
             arrival = self.clock_ns() - (done - unit.arrival_ns)
             for picture in decoded:
-                self._frame(picture.image, unit, arrival, done)
+                self._frame(picture.image, unit, arrival, done, decode_ms)
 
-    def _frame(self, image: np.ndarray, unit, arrival: int, done: int) -> None:
+    def _frame(self, image: np.ndarray, unit, arrival: int, done: int,
+               decode_ms: float) -> None:
         height, width = image.shape[:2]
         if self._size is not None and self._size != (width, height):
             self._size_changes += 1
@@ -258,7 +261,7 @@ class RtpH264Receiver:
         self._capture_time = unit.capture_time_ns is not None
         frame = ReceivedFrame(image, unit.capture_time_ns if captured else arrival, captured,
                               arrival, unit.arrival_ns, done, unit.rtp_timestamp, unit.ssrc,
-                              unit.keyframe)
+                              unit.keyframe, decode_ms)
         frame.jpeg = self._jpeg(image, done)
         with self._lock:
             if len(self._queue) >= self._queue_size:
