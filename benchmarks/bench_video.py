@@ -44,7 +44,7 @@ def machine() -> str:
     load = subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()
     return (f'{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}\n'
             f'date: {time.strftime("%Y-%m-%d %H:%M:%S %Z")}; uptime: {load}\n'
-            'the machine is shared with other engineers\' work: figures vary with the load')
+            "the machine is shared with other engineers' work: figures vary with the load")
 
 
 def pct(values: list[float], q: float) -> float:
@@ -145,8 +145,8 @@ class Probe:
     """An rclpy node here: /diagnostics of video_node and camera/camera_info arrivals."""
 
     def __init__(self) -> None:
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
+        import rclpy
         from rov_common.qos import SENSOR
         from sensor_msgs.msg import CameraInfo
         rclpy.init()
