@@ -134,10 +134,10 @@ def proc_cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def start_video_node(port: int, log: Path):
+def start_video_node(log: Path):
     from rov_common.processes import executable, Process
     return Process('video_node', [executable('rov_video', 'video_node'), '--ros-args',
-                                  '-p', f'port:={port}', '-p', 'address:=127.0.0.1',
+                                  '-p', 'port:=0', '-p', 'address:=127.0.0.1',
                                   '-p', 'diagnostics_period:=0.5'], log)
 
 
@@ -193,36 +193,48 @@ class Probe:
 
 
 def phase_node(probe: Probe, datagrams, fps: float, log_dir: Path) -> None:
-    from rov_common.processes import free_port
-    port = free_port('udp')
-    node = start_video_node(port, log_dir / 'video_node_720p.log')
+    node = start_video_node(log_dir / 'video_node_720p.log')
     try:
         if not probe.wait(lambda: probe.diag.get('packets') == '0', 60):
             print('  video_node did not come up:\n' + node.tail())
             return
+        port = int(probe.diag['port'])
         cpu0, wall0 = proc_cpu_s(node.pid), time.monotonic()
-        replay(datagrams, port, fps)
-        probe.wait(lambda: probe.diag.get('frames_published') == str(len(datagrams)), 5)
+        lag: list[int] = []  # frames sent but not yet published, at each diagnostics
+        sent = threading.Thread(target=replay, args=(datagrams, port, fps))
+        sent.start()
+        while sent.is_alive():
+            lag.append(round((time.monotonic() - wall0 - 0.2) * fps)
+                       - int(probe.diag.get('frames_published', 0)))
+            time.sleep(0.5)
+        sent.join()
+        end = time.monotonic()
+        done = probe.wait(lambda: probe.diag.get('frames_published') == str(len(datagrams)),
+                          60)
+        behind = time.monotonic() - end
         cpu, wall = proc_cpu_s(node.pid) - cpu0, time.monotonic() - wall0
         d = probe.diag
         print(f'  frames in {len(datagrams)}, decoded {d.get("frames_decoded")}, published '
               f'{d.get("frames_published")}, lost packets {d.get("packets_lost")}, decode '
               f'errors {d.get("decode_errors")}, dropped {d.get("frames_dropped")}')
-        print(f'  video_node CPU {100 * cpu / wall:.0f} % of one core (decode, bgr8 Image '
-              'and CameraInfo published; no JPEG: nobody subscribed to it)')
+        print(f'  {"caught up" if done else "NOT caught up"} {behind:.1f} s after the last '
+              f'frame; most frames behind during the stream: {max(lag, default=0)} (a '
+              'diagnostics period is 15 frames)')
+        print(f'  video_node CPU {100 * cpu / wall:.0f} % of one core (decode and CameraInfo; '
+              'no Image or JPEG: nobody subscribed to them)')
     finally:
         node.stop()
 
 
 def phase_latency(probe: Probe, seconds: float, fps: float, log_dir: Path) -> None:
-    from rov_common.processes import free_port
     from rov_video.sender import RtpH264Sender
-    port = free_port('udp')
-    node = start_video_node(port, log_dir / 'video_node_latency.log')
+    probe.diag = {}
+    node = start_video_node(log_dir / 'video_node_latency.log')
     try:
         if not probe.wait(lambda: probe.diag.get('packets') == '0', 60):
             print('  video_node did not come up:\n' + node.tail())
             return
+        port = int(probe.diag['port'])
         frames, _ = source_frames(640, 480, 60)
         count = int(seconds * fps)
         probe.latency_ms.clear()  # phase 2's CameraInfo

@@ -53,7 +53,8 @@ def _calibration_rule(value: str) -> str | None:
 def video_params() -> list[Param]:
     return [
         Param('port', DEFAULT_PORT, 'UDP port the RTP stream comes to (BlueOS sends its first '
-              'camera to 5600 of the topside, the next to 5602)', low=1, high=65535,
+              'camera to 5600 of the topside, the next to 5602); 0: one the kernel picks, '
+              'given in the log and in /diagnostics (tests)', low=0, high=65535,
               read_only=True),
         Param('address', '0.0.0.0', 'address to listen on: 0.0.0.0 every interface, an '
               'interface address, or an IPv4 multicast group to join', read_only=True),
@@ -63,7 +64,8 @@ def video_params() -> list[Param]:
               rule_text='a readable camera_info YAML file'),
         Param('frame_id', FRAME_ID, 'header.frame_id of the camera topics (an optical frame: '
               'z forward, x right, y down)'),
-        Param('publish_raw', True, 'publish camera/image_raw (bgr8)'),
+        Param('publish_raw', True, 'publish camera/image_raw (bgr8), while something '
+              'subscribes'),
         Param('jpeg_quality', 80, 'JPEG quality of camera/image_raw/compressed', low=1,
               high=100),
         Param('jpeg_max_fps', 30.0, 'camera/image_raw/compressed at most this often, and only '
@@ -177,7 +179,8 @@ class VideoNode(Node):
         height, width = frame.image.shape[:2]
         header = Header(stamp=Time(nanoseconds=max(0, frame.stamp_ns)).to_msg(),
                         frame_id=self._params['frame_id'])
-        if self._params['publish_raw']:
+        # A 1280x720 Image is 2.8 MB copied twice on its way into DDS: not for nobody.
+        if self._params['publish_raw'] and self._pub_raw.get_subscription_count():
             self._pub_raw.publish(Image(header=header, height=height, width=width,
                                         encoding='bgr8', is_bigendian=0, step=width * 3,
                                         data=frame.image.tobytes()))
@@ -225,7 +228,7 @@ class VideoNode(Node):
         else:
             status.level, status.message = DiagnosticStatus.OK, 'receiving'
         values = {
-            'fps': f'{s.fps:.1f}', 'bitrate_kbps': f'{s.bitrate_bps / 1000:.0f}',
+            'port': port, 'fps': f'{s.fps:.1f}', 'bitrate_kbps': f'{s.bitrate_bps / 1000:.0f}',
             'frame_age_s': 'never' if age is None else f'{age:.3f}',
             'packet_age_s': 'never' if s.packet_age_s is None else f'{s.packet_age_s:.3f}',
             'size': 'none' if s.size is None else f'{s.size[0]}x{s.size[1]}',

@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.node import Node
-from rov_common.processes import free_port
 from rov_common.qos import SENSOR
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -74,13 +73,15 @@ def viewer(rclpy_init):
 
 
 def start_node(ros_process, spin, viewer):
-    port = free_port('udp')
+    # Port 0: the kernel picks one and the node says which (no race for a free port with
+    # the DDS sockets of every other test on the host).
     node = ros_process('rov_video', 'video_node',
-                       params={'port': port, 'address': '127.0.0.1',
+                       params={'port': 0, 'address': '127.0.0.1',
                                'diagnostics_period': 0.5})
     # Up and discovered: its diagnostics arrive.
     assert spin(viewer.node, lambda: viewer.diags or not node.alive(), 60), node.tail()
     assert node.alive(), node.tail()
+    port = int(viewer.diags[-1]['port'])
     assert spin(viewer.node, lambda: viewer.node.count_publishers('camera/image_raw') > 0, 30)
     return node, port
 

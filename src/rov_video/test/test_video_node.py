@@ -11,7 +11,6 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rov_common.params import ParameterError
-from rov_common.processes import free_port
 from rov_common.qos import SENSOR
 from rov_video.calibration import Calibration
 from rov_video.sender import RtpH264Sender
@@ -53,20 +52,22 @@ class Peer:
 
 
 @pytest.fixture
-def graph(rclpy_init, tmp_path):
+def graph(rclpy_init, tmp_path, spin):
+    spin_until = spin
     made = []
 
     def make(**params):
-        port = free_port('udp')
-        params = {'port': port, 'address': '127.0.0.1', 'diagnostics_period': 0.2,
-                  **params}
+        params = {'port': 0, 'address': '127.0.0.1', 'diagnostics_period': 0.2, **params}
         node = VideoNode(parameter_overrides=[Parameter(k, value=v)
                                               for k, v in params.items()])
+        port = node.port
         peer = Peer()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.add_node(peer.node)
         made.append((executor, node, peer))
+        # Images go out only while someone subscribes: the peer is discovered first.
+        assert spin_until(executor, lambda: node._pub_raw.get_subscription_count() > 0, 20)
         return executor, node, peer, port
 
     yield make
@@ -84,7 +85,8 @@ def send_until(spin, executor, sender, frame, stamp, done, timeout=20.0):
 def test_frames_come_out_on_the_three_topics_stamped_with_their_capture_time(graph, spin):
     executor, node, peer, port = graph(jpeg_quality=90, jpeg_max_fps=240.0)
     # Discovery first: the JPEG is made only while someone subscribes.
-    assert spin(executor, lambda: node._pub_jpeg.get_subscription_count() > 0, 20)
+    assert spin(executor, lambda: node._pub_jpeg.get_subscription_count() > 0
+                and node._pub_raw.get_subscription_count() > 0, 20)
     with RtpH264Sender('127.0.0.1', port, fps=30) as tx:
         for t in range(4):
             send_until(spin, executor, tx, picture(320, 240, t), 1_700_000_000_000_000_000
@@ -154,7 +156,9 @@ def test_garbage_then_a_restarted_sender_in_portrait_recovers_in_the_same_node(g
                        lambda t=t: len(peer.images) > 1 + t)
     assert (peer.images[-1].width, peer.images[-1].height) == (360, 640)
     assert (peer.infos[-1].width, peer.infos[-1].height) == (360, 640)
-    assert spin(executor, lambda: peer.diags and int(peer.diag()['restarts']) >= 1, 10)
+    # (random datagrams that parse as RTP carry random SSRCs: restarts count them too)
+    assert spin(executor, lambda: peer.diags and int(peer.diag()['restarts']) >= 1
+                and peer.diag()['size'] == '360x640', 10)
     values = peer.diag()
     assert int(values['malformed_packets']) >= 3 and values['internal_errors'] == '0'
     assert values['size'] == '360x640' and values['size_changes'] == '1'
@@ -190,7 +194,7 @@ def test_bad_start_parameters_and_a_busy_port_are_one_line_errors(rclpy_init, tm
     with pytest.raises(ParameterError, match='calibration_file'):
         VideoNode(parameter_overrides=[Parameter('calibration_file',
                                                  value=str(tmp_path / 'none.yaml')),
-                                       Parameter('port', value=free_port('udp'))])
+                                       Parameter('port', value=0)])
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
         busy.bind(('127.0.0.1', 0))
         with pytest.raises(ParameterError, match='cannot listen on UDP'):
@@ -200,7 +204,7 @@ def test_bad_start_parameters_and_a_busy_port_are_one_line_errors(rclpy_init, tm
     with pytest.raises(ParameterError, match='stale_error'):
         VideoNode(parameter_overrides=[Parameter('stale_warn', value=5.0),
                                        Parameter('stale_error', value=1.0),
-                                       Parameter('port', value=free_port('udp'))])
+                                       Parameter('port', value=0)])
 
 
 def test_started_with_no_parameters_it_listens_on_udp_5600_everywhere(rclpy_init):
