@@ -13,7 +13,7 @@ Start children from a thread that lives as long as they should (the main thread)
 """
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 import ctypes
 import os
 from pathlib import Path
@@ -38,6 +38,7 @@ def program_lines(output: str) -> list[str]:
 
 
 _PR_SET_PDEATHSIG = 1
+_prctl: Callable[..., int] | None
 try:
     _prctl = ctypes.CDLL(None, use_errno=True).prctl
 except (OSError, AttributeError):  # not Linux
