@@ -306,8 +306,28 @@ class BridgeCore:
         with self._lock:
             self._last_tilt_sent = None
             self._last_pwm = None
+        # Fresh pilot input before the lowered timeout: the vehicle's pilot-input timer
+        # runs from its boot, and a vehicle that has heard no MANUAL_CONTROL for longer
+        # than the new FS_PILOT_TIMEOUT would trip its failsafe the moment the PARAM_SET
+        # lands (one CI run in nine: an arm in the same moment was disarmed at once).
+        self.send_pilot_input()
         # Its pilot-input failsafe is what stops it when we cannot: make sure of it.
         self.pilot_timeout.restart(cfg.pilot_timeout)
+
+    def send_pilot_input(self) -> bool:
+        """Send the current MANUAL_CONTROL now (neutral once stale); whether it left.
+
+        For what must find fresh pilot input at the vehicle: a lowered FS_PILOT_TIMEOUT
+        on connect, an arm request. On a thin link the bytes come out of the command
+        budget (overdrawn if need be: the ticks after it stay silent until it is repaid).
+        """
+        with self._lock:
+            mc = self._current_manual(self.monotonic())
+            if self.config.command_budget > 0:
+                before = self.manual_sent
+                self._send_budgeted_manual(mc)
+                return self.manual_sent > before
+            return self._send_manual(mc)
 
     def _send_stream_stop(self) -> None:
         link = self.link

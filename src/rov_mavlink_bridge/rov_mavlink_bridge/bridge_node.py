@@ -476,6 +476,10 @@ class BridgeNode(Node):
         if state.armed == want:
             # Idempotent: nothing is sent, so nothing can be applied twice.
             return True, f'{verb}: heartbeat already says {"armed" if want else "disarmed"}'
+        if want:
+            # Never an arm without fresh pilot input: armed on an old pilot-input timer, the
+            # vehicle's failsafe would disarm it again at once.
+            self.core.send_pilot_input()
         return self._exchange(verb, arm_command(want), lambda s: s.armed == want,
                               lambda s: 'armed' if s.armed else 'disarmed')
 
