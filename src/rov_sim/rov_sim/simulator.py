@@ -40,7 +40,8 @@ SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
 
 # ArduSub parameters answered over MAVLink, with the config key behind each.
 VEHICLE_PARAMS = {'FS_PILOT_TIMEOUT': 'fs_pilot_timeout', 'FS_PILOT_INPUT': 'fs_pilot_input',
-                  'FS_GCS_ENABLE': 'fs_gcs_enable', 'GRIP_ENABLE': 'grip_enable',
+                  'FS_GCS_ENABLE': 'fs_gcs_enable', 'FS_GCS_TIMEOUT': 'fs_gcs_timeout',
+                  'GRIP_ENABLE': 'grip_enable',
                   'SYSID_MYGCS': 'gcs_sysid', 'GRIP_GRAB': 'grip_grab_pwm',
                   'GRIP_RELEASE': 'grip_release_pwm'}
 
@@ -129,6 +130,7 @@ class Simulator:
         self.servo = [0] * 16
         self._last_pilot_input = 0.0
         self._last_gcs_heartbeat: float | None = None
+        self._last_gcs_warning: float | None = None
         self.failsafe_pilot = False
         self.failsafe_gcs = False
         self.charge_used_ah = 0.0
@@ -198,16 +200,15 @@ class Simulator:
         self.sticks = Sticks(x / 1000.0, y / 1000.0, vertical, r / 1000.0)
         self._last_pilot_input = self.time
         if self.failsafe_pilot:
+            # ArduSub clears this flag silently; the simulator says so, for the GCS log.
             self.failsafe_pilot = False
             self._say(SEV_INFO, 'Pilot input restored')
         self.counters.manual_control += 1
         return True
 
     def gcs_heartbeat(self) -> None:
+        """Take a HEARTBEAT (or MANUAL_CONTROL) from SYSID_MYGCS; the failsafe clears on a step."""
         self._last_gcs_heartbeat = self.time
-        if self.failsafe_gcs:
-            self.failsafe_gcs = False
-            self._say(SEV_INFO, 'GCS heartbeat restored')
 
     def arm(self, force: bool = False) -> int:
         if self.armed:
@@ -293,28 +294,48 @@ class Simulator:
 
     # ----- physics -------------------------------------------------------------------
     def _failsafes(self) -> None:
+        """ArduSub's pilot-input and GCS failsafes (ArduSub/failsafe.cpp, docs/rov_sim.md).
+
+        Each acts once per loss and changes no mode unless its action is a mode: the
+        pilot-input one neutralises the sticks and disarms (FS_PILOT_INPUT 2), the GCS one
+        warns every 30 s and, only while armed, disarms (FS_GCS_ENABLE 2), holds depth (3)
+        or surfaces (4). Neither re-arms, nor restores a mode, when the link comes back.
+        """
         c = self.config
         if c.fs_pilot_input == 0:
             self.failsafe_pilot = False
         elif (self.time >= self._last_pilot_input + c.fs_pilot_timeout
               and not self.failsafe_pilot):
-            # ArduSub acts once per loss: neutral sticks, and disarm when FS_PILOT_INPUT=2.
             self.failsafe_pilot = True
             self._say(SEV_CRITICAL, 'Lost manual control')
             self.sticks = Sticks()
             if c.fs_pilot_input == 2:
-                self.disarm('Disarming motors: pilot input failsafe')
-        if (c.fs_gcs_enable and self.armed and self._last_gcs_heartbeat is not None
-                and self.time >= self._last_gcs_heartbeat + c.fs_gcs_timeout
-                and not self.failsafe_gcs):
-            self.failsafe_gcs = True
-            self._say(SEV_CRITICAL, 'Lost GCS heartbeat')
-            if c.fs_gcs_enable == 2:
-                self.disarm('Disarming motors: GCS failsafe')
-            elif c.fs_gcs_enable == 3:
-                self.set_mode(ALT_HOLD)
-            elif c.fs_gcs_enable == 4:
-                self.set_mode(SURFACE)
+                self.disarm()
+        self._gcs_failsafe()
+
+    def _gcs_failsafe(self) -> None:
+        """Sub::failsafe_gcs_check, step by step, in simulated time."""
+        c = self.config
+        if c.fs_gcs_enable == 0 or self._last_gcs_heartbeat is None:
+            return  # disabled, or never seen a GCS: nothing to lose
+        if self.time - self._last_gcs_heartbeat < c.fs_gcs_timeout:
+            if self.failsafe_gcs:
+                self.failsafe_gcs = False
+                # ArduSub SITL's words (ArduPilot 2598e9d4) when heartbeats come back.
+                self._say(SEV_INFO, 'GCS Failsafe Cleared')
+            return
+        if self._last_gcs_warning is None or self.time - self._last_gcs_warning > 30.0:
+            self._last_gcs_warning = self.time
+            self._say(SEV_WARNING, f'MYGCS: {int(c.gcs_sysid)}, heartbeat lost')
+        if self.failsafe_gcs or not self.armed:
+            return
+        self.failsafe_gcs = True
+        if c.fs_gcs_enable == 2:
+            self.disarm()
+        elif c.fs_gcs_enable == 3:
+            self.set_mode(ALT_HOLD)
+        elif c.fs_gcs_enable == 4:
+            self.set_mode(SURFACE)
 
     def _body_command(self, dt: float) -> BodyCommand:
         p = self.kin_params

@@ -231,7 +231,7 @@ def test_gcs_heartbeat_failsafe_disarms(ros_process, free_port, tmp_path):
         assert gcs.wait(gcs.armed, 10)
         gcs._hb_period = 1e9  # the GCS goes silent
         assert gcs.wait(lambda: not gcs.armed(), 15)
-        assert 'Lost GCS heartbeat' in gcs.texts
+        assert any('heartbeat lost' in t for t in gcs.texts)
     finally:
         gcs.close()
 
@@ -249,10 +249,10 @@ def test_manual_control_from_the_gcs_counts_as_gcs_presence(ros_process, free_po
         gcs._hb_period = 1e9  # heartbeats stop, sticks go on
         t0 = gcs.get('ATTITUDE').time_boot_ms
         assert gcs.wait(lambda: gcs.get('ATTITUDE').time_boot_ms - t0 > 8000, 20)
-        assert gcs.armed() and 'Lost GCS heartbeat' not in gcs.texts
+        assert gcs.armed() and not any('heartbeat lost' in t for t in gcs.texts)
         gcs.sticks = None  # now nothing at all: the GCS failsafe fires
         assert gcs.wait(lambda: not gcs.armed(), 15)
-        assert 'Lost GCS heartbeat' in gcs.texts
+        assert any('heartbeat lost' in t for t in gcs.texts)
     finally:
         gcs.close()
 

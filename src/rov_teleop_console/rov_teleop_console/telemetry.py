@@ -191,7 +191,7 @@ class TelemetryModel:
 # that raises each one and the text that clears it, matched case-insensitively.
 FAILSAFES = (
     ('pilot input', 'lost manual control', 'pilot input restored'),
-    ('GCS heartbeat', 'lost gcs heartbeat', 'gcs heartbeat restored'),
+    ('GCS heartbeat', 'heartbeat lost', 'gcs failsafe cleared'),
     ('battery', 'battery failsafe', 'battery failsafe cleared'),
     ('leak', 'leak detected', 'leak cleared'),
 )

@@ -84,10 +84,12 @@ def test_failsafes_raise_and_clear_from_statustext():
     tracker = FailsafeTracker()
     assert tracker.feed('Lost manual control')
     assert not tracker.feed('Lost manual control')
-    assert tracker.feed('Lost GCS heartbeat')
+    assert tracker.feed('MYGCS: 255, heartbeat lost')
     assert sorted(tracker.active) == ['GCS heartbeat', 'pilot input']
     assert tracker.feed('Pilot input restored')
     assert list(tracker.active) == ['GCS heartbeat']
+    assert tracker.feed('GCS Failsafe Cleared')
+    assert tracker.active == {}
     assert not tracker.feed('Arming motors')
 
 
