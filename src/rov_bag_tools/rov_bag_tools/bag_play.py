@@ -23,6 +23,7 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
@@ -59,6 +60,10 @@ class PlayOptions:
     # looks live to the nodes: latencies measured from stamps become meaningful, and the
     # spacing of the stamps (what deterministic replay relies on) is kept exactly.
     restamp: bool = False
+    # Pace by the node's clock under use_sim_time (the simulator's /clock in a --rate run)
+    # instead of the wall clock: rate is then relative to that clock, and a restamped
+    # session is stamped in it. The player spins its node on a thread to hear /clock.
+    sim_clock: bool = False
 
 
 @dataclass
@@ -153,10 +158,20 @@ class BagPlayer(Node):
 
     def __init__(self, reader: BagReader, options: PlayOptions | None = None,
                  node_name: str = 'bag_play') -> None:
-        super().__init__(node_name)
+        opts = options or PlayOptions()
+        overrides = [Parameter('use_sim_time', value=True)] if opts.sim_clock else []
+        super().__init__(node_name, parameter_overrides=overrides)
         self.reader = reader
-        self.options = options or PlayOptions()
-        opts = self.options
+        self.options = opts
+        self._pace = None
+        if opts.sim_clock:
+            from rclpy.executors import SingleThreadedExecutor
+            from rov_common.sim_clock import ClockPace
+            self._pace = ClockPace(self.get_clock(), max_wait=0.01)
+            # The player's waits spin its node (one thread: /clock is taken the moment it
+            # arrives, never behind a publishing thread).
+            self._executor = SingleThreadedExecutor()
+            self._executor.add_node(self)
         if opts.rate <= 0:
             raise BagError(f'--rate must be > 0, got {opts.rate}')
         if opts.start_offset < 0:
@@ -223,8 +238,27 @@ class BagPlayer(Node):
         """Ask a running play() to stop at the next message."""
         self._stop.set()
 
+    def destroy_node(self) -> None:
+        if self._pace is not None:
+            self._executor.remove_node(self)
+        super().destroy_node()
+
     def _wait(self, seconds: float) -> bool:
+        if self._pace is not None:
+            if self._stop.is_set() or not self.context.ok():
+                return True
+            self._executor.spin_once(timeout_sec=self._pace.wall(seconds))
+            return self._stop.is_set() or not self.context.ok()
         return self._stop.wait(min(seconds, 0.2)) or not self.context.ok()
+
+    def _wait_for_clock(self) -> None:
+        deadline = time.monotonic() + self.options.wait_timeout
+        while not self._pace.started():
+            if time.monotonic() > deadline:
+                raise BagError(f'no /clock within {self.options.wait_timeout:g} s '
+                               '(--sim-clock needs a clock source: the simulator)')
+            if self._wait(0.05):
+                return
 
     def _publish(self, msg: Message) -> None:
         self.published += 1
@@ -287,6 +321,8 @@ class BagPlayer(Node):
             raise BagError(f'--start-offset {opts.start_offset:g} s is past the end of the bag '
                            f'({reader.duration_ns / 1e9:.3f} s long)')
         self.wait_for_subscribers()
+        if self._pace is not None:
+            self._wait_for_clock()
         origin = reader.start_ns + int(opts.start_offset * 1e9)
         self._stamp_offset_ns = self.get_clock().now().nanoseconds - origin
         summary = PlaySummary(skipped=dict(self.skipped))
@@ -309,6 +345,7 @@ class BagPlayer(Node):
                                clock_period=1.0 / opts.clock_hz if opts.clock_hz > 0 else 0.0,
                                publish_clock=self._publish_clock if self._clock_pub else None,
                                wait=self._wait,
+                               now=self._pace.now if self._pace else time.monotonic,
                                on_progress=progress if bar is not None else None)
                 summary.loops += 1
                 if summary.loops == 1 and not stats.stopped and opts.start_offset == 0:
@@ -422,6 +459,9 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
                         'the loss (named with counts); without it such a bag is refused')
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=True,
                         help='show a progress bar on stderr (default on)')
+    parser.add_argument('--sim-clock', action='store_true',
+                        help='pace (and --restamp) by /clock, as a use_sim_time node: the '
+                        "bag's seconds are the clock's, --rate is relative to it")
     parser.add_argument('--restamp', action='store_true',
                         help='shift every header stamp so the first message is stamped '
                         'with the clock at the start of playing (the spacing is kept): the '
@@ -445,7 +485,7 @@ def main(args: list[str] | None = None) -> int:
                               clock_hz=cli.clock, wait_subscribers=cli.wait_subscribers,
                               wait_for=parse_wait_for(cli.wait_for),
                               wait_timeout=cli.wait_timeout, progress=cli.progress,
-                              restamp=cli.restamp)
+                              restamp=cli.restamp, sim_clock=cli.sim_clock)
         reader = BagReader(cli.bag, recover=cli.recover)
     except BagError as err:
         print(f'bag_play: error: {err}', file=sys.stderr)

@@ -117,10 +117,14 @@ class BridgeCore:
                  clock_ns: Callable[[], int] | None = None,
                  on_latency: Callable[[str, float], None] | None = None,
                  on_event: Callable[[str, str], None] | None = None,
-                 monotonic: Callable[[], float] | None = None) -> None:
+                 monotonic: Callable[[], float] | None = None,
+                 wait: Callable[[threading.Event, float], bool] | None = None) -> None:
         self.link = link
-        # The core's schedule clock (seconds); tests of the steady ticks give a synthetic one.
+        # The core's schedule clock (seconds); tests of the steady ticks give a synthetic one,
+        # a --rate run the node's simulated time. `wait(event, seconds)` waits that many of
+        # its seconds (rov_common.sim_clock.ClockPace for simulated time).
         self.monotonic = monotonic or time.monotonic
+        self._wait = wait or (lambda event, seconds: event.wait(seconds))
         self.config = config
         self.clock_ns = clock_ns or time.time_ns
         self.on_latency = on_latency or (lambda kind, seconds: None)
@@ -436,7 +440,7 @@ class BridgeCore:
             now = self.monotonic()
             wake_at = min(next_tick, self._next_send(now))
             if now < wake_at:
-                self._wake.wait(wake_at - now)
+                self._wait(self._wake, wake_at - now)
                 continue
             try:
                 if now >= next_tick:

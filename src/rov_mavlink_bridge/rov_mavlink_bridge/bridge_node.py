@@ -23,6 +23,7 @@ from rov_common.qos import (
     QUIET_SUBSCRIPTION,
     SENSOR,
 )
+from rov_common.sim_clock import ClockPace
 from rov_common.spin import spinner
 from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_msgs.msg import Float64
@@ -300,8 +301,14 @@ class BridgeNode(Node):
         self._origin = LocalOrigin()
         self._last_state: tuple | None = None
 
+        # Under use_sim_time (a --rate run) the control loop, the stale-command timeout, the
+        # heartbeat and the latencies run on the simulator's clock, as the vehicle's own
+        # timers do: at rate R the link carries R times the messages per wall second.
+        self.sim_time = bool(self.get_parameter('use_sim_time').value)
+        pace = ClockPace(self.get_clock()) if self.sim_time else None
         self.link = VehicleLink(
             spec, source_system=p['system_id'], source_component=p['component_id'],
+            clock=pace.now if pace else None,
             target_system=p['target_system'], heartbeat_rate=p['heartbeat_rate'],
             heartbeat_timeout=p['heartbeat_timeout'], reconnect_period=p['reconnect_period'],
             signing_key=key, signing_link_id=p['signing_link_id'],
@@ -309,7 +316,9 @@ class BridgeNode(Node):
             on_message=self._on_mavlink, on_event=self._on_event, on_reject=self._on_reject)
         self.core = BridgeCore(self.link, config,
                                clock_ns=lambda: self.get_clock().now().nanoseconds,
-                               on_latency=self._on_latency, on_event=self._on_event)
+                               on_latency=self._on_latency, on_event=self._on_event,
+                               monotonic=pace.now if pace else None,
+                               wait=pace.wait if pace else None)
 
         # vehicle/state is state a late subscriber needs: latched, published on change.
         self.pub_state = self.create_publisher(DiagnosticStatus, 'vehicle/state', LATCHED,
@@ -370,11 +379,20 @@ class BridgeNode(Node):
         self.create_timer(1.0 / p['state_rate'], self._publish_diagnostics)
         self.create_timer(0.1, self._publish_state_on_change)
         self._publish_state()
-        self.core.start()
+        if pace is None:
+            self.core.start()
+        else:  # a simulated clock is 0 until its first /clock: start on it
+            self._pace = pace
+            self._start_timer = self.create_timer(0.01, self._start_on_clock)
         self.get_logger().info(
             f'bridge: {spec.describe()}, system {p["system_id"]}, '
             f'{"signed" if key else "unsigned"}, MANUAL_CONTROL {p["control_rate"]:g} Hz, '
             f'FS_PILOT_TIMEOUT {p["pilot_timeout"]:g} s')
+
+    def _start_on_clock(self) -> None:
+        if self._pace.started():
+            self.destroy_timer(self._start_timer)
+            self.core.start()
 
     # ----- parameters ------------------------------------------------------------------
     def _on_params_changed(self, changed: dict) -> None:
@@ -675,7 +693,7 @@ class BridgeNode(Node):
 
     def _state(self) -> tuple[DiagnosticStatus, tuple]:
         s = self.link.snapshot()
-        age = time.monotonic() - s.last_heartbeat if s.last_heartbeat else math.inf
+        age = self.link.clock() - s.last_heartbeat if s.last_heartbeat else math.inf
         link = self._link_status(s, age)
         sync = self.core.pilot_timeout.status()
         mode = mode_name(s.custom_mode) if s.custom_mode >= 0 else 'unknown'
@@ -727,7 +745,7 @@ class BridgeNode(Node):
         lat = self.core.latency
         received, lost, loss = link.loss.counts()
         snap = link.snapshot()
-        age = now - snap.last_heartbeat if snap.last_heartbeat else math.inf
+        age = self.link.clock() - snap.last_heartbeat if snap.last_heartbeat else math.inf
         # how late the steady-rate sends were against their schedule
         jitter = percentile(self.core.period_errors.values()[-500:], 99)
         link_status = DiagnosticStatus(name=f'{self.get_name()}: link',

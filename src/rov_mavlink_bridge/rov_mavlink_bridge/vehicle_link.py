@@ -41,7 +41,7 @@ class VehicleState:
     component_id: int = 0
     armed: bool = False
     custom_mode: int = -1
-    last_heartbeat: float = 0.0  # time.monotonic() of the last vehicle HEARTBEAT
+    last_heartbeat: float = 0.0  # VehicleLink.clock() of the last vehicle HEARTBEAT
     heartbeats: int = 0
 
 
@@ -75,8 +75,12 @@ class VehicleLink:
                  on_message: Callable[[object], None] | None = None,
                  on_event: EventSink | None = None,
                  on_reject: RejectSink | None = None,
-                 on_connect: Callable[[], None] | None = None) -> None:
+                 on_connect: Callable[[], None] | None = None,
+                 clock: Callable[[], float] | None = None) -> None:
         self.spec = spec
+        # The clock of the heartbeat schedule and of the vehicle's heartbeat age (seconds):
+        # simulated time in a --rate run, as the vehicle's own failsafe timers are.
+        self.clock = clock or time.monotonic
         self.source_system = source_system
         self.fixed_target = target_system
         self.heartbeat_period = 1.0 / heartbeat_rate if heartbeat_rate > 0 else 0.0
@@ -276,7 +280,7 @@ class VehicleLink:
             if self._broken:
                 self._close(self._broken)
                 continue
-            now = time.monotonic()
+            now = self.clock()
             if self.heartbeat_period and now >= next_heartbeat:
                 self._send_heartbeat()
                 next_heartbeat = now + self.heartbeat_period
@@ -324,7 +328,7 @@ class VehicleLink:
 
     def _check_timeout(self) -> None:
         state = self.state
-        if state.connected and time.monotonic() - state.last_heartbeat > self.heartbeat_timeout:
+        if state.connected and self.clock() - state.last_heartbeat > self.heartbeat_timeout:
             self._set_disconnected(f'no heartbeat for {self.heartbeat_timeout:g} s')
 
     def _set_disconnected(self, reason: str) -> None:
@@ -414,7 +418,7 @@ class VehicleLink:
             state.component_id = comp
             state.armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
             state.custom_mode = msg.custom_mode
-            state.last_heartbeat = time.monotonic()
+            state.last_heartbeat = self.clock()
             state.heartbeats += 1
             self._cond.notify_all()
         if came_back:

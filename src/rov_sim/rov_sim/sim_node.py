@@ -9,6 +9,7 @@ import argparse
 import math
 import sys
 import threading
+import time
 from typing import Any
 
 from geometry_msgs.msg import Pose, PoseArray
@@ -46,7 +47,11 @@ def sim_params() -> list[Param]:
                     read_only=spec.read_only, rule=_rule(key))
               for key, spec in SPECS.items()]
     params.append(Param('publish_rate', PUBLISH_RATE_DEFAULT, 'ground truth publishing '
-                        'rate (wall time)', 'Hz', 1.0, 200.0, read_only=True))
+                        "rate (on the node's clock: simulated time under use_sim_time)", 'Hz',
+                        1.0, 200.0, read_only=True))
+    params.append(Param('publish_clock', False, 'publish /clock (rosgraph_msgs/Clock) after '
+                        'every physics step: the wall time at start plus the simulated '
+                        'time, for use_sim_time nodes (a --rate run)', read_only=True))
     return params
 
 
@@ -79,6 +84,14 @@ class SimNode(Node):
         self.objects_pub = self.create_publisher(PoseArray, '~/objects', SENSOR)
         self.grasped_pub = self.create_publisher(String, '~/grasped', LATCHED)
         self._last_grasped: str | None = None
+        if self.params['publish_clock']:
+            from rosgraph_msgs.msg import Clock
+            # Simulated time from now on: a stamp reads like a date, and at speed 1 it
+            # keeps pace with the wall clock.
+            self._clock_epoch_ns = time.time_ns()
+            self._clock_msg = Clock()
+            self.clock_pub = self.create_publisher(Clock, '/clock', SENSOR)
+            self.server.on_time = self._publish_clock
         rate = float(self.params['publish_rate'])
         self.create_timer(1.0 / rate, self._publish)
         self._thread = threading.Thread(target=self._run, name='sim_loop', daemon=True)
@@ -86,6 +99,16 @@ class SimNode(Node):
         line = self.server.ready_line()
         print(line, flush=True)
         self.get_logger().info(line)
+
+    def _publish_clock(self, sim_time: float) -> None:
+        """Publish the simulated time (called on the simulation thread after each step)."""
+        msg = self._clock_msg
+        msg.clock.sec, msg.clock.nanosec = divmod(
+            self._clock_epoch_ns + round(sim_time * 1e9), 1_000_000_000)
+        try:
+            self.clock_pub.publish(msg)
+        except Exception:  # noqa: BLE001 - the context is shutting down
+            self.server.on_time = None
 
     def _run(self) -> None:
         try:

@@ -57,6 +57,9 @@ class SimServer:
         self.steps = 0
         self.wall_started = 0.0
         self.on_step = None  # optional callback(snapshot) after each step, under the lock
+        # Optional callback(simulated seconds) after each step, outside the lock: sim_node
+        # publishes /clock from it (a --rate run's nodes run on simulated time).
+        self.on_time = None
 
     # ----- setup ---------------------------------------------------------------------
     def open(self) -> tuple[int, int]:
@@ -212,7 +215,10 @@ class SimServer:
             self.steps += 1
             if self.on_step is not None:
                 self.on_step(self.sim.snapshot())
+            now = self.sim.time
         self._flush()
+        if self.on_time is not None:
+            self.on_time(now)
 
     def snapshot(self) -> Snapshot:
         with self.lock:
