@@ -41,7 +41,8 @@ import yaml
 SESSION_INPUTS = ['/head/pose', '/hand/landmarks', '/joy']
 RECORDED_TOPICS = [
     *SESSION_INPUTS, '/hand/state', '/cmd_vel', '/cmd_depth', '/cmd_camera_tilt',
-    '/cmd_gripper', '/engaged', '/vehicle/state', '/depth', '/odom', '/joint_states',
+    '/cmd_gripper', '/engaged', '/vehicle/state', '/vehicle/status_text', '/depth', '/odom',
+    '/joint_states',
     '/mavlink_bridge/command_latency/velocity', '/mavlink_bridge/command_latency/tilt',
     '/mavlink_bridge/command_latency/gripper',
     '/sim_node/odom', '/sim_node/joint_states', '/sim_node/grasped', '/sim_node/objects',
@@ -293,8 +294,29 @@ class ChainRun:
             self._lease.close()
             self._lease = None
 
+    @property
+    def sim_time(self) -> bool:
+        """Whether the run is on simulated time: any --rate but 1 (docs/chain.md)."""
+        return self.config.rate != 1.0
+
+    def check_rate(self) -> None:
+        """Refuse, in one line, a rate other than 1 where something runs in real time."""
+        cfg = self.config
+        if not self.sim_time:
+            return
+        if not cfg.rate > 0:
+            raise ChainError(f'--rate {cfg.rate:g}: the rate must be above 0')
+        real_time = ('--connection: a real vehicle or SITL' if cfg.connection else
+                     '--tether: the relay delays and cuts on the wall clock' if cfg.tether
+                     else '--video/--camera: frames come on the wall clock' if cfg.video
+                     else None)
+        if real_time:
+            raise ChainError(f"--rate {cfg.rate:g} needs the simulator's clock, but "
+                             f'{real_time} runs in real time; use --rate 1')
+
     def check_inputs(self) -> None:
         """Check the session and the video or camera before anything is started."""
+        self.check_rate()
         check_session(self.config.session)
         if self.config.video:
             check_video_source(self.config.video)
@@ -338,6 +360,13 @@ class ChainRun:
                 params['landmark_node']['source_image_rate'] = CAMERA_VIEW_RATE
         elif self.images:
             params['landmark_node'] = {}   # it subscribes to the played image topics
+        if self.sim_time:
+            # Simulated time: the simulator runs at the rate and is the /clock source;
+            # every node's timers, timeouts and stamps follow it.
+            for values in params.values():
+                values['use_sim_time'] = True
+            if SIM in params:
+                params[SIM].update(speed=float(self.config.rate), publish_clock=True)
         for node, extra in self.config.extra_params.items():
             params.setdefault(node, {}).update(extra)
         return params
@@ -473,7 +502,9 @@ class ChainRun:
             self.start_nodes()
             recorder = Process('bag_record', [
                 executable('rov_bag_tools', 'bag_record'), '--out', str(self.bag_path),
-                '--topics', *RECORDED_TOPICS], self.log_dir / 'bag_record.log', self.env)
+                '--topics', *RECORDED_TOPICS,
+                *(['--ros-args', '-p', 'use_sim_time:=true'] if self.sim_time else [])],
+                self.log_dir / 'bag_record.log', self.env)
             self.processes.append(recorder)
             self._client = VehicleClient(
                 BRIDGE, domain_id=self.domain_id,
@@ -488,7 +519,10 @@ class ChainRun:
             with open(player_log, 'w') as log:
                 player = subprocess.Popen(
                     [executable('rov_bag_tools', 'bag_play'), str(cfg.session),
-                     '--rate', str(cfg.rate),
+                     # On simulated time the simulator runs at the rate and the
+                     # player follows its clock.
+                     *(['--sim-clock', '--rate', '1'] if self.sim_time
+                       else ['--rate', str(cfg.rate)]),
                      '--restamp', '--wait-timeout', str(NODE_START_TIMEOUT),
                      *(['--wait-for', *(f'{t}={subscribers_to_wait_for(t)}'
                                         for t in self.played)] if self.played else []),
@@ -512,7 +546,7 @@ class ChainRun:
             if player.returncode != 0 and not ended:
                 raise ChainError(f'bag_play failed ({player.returncode}):\n'
                                  f'{player_log.read_text(errors="replace")[-3000:]}')
-            deadline = time.monotonic() + cfg.tail
+            deadline = time.monotonic() + cfg.tail / cfg.rate  # tail: session seconds
             while time.monotonic() < deadline:
                 self.supervise()
                 self._client.spin(min(SUPERVISE_PERIOD, max(0.0, deadline - time.monotonic())))

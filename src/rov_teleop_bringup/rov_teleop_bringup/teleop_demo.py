@@ -47,7 +47,10 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                         '(e.g. tcp:127.0.0.1:5760, udpin:0.0.0.0:14550); default: start rov_sim')
     parser.add_argument('--composed', action='store_true',
                         help='run all nodes in one process on one executor')
-    parser.add_argument('--rate', type=float, default=1.0, help='replay rate (default 1)')
+    parser.add_argument('--rate', type=float, default=1.0,
+                        help='run R times faster than real time on simulated time: the '
+                        "simulator at speed R is every node's clock (default 1: real time; "
+                        'not with --connection, --tether, --video or --camera)')
     parser.add_argument('--out', type=Path, default=Path('out/teleop_demo'),
                         help='folder for the run bag, logs, summary and plots')
     parser.add_argument('--tether', metavar='PROFILE',
