@@ -34,6 +34,10 @@ class RunSummary:
     domain_id: int | None = None
     domain_source: str = ''
     bridge_respawns: int = 0
+    # The vehicle's events, [time s from the session's start, what], and one line on why
+    # the objects were or were not delivered (vehicle_events, delivery_reason).
+    events: list[tuple[float, str]] = field(default_factory=list)
+    delivery: str = ''
 
     @property
     def ground_truth(self) -> bool:
@@ -63,6 +67,11 @@ class RunSummary:
                              **self.latency_ms))
         else:
             lines.append('command latency     not reported by the bridge')
+        if self.delivery:
+            lines.append(f'delivery            {self.delivery}')
+        if self.events:
+            lines.append('vehicle events      (s from the session start)')
+            lines += [f'  {t:8.1f} s  {text}' for t, text in self.events]
         if self.domain_id is not None:
             lines.append(f'ROS domain          {self.domain_id} ({self.domain_source})')
         lines.append(f'bridge respawns     {self.bridge_respawns}')
@@ -185,12 +194,103 @@ def summarise(bag: Path, world: World | None = None
     engaged = series.get('engaged')
     if engaged and engaged.values:
         summary.engaged_share = engaged_share(engaged, summary.duration)
+    summary.events = vehicle_events(bag)
+    summary.delivery = delivery_reason(summary, grasped, summary.events)
     lat = _latencies(bag)
     if lat:
         summary.latency_ms = {'p50': _percentile(lat, 0.5) * 1e3,
                               'p99': _percentile(lat, 0.99) * 1e3,
                               'max': max(lat) * 1e3, 'n': float(len(lat))}
     return summary, series
+
+
+# The vehicle's STATUSTEXTs that are events of the summary: its failsafes raised and
+# cleared (ArduSub's words, which rov_sim speaks; docs/rov_sim.md). Arming, disarming and
+# the mode come from vehicle/state, which also sees what a cut link kept from us.
+FAILSAFE_TEXTS = ('lost manual control', 'pilot input restored', 'heartbeat lost',
+                  'failsafe', 'leak detected')
+
+
+def _session_start(bag: Path) -> float | None:
+    references = _raw_topic(bag, 'head/pose')
+    return references[0][0] if references else None
+
+
+def vehicle_events(bag: Path) -> list[tuple[float, str]]:
+    """Return the vehicle's events, (s from the session's start, text), in time order.
+
+    From the bridge's vehicle/state (link lost and back, armed and disarmed, mode changes)
+    and vehicle/status_text (failsafes raised and cleared). Before the session, only the
+    last state counts (what the vehicle was when the session started).
+    """
+    t0 = _session_start(bag)
+    if t0 is None:
+        return []
+    events: list[tuple[float, str]] = []
+    last: dict[str, str] = {}
+    for t, msg in _raw_topic(bag, 'vehicle/state'):
+        values = {kv.key: kv.value for kv in msg.values}
+        connected = values.get('connected')
+        if connected != last.get('connected'):
+            last['connected'] = connected
+            events.append((t - t0, 'vehicle connected' if connected == 'true'
+                           else f'link lost ({msg.message})'))
+        if connected != 'true':
+            continue  # armed and mode as last heard: a lost link tells nothing new
+        if values.get('armed') != last.get('armed'):
+            last['armed'] = values.get('armed')
+            events.append((t - t0, 'armed' if last['armed'] == 'true' else 'disarmed'))
+        if values.get('mode') != last.get('mode'):
+            last['mode'] = values.get('mode')
+            events.append((t - t0, f'mode {str(last["mode"]).upper()}'))
+    for t, msg in _raw_topic(bag, 'vehicle/status_text'):
+        if any(key in msg.msg.lower() for key in FAILSAFE_TEXTS):
+            events.append((t - t0, f'"{msg.msg}"'))
+    events.sort(key=lambda e: e[0])
+    before = [e for e in events if e[0] < 0.0]
+    kept: dict[str, tuple[float, str]] = {}
+    for t, text in before:  # the state at the start: the last of each kind, in order
+        kind = ('mode' if text.startswith('mode') else 'arm' if text in ('armed', 'disarmed')
+                else 'link' if text.startswith(('link', 'vehicle')) else text)
+        kept.pop(kind, None)
+        kept[kind] = (t, text)
+    return [(0.0, text) for _, text in kept.values()] + [e for e in events if e[0] >= 0.0]
+
+
+def delivery_reason(summary: 'RunSummary', grasped: Series | None,
+                    events: list[tuple[float, str]]) -> str:
+    """Say in one line why the objects were, or were not, delivered to the drop zone."""
+    if summary.delivered is None:
+        return 'unknown: no simulator ground truth says what the jaws hold'
+    changes = list(zip(grasped.times, [v['grasped'] for v in grasped.values])) \
+        if grasped else []
+    grabs = [(t, name) for t, name in changes if name and t >= 0.0]
+    if summary.delivered:
+        released = [t for t, name in changes if not name and grabs and t > grabs[0][0]]
+        when = f', released there at {released[-1]:.1f} s' if released else ''
+        return (f'{", ".join(summary.delivered)} delivered: grasped at {grabs[0][0]:.1f} s'
+                f'{when}' if grabs else f'{", ".join(summary.delivered)} in the drop zone')
+    held = changes[-1][1] if changes else ''
+    state = (f', with {held} still in the jaws' if held else
+             ', before anything was grasped' if not grabs else '')
+    disarms = [t for t, text in events if text == 'disarmed' and t >= 0.0]
+    if disarms and not any(text == 'armed' and t > disarms[-1] for t, text in events):
+        t = disarms[-1]
+        lost = [e for e in events if e[1].startswith('link lost') and e[0] <= t]
+        back = [e for e in events if e[1] == 'vehicle connected' and lost and
+                lost[-1][0] <= e[0] <= t + 0.5]
+        said = [text for s, text in events if text.startswith('"') and t - 1.0 <= s <= t + 0.5]
+        if lost and back:
+            why = (f'it came back disarmed at {back[-1][0]:.1f} s after the link was lost at '
+                   f'{lost[-1][0]:.1f} s (its failsafes disarm it when pilot input and '
+                   'heartbeats stop)')
+        else:
+            why = f'the vehicle disarmed at {t:.1f} s' + (f' ({said[0]})' if said else '')
+        return f'not delivered: {why} and was not armed again{state}'
+    if not grabs:
+        return 'not delivered: nothing was grasped'
+    return (f'not delivered: {held} still held at the end' if held else
+            'not delivered: released outside the drop zone')
 
 
 def engaged_share(engaged: Series, end: float) -> float:
@@ -202,10 +302,14 @@ def engaged_share(engaged: Series, end: float) -> float:
     """
     times, values = engaged.times, [bool(v['engaged']) for v in engaged.values]
     end = max(end, times[-1])
-    span = end - times[0]
+    # From the session's start (time 0, its first head pose), not from the recorder's:
+    # the latched state before it covers the start-up, whose length is not the session's
+    # (on simulated time a --rate 5 run's start-up counts five times).
+    start = max(0.0, times[0]) if times[0] < end else times[0]
+    span = end - start
     if span <= 0.0:
         return float(values[-1])
-    held = [(b - a) for a, b in zip(times, [*times[1:], end])]
+    held = [max(0.0, b - max(a, start)) for a, b in zip(times, [*times[1:], end])]
     return sum(h for h, on in zip(held, values) if on) / span
 
 
