@@ -29,6 +29,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from rov_sim.config import check_value, make_config, SPECS
+from rov_sim.pacing import LagPacer
 from rov_sim.sim_server import SimServer
 from rov_sim.simulator import Snapshot
 
@@ -49,6 +50,12 @@ def sim_params() -> list[Param]:
     params.append(Param('publish_rate', PUBLISH_RATE_DEFAULT, 'ground truth publishing '
                         "rate (on the node's clock: simulated time under use_sim_time)", 'Hz',
                         1.0, 200.0, read_only=True))
+    params.append(Param('pace_max_lag', 0.0, 'with publish_clock: lower the speed while the '
+                        "chain's command latency (pace_topic, simulated s) exceeds this, and "
+                        'raise it back to `speed` while it stays below (rov_sim.pacing); '
+                        '0: a fixed speed', 's', 0.0, 10.0, read_only=True))
+    params.append(Param('pace_topic', '/mavlink_bridge/command_latency', 'the latency '
+                        '(std_msgs/Float64, s) pace_max_lag watches', read_only=True))
     params.append(Param('publish_clock', False, 'publish /clock (rosgraph_msgs/Clock) after '
                         'every physics step: the wall time at start plus the simulated '
                         'time, for use_sim_time nodes (a --rate run)', read_only=True))
@@ -92,6 +99,15 @@ class SimNode(Node):
             self._clock_msg = Clock()
             self.clock_pub = self.create_publisher(Clock, '/clock', SENSOR)
             self.server.on_time = self._publish_clock
+            self.pacer = None
+            if self.params['pace_max_lag'] > 0:
+                from rov_common.qos import EVENTS
+                from std_msgs.msg import Float64
+                self.pacer = LagPacer(float(config.speed), self.params['pace_max_lag'])
+                # Never a burst to catch up: a stalled simulator holds the clock.
+                self.server.max_catch_up = 2.0 / float(config.physics_rate)
+                self.create_subscription(Float64, self.params['pace_topic'], self._on_lag,
+                                         EVENTS)
         rate = float(self.params['publish_rate'])
         self.create_timer(1.0 / rate, self._publish)
         self._thread = threading.Thread(target=self._run, name='sim_loop', daemon=True)
@@ -99,6 +115,11 @@ class SimNode(Node):
         line = self.server.ready_line()
         print(line, flush=True)
         self.get_logger().info(line)
+
+    def _on_lag(self, msg) -> None:
+        speed = self.pacer.sample(msg.data, time.monotonic())
+        if speed is not None:
+            self.server.set_speed(speed)
 
     def _publish_clock(self, sim_time: float) -> None:
         """Publish the simulated time (called on the simulation thread after each step)."""
@@ -167,6 +188,11 @@ class SimNode(Node):
             self._last_grasped = snap.held_object
 
     def destroy_node(self) -> None:
+        pacer = getattr(self, 'pacer', None)
+        if pacer is not None:
+            self.get_logger().info(
+                f'speed {pacer.target:g} asked, {pacer.lowest:.2f} at the lowest, '
+                f'{pacer.slowdowns} slowdowns for a lagging chain')
         self.server.stop()
         self._thread.join(timeout=5.0)
         self.server.close()

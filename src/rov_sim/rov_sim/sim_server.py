@@ -60,6 +60,11 @@ class SimServer:
         # Optional callback(simulated seconds) after each step, outside the lock: sim_node
         # publishes /clock from it (a --rate run's nodes run on simulated time).
         self.on_time = None
+        # Simulated seconds the loop may fall behind the wall clock before it re-anchors
+        # instead of catching up (None: the rule of _catch_up_too_long). As a clock source
+        # for a --rate run a stall of the simulator then stalls the clock too, and a
+        # process that stalled with it (all of a composed run) finds no time went by.
+        self.max_catch_up: float | None = None
 
     # ----- setup ---------------------------------------------------------------------
     def open(self) -> tuple[int, int]:
@@ -234,6 +239,8 @@ class SimServer:
         loaded CI rehearsal). So it is bounded by half that timeout of simulated time too;
         at speed 1 the wall bound still decides.
         """
+        if self.max_catch_up is not None and behind_wall * speed > self.max_catch_up:
+            return True
         return behind_wall > 1.0 or behind_wall * speed > 0.5 * self.config.fs_pilot_timeout
 
     def run(self, duration: float | None = None) -> None:
