@@ -67,6 +67,10 @@ IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 # Frames per second of a video or camera the landmark node republishes for the console
 # (ChainConfig.publish_camera): the console's own max_fps.
 CAMERA_VIEW_RATE = 15.0
+# On simulated time the simulator runs at --rate at most: slower while the bridge's
+# command latency (input stamp to MAVLink send, simulated s) exceeds this, so a busy CPU
+# slows the run instead of changing it (rov_sim.pacing; the input timeouts are 0.5 s).
+MAX_LAG = 0.15
 # How often the runner looks at its nodes while the session plays (s).
 SUPERVISE_PERIOD = 0.2
 # A bridge that keeps dying is not respawned for ever: the run then fails.
@@ -366,7 +370,8 @@ class ChainRun:
             for values in params.values():
                 values['use_sim_time'] = True
             if SIM in params:
-                params[SIM].update(speed=float(self.config.rate), publish_clock=True)
+                params[SIM].update(speed=float(self.config.rate), publish_clock=True,
+                                   pace_max_lag=MAX_LAG)
         for node, extra in self.config.extra_params.items():
             params.setdefault(node, {}).update(extra)
         return params

@@ -31,6 +31,13 @@ DEMO = executable('rov_teleop_bringup', 'teleop_demo')
 GOLDEN = REPO / 'bags' / 'operator_session_golden'
 RUN_TIMEOUT = 400.0
 CHAIN_NODES = ('sim_node', 'mavlink_bridge', 'mapping_node', 'gesture_node')
+# The main job in separate processes runs on simulated time at rate 5 (docs/chain.md,
+# "--rate"): the golden was recorded at rate 1, and the verdict must be the same. The
+# composed job stays at rate 1: on simulated time each of its nodes hears /clock behind
+# every other callback of the one executor, its clock lags, and at rate 3-5 on 2 busy
+# cores its depth and gripper commands missed the golden's stamps (63-91 % covered).
+RATE = '5'
+COMPOSED_RATE = '1'
 # A whole-chain run takes 80-200 s here, and the shared fixture runs two at once.
 pytestmark = pytest.mark.timeout(600)
 
@@ -151,8 +158,9 @@ def two_main_jobs(tmp_path_factory, alone):
 
 
 def run_two_main_jobs(base: Path) -> tuple[dict, dict, dict]:
-    jobs = {'separate': MainJob(base / 'separate', '--session', str(SESSION)),
-            'composed': MainJob(base / 'composed', '--composed', '--session', str(SESSION))}
+    jobs = {'separate': MainJob(base / 'separate', '--rate', RATE, '--session', str(SESSION)),
+            'composed': MainJob(base / 'composed', '--rate', COMPOSED_RATE, '--composed',
+                                '--session', str(SESSION))}
     probes = {}
     try:
         for name, job in jobs.items():
