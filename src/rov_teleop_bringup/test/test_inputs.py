@@ -55,6 +55,32 @@ def test_an_absent_camera_is_refused_before_anything_starts(tmp_path):
 
 
 @pytest.mark.e2e
+def test_a_rate_with_a_real_vehicle_is_refused_in_one_line(tmp_path):
+    # A real vehicle or SITL runs in real time: --rate 3 cannot make it faster.
+    line = refused(demo(tmp_path, '--rate', '3', '--connection', 'udpin:127.0.0.1:14999'),
+                   tmp_path, '--rate 3', '--connection', 'real time')
+    assert 'use --rate 1' in line
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize('extra', [{'tether': 'outage'}, {'video': 'clip.mp4'},
+                                   {'rate': 0.0}])
+def test_other_real_time_sources_refuse_a_rate_too(tmp_path, extra):
+    config = ChainConfig(SESSION, tmp_path, **{'rate': 2.0, **extra})
+    with pytest.raises(ChainError, match='--rate'):
+        ChainRun(config).check_rate()
+
+
+@pytest.mark.unit
+def test_a_rate_of_one_is_real_time_and_any_other_simulated_time(tmp_path):
+    assert not ChainRun(ChainConfig(SESSION, tmp_path)).sim_time
+    run = ChainRun(ChainConfig(SESSION, tmp_path, rate=5.0))
+    params = run.node_params(5760)
+    assert all(values['use_sim_time'] for values in params.values())
+    assert params['sim_node']['speed'] == 5.0 and params['sim_node']['publish_clock']
+
+
+@pytest.mark.e2e
 def test_a_truncated_session_is_refused_with_a_remedy_it_has(tmp_path):
     session = tmp_path / 'operator_session'
     session.mkdir()
