@@ -45,7 +45,7 @@ from rov_teleop_console.landmarks import LandmarkError, pose_array_xy
 from rov_teleop_console.overlay import Overlay
 from rov_teleop_console.security import AccessPolicy
 from rov_teleop_console.server import ConsoleServer, ServerSettings
-from rov_teleop_console.telemetry import FailsafeTracker, TelemetryModel
+from rov_teleop_console.telemetry import FailsafeTracker, TelemetryModel, VehicleEvents
 
 MODES = ('manual', 'stabilize', 'alt_hold', 'surface')
 # /rosout as rcl publishes it (reliable, transient local): the lines of the last seconds
@@ -146,6 +146,7 @@ class ConsoleNode(Node):
             raise self.params.error('static_dir', str(static), 'must hold index.html')
         self.model = TelemetryModel()
         self.failsafes = FailsafeTracker()
+        self.vehicle_events = VehicleEvents()
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
         self._wake = self.create_guard_condition(self._serve_actions)
         self._service_clients = {
@@ -320,6 +321,10 @@ class ConsoleNode(Node):
 
     def _on_vehicle(self, msg: DiagnosticStatus) -> None:
         values = {kv.key: kv.value for kv in msg.values}
+        for text in self.vehicle_events.state(values.get('connected') == 'true',
+                                              values.get('armed') == 'true',
+                                              values.get('mode', 'unknown')):
+            self.model.add_event(text)
         self._set('vehicle', connected=values.get('connected') == 'true',
                   armed=values.get('armed') == 'true', mode=values.get('mode', 'unknown'),
                   heartbeat_age=_number(values, 'heartbeat_age'),
@@ -372,6 +377,8 @@ class ConsoleNode(Node):
         self.model.add_log(SEVERITY.get(msg.level, 'warning'), msg.msg, 'vehicle', said)
         if self.failsafes.feed(msg.msg):
             self._set('failsafes', active=sorted(self.failsafes.active))
+        if VehicleEvents.failsafe_text(msg.msg):
+            self.model.add_event(f'"{msg.msg}"', said)
         self.server.notify()
 
     def _on_log(self, msg: Log) -> None:

@@ -101,6 +101,7 @@ class TelemetryModel:
         self.log = Series(log_length)
         self.track = Series(track_length)
         self.actions = Series(50)
+        self.events = Series(100)  # the vehicle's events (VehicleEvents), with their times
         self._track_step = track_step
         self._last_track: tuple[float, float] | None = None
 
@@ -138,6 +139,12 @@ class TelemetryModel:
             self.log.append({'t': self._wall() if t is None else t, 'severity': severity,
                              'text': text,
                              'source': source})
+            self.version += 1
+
+    def add_event(self, text: str, t: float | None = None) -> None:
+        """Record one vehicle event (armed, mode, link, failsafe); t: wall s, None: now."""
+        with self._lock:
+            self.events.append({'t': self._wall() if t is None else t, 'text': text})
             self.version += 1
 
     def add_action(self, action: str, ok: bool, message: str) -> None:
@@ -181,7 +188,7 @@ class TelemetryModel:
         """Return what each series gained since a client's cursors, and the new cursors."""
         out: dict[str, Any] = {}
         with self._lock:
-            for name in ('log', 'track', 'actions'):
+            for name in ('log', 'track', 'actions', 'events'):
                 items, nxt, lost = getattr(self, name).since(cursors.get(name, 0))
                 out[name] = {'items': json_safe(items), 'next': nxt, 'lost': lost}
         return out
@@ -214,3 +221,38 @@ class FailsafeTracker:
                 self.active[name] = text
                 return True
         return False
+
+
+class VehicleEvents:
+    """The vehicle's events, as the run summary lists them (session_report.vehicle_events).
+
+    From vehicle/state: the link lost and back, armed and disarmed, the mode; from the
+    STATUSTEXTs: the failsafes raised and cleared (FAILSAFES' words, and ArduSub's
+    'heartbeat lost'). A lost link tells nothing new about arming or the mode.
+    """
+
+    def __init__(self) -> None:
+        self.last: dict[str, Any] = {}
+
+    def state(self, connected: bool, armed: bool, mode: str) -> list[str]:
+        """Take one vehicle/state; return the events it shows, in order."""
+        out = []
+        if connected != self.last.get('connected'):
+            self.last['connected'] = connected
+            out.append('vehicle connected' if connected else 'link lost')
+        if not connected:
+            return out
+        if armed != self.last.get('armed'):
+            self.last['armed'] = armed
+            out.append('armed' if armed else 'disarmed')
+        if mode != self.last.get('mode'):
+            self.last['mode'] = mode
+            out.append(f'mode {mode.upper()}')
+        return out
+
+    @staticmethod
+    def failsafe_text(text: str) -> bool:
+        """Whether a STATUSTEXT raises or clears a failsafe."""
+        low = text.lower()
+        return 'heartbeat lost' in low or 'failsafe' in low or any(
+            raised in low or cleared in low for _, raised, cleared in FAILSAFES)

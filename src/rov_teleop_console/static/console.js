@@ -155,6 +155,11 @@ function onTelemetry(msg) {
       li.textContent = `${clock(e.t)} ${e.source === 'vehicle' ? '' : e.source + ': '}${e.text}`;
     });
   }
+  if (s.events) {
+    appendLog('events-log', s.events.items, (li, e) => {
+      li.textContent = `${clock(e.t)} ${e.text}`;
+    });
+  }
   if (s.actions) {
     appendLog('actions-log', s.actions.items, (li, e) => {
       li.className = e.ok ? 'ok' : 'fail';

@@ -244,3 +244,21 @@ def test_the_overlay_mirrors_the_frame_and_draws_the_hand():
 def cv2_jpeg(frame: np.ndarray) -> bytes:
     import cv2
     return cv2.imencode('.jpg', frame)[1].tobytes()
+
+
+def test_vehicle_events_from_the_state_and_the_failsafe_texts():
+    from rov_teleop_console.telemetry import VehicleEvents
+    events = VehicleEvents()
+    assert events.state(True, False, 'manual') == ['vehicle connected', 'disarmed',
+                                                   'mode MANUAL']
+    assert events.state(True, True, 'alt_hold') == ['armed', 'mode ALT_HOLD']
+    assert events.state(True, True, 'alt_hold') == []
+    assert events.state(False, False, 'alt_hold') == ['link lost']  # nothing new heard
+    assert events.state(True, False, 'alt_hold') == ['vehicle connected', 'disarmed']
+    assert VehicleEvents.failsafe_text('MYGCS: 255, heartbeat lost')
+    assert VehicleEvents.failsafe_text('GCS Failsafe Cleared')
+    assert VehicleEvents.failsafe_text('Lost manual control')
+    assert not VehicleEvents.failsafe_text('Arming motors')
+    model = TelemetryModel(wall_clock=lambda: 100.0)
+    model.add_event('armed')
+    assert model.since({})['events']['items'] == [{'t': 100.0, 'text': 'armed'}]
