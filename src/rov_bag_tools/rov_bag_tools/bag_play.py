@@ -251,13 +251,24 @@ class BagPlayer(Node):
             return self._stop.is_set() or not self.context.ok()
         return self._stop.wait(min(seconds, 0.2)) or not self.context.ok()
 
+    def _wall_wait(self, seconds: float) -> bool:
+        """Wait `seconds` of the wall clock (discovery does not run on simulated time)."""
+        if self._pace is None:
+            return self._wait(seconds)
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            if self._stop.is_set() or not self.context.ok():
+                return True
+            self._executor.spin_once(timeout_sec=min(left, 0.05))
+        return self._stop.is_set() or not self.context.ok()
+
     def _wait_for_clock(self) -> None:
         deadline = time.monotonic() + self.options.wait_timeout
         while not self._pace.started():
             if time.monotonic() > deadline:
                 raise BagError(f'no /clock within {self.options.wait_timeout:g} s '
                                '(--sim-clock needs a clock source: the simulator)')
-            if self._wait(0.05):
+            if self._wall_wait(0.05):
                 return
 
     def _publish(self, msg: Message) -> None:
@@ -303,12 +314,12 @@ class BagPlayer(Node):
                      if count < need[topic]]
             if not short:
                 # Our publisher has seen them; give their side of discovery a moment too.
-                self._wait(0.2)
+                self._wall_wait(0.2)
                 return
             if time.monotonic() > deadline:
                 raise BagError(f'waited {opts.wait_timeout:g} s for the subscribers of: '
                                f'{", ".join(short)}')
-            if self._wait(0.05):
+            if self._wall_wait(0.05):
                 return
 
     # -- playing --------------------------------------------------------------------------
