@@ -23,6 +23,7 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
@@ -63,6 +64,10 @@ class PlayOptions:
     # consumer took it (e.g. /image_raw -> /hand/landmarks). See BagPlayer._hold.
     pace: dict[str, str] = field(default_factory=dict)
     pace_timeout: float = 2.0
+    # Pace by the node's clock under use_sim_time (the simulator's /clock in a --rate run)
+    # instead of the wall clock: rate is then relative to that clock, and a restamped
+    # session is stamped in it. The player spins its node on a thread to hear /clock.
+    sim_clock: bool = False
 
 
 @dataclass
@@ -190,10 +195,20 @@ class BagPlayer(Node):
 
     def __init__(self, reader: BagReader, options: PlayOptions | None = None,
                  node_name: str = 'bag_play') -> None:
-        super().__init__(node_name)
+        opts = options or PlayOptions()
+        overrides = [Parameter('use_sim_time', value=True)] if opts.sim_clock else []
+        super().__init__(node_name, parameter_overrides=overrides)
         self.reader = reader
-        self.options = options or PlayOptions()
-        opts = self.options
+        self.options = opts
+        self._clock_pace = None
+        if opts.sim_clock:
+            from rclpy.executors import SingleThreadedExecutor
+            from rov_common.sim_clock import ClockPace
+            self._clock_pace = ClockPace(self.get_clock(), max_wait=0.01)
+            # The player's waits spin its node (one thread: /clock is taken the moment it
+            # arrives, never behind a publishing thread).
+            self._executor = SingleThreadedExecutor()
+            self._executor.add_node(self)
         if opts.rate <= 0:
             raise BagError(f'--rate must be > 0, got {opts.rate}')
         if opts.start_offset < 0:
@@ -261,6 +276,7 @@ class BagPlayer(Node):
                            'messages carry a std_msgs/Header')
         self._pace = {by_name[t]: answer for t, answer in opts.pace.items()}
         self._pacer: _Pacer | None = None
+        self._now = self._clock_pace.now if self._clock_pace else time.monotonic
         # Seconds the replay was held for its consumers: replay() runs on a clock that
         # stops meanwhile, so the rest of the bag keeps its spacing after a hold.
         self._held = 0.0
@@ -273,10 +289,15 @@ class BagPlayer(Node):
         self._stop.set()
 
     def _wait(self, seconds: float) -> bool:
+        if self._clock_pace is not None:
+            if self._stop.is_set() or not self.context.ok():
+                return True
+            self._executor.spin_once(timeout_sec=self._clock_pace.wall(seconds))
+            return self._stop.is_set() or not self.context.ok()
         return self._stop.wait(min(seconds, 0.2)) or not self.context.ok()
 
     def _replay_clock(self) -> float:
-        return time.monotonic() - self._held
+        return self._now() - self._held
 
     def _hold(self, topic: str) -> None:
         """Wait until the consumer answered the topic's previous message (--pace).
@@ -288,14 +309,34 @@ class BagPlayer(Node):
         """
         if self._pacer is None:
             return
-        start = time.monotonic()
+        start = self._now()
         answered = self._pacer.wait(topic, self.options.pace_timeout, self._stop)
-        waited = time.monotonic() - start
+        waited = self._now() - start
         if answered is None:
             return
         self._held += waited
         self._holds += waited > 0.0005
         self._pace_timeouts += not answered
+
+    def _wall_wait(self, seconds: float) -> bool:
+        """Wait `seconds` of the wall clock (discovery does not run on simulated time)."""
+        if self._clock_pace is None:
+            return self._wait(seconds)
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            if self._stop.is_set() or not self.context.ok():
+                return True
+            self._executor.spin_once(timeout_sec=min(left, 0.05))
+        return self._stop.is_set() or not self.context.ok()
+
+    def _wait_for_clock(self) -> None:
+        deadline = time.monotonic() + self.options.wait_timeout
+        while not self._clock_pace.started():
+            if time.monotonic() > deadline:
+                raise BagError(f'no /clock within {self.options.wait_timeout:g} s '
+                               '(--sim-clock needs a clock source: the simulator)')
+            if self._wall_wait(0.05):
+                return
 
     def _publish(self, msg: Message) -> None:
         if msg.topic in self._pace:
@@ -346,12 +387,12 @@ class BagPlayer(Node):
                      if count < need[topic]]
             if not short:
                 # Our publisher has seen them; give their side of discovery a moment too.
-                self._wait(0.2)
+                self._wall_wait(0.2)
                 return
             if time.monotonic() > deadline:
                 raise BagError(f'waited {opts.wait_timeout:g} s for the subscribers of: '
                                f'{", ".join(short)}')
-            if self._wait(0.05):
+            if self._wall_wait(0.05):
                 return
 
     # -- playing --------------------------------------------------------------------------
@@ -366,6 +407,8 @@ class BagPlayer(Node):
         self.wait_for_subscribers()
         if self._pace and self._pacer is None:
             self._pacer = _Pacer(self, self._pace, opts.wait_timeout)
+        if self._clock_pace is not None:
+            self._wait_for_clock()
         origin = reader.start_ns + int(opts.start_offset * 1e9)
         self._stamp_offset_ns = self.get_clock().now().nanoseconds - origin
         summary = PlaySummary(skipped=dict(self.skipped))
@@ -441,6 +484,8 @@ class BagPlayer(Node):
         if self._pacer is not None:
             self._pacer.close()
             self._pacer = None
+        if self._clock_pace is not None:
+            self._executor.remove_node(self)
         super().destroy_node()
 
     def start(self) -> threading.Thread:
@@ -608,6 +653,9 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     parser.add_argument('--pace-timeout', type=float, default=2.0, metavar='S',
                         help='longest wait for one answer of --pace (default 2): a lost '
                         'message or answer holds the replay that long, and is counted')
+    parser.add_argument('--sim-clock', action='store_true',
+                        help='pace (and --restamp) by /clock, as a use_sim_time node: the '
+                        "bag's seconds are the clock's, --rate is relative to it")
     parser.add_argument('--restamp', action='store_true',
                         help='shift every header stamp so the first message is stamped '
                         'with the clock at the start of playing (the spacing is kept): the '
@@ -634,7 +682,7 @@ def main(args: list[str] | None = None) -> int:
                               wait_for=parse_wait_for(cli.wait_for),
                               wait_timeout=cli.wait_timeout, progress=cli.progress,
                               restamp=cli.restamp, pace=parse_pace(cli.pace),
-                              pace_timeout=cli.pace_timeout)
+                              pace_timeout=cli.pace_timeout, sim_clock=cli.sim_clock)
         reader = BagReader(cli.bag, recover=cli.recover)
     except BagError as err:
         print(f'bag_play: error: {err}', file=sys.stderr)

@@ -117,10 +117,14 @@ class BridgeCore:
                  clock_ns: Callable[[], int] | None = None,
                  on_latency: Callable[[str, float], None] | None = None,
                  on_event: Callable[[str, str], None] | None = None,
-                 monotonic: Callable[[], float] | None = None) -> None:
+                 monotonic: Callable[[], float] | None = None,
+                 wait: Callable[[threading.Event, float], bool] | None = None) -> None:
         self.link = link
-        # The core's schedule clock (seconds); tests of the steady ticks give a synthetic one.
+        # The core's schedule clock (seconds); tests of the steady ticks give a synthetic one,
+        # a --rate run the node's simulated time. `wait(event, seconds)` waits that many of
+        # its seconds (rov_common.sim_clock.ClockPace for simulated time).
         self.monotonic = monotonic or time.monotonic
+        self._wait = wait or (lambda event, seconds: event.wait(seconds))
         self.config = config
         self.clock_ns = clock_ns or time.time_ns
         self.on_latency = on_latency or (lambda kind, seconds: None)
@@ -307,8 +311,28 @@ class BridgeCore:
         with self._lock:
             self._last_tilt_sent = None
             self._last_pwm = None
+        # Fresh pilot input before the lowered timeout: the vehicle's pilot-input timer
+        # runs from its boot, and a vehicle that has heard no MANUAL_CONTROL for longer
+        # than the new FS_PILOT_TIMEOUT would trip its failsafe the moment the PARAM_SET
+        # lands (one CI run in nine: an arm in the same moment was disarmed at once).
+        self.send_pilot_input()
         # Its pilot-input failsafe is what stops it when we cannot: make sure of it.
         self.pilot_timeout.restart(cfg.pilot_timeout)
+
+    def send_pilot_input(self) -> bool:
+        """Send the current MANUAL_CONTROL now (neutral once stale); whether it left.
+
+        For what must find fresh pilot input at the vehicle: a lowered FS_PILOT_TIMEOUT
+        on connect, an arm request. On a thin link the bytes come out of the command
+        budget (overdrawn if need be: the ticks after it stay silent until it is repaid).
+        """
+        with self._lock:
+            mc = self._current_manual(self.monotonic())
+            if self.config.command_budget > 0:
+                before = self.manual_sent
+                self._send_budgeted_manual(mc)
+                return self.manual_sent > before
+            return self._send_manual(mc)
 
     def _send_stream_stop(self) -> None:
         link = self.link
@@ -417,7 +441,7 @@ class BridgeCore:
             now = self.monotonic()
             wake_at = min(next_tick, self._next_send(now))
             if now < wake_at:
-                self._wake.wait(wake_at - now)
+                self._wait(self._wake, wake_at - now)
                 continue
             try:
                 if now >= next_tick:

@@ -57,6 +57,14 @@ class SimServer:
         self.steps = 0
         self.wall_started = 0.0
         self.on_step = None  # optional callback(snapshot) after each step, under the lock
+        # Optional callback(simulated seconds) after each step, outside the lock: sim_node
+        # publishes /clock from it (a --rate run's nodes run on simulated time).
+        self.on_time = None
+        # Simulated seconds the loop may fall behind the wall clock before it re-anchors
+        # instead of catching up (None: the rule of _catch_up_too_long). As a clock source
+        # for a --rate run a stall of the simulator then stalls the clock too, and a
+        # process that stalled with it (all of a composed run) finds no time went by.
+        self.max_catch_up: float | None = None
 
     # ----- setup ---------------------------------------------------------------------
     def open(self) -> tuple[int, int]:
@@ -212,7 +220,10 @@ class SimServer:
             self.steps += 1
             if self.on_step is not None:
                 self.on_step(self.sim.snapshot())
+            now = self.sim.time
         self._flush()
+        if self.on_time is not None:
+            self.on_time(now)
 
     def snapshot(self) -> Snapshot:
         with self.lock:
@@ -228,6 +239,8 @@ class SimServer:
         loaded CI rehearsal). So it is bounded by half that timeout of simulated time too;
         at speed 1 the wall bound still decides.
         """
+        if self.max_catch_up is not None and behind_wall * speed > self.max_catch_up:
+            return True
         return behind_wall > 1.0 or behind_wall * speed > 0.5 * self.config.fs_pilot_timeout
 
     def run(self, duration: float | None = None) -> None:
