@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from typing import Any
 
 from geometry_msgs.msg import Pose, PoseArray
@@ -24,6 +25,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from rov_sim.config import check_value, make_config, SPECS
+from rov_sim.pacing import LagPacer
 from rov_sim.sim_server import SimServer
 from rov_sim.simulator import Snapshot
 
@@ -42,7 +44,17 @@ def sim_params() -> list[Param]:
                     read_only=spec.read_only, rule=_rule(key))
               for key, spec in SPECS.items()]
     params.append(Param('publish_rate', PUBLISH_RATE_DEFAULT, 'ground truth publishing '
-                        'rate (wall time)', 'Hz', 1.0, 200.0, read_only=True))
+                        "rate (on the node's clock: simulated time under use_sim_time)", 'Hz',
+                        1.0, 200.0, read_only=True))
+    params.append(Param('pace_max_lag', 0.0, 'with publish_clock: lower the speed while the '
+                        "chain's command latency (pace_topic, simulated s) exceeds this, and "
+                        'raise it back to `speed` while it stays below (rov_sim.pacing); '
+                        '0: a fixed speed', 's', 0.0, 10.0, read_only=True))
+    params.append(Param('pace_topic', '/mavlink_bridge/command_latency', 'the latency '
+                        '(std_msgs/Float64, s) pace_max_lag watches', read_only=True))
+    params.append(Param('publish_clock', False, 'publish /clock (rosgraph_msgs/Clock) after '
+                        'every physics step: the wall time at start plus the simulated '
+                        'time, for use_sim_time nodes (a --rate run)', read_only=True))
     return params
 
 
@@ -75,6 +87,23 @@ class SimNode(Node):
         self.objects_pub = self.create_publisher(PoseArray, '~/objects', SENSOR)
         self.grasped_pub = self.create_publisher(String, '~/grasped', LATCHED)
         self._last_grasped: str | None = None
+        if self.params['publish_clock']:
+            from rosgraph_msgs.msg import Clock
+            # Simulated time from now on: a stamp reads like a date, and at speed 1 it
+            # keeps pace with the wall clock.
+            self._clock_epoch_ns = time.time_ns()
+            self._clock_msg = Clock()
+            self.clock_pub = self.create_publisher(Clock, '/clock', SENSOR)
+            self.server.on_time = self._publish_clock
+            self.pacer = None
+            if self.params['pace_max_lag'] > 0:
+                from rov_common.qos import EVENTS
+                from std_msgs.msg import Float64
+                self.pacer = LagPacer(float(config.speed), self.params['pace_max_lag'])
+                # Never a burst to catch up: a stalled simulator holds the clock.
+                self.server.max_catch_up = 2.0 / float(config.physics_rate)
+                self.create_subscription(Float64, self.params['pace_topic'], self._on_lag,
+                                         EVENTS)
         rate = float(self.params['publish_rate'])
         self.create_timer(1.0 / rate, self._publish)
         self._thread = threading.Thread(target=self._run, name='sim_loop', daemon=True)
@@ -82,6 +111,21 @@ class SimNode(Node):
         line = self.server.ready_line()
         print(line, flush=True)
         self.get_logger().info(line)
+
+    def _on_lag(self, msg) -> None:
+        speed = self.pacer.sample(msg.data, time.monotonic())
+        if speed is not None:
+            self.server.set_speed(speed)
+
+    def _publish_clock(self, sim_time: float) -> None:
+        """Publish the simulated time (called on the simulation thread after each step)."""
+        msg = self._clock_msg
+        msg.clock.sec, msg.clock.nanosec = divmod(
+            self._clock_epoch_ns + round(sim_time * 1e9), 1_000_000_000)
+        try:
+            self.clock_pub.publish(msg)
+        except Exception:  # noqa: BLE001 - the context is shutting down
+            self.server.on_time = None
 
     def _run(self) -> None:
         try:
@@ -140,6 +184,11 @@ class SimNode(Node):
             self._last_grasped = snap.held_object
 
     def destroy_node(self) -> None:
+        pacer = getattr(self, 'pacer', None)
+        if pacer is not None:
+            self.get_logger().info(
+                f'speed {pacer.target:g} asked, {pacer.lowest:.2f} at the lowest, '
+                f'{pacer.slowdowns} slowdowns for a lagging chain')
         self.server.stop()
         self._thread.join(timeout=5.0)
         self.server.close()
