@@ -14,16 +14,14 @@ of the frame's first packet, by the node's clock.
 """
 from __future__ import annotations
 
-import argparse
 import os
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.time import Time
-from rclpy.utilities import remove_ros_args
-from rov_common.params import NodeParameters, Param, ParameterError, run_node
+from rov_common.entry import node_main
+from rov_common.params import NodeParameters, Param, ParameterError
 from rov_common.qos import QUIET_PUBLISHER, SENSOR
-from rov_common.spin import add_executor_argument, spinner
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, RegionOfInterest
 from std_msgs.msg import Header
 
@@ -256,18 +254,12 @@ class VideoNode(Node):
         super().destroy_node()
 
 
-def main(args=None) -> None:
-    import sys
-    argv = remove_ros_args(args if args is not None else sys.argv)[1:]
-    parser = argparse.ArgumentParser(
-        prog='video_node',
-        description='Receive the ROV camera as RTP/H.264 over UDP (as a BlueROV2 sends it; '
-                    'port 5600 by default) and publish camera/image_raw, '
-                    'camera/image_raw/compressed, camera/camera_info and /diagnostics. '
-                    'Parameters: docs/video.md (-p port:=5602, -p calibration_file:=...).')
-    add_executor_argument(parser)
-    opts = parser.parse_args(argv)
-    run_node(VideoNode, args=args, spin=spinner(opts.executor))
+def main(args: list[str] | None = None) -> None:
+    node_main(VideoNode, args, description=(
+        'Receive the ROV camera as RTP/H.264 over UDP (as a BlueROV2 sends it; port 5600 by '
+        'default) and publish camera/image_raw, camera/image_raw/compressed, '
+        'camera/camera_info and /diagnostics. Parameters: docs/video.md (-p port:=5602, -p '
+        'calibration_file:=...).'))
 
 
 if __name__ == '__main__':
