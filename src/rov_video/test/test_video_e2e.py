@@ -157,3 +157,44 @@ def test_a_sender_that_restarts_in_portrait_is_followed_by_the_same_node(
     assert viewer.diags[-1]['internal_errors'] == '0'
     assert (viewer.infos[-1].width, viewer.infos[-1].height) == (180, 320)
     assert node.alive() and rclpy.ok()
+
+
+def _sim_streams_video() -> bool:
+    """Whether this build's sim_server has --video-udp (rov_sim's camera, issue 22)."""
+    import subprocess
+
+    from rov_common.processes import executable
+    try:
+        out = subprocess.run([executable('rov_sim', 'sim_server'), '--help'],
+                             capture_output=True, text=True, timeout=120).stdout
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return '--video-udp' in out
+
+
+def test_the_simulator_camera_streamed_over_rtp_comes_out_of_video_node(
+        ros_process, spin, viewer):
+    if not _sim_streams_video():
+        pytest.skip('sim_server of this build has no --video-udp (rov_sim without its camera)')
+    node, port = start_node(ros_process, spin, viewer)
+    sim = ros_process('rov_sim', 'sim_server', '--tcp-port', '0',
+                      '--video-udp', f'127.0.0.1:{port}')
+    assert spin(viewer.node, lambda: len(viewer.images) >= 3 or not sim.alive(), 90), \
+        sim.tail()
+    assert sim.alive(), sim.tail()
+    _, image = viewer.images[-1]
+    assert (image.width, image.height, image.encoding) == (640, 480, 'bgr8')
+    assert image.header.frame_id == 'camera_optical_frame'
+    pixels = image_array(image)
+    assert pixels.std() > 5, 'a blank picture'
+    # The nominal calibration is the simulator's camera: K without scaling.
+    from rov_video.calibration import Calibration
+    info = viewer.infos[-1]
+    assert list(info.k) == pytest.approx(list(Calibration.pinhole(640, 480, 80.0).k))
+    # Stamped with the time the simulator rendered the frame (the header extension).
+    assert spin(viewer.node, lambda: viewer.diags[-1]['size'] == '640x480', 10)
+    last = viewer.diags[-1]
+    assert last['stamp_source'].startswith('capture time'), last
+    assert last['calibration_mismatch'] == 'no' and last['decode_errors'] == '0'
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in viewer.images]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
