@@ -193,3 +193,17 @@ def test_close_ends_the_thread_at_once():
     start = time.monotonic()
     rx.close()
     assert not rx._thread.is_alive() and time.monotonic() - start < 5
+
+
+@pytest.mark.parametrize('cap, expected', [(30.0, 30), (15.0, 15), (10.0, 10), (60.0, 30)])
+def test_the_jpeg_cap_keeps_a_jittery_30_fps_stream_at_its_rate(cap, expected):
+    rx = RtpH264Receiver(0, '127.0.0.1', jpeg_max_fps=cap)
+    try:
+        image = np.zeros((16, 16, 3), np.uint8)
+        rng = np.random.default_rng(3)
+        # 30 frames over one second, each up to 5 ms early or late.
+        times = [int(1e9 + i * 1e9 / 30 + rng.uniform(-5e6, 5e6)) for i in range(30)]
+        made = sum(rx._jpeg(image, t) is not None for t in times)
+    finally:
+        rx.close()
+    assert made == expected
