@@ -63,6 +63,7 @@ class ReceiverSnapshot:
     lost: int = 0
     late: int = 0
     restarts: int = 0
+    stray: int = 0  # packets of another source (or far out of sequence) never followed
     dropped_units: int = 0
     access_units: int = 0
     frames_decoded: int = 0
@@ -84,7 +85,8 @@ class ReceiverSnapshot:
     recent: dict[str, int] = field(default_factory=dict)  # counters' growth since last
 
 
-_COUNTERS = ('packets', 'bytes', 'malformed', 'lost', 'late', 'restarts', 'dropped_units',
+_COUNTERS = ('packets', 'bytes', 'malformed', 'lost', 'late', 'restarts', 'stray',
+             'dropped_units',
              'access_units', 'frames_decoded', 'decode_errors', 'frames_dropped',
              'size_changes', 'internal_errors')
 
@@ -290,7 +292,7 @@ class RtpH264Receiver:
     def _counters(self) -> dict[str, int]:
         s = self._depacketizer.stats
         return {'packets': s.packets, 'bytes': s.bytes, 'malformed': s.malformed,
-                'lost': s.lost, 'late': s.late, 'restarts': s.restarts,
+                'lost': s.lost, 'late': s.late, 'restarts': s.restarts, 'stray': s.stray,
                 'dropped_units': s.dropped_units, 'access_units': s.access_units,
                 'frames_decoded': self._frames_decoded,
                 'decode_errors': self._decoder.errors, 'frames_dropped': self._frames_dropped,

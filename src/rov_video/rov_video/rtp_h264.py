@@ -49,6 +49,8 @@ _START_CODE = re.compile(b'\x00\x00\x01')
 # A jump this large (forward or back) is a new stream, not loss: a sender that restarted
 # with the same SSRC, or packets from before a restart.
 _RESYNC_GAP = 1000
+# Packets in sequence that make another source (or a far jump) the stream.
+_PROBATION = 2
 
 
 class RtpError(ValueError):
@@ -305,6 +307,7 @@ class DepacketizerStats:
     dropped_units: int = 0  # access units damaged, or waiting for a keyframe
     access_units: int = 0  # handed on
     restarts: int = 0  # a new SSRC, or a sequence jump too large to be loss
+    stray: int = 0  # packets of another source that never became the stream
     last_error: str = ''
 
 
@@ -318,6 +321,7 @@ class H264Depacketizer:
         self.ssrc: int | None = None
         self._next_seq: int | None = None
         self._need_keyframe = True
+        self._held: list[tuple[RtpPacket, int]] = []
         self._reset_unit()
 
     def _reset_unit(self) -> None:
@@ -338,27 +342,17 @@ class H264Depacketizer:
         except RtpError as exc:
             self._malformed(str(exc))
             return []
-        out: list[AccessUnit] = []
-        if packet.ssrc != self.ssrc:
-            if self.ssrc is not None:
-                self.stats.restarts += 1
-                self.stats.last_error = f'new SSRC {packet.ssrc:#010x} (stream restarted)'
+        if self.ssrc is None:
             self._resync(packet)
         else:
             gap = (packet.sequence - self._next_seq) & 0xFFFF
-            if gap >= 0x8000:  # behind the expected number
-                if 0x10000 - gap > _RESYNC_GAP:
-                    self.stats.restarts += 1
-                    self.stats.last_error = 'sequence number jumped back (stream restarted)'
-                    self._resync(packet)
-                else:
-                    self.stats.late += 1
-                    return []
-            elif gap > _RESYNC_GAP:
-                self.stats.restarts += 1
-                self.stats.last_error = f'sequence number jumped by {gap} (stream restarted)'
-                self._resync(packet)
-            elif gap:
+            jump = 0x10000 - gap if gap >= 0x8000 else gap
+            if packet.ssrc != self.ssrc or jump > _RESYNC_GAP:
+                return self._probation(packet, arrival_ns)
+            if gap >= 0x8000:  # a little behind the expected number
+                self.stats.late += 1
+                return []
+            if gap:
                 self.stats.lost += gap
                 self.stats.last_error = f'{gap} packets lost'
                 self._need_keyframe = True
@@ -367,6 +361,39 @@ class H264Depacketizer:
                 # not a keyframe, and waits like the rest.
                 if self._unit_ts is not None:
                     self._damaged = True
+        return self._accept(packet, arrival_ns)
+
+    def _probation(self, packet: RtpPacket, arrival_ns: int) -> list[AccessUnit]:
+        """Hold a packet of another source; two in sequence make it the stream (RFC 3550).
+
+        One stray datagram that parses as RTP (noise, a probe) must not cost a keyframe
+        interval of video; a sender that restarted sends packet after packet, and its
+        first ones are kept, so its first keyframe is whole.
+        """
+        held = self._held
+        if held and held[-1][0].ssrc == packet.ssrc and \
+                (held[-1][0].sequence + 1) & 0xFFFF == packet.sequence:
+            held.append((packet, arrival_ns))
+            if len(held) >= _PROBATION:
+                self._held = []
+                self.stats.restarts += 1
+                self.stats.last_error = (
+                    f'new SSRC {packet.ssrc:#010x} (stream restarted)' if packet.ssrc !=
+                    self.ssrc else 'sequence number jumped (stream restarted)')
+                self._resync(held[0][0])
+                out: list[AccessUnit] = []
+                for p, arrival in held:
+                    out.extend(self._accept(p, arrival))
+                return out
+            return []
+        if held:
+            self.stats.stray += len(held)
+        self._held = [(packet, arrival_ns)]
+        return []
+
+    def _accept(self, packet: RtpPacket, arrival_ns: int) -> list[AccessUnit]:
+        """Take a packet of the current stream, in sequence or after a gap."""
+        out: list[AccessUnit] = []
         self._next_seq = (packet.sequence + 1) & 0xFFFF
         if self._unit_ts is not None and packet.timestamp != self._unit_ts:
             # A new timestamp before the marker: the last unit's end was lost.

@@ -237,7 +237,7 @@ class VideoNode(Node):
             'frames_dropped': s.frames_dropped, 'decode_errors': s.decode_errors,
             'packets': s.packets, 'packets_lost': s.lost, 'packets_late': s.late,
             'malformed_packets': s.malformed, 'units_dropped': s.dropped_units,
-            'restarts': s.restarts, 'size_changes': s.size_changes,
+            'restarts': s.restarts, 'packets_stray': s.stray, 'size_changes': s.size_changes,
             'internal_errors': s.internal_errors,
             'decode_ms_p50': f'{s.decode_ms_p50:.2f}', 'decode_ms_p99': f'{s.decode_ms_p99:.2f}',
             'stamp_source': 'capture time (RTP header extension)'

@@ -258,3 +258,22 @@ def test_packetizer_refuses_bad_settings():
         H264Packetizer(max_payload=10)
     with pytest.raises(ValueError, match='payload type'):
         H264Packetizer(payload_type=200)
+
+
+def test_a_stray_packet_of_another_source_costs_the_stream_nothing():
+    packetizer = H264Packetizer(ssrc=1)
+    depacketizer = H264Depacketizer()
+    stray = H264Packetizer(ssrc=2, sequence=500)
+    got = []
+    for i, unit in enumerate([keyframe(3000, 0), delta(900, 1), delta(900, 2)]):
+        datagrams = packetizer.packetize(unit, 3000 * i)
+        if i == 1:
+            datagrams.insert(0, stray.packetize(delta(100), 77)[0])
+            # and one that jumps far in the stream's own numbering
+            far = H264Packetizer(ssrc=1, sequence=packetizer.sequence + 20000)
+            datagrams.insert(1, far.packetize(delta(100), 78)[0])
+        for d in datagrams:
+            got += depacketizer.push(d, 0)
+    assert [u.rtp_timestamp for u in got] == [0, 3000, 6000]
+    assert depacketizer.stats.restarts == 0 and depacketizer.stats.dropped_units == 0
+    assert depacketizer.stats.stray == 1  # the second replaced the first as the candidate

@@ -155,12 +155,17 @@ def test_garbage_then_a_restarted_sender_in_portrait_recovers_in_the_same_node(g
             send_until(spin, executor, second, picture(360, 640, t), 10 + t,
                        lambda t=t: len(peer.images) > 1 + t)
     assert (peer.images[-1].width, peer.images[-1].height) == (360, 640)
-    assert (peer.infos[-1].width, peer.infos[-1].height) == (360, 640)
-    # (random datagrams that parse as RTP carry random SSRCs: restarts count them too)
+    assert spin(executor, lambda: (peer.infos[-1].width, peer.infos[-1].height) == (360, 640),
+                10)
+    # (the size too: the restart counts at the new sender's second packet, before its
+    # first picture is decoded)
     assert spin(executor, lambda: peer.diags and int(peer.diag()['restarts']) >= 1
                 and peer.diag()['size'] == '360x640', 10)
     values = peer.diag()
-    assert int(values['malformed_packets']) >= 3 and values['internal_errors'] == '0'
+    # Too short for RTP: malformed; parsed as RTP of another source: stray.
+    assert int(values['malformed_packets']) >= 2, values
+    assert int(values['malformed_packets']) + int(values['packets_stray']) >= 6, values
+    assert values['internal_errors'] == '0'
     assert values['size'] == '360x640' and values['size_changes'] == '1'
 
 
