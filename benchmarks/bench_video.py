@@ -76,19 +76,22 @@ def source_frames(width: int, height: int, count: int) -> tuple[list[np.ndarray]
     return frames, f'synthetic moving scene {width}x{height}'
 
 
-def pre_encode(frames: list[np.ndarray], fps: float) -> tuple[list[list[bytes]], int]:
+def pre_encode(frames: list[np.ndarray], fps: float
+               ) -> tuple[list[list[bytes]], int, list[float]]:
     """Return each frame's RTP datagrams (BlueOS-like: no capture-time extension)."""
     from rov_video.encoder import H264Encoder
     from rov_video.rtp_h264 import H264Packetizer
     encoder = H264Encoder(fps=fps, keyframe_interval=round(fps))
     packetizer = H264Packetizer(capture_time_extension_id=0)
-    out, size = [], 0
+    out, size, encode_ms = [], 0, []
     for i, frame in enumerate(frames):
+        start = time.perf_counter()
         units = encoder.encode(frame)
+        encode_ms.append((time.perf_counter() - start) * 1e3)
         datagrams = [d for u in units for d in packetizer.packetize(u.data, i * 3000)]
         size += sum(len(d) for d in datagrams)
         out.append(datagrams)
-    return out, size
+    return out, size, encode_ms
 
 
 def replay(datagrams: list[list[bytes]], port: int, fps: float) -> None:
@@ -267,8 +270,13 @@ def main() -> None:
     print(machine())
     count = int(args.seconds * fps)
     frames, what = source_frames(1280, 720, count)
-    datagrams, size = pre_encode(frames, fps)
+    cpu0, wall0 = time.process_time(), time.monotonic()
+    datagrams, size, encode_ms = pre_encode(frames, fps)
+    cpu, wall = time.process_time() - cpu0, time.monotonic() - wall0
     del frames
+    print(f"\n0. the sender's encoder, 1280x720 (ultrafast, zerolatency, as fast as it goes):"
+          f' ms per frame p50 {pct(encode_ms, 0.5):.1f}  p99 {pct(encode_ms, 0.99):.1f}; '
+          f'{count / wall:.0f} frames/s, {100 * cpu / wall:.0f} % of one core')
     print(f'\n1. receiver core, 1280x720 at 30 fps for {args.seconds:g} s ({what}; '
           f'{8 * size / args.seconds / 1e6:.1f} Mbit/s, '
           f'{sum(map(len, datagrams)) / count:.0f} packets/frame)')

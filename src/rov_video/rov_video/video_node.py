@@ -108,7 +108,7 @@ class VideoNode(Node):
         p = self._params
         self._calibration_path = ''
         self._calibration = self._load_calibration(p['calibration_file'])
-        self._scaled: Calibration | None = None
+        self._scaled: tuple[Calibration, Calibration] | None = None
         self._pub_raw = self.create_publisher(Image, 'camera/image_raw', SENSOR,
                                               event_callbacks=QUIET_PUBLISHER)
         self._pub_jpeg = self.create_publisher(CompressedImage, 'camera/image_raw/compressed',
@@ -154,8 +154,10 @@ class VideoNode(Node):
 
     def _on_change(self, changed: dict) -> None:
         if 'calibration_file' in changed:
-            self._calibration = self._load_calibration(changed['calibration_file'])
-            self._scaled = None
+            try:
+                self._calibration = self._load_calibration(changed['calibration_file'])
+            except ParameterError as exc:  # it loaded in the check a moment ago
+                self.get_logger().error(f'{exc}; keeping {self._calibration_path}')
         if 'use_capture_time' in changed:
             self._receiver.use_capture_time = bool(changed['use_capture_time'])
         if 'jpeg_quality' in changed:
@@ -170,10 +172,15 @@ class VideoNode(Node):
             self._publish(frame)
 
     def _info_for(self, width: int, height: int) -> Calibration:
-        if self._scaled is None or (self._scaled.width, self._scaled.height) != (width,
-                                                                                 height):
-            self._scaled = self._calibration.scaled(width, height)
-        return self._scaled
+        # On the receiver's thread; the calibration may be replaced meanwhile by a
+        # parameter change on the executor's: the cache names the one it scaled.
+        calibration = self._calibration
+        cached = self._scaled
+        if cached is None or cached[0] is not calibration or \
+                (cached[1].width, cached[1].height) != (width, height):
+            cached = (calibration, calibration.scaled(width, height))
+            self._scaled = cached
+        return cached[1]
 
     def _publish(self, frame: ReceivedFrame) -> None:
         height, width = frame.image.shape[:2]

@@ -193,6 +193,14 @@ def test_a_calibration_file_of_the_stream_size_is_used_as_it_is(graph, spin, tmp
     result = node.set_parameters([Parameter('calibration_file', value=str(tmp_path / 'x'))])
     assert not result[0].successful and 'cannot read' in result[0].reason
     assert not node.set_parameters([Parameter('port', value=5601)])[0].successful
+    # A good one applies from the next frame.
+    other = tmp_path / 'other.yaml'
+    other.write_text(Calibration.pinhole(320, 240, 90.0, 'other').to_yaml())
+    assert node.set_parameters([Parameter('calibration_file', value=str(other))])[0].successful
+    with RtpH264Sender('127.0.0.1', port, fps=30) as tx:
+        send_until(spin, executor, tx, picture(160, 120, 1), 2, lambda: len(peer.infos) > 1)
+    assert list(peer.infos[-1].k) == pytest.approx(
+        list(Calibration.pinhole(320, 240, 90.0).scaled(160, 120).k))
 
 
 def test_bad_start_parameters_and_a_busy_port_are_one_line_errors(rclpy_init, tmp_path):
