@@ -156,6 +156,7 @@ class Probe:
         self.node = rclpy.create_node('bench_video_probe')
         self.diag: dict[str, str] = {}
         self.latency_ms: list[float] = []
+        self.jpegs = 0
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, 10)
         self.node.create_subscription(CameraInfo, 'camera/camera_info', self._info, SENSOR)
         from rclpy.executors import SingleThreadedExecutor
@@ -164,6 +165,16 @@ class Probe:
         self._run = True
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
+
+    def watch_jpeg(self):
+        from rov_common.qos import SENSOR
+        from sensor_msgs.msg import CompressedImage
+        self.jpegs = 0
+
+        def count(_msg) -> None:
+            self.jpegs += 1
+        return self.node.create_subscription(CompressedImage, 'camera/image_raw/compressed',
+                                             count, SENSOR)
 
     def _spin(self) -> None:
         while self._run:
@@ -195,8 +206,10 @@ class Probe:
         rclpy.shutdown()
 
 
-def phase_node(probe: Probe, datagrams, fps: float, log_dir: Path) -> None:
-    node = start_video_node(log_dir / 'video_node_720p.log')
+def phase_node(probe: Probe, datagrams, fps: float, log_dir: Path, jpeg: bool) -> None:
+    probe.diag = {}
+    node = start_video_node(log_dir / f'video_node_720p_{jpeg}.log')
+    subscription = probe.watch_jpeg() if jpeg else None
     try:
         if not probe.wait(lambda: probe.diag.get('packets') == '0', 60):
             print('  video_node did not come up:\n' + node.tail())
@@ -223,10 +236,14 @@ def phase_node(probe: Probe, datagrams, fps: float, log_dir: Path) -> None:
         print(f'  {"caught up" if done else "NOT caught up"} {behind:.1f} s after the last '
               f'frame; most frames behind during the stream: {max(lag, default=0)} (a '
               'diagnostics period is 15 frames)')
-        print(f'  video_node CPU {100 * cpu / wall:.0f} % of one core (decode and CameraInfo; '
-              'no Image or JPEG: nobody subscribed to them)')
+        what = ('decode, JPEG (quality 80) and CameraInfo; the JPEG topic subscribed here, '
+                f'{probe.jpegs} received' if jpeg else
+                'decode and CameraInfo; no Image or JPEG: nobody subscribed to them')
+        print(f'  video_node CPU {100 * cpu / wall:.0f} % of one core ({what})')
     finally:
         node.stop()
+        if subscription is not None:
+            probe.node.destroy_subscription(subscription)
 
 
 def phase_latency(probe: Probe, seconds: float, fps: float, log_dir: Path) -> None:
@@ -285,7 +302,10 @@ def main() -> None:
     try:
         with tempfile.TemporaryDirectory() as log_dir:
             print('\n2. video_node process, the same stream')
-            phase_node(probe, datagrams, fps, Path(log_dir))
+            phase_node(probe, datagrams, fps, Path(log_dir), jpeg=False)
+            print('\n2b. the same, with a subscriber to camera/image_raw/compressed (the '
+                  "console's topic)")
+            phase_node(probe, datagrams, fps, Path(log_dir), jpeg=True)
             print(f'\n3. latency at 640x480, 30 fps, {args.seconds:g} s: sender here -> '
                   'video_node -> camera_info here')
             phase_latency(probe, args.seconds, fps, Path(log_dir))
