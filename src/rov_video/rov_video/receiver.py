@@ -139,7 +139,8 @@ class RtpH264Receiver:
         self._capture_time = False
         self._last_frame_mono: int | None = None
         self._last_packet_mono: int | None = None
-        self._next_jpeg = 0
+        self._jpeg_tokens = 1.0
+        self._jpeg_at: int | None = None
         self._decode_ms: list[float] = []
         self._previous: tuple[int, dict[str, int]] = (time.monotonic_ns(), {})
 
@@ -276,15 +277,18 @@ class RtpH264Receiver:
     def _jpeg(self, image: np.ndarray, now: int) -> bytes | None:
         rate = self.jpeg_max_fps
         if rate <= 0:
+            self._jpeg_tokens, self._jpeg_at = 1.0, None
             return None
-        period = int(1e9 / rate)
-        # A quarter period early is on time: a 30 fps stream with jitter stays at 30 fps
-        # under a 30 fps cap instead of losing the frames that come a little early.
-        if self._next_jpeg and now < self._next_jpeg - period // 4:
+        # A token bucket of two: at most `rate` JPEGs a second in the long run; a frame
+        # up to a third of a period early passes (decoding jitter), and so does one
+        # decoded right after a late one (a burst after a stall) when the stream's rate
+        # is within the cap.
+        if self._jpeg_at is not None:
+            self._jpeg_tokens = min(2.0, self._jpeg_tokens + (now - self._jpeg_at) * rate / 1e9)
+        self._jpeg_at = now
+        if self._jpeg_tokens < 2.0 / 3.0:
             return None
-        # Keep the phase while on time; after a pause (or the first frame) start anew.
-        on_time = self._next_jpeg and now - self._next_jpeg < period
-        self._next_jpeg = (self._next_jpeg if on_time else now) + period
+        self._jpeg_tokens -= 1.0
         ok, data = cv2.imencode('.jpg', image, [cv2.IMWRITE_JPEG_QUALITY,
                                                 int(self.jpeg_quality)])
         return data.tobytes() if ok else None

@@ -195,15 +195,21 @@ def test_close_ends_the_thread_at_once():
     assert not rx._thread.is_alive() and time.monotonic() - start < 5
 
 
-@pytest.mark.parametrize('cap, expected', [(30.0, 30), (15.0, 15), (10.0, 10), (60.0, 30)])
-def test_the_jpeg_cap_keeps_a_jittery_30_fps_stream_at_its_rate(cap, expected):
+@pytest.mark.parametrize('cap', [30.0, 60.0, 15.0, 10.0])
+def test_the_jpeg_cap_keeps_a_jittery_30_fps_stream_at_its_rate(cap):
+    """A stream within the cap keeps every JPEG; above it, the cap's rate."""
     rx = RtpH264Receiver(0, '127.0.0.1', jpeg_max_fps=cap)
     try:
         image = np.zeros((16, 16, 3), np.uint8)
         rng = np.random.default_rng(3)
-        # 30 frames over one second, each up to 5 ms early or late.
-        times = [int(1e9 + i * 1e9 / 30 + rng.uniform(-5e6, 5e6)) for i in range(30)]
+        # 90 frames over three seconds, each up to 5 ms early or late, and a stall:
+        # frames 10 and 11 decoded together after a 60 ms pause.
+        times = [int(1e9 + i * 1e9 / 30 + rng.uniform(-5e6, 5e6)) for i in range(90)]
+        times[10] = times[11] - 1_000_000
         made = sum(rx._jpeg(image, t) is not None for t in times)
     finally:
         rx.close()
-    assert made == expected
+    if cap >= 30:
+        assert made == 90
+    else:  # a frame up to a third of a period early may pass: one more at the edges
+        assert 3 * cap <= made <= 3 * cap + 1
