@@ -147,3 +147,60 @@ def test_rtp_timestamps_never_go_back_when_the_clock_does():
     finally:
         sender.close()
     assert stamps == [90000, 90001, 90002, 180000]
+
+
+def test_ffmpegs_own_rtp_depacketizer_decodes_what_the_sender_sends(tmp_path):
+    """An independent RFC 6184 receiver (FFmpeg's, given an SDP) reads the stream as is.
+
+    It skips the capture-time header extension, as QGroundControl's GStreamer does.
+    """
+    import threading
+
+    import av
+    from rov_common.processes import free_port
+    sources = [scene(320, 240, t) for t in range(40)]
+    for _attempt in range(3):  # the port (and RTCP's, the next) may be taken meanwhile
+        port = free_port('udp')
+        if port % 2:
+            continue
+        sdp = tmp_path / 'stream.sdp'
+        sdp.write_text('v=0\no=- 0 0 IN IP4 127.0.0.1\ns=rov\nc=IN IP4 127.0.0.1\nt=0 0\n'
+                       f'm=video {port} RTP/AVP 96\na=rtpmap:96 H264/90000\n'
+                       'a=fmtp:96 packetization-mode=1\n')
+        frames, errors, opened = [], [], threading.Event()
+
+        def receive(path=sdp, frames=frames, errors=errors, opened=opened) -> None:
+            try:
+                with av.open(str(path), format='sdp', timeout=10, options={
+                        'protocol_whitelist': 'file,udp,rtp', 'reorder_queue_size': '0'}
+                             ) as container:
+                    opened.set()
+                    for frame in container.decode(video=0):
+                        frames.append(frame.to_ndarray(format='bgr24'))
+                        if len(frames) >= 10:
+                            return
+            except Exception as exc:  # noqa: BLE001 - reported below
+                errors.append(exc)
+            finally:
+                opened.set()
+
+        thread = threading.Thread(target=receive, daemon=True)
+        thread.start()
+        # FFmpeg probes the stream inside av.open: send while it waits, paced, until it
+        # has ten pictures (or gave up).
+        with RtpH264Sender('127.0.0.1', port, fps=30, keyframe_interval=5) as sender:
+            deadline = time.monotonic() + 60
+            t = 0
+            while thread.is_alive() and time.monotonic() < deadline:
+                sender.send(sources[t % len(sources)], time.time_ns())
+                t += 1
+                time.sleep(1 / 30)
+        thread.join(10)
+        if frames or not errors:
+            break
+    assert not errors, errors
+    assert len(frames) >= 10
+    # Each picture is one of the sources, intact.
+    for frame in frames:
+        assert frame.shape == (240, 320, 3)
+        assert max(psnr(frame, s) for s in sources) > 30
