@@ -159,10 +159,11 @@ def test_ffmpegs_own_rtp_depacketizer_decodes_what_the_sender_sends(tmp_path):
     import av
     from rov_common.processes import free_port
     sources = [scene(320, 240, t) for t in range(40)]
+    frames, errors = [], []
     for _attempt in range(3):  # the port (and RTCP's, the next) may be taken meanwhile
         port = free_port('udp')
-        if port % 2:
-            continue
+        while port % 2:  # RTP on an even port, RTCP on the next
+            port = free_port('udp')
         sdp = tmp_path / 'stream.sdp'
         sdp.write_text('v=0\no=- 0 0 IN IP4 127.0.0.1\ns=rov\nc=IN IP4 127.0.0.1\nt=0 0\n'
                        f'm=video {port} RTP/AVP 96\na=rtpmap:96 H264/90000\n'
