@@ -76,19 +76,22 @@ def source_frames(width: int, height: int, count: int) -> tuple[list[np.ndarray]
     return frames, f'synthetic moving scene {width}x{height}'
 
 
-def pre_encode(frames: list[np.ndarray], fps: float) -> tuple[list[list[bytes]], int]:
+def pre_encode(frames: list[np.ndarray], fps: float
+               ) -> tuple[list[list[bytes]], int, list[float]]:
     """Return each frame's RTP datagrams (BlueOS-like: no capture-time extension)."""
     from rov_video.encoder import H264Encoder
     from rov_video.rtp_h264 import H264Packetizer
     encoder = H264Encoder(fps=fps, keyframe_interval=round(fps))
     packetizer = H264Packetizer(capture_time_extension_id=0)
-    out, size = [], 0
+    out, size, encode_ms = [], 0, []
     for i, frame in enumerate(frames):
+        start = time.perf_counter()
         units = encoder.encode(frame)
+        encode_ms.append((time.perf_counter() - start) * 1e3)
         datagrams = [d for u in units for d in packetizer.packetize(u.data, i * 3000)]
         size += sum(len(d) for d in datagrams)
         out.append(datagrams)
-    return out, size
+    return out, size, encode_ms
 
 
 def replay(datagrams: list[list[bytes]], port: int, fps: float) -> None:
@@ -153,6 +156,7 @@ class Probe:
         self.node = rclpy.create_node('bench_video_probe')
         self.diag: dict[str, str] = {}
         self.latency_ms: list[float] = []
+        self.jpegs = 0
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, 10)
         self.node.create_subscription(CameraInfo, 'camera/camera_info', self._info, SENSOR)
         from rclpy.executors import SingleThreadedExecutor
@@ -161,6 +165,16 @@ class Probe:
         self._run = True
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
+
+    def watch_jpeg(self):
+        from rov_common.qos import SENSOR
+        from sensor_msgs.msg import CompressedImage
+        self.jpegs = 0
+
+        def count(_msg) -> None:
+            self.jpegs += 1
+        return self.node.create_subscription(CompressedImage, 'camera/image_raw/compressed',
+                                             count, SENSOR)
 
     def _spin(self) -> None:
         while self._run:
@@ -192,8 +206,10 @@ class Probe:
         rclpy.shutdown()
 
 
-def phase_node(probe: Probe, datagrams, fps: float, log_dir: Path) -> None:
-    node = start_video_node(log_dir / 'video_node_720p.log')
+def phase_node(probe: Probe, datagrams, fps: float, log_dir: Path, jpeg: bool) -> None:
+    probe.diag = {}
+    node = start_video_node(log_dir / f'video_node_720p_{jpeg}.log')
+    subscription = probe.watch_jpeg() if jpeg else None
     try:
         if not probe.wait(lambda: probe.diag.get('packets') == '0', 60):
             print('  video_node did not come up:\n' + node.tail())
@@ -220,10 +236,14 @@ def phase_node(probe: Probe, datagrams, fps: float, log_dir: Path) -> None:
         print(f'  {"caught up" if done else "NOT caught up"} {behind:.1f} s after the last '
               f'frame; most frames behind during the stream: {max(lag, default=0)} (a '
               'diagnostics period is 15 frames)')
-        print(f'  video_node CPU {100 * cpu / wall:.0f} % of one core (decode and CameraInfo; '
-              'no Image or JPEG: nobody subscribed to them)')
+        what = ('decode, JPEG (quality 80) and CameraInfo; the JPEG topic subscribed here, '
+                f'{probe.jpegs} received' if jpeg else
+                'decode and CameraInfo; no Image or JPEG: nobody subscribed to them')
+        print(f'  video_node CPU {100 * cpu / wall:.0f} % of one core ({what})')
     finally:
         node.stop()
+        if subscription is not None:
+            probe.node.destroy_subscription(subscription)
 
 
 def phase_latency(probe: Probe, seconds: float, fps: float, log_dir: Path) -> None:
@@ -267,8 +287,13 @@ def main() -> None:
     print(machine())
     count = int(args.seconds * fps)
     frames, what = source_frames(1280, 720, count)
-    datagrams, size = pre_encode(frames, fps)
+    cpu0, wall0 = time.process_time(), time.monotonic()
+    datagrams, size, encode_ms = pre_encode(frames, fps)
+    cpu, wall = time.process_time() - cpu0, time.monotonic() - wall0
     del frames
+    print(f"\n0. the sender's encoder, 1280x720 (ultrafast, zerolatency, as fast as it goes):"
+          f' ms per frame p50 {pct(encode_ms, 0.5):.1f}  p99 {pct(encode_ms, 0.99):.1f}; '
+          f'{count / wall:.0f} frames/s, {100 * cpu / wall:.0f} % of one core')
     print(f'\n1. receiver core, 1280x720 at 30 fps for {args.seconds:g} s ({what}; '
           f'{8 * size / args.seconds / 1e6:.1f} Mbit/s, '
           f'{sum(map(len, datagrams)) / count:.0f} packets/frame)')
@@ -277,7 +302,10 @@ def main() -> None:
     try:
         with tempfile.TemporaryDirectory() as log_dir:
             print('\n2. video_node process, the same stream')
-            phase_node(probe, datagrams, fps, Path(log_dir))
+            phase_node(probe, datagrams, fps, Path(log_dir), jpeg=False)
+            print('\n2b. the same, with a subscriber to camera/image_raw/compressed (the '
+                  "console's topic)")
+            phase_node(probe, datagrams, fps, Path(log_dir), jpeg=True)
             print(f'\n3. latency at 640x480, 30 fps, {args.seconds:g} s: sender here -> '
                   'video_node -> camera_info here')
             phase_latency(probe, args.seconds, fps, Path(log_dir))

@@ -155,12 +155,17 @@ def test_garbage_then_a_restarted_sender_in_portrait_recovers_in_the_same_node(g
             send_until(spin, executor, second, picture(360, 640, t), 10 + t,
                        lambda t=t: len(peer.images) > 1 + t)
     assert (peer.images[-1].width, peer.images[-1].height) == (360, 640)
-    assert (peer.infos[-1].width, peer.infos[-1].height) == (360, 640)
-    # (random datagrams that parse as RTP carry random SSRCs: restarts count them too)
+    assert spin(executor, lambda: (peer.infos[-1].width, peer.infos[-1].height) == (360, 640),
+                10)
+    # (the size too: the restart counts at the new sender's second packet, before its
+    # first picture is decoded)
     assert spin(executor, lambda: peer.diags and int(peer.diag()['restarts']) >= 1
                 and peer.diag()['size'] == '360x640', 10)
     values = peer.diag()
-    assert int(values['malformed_packets']) >= 3 and values['internal_errors'] == '0'
+    # Too short for RTP: malformed; parsed as RTP of another source: stray.
+    assert int(values['malformed_packets']) >= 2, values
+    assert int(values['malformed_packets']) + int(values['packets_stray']) >= 6, values
+    assert values['internal_errors'] == '0'
     assert values['size'] == '360x640' and values['size_changes'] == '1'
 
 
@@ -188,6 +193,14 @@ def test_a_calibration_file_of_the_stream_size_is_used_as_it_is(graph, spin, tmp
     result = node.set_parameters([Parameter('calibration_file', value=str(tmp_path / 'x'))])
     assert not result[0].successful and 'cannot read' in result[0].reason
     assert not node.set_parameters([Parameter('port', value=5601)])[0].successful
+    # A good one applies from the next frame.
+    other = tmp_path / 'other.yaml'
+    other.write_text(Calibration.pinhole(320, 240, 90.0, 'other').to_yaml())
+    assert node.set_parameters([Parameter('calibration_file', value=str(other))])[0].successful
+    with RtpH264Sender('127.0.0.1', port, fps=30) as tx:
+        send_until(spin, executor, tx, picture(160, 120, 1), 2, lambda: len(peer.infos) > 1)
+    assert list(peer.infos[-1].k) == pytest.approx(
+        list(Calibration.pinhole(320, 240, 90.0).scaled(160, 120).k))
 
 
 def test_bad_start_parameters_and_a_busy_port_are_one_line_errors(rclpy_init, tmp_path):
