@@ -53,10 +53,10 @@ Made = Node | Sequence[Node]
 
 
 def node_main(make: Callable[..., Made], args: list[str] | None = None, *, description: str,
-         epilog: str | None = None, prog: str | None = None,
-         executor: str | None = DEFAULT_EXECUTOR,
-         executors: Sequence[str] = ('events', 'single'),
-         options: Callable[[argparse.ArgumentParser], None] | None = None) -> None:
+              epilog: str | None = None, prog: str | None = None,
+              executor: str | None = DEFAULT_EXECUTOR,
+              executors: Sequence[str] = ('events', 'single'),
+              options: Callable[[argparse.ArgumentParser], None] | None = None) -> None:
     """Parse the arguments, then run the nodes `make` builds until a stop; exit.
 
     make: a Node class or a function returning a node or a list of nodes; it is given the
