@@ -19,7 +19,8 @@ def test_yaml_lists_every_parameter_with_its_default(rclpy_init):
     values = params['landmark_node']['ros__parameters']
     node = LandmarkNode(parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
     try:
-        declared = set(node._parameters) - {'use_sim_time', 'start_type_description_service'}
+        declared = set(node.list_parameters([], 0).names) - {'use_sim_time',
+                                                             'start_type_description_service'}
         assert set(values) == declared
         fresh = LandmarkNode()
         try:
