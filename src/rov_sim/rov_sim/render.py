@@ -48,7 +48,7 @@ class Water:
     """Optical properties of the water and the lights, per channel in BGR order."""
 
     # Beam attenuation (absorption + scattering), 1/m: a green coastal harbour.
-    attenuation: tuple[float, float, float] = (0.22, 0.16, 0.60)
+    attenuation: tuple[float, float, float] = (0.22, 0.16, 0.50)
     # Diffuse attenuation of daylight with depth, 1/m.
     daylight_extinction: tuple[float, float, float] = (0.10, 0.07, 0.40)
     # Colour of the veil of scattered light far away (0..1), at the surface.
