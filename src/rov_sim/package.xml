@@ -13,6 +13,11 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
+  <!-- the ROV camera's RTP/H.264 stream (video_udp, sim_server video-udp) -->
+  <exec_depend>rov_video</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>python3-pymavlink</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -92,6 +92,22 @@ SPECS: dict[str, ParamSpec] = {
     # Camera tilt servo.
     'tilt_limit_deg': ParamSpec(45.0, 'camera tilt range +- (deg)', 1.0, 90.0),
     'tilt_rate_deg': ParamSpec(90.0, 'camera tilt slew limit (deg/s)', 1.0, 1000.0),
+    # The ROV camera (rov_sim.camera_stream; docs/rov_sim.md, "The ROV camera").
+    'camera_enabled': ParamSpec(False, 'render the ROV camera and publish camera/image_raw, '
+                                'camera/image_raw/compressed and camera/camera_info '
+                                '(sim_node; off: headless runs pay nothing)'),
+    'camera_width': ParamSpec(640, 'ROV camera image width (px)', 16, 3840),
+    'camera_height': ParamSpec(480, 'ROV camera image height (px)', 16, 2160),
+    'camera_fps': ParamSpec(30.0, 'ROV camera frames per second (wall clock)', 1.0, 60.0),
+    'camera_hfov_deg': ParamSpec(80.0, 'ROV camera horizontal field of view in water (deg; '
+                                 'square pixels)', 20.0, 150.0),
+    'camera_jpeg_quality': ParamSpec(80, 'JPEG quality of camera/image_raw/compressed', 1,
+                                     100),
+    'camera_mount_x': ParamSpec(0.16, 'camera ahead of the vehicle centre (m)', -1.0, 1.0),
+    'camera_mount_z': ParamSpec(0.0, 'camera above (+) the vehicle centre (m)', -1.0, 1.0),
+    'video_udp': ParamSpec('', 'HOST:PORT the ROV camera streams to as RTP/H.264 over UDP, '
+                           'as a BlueROV2 does (QGroundControl listens on 5600); empty: off',
+                           read_only=True),
     # Newton gripper.
     'gripper_stroke_time': ParamSpec(2.0, 'seconds from fully closed to fully open at full '
                                      'PWM', 0.1, 30.0),
@@ -211,10 +227,10 @@ def check_value(key: str, value: Any) -> tuple[Any, str | None]:
             return None, f'{key}={value} is below its minimum {spec.low}'
         if spec.high is not None and value > spec.high:
             return None, f'{key}={value} is above its maximum {spec.high}'
-    if key == 'udp_out' and value:
+    if key in ('udp_out', 'video_udp') and value:
         host, _, port = value.rpartition(':')
         if not host or not port.isdigit() or not 0 < int(port) < 65536:
-            return None, 'udp_out must be HOST:PORT'
+            return None, f'{key} must be HOST:PORT'
     if key == 'signing_key' and value:
         try:
             if len(bytes.fromhex(value)) != 32:

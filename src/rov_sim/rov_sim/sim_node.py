@@ -2,6 +2,9 @@
 
 Commands reach the vehicle only over MAVLink, as they would reach a real one; the node
 publishes what a test needs to check them: ~/odom, ~/joint_states, ~/objects, ~/grasped.
+With camera_enabled it publishes the ROV camera (camera/image_raw, .../compressed,
+camera/camera_info), and with video_udp it streams it as RTP/H.264, both rendered on the
+camera's own thread (rov_sim.camera_stream).
 """
 from __future__ import annotations
 
@@ -11,6 +14,8 @@ import sys
 import threading
 from typing import Any
 
+from builtin_interfaces.msg import Time
+import cv2
 from geometry_msgs.msg import Pose, PoseArray
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -24,9 +29,11 @@ from rov_common.params import (
 )
 from rov_common.qos import LATCHED, SENSOR
 from rov_common.spin import add_executor_argument, spinner
-from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
+from std_msgs.msg import Header, String
 
+from rov_sim.camera_model import FRAME_ID
+from rov_sim.camera_stream import CameraFrame, CameraStream, RENDER_KEYS, VideoUdpSink
 from rov_sim.config import check_value, make_config, SPECS
 from rov_sim.sim_server import SimServer
 from rov_sim.simulator import Snapshot
@@ -79,6 +86,11 @@ class SimNode(Node):
         self.objects_pub = self.create_publisher(PoseArray, '~/objects', SENSOR)
         self.grasped_pub = self.create_publisher(String, '~/grasped', LATCHED)
         self._last_grasped: str | None = None
+        self.camera: CameraStream | None = None
+        self.video: VideoUdpSink | None = None
+        self._camera_pubs: tuple | None = None
+        if config.camera_enabled or config.video_udp:
+            self._start_camera()
         rate = float(self.params['publish_rate'])
         self.create_timer(1.0 / rate, self._publish)
         self._thread = threading.Thread(target=self._run, name='sim_loop', daemon=True)
@@ -102,6 +114,67 @@ class SimNode(Node):
                 checked, _ = check_value(key, value)
                 with self.server.lock:
                     self.server.sim.reconfigure(key, checked)
+        if self.camera is None and self.server.config.camera_enabled:
+            self._start_camera()
+        elif self.camera is not None and any(k in RENDER_KEYS for k in changed):
+            self.camera.reconfigure(self.server.config)
+
+    # ----- the ROV camera ------------------------------------------------------------
+    def _start_camera(self) -> None:
+        config = self.server.config
+        sinks = []
+        if config.video_udp:
+            try:
+                self.video = VideoUdpSink(config.video_udp, float(config.camera_fps))
+            except (OSError, ValueError) as exc:
+                raise ParameterError(f'sim_node: video_udp={config.video_udp!r}: {exc}'
+                                     ) from None
+            sinks.append(self.video)
+        # Created on the first use only: a headless run has no camera topics at all.
+        self._camera_pubs = (
+            self.create_publisher(Image, 'camera/image_raw', SENSOR),
+            self.create_publisher(CompressedImage, 'camera/image_raw/compressed', SENSOR),
+            self.create_publisher(CameraInfo, 'camera/camera_info', SENSOR))
+        sinks.append(self._publish_frame)
+        self.camera = CameraStream(self.server.snapshot, config, sinks,
+                                   clock_ns=lambda: self.get_clock().now().nanoseconds,
+                                   wanted=self._camera_wanted)
+        self.camera.start()
+        self.get_logger().info(
+            f'ROV camera {config.camera_width}x{config.camera_height} at '
+            f'{config.camera_fps:g} fps' + (f', RTP/H.264 to {self.video.endpoint}'
+                                             if self.video else ''))
+
+    def _camera_wanted(self) -> bool:
+        if self.video is not None:
+            return True
+        return bool(self.server.config.camera_enabled) and any(
+            pub.get_subscription_count() for pub in self._camera_pubs)
+
+    def _publish_frame(self, frame: CameraFrame) -> None:
+        """Publish one frame on the camera topics (the camera's thread, never the executor)."""
+        config = self.server.config
+        if not config.camera_enabled:
+            return
+        image_pub, compressed_pub, info_pub = self._camera_pubs
+        header = Header(frame_id=FRAME_ID, stamp=Time(sec=frame.stamp_ns // 1_000_000_000,
+                                                      nanosec=frame.stamp_ns % 1_000_000_000))
+        img = frame.image
+        if image_pub.get_subscription_count():
+            msg = Image(header=header, height=img.shape[0], width=img.shape[1],
+                        encoding='bgr8', is_bigendian=0, step=img.shape[1] * 3)
+            msg.data = img.tobytes()
+            image_pub.publish(msg)
+        if compressed_pub.get_subscription_count():
+            ok, jpeg = cv2.imencode('.jpg', img, [cv2.IMWRITE_JPEG_QUALITY,
+                                                  int(config.camera_jpeg_quality)])
+            if ok:
+                compressed_pub.publish(CompressedImage(header=header, format='jpeg',
+                                                       data=jpeg.tobytes()))
+        info = CameraInfo(header=header)
+        for name, value in frame.intrinsics.camera_info_fields().items():
+            setattr(info, name, value)
+        info_pub.publish(info)
 
     def _publish(self) -> None:
         snap: Snapshot = self.server.snapshot()
@@ -144,6 +217,10 @@ class SimNode(Node):
             self._last_grasped = snap.held_object
 
     def destroy_node(self) -> None:
+        if self.camera is not None:
+            self.camera.stop()
+        if self.video is not None:
+            self.video.close()
         self.server.stop()
         self._thread.join(timeout=5.0)
         self.server.close()

@@ -2,11 +2,12 @@
 
     sim_server [--tcp-port 5760] [--udp-port 0] [--udp-out HOST:PORT] [--bind 127.0.0.1]
                [--speed 1.0] [--config sim.yaml] [--signing-key HEX] [--duration S]
-               [--log-level info]
+               [--video-udp HOST:PORT] [--log-level info]
 
 Prints 'sim ready tcp=<port> udp=<port>' once listening. `SimServer` is the same loop for
 sim_node, the demo and the benchmark: one thread, non-blocking sockets, fixed physics
-steps paced against the wall clock by the real-time factor.
+steps paced against the wall clock by the real-time factor. With --video-udp the ROV
+camera streams as RTP/H.264 over UDP like a BlueROV2's (rendered on a thread of its own).
 """
 from __future__ import annotations
 
@@ -271,7 +272,8 @@ def build_config(args: argparse.Namespace) -> SimConfig:
             else:
                 LOG.warning('%s: %s is not a simulator setting (ignored)', args.config, key)
     cli = {'tcp_port': args.tcp_port, 'udp_port': args.udp_port, 'bind_address': args.bind,
-           'speed': args.speed, 'signing_key': args.signing_key, 'udp_out': args.udp_out}
+           'speed': args.speed, 'signing_key': args.signing_key, 'udp_out': args.udp_out,
+           'video_udp': args.video_udp}
     overrides.update({k: v for k, v in cli.items() if v is not None})
     for key, value in overrides.items():
         _, reason = check_value(key, value)
@@ -298,6 +300,10 @@ def parser() -> argparse.ArgumentParser:
                    help='MAVLink 2 signing key, 64 hex chars: then only signed input counts')
     p.add_argument('--duration', type=float, default=None,
                    help='exit after this many simulated seconds')
+    p.add_argument('--video-udp', default=None, metavar='HOST:PORT',
+                   help='stream the ROV camera as RTP/H.264 over UDP, as a BlueROV2 sends '
+                   'it (QGroundControl listens on 127.0.0.1:5600); size and rate: the '
+                   'camera_* settings of --config')
     p.add_argument('--log-level', default='info',
                    choices=['debug', 'info', 'warning', 'error'])
     return p
@@ -318,12 +324,28 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f'sim_server: cannot listen: {exc}', file=sys.stderr)
         return 1
+    camera = None
+    if config.video_udp:
+        from rov_sim.camera_stream import CameraStream, VideoUdpSink
+        try:
+            video = VideoUdpSink(config.video_udp, float(config.camera_fps))
+        except (OSError, ValueError) as exc:
+            server.close()
+            print(f'sim_server: --video-udp {config.video_udp}: {exc}', file=sys.stderr)
+            return 2
+        camera = CameraStream(server.snapshot, config, [video])
+        camera.start()
+        LOG.info('ROV camera %dx%d at %g fps: RTP/H.264 to %s', config.camera_width,
+                 config.camera_height, config.camera_fps, video.endpoint)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: server.stop())
     print(server.ready_line(), flush=True)
     try:
         server.run(args.duration)
     finally:
+        if camera is not None:
+            camera.stop()
+            video.close()
         server.close()
     snap = server.sim.snapshot()
     LOG.info('stopped at t=%.1f s, x=%.2f y=%.2f depth=%.2f, signature rejects %d',
