@@ -56,6 +56,8 @@ EXECUTABLES = {
     'mapping_node': ('rov_teleop_mapping', 'mapping_node', 'mapping.yaml'),
     'gesture_node': ('rov_teleop_perception', 'gesture_node', 'gesture.yaml'),
     'landmark_node': ('rov_teleop_perception', 'landmark_node', 'landmark.yaml'),
+    # The ROV camera's receiver (ChainConfig.rov_camera).
+    'video_node': ('rov_video', 'video_node', 'video_node.yaml'),
 }
 # How long the chain may take to come up: the vehicle to be seen by the bridge, and every
 # session topic to have its subscribers before the player starts (so no frame is lost).
@@ -216,6 +218,11 @@ class ChainConfig:
     # With a video or camera: the landmark node publishes its frames as
     # image_raw/compressed (CAMERA_VIEW_RATE), for the operator console to show.
     publish_camera: bool = False
+    # The ROV camera: the simulator renders it and streams RTP/H.264 to a free UDP port on
+    # loopback (as a BlueROV2 streams to the topside's port 5600), and video_node receives
+    # it and publishes camera/* for the console. With another vehicle (connection),
+    # video_node listens where BlueOS sends (UDP 5600). Not across a tether's namespaces.
+    rov_camera: bool = False
 
 
 class ChainError(RuntimeError):
@@ -338,6 +345,13 @@ class ChainRun:
                 params['landmark_node']['source_image_rate'] = CAMERA_VIEW_RATE
         elif self.images:
             params['landmark_node'] = {}   # it subscribes to the played image topics
+        if self.config.rov_camera and (self.tether is None or self.tether.mode != 'namespaces'):
+            if self.config.connection is None:
+                video_port = free_port('udp')
+                params[SIM]['video_udp'] = f'127.0.0.1:{video_port}'
+                params['video_node'] = {'port': video_port, 'address': '127.0.0.1'}
+            else:
+                params['video_node'] = {}
         for node, extra in self.config.extra_params.items():
             params.setdefault(node, {}).update(extra)
         return params
@@ -371,6 +385,10 @@ class ChainRun:
                 argv.append('--landmarks')
             self.processes.append(Process('teleop_composed', argv + ros,
                                           self.log_dir / 'teleop_composed.log', self.env))
+            if 'video_node' in params:   # the topside's video receiver is a process apart
+                self.processes.append(Process(
+                    'video_node', [executable('rov_video', 'video_node'), *ros],
+                    self.log_dir / 'video_node.log', self.env))
             return
         for node in EXECUTABLES:  # vehicle side first, so there is a vehicle to talk to
             if node in params:

@@ -59,16 +59,20 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                         help='run the operator console beside the chain and print its URL')
     parser.add_argument('--console-port', type=int, default=8080,
                         help='TCP port of the console (default 8080; 0: any free port)')
+    parser.add_argument('--no-rov-camera', action='store_true',
+                        help='with --console: leave the ROV camera out (by default the '
+                        'simulator streams it as RTP/H.264 and video_node receives it)')
     return parser.parse_args(argv)
 
 
-def start_console(port: int, log_dir: Path):
-    """Start console_node (loopback only) and return (process, URL)."""
+def start_console(port: int, log_dir: Path, domain_id: int | None = None):
+    """Start console_node (loopback only) in the run's ROS domain; return (process, URL)."""
     from rov_common.processes import executable, Process
     log_dir.mkdir(parents=True, exist_ok=True)
     proc = Process('console_node', [executable('rov_teleop_console', 'console_node'),
                                     '--ros-args', '-p', f'port:={port}'],
-                   log_dir / 'console_node.log')
+                   log_dir / 'console_node.log',
+                   None if domain_id is None else {'ROS_DOMAIN_ID': str(domain_id)})
     deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline and proc.alive():
         for line in proc.output().splitlines():
@@ -88,16 +92,21 @@ def main(args: list[str] | None = None) -> None:
                          video=video, quiet=False, tether=opts.tether,
                          play_topics=['/joy'] if video else None,
                          # the console shows the camera of a --video or --camera run
-                         publish_camera=opts.console)
+                         publish_camera=opts.console,
+                         # and the ROV's camera, streamed as a BlueROV2 streams it
+                         rov_camera=opts.console and not opts.no_rov_camera)
     if opts.tether:
         if opts.console:
             config.tether_loopback = ("the console serves on this host's loopback, outside "
                                       'a topside namespace')
         # A stop by SIGTERM runs the same clean-up as Ctrl-C: the tether's namespaces go.
         signal.signal(signal.SIGTERM, _stop_on_sigterm)
-    console = None
+    console = lease = None
     if opts.console:
-        console, url = start_console(opts.console_port, opts.out / 'logs')
+        # The console joins the run's ROS graph: the run's domain is taken before it starts.
+        from rov_common.domains import isolated_domain
+        config.domain_id, lease = isolated_domain()
+        console, url = start_console(opts.console_port, opts.out / 'logs', config.domain_id)
         print(f'operator console: {url}', flush=True)
     try:
         run = ChainRun(config, progress=stderr_progress)
@@ -110,6 +119,10 @@ def main(args: list[str] | None = None) -> None:
     finally:
         if console is not None:
             console.stop()
+        if lease is not None:
+            lease.close()
+    if opts.console:
+        run.domain_source = 'leased, free on this host' if lease else 'from ROS_DOMAIN_ID'
     world = World.from_params(*run.sim_param_files())
     summary, series = summarise(bag, world)
     summary.domain_id, summary.domain_source = run.domain_id, run.domain_source
