@@ -83,11 +83,11 @@ class Intrinsics:
 class Mount:
     """Where the camera sits on the vehicle, body frame (FLU, m from the vehicle centre).
 
-    A BlueROV2's camera looks out of the front dome of the main enclosure, on the
-    centre line, at about the height of the vehicle's centre.
+    A BlueROV2's camera sits behind the front dome of the main enclosure, on the centre
+    line, at about the height of the vehicle's centre: about 0.1 m ahead of it.
     """
 
-    x: float = 0.16
+    x: float = 0.10
     y: float = 0.0
     z: float = 0.0
 

@@ -103,7 +103,7 @@ SPECS: dict[str, ParamSpec] = {
                                  'square pixels)', 20.0, 150.0),
     'camera_jpeg_quality': ParamSpec(80, 'JPEG quality of camera/image_raw/compressed', 1,
                                      100),
-    'camera_mount_x': ParamSpec(0.16, 'camera ahead of the vehicle centre (m)', -1.0, 1.0),
+    'camera_mount_x': ParamSpec(0.10, 'camera ahead of the vehicle centre (m)', -1.0, 1.0),
     'camera_mount_z': ParamSpec(0.0, 'camera above (+) the vehicle centre (m)', -1.0, 1.0),
     'video_udp': ParamSpec('', 'HOST:PORT the ROV camera streams to as RTP/H.264 over UDP, '
                            'as a BlueROV2 does (QGroundControl listens on 5600); empty: off',

@@ -117,6 +117,8 @@ class World:
 
     object_ids: list[str] = field(default_factory=list)
     drop_zone: tuple[float, float, float] | None = None  # x, y, radius (m)
+    # Every sim_node parameter the files set (the ROV camera strip renders the world).
+    params: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
     def from_params(cls, *files: Path | None) -> 'World':
@@ -132,7 +134,7 @@ class World:
         if 'drop_zone_x' in values:
             zone = (float(values['drop_zone_x']), float(values['drop_zone_y']),
                     float(values.get('drop_zone_radius', 0.75)))
-        return cls([str(i) for i in values.get('object_ids', [])], zone)
+        return cls([str(i) for i in values.get('object_ids', [])], zone, values)
 
 
 def summarise(bag: Path, world: World | None = None
@@ -210,16 +212,27 @@ def engaged_share(engaged: Series, end: float) -> float:
 
 
 def plot(series: dict[str, Series], out_png: Path, title: str = 'teleoperation run',
-         world: World | None = None) -> Path:
-    """Trajectory, depth, camera tilt, gripper and hand state over time, in one PNG."""
+         world: World | None = None, strip: list[tuple[str, Any]] | None = None) -> Path:
+    """Trajectory, depth, camera tilt, gripper and hand state over time, in one PNG.
+
+    strip: (caption, RGB image) of ROV camera frames (camera_strip), in a row below.
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.patches
     import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(13, 9))
-    grid = fig.add_gridspec(4, 2, width_ratios=[1, 1.4])
-    ax_xy = fig.add_subplot(grid[:, 0])
+    fig = plt.figure(figsize=(13, 13 if strip else 9))
+    grid = fig.add_gridspec(5 if strip else 4, 2, width_ratios=[1, 1.4],
+                            height_ratios=[1, 1, 1, 1, 2.6] if strip else None)
+    ax_xy = fig.add_subplot(grid[:4, 0])
+    if strip:
+        cells = grid[4, :].subgridspec(1, len(strip))
+        for i, (caption, image) in enumerate(strip):
+            ax_cam = fig.add_subplot(cells[0, i])
+            ax_cam.imshow(image)
+            ax_cam.set_title(f'ROV camera: {caption}', fontsize='small')
+            ax_cam.axis('off')
     ax_depth = fig.add_subplot(grid[0, 1])
     ax_tilt = fig.add_subplot(grid[1, 1], sharex=ax_depth)
     ax_grip = fig.add_subplot(grid[2, 1], sharex=ax_depth)

@@ -127,8 +127,9 @@ def main(args: list[str] | None = None) -> None:
     summary, series = summarise(bag, world)
     summary.domain_id, summary.domain_source = run.domain_id, run.domain_source
     summary.bridge_respawns = run.bridge_respawns
+    strip = camera_strip(bag, world) if summary.ground_truth else None
     png = plot(series, opts.out / 'run.png', title=f'teleoperation run: {session.name}',
-               world=world)
+               world=world, strip=strip)
     report = dict(summary.__dict__)
     if run.tether_counters is not None:
         report['tether'] = run.tether_counters
@@ -138,6 +139,16 @@ def main(args: list[str] | None = None) -> None:
     if run.tether_counters is not None:
         print(tether_text(run.tether_counters))
     print(f'\nplots: {png}\nrun bag: {bag}\nlogs: {opts.out / "logs"}')
+
+
+def camera_strip(bag: Path, world: World) -> list | None:
+    """Return the ROV camera frames for run.png, or None (with a line) where they fail."""
+    from rov_teleop_bringup.camera_strip import strip_frames
+    try:
+        return strip_frames(bag, world.params) or None
+    except (ValueError, ImportError) as err:   # a world rov_sim refuses, no rov_sim
+        print(f'teleop_demo: no ROV camera strip in run.png: {err}', file=sys.stderr)
+        return None
 
 
 def _stop_on_sigterm(signum, frame) -> None:
