@@ -12,6 +12,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 import logging
 import math
+import os
 import threading
 import time
 
@@ -24,6 +25,9 @@ from rov_sim.render import ObjectView, Renderer, Scene, View
 from rov_sim.simulator import Snapshot
 
 LOG = logging.getLogger('rov_sim.camera')
+# The camera thread's nice value (Linux: per thread; the encoder's threads it starts
+# inherit it). On a small machine the control chain must win the CPU over the video.
+CAMERA_NICE = 10
 # Settings that make a new renderer (the rest is read at every frame).
 RENDER_KEYS = ('camera_width', 'camera_height', 'camera_hfov_deg', 'camera_mount_x',
                'camera_mount_z', 'sea_floor_depth', 'drop_zone_radius', 'gripper_offset_x',
@@ -134,6 +138,10 @@ class CameraStream:
             self._thread = None
 
     def _run(self) -> None:
+        try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), CAMERA_NICE)
+        except (OSError, AttributeError):   # not Linux, or not allowed: run as it is
+            pass
         due = time.monotonic()
         while not self._stop.is_set():
             period = 1.0 / float(self.config.camera_fps)
@@ -175,6 +183,9 @@ class VideoUdpSink:
         host, port = parse_endpoint(endpoint)
         self.endpoint = f'{host}:{port}'
         self.sender = RtpH264Sender(host, port, fps)
+        # One x264 thread (it opens on the first frame, in the camera's niced thread):
+        # sliced threads would wake the other core at every frame.
+        self.sender.encoder.threads = 1
 
     def __call__(self, frame: CameraFrame) -> None:
         self.sender.send(frame.image, frame.stamp_ns)

@@ -68,6 +68,8 @@ IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 # Frames per second of a video or camera the landmark node republishes for the console
 # (ChainConfig.publish_camera): the console's own max_fps.
 CAMERA_VIEW_RATE = 15.0
+# Nice value of video_node (ChainConfig.rov_camera), as of the simulator's camera thread.
+VIDEO_NICE = 10
 # How often the runner looks at its nodes while the session plays (s).
 SUPERVISE_PERIOD = 0.2
 # A bridge that keeps dying is not respawned for ever: the run then fails.
@@ -165,6 +167,12 @@ def played_topics(session: Path, topics: Sequence[str] | None = None) -> dict[st
     except BagError as err:
         raise ChainError(f'cannot read the session: {err}') from None
     return {t: kind for t, kind in sorted(found.items()) if topics is None or t in topics}
+
+
+def video_argv(argv: list[str]) -> list[str]:
+    """Run the ROV camera's receiver niced: on a small machine the commands come first."""
+    nice = shutil.which('nice')
+    return [nice, '-n', str(VIDEO_NICE), *argv] if nice else argv
 
 
 def subscribers_to_wait_for(topic: str) -> int:
@@ -387,7 +395,7 @@ class ChainRun:
                                           self.log_dir / 'teleop_composed.log', self.env))
             if 'video_node' in params:   # the topside's video receiver is a process apart
                 self.processes.append(Process(
-                    'video_node', [executable('rov_video', 'video_node'), *ros],
+                    'video_node', video_argv([executable('rov_video', 'video_node'), *ros]),
                     self.log_dir / 'video_node.log', self.env))
             return
         for node in EXECUTABLES:  # vehicle side first, so there is a vehicle to talk to
@@ -396,6 +404,8 @@ class ChainRun:
                 argv = [executable(package, exe), *ros]
                 if node == SIM and self.tether is not None:
                     argv = self.tether.vehicle_argv(argv)  # the vehicle's own host
+                if node == 'video_node':
+                    argv = video_argv(argv)
                 self.processes.append(Process(node, argv, self.log_dir / f'{node}.log',
                                               self.env))
 

@@ -1,0 +1,122 @@
+"""Does the control chain pay for the ROV camera? The main job with and without it.
+
+Run: . tools/env.sh && python benchmarks/bench_rov_camera.py [--order off,on] [--fps 30]
+
+Each run is the main job as `./run.sh --console` makes it (rov_teleop_bringup.chain on the
+bundled session, every node its own process) with the operator console and one headless
+Chromium showing it. `on`: the simulator renders its camera at --fps (640x480) and streams
+it as RTP/H.264 to video_node, which publishes camera/* for the console (the default of
+`--console`); `off`: the same without the ROV camera (`--no-rov-camera`). It prints the
+command latency the main job's summary reports (input stamp -> MAVLink send, the bridge's
+command_latency topics) for each run, the change from off to on (goal: within 10 %), what
+the camera delivered, and the machine, the date and the load. Alternate the order
+(off,on,on,off) where the machine's load drifts.
+"""
+import argparse
+import datetime
+import os
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_camera import cpu_model  # noqa: E402
+
+
+def load() -> str:
+    return ' '.join(f'{v:.2f}' for v in os.getloadavg())
+
+
+def camera_fps(domain: int, seconds: float = 5.0) -> float:
+    """Count camera/camera_info messages for a few seconds in the run's domain."""
+    probe = (
+        'import time, rclpy\n'
+        'from sensor_msgs.msg import CameraInfo\n'
+        'from rov_common.qos import SENSOR\n'
+        'rclpy.init(); n = rclpy.create_node("rov_camera_probe"); c = []\n'
+        'n.create_subscription(CameraInfo, "/camera/camera_info", c.append, SENSOR)\n'
+        'end = time.monotonic() + 2\n'
+        'while time.monotonic() < end: rclpy.spin_once(n, timeout_sec=0.1)\n'
+        f'c.clear(); end = time.monotonic() + {seconds}\n'
+        'while time.monotonic() < end: rclpy.spin_once(n, timeout_sec=0.1)\n'
+        f'print(len(c) / {seconds})\n')
+    out = subprocess.run([sys.executable, '-c', probe], capture_output=True, text=True,
+                         timeout=120, env={**os.environ, 'ROS_DOMAIN_ID': str(domain)})
+    try:
+        return float(out.stdout.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        return float('nan')
+
+
+def one_run(rov_camera: bool, fps: float, out: Path) -> tuple[dict, float]:
+    """Run the main job with the console and a browser; return (latency figures, fps)."""
+    import threading
+
+    from rov_common.domains import isolated_domain
+    from rov_common.processes import free_port
+    from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session, SIM
+    from rov_teleop_bringup.session_report import summarise
+    from rov_teleop_bringup.teleop_demo import start_console
+    from rov_teleop_console.testing.browser import open_chromium, wait_for
+    out.mkdir(parents=True, exist_ok=True)
+    domain, lease = isolated_domain()
+    console, url = start_console(free_port(), out / 'logs', domain)
+    driver, _ = open_chromium()
+    seen: list[float] = []
+    try:
+        driver.get(url)
+        wait_for(lambda: driver.execute_script('return document.readyState') == 'complete',
+                 30, 'the page')
+        config = ChainConfig(session=default_session(), out_dir=out, domain_id=domain,
+                             publish_camera=True, rov_camera=rov_camera,
+                             extra_params={SIM: {'camera_fps': fps}})
+        run = ChainRun(config)
+
+        def probe() -> None:
+            time.sleep(30)   # the session playing
+            seen.append(camera_fps(domain))
+        thread = threading.Thread(target=probe, daemon=True)
+        thread.start()
+        bag = run.run()
+        thread.join(60)
+    finally:
+        driver.quit()
+        console.stop()
+        if lease is not None:
+            lease.close()
+    return summarise(bag)[0].latency_ms, (seen[0] if seen else float('nan'))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--order', default='off,on',
+                        help='runs, comma-separated on/off (e.g. off,on,on,off)')
+    parser.add_argument('--fps', type=float, default=30.0,
+                        help='ROV camera rate of the "on" runs (default 30, the default)')
+    args = parser.parse_args()
+    out = Path(tempfile.mkdtemp(prefix='bench_rov_camera_'))
+    print(f'machine: {cpu_model()}, {os.cpu_count()} cores; '
+          f'{datetime.datetime.now().astimezone():%Y-%m-%d %H:%M %Z}; shared machine')
+    results: dict[str, list[dict]] = {'on': [], 'off': []}
+    for n, kind in enumerate(args.order.split(',')):
+        before = load()
+        figures, fps = one_run(kind == 'on', args.fps, out / f'{n}_{kind}')
+        results[kind].append(figures)
+        camera = (f'ROV camera {args.fps:g} fps asked, {fps:.1f} fps on camera/camera_info'
+                  if kind == 'on' else 'no ROV camera')
+        print(f'{kind:3s}: command latency p50 {figures["p50"]:6.2f} ms, p99 '
+              f'{figures["p99"]:6.2f} ms, max {figures["max"]:7.2f} ms (n={figures["n"]:.0f});'
+              f' {camera}; load {before} -> {load()}', flush=True)
+    if results['on'] and results['off']:
+        for q in ('p50', 'p99'):
+            on = sum(f[q] for f in results['on']) / len(results['on'])
+            off = sum(f[q] for f in results['off']) / len(results['off'])
+            print(f'{q}: with the ROV camera {on:.2f} ms against {off:.2f} ms without: '
+                  f'{(on - off) / off * 100:+.1f} % (goal: within 10 %)')
+    print(f'runs in {out}')
+
+
+if __name__ == '__main__':
+    main()
