@@ -1,6 +1,6 @@
 """Does the control chain pay for the ROV camera? The main job with and without it.
 
-Run: . tools/env.sh && python benchmarks/bench_rov_camera.py [--order off,on] [--fps 30]
+Run: . tools/env.sh && python benchmarks/bench_rov_camera.py [--order off,on,on@15] [--fps 30]
 
 Each run is the main job as `./run.sh --console` makes it (rov_teleop_bringup.chain on the
 bundled session, every node its own process) with the operator console and one headless
@@ -92,29 +92,39 @@ def one_run(rov_camera: bool, fps: float, out: Path) -> tuple[dict, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--order', default='off,on',
-                        help='runs, comma-separated on/off (e.g. off,on,on,off)')
+                        help='runs, comma-separated: off, on (at --fps) or on@FPS (e.g. '
+                        'off,on,on@15,off)')
     parser.add_argument('--fps', type=float, default=30.0,
                         help='ROV camera rate of the "on" runs (default 30, the default)')
     args = parser.parse_args()
     out = Path(tempfile.mkdtemp(prefix='bench_rov_camera_'))
     print(f'machine: {cpu_model()}, {os.cpu_count()} cores; '
           f'{datetime.datetime.now().astimezone():%Y-%m-%d %H:%M %Z}; shared machine')
-    results: dict[str, list[dict]] = {'on': [], 'off': []}
+    results: dict[str, list[dict]] = {}
     for n, kind in enumerate(args.order.split(',')):
+        on, _, rate = kind.partition('@')
+        if on not in ('on', 'off'):
+            parser.error(f'--order: {kind!r} is not on, on@FPS or off')
+        fps_asked = float(rate) if rate else args.fps
+        key = f'on@{fps_asked:g}' if on == 'on' else 'off'
         before = load()
-        figures, fps = one_run(kind == 'on', args.fps, out / f'{n}_{kind}')
-        results[kind].append(figures)
-        camera = (f'ROV camera {args.fps:g} fps asked, {fps:.1f} fps on camera/camera_info'
-                  if kind == 'on' else 'no ROV camera')
-        print(f'{kind:3s}: command latency p50 {figures["p50"]:6.2f} ms, p99 '
+        figures, fps = one_run(on == 'on', fps_asked, out / f'{n}_{key}')
+        results.setdefault(key, []).append(figures)
+        camera = (f'ROV camera {fps_asked:g} fps asked, {fps:.1f} fps on camera/camera_info'
+                  if on == 'on' else 'no ROV camera')
+        print(f'{key:6s}: command latency p50 {figures["p50"]:6.2f} ms, p99 '
               f'{figures["p99"]:6.2f} ms, max {figures["max"]:7.2f} ms (n={figures["n"]:.0f});'
               f' {camera}; load {before} -> {load()}', flush=True)
-    if results['on'] and results['off']:
+    off = results.get('off')
+    for key, runs in results.items():
+        if key == 'off' or not off:
+            continue
         for q in ('p50', 'p99'):
-            on = sum(f[q] for f in results['on']) / len(results['on'])
-            off = sum(f[q] for f in results['off']) / len(results['off'])
-            print(f'{q}: with the ROV camera {on:.2f} ms against {off:.2f} ms without: '
-                  f'{(on - off) / off * 100:+.1f} % (goal: within 10 %)')
+            with_it = sum(f[q] for f in runs) / len(runs)
+            without = sum(f[q] for f in off) / len(off)
+            print(f'{q}: with the ROV camera ({key}) {with_it:.2f} ms against {without:.2f} '
+                  f'ms without: {(with_it - without) / without * 100:+.1f} % (goal: within '
+                  '10 %)')
     print(f'runs in {out}')
 
 
