@@ -39,6 +39,15 @@ sim_node:
     initial_yaw: 0.0
     tilt_limit_deg: 45.0
     tilt_rate_deg: 90.0
+    camera_enabled: false
+    camera_width: 640
+    camera_height: 480
+    camera_fps: 30.0
+    camera_hfov_deg: 80.0
+    camera_jpeg_quality: 80
+    camera_mount_x: 0.10
+    camera_mount_z: 0.0
+    video_udp: ''
     gripper_stroke_time: 2.0
     gripper_deadband_us: 25.0
     gripper_max_opening: 0.1

@@ -237,6 +237,7 @@ class Renderer:
         self.kd = np.array(water.daylight_extinction, np.float32)
         self.veil = np.array(water.veil, np.float32)
         self._base = np.empty((h, w, 3), np.uint8)
+        self._camera_depth = 1.0   # of the frame being drawn (m)
 
     # -- light ---------------------------------------------------------------------
     def daylight(self, depth: float) -> np.ndarray:
