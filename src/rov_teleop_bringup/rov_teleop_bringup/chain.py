@@ -70,6 +70,9 @@ IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 CAMERA_VIEW_RATE = 15.0
 # Nice value of video_node (ChainConfig.rov_camera), as of the simulator's camera thread.
 VIDEO_NICE = 10
+# Frame rate of the ROV camera in the main job: half the camera's 30, so that on two cores
+# the control chain does not pay for the video (docs/rov_sim.md, "The ROV camera").
+ROV_CAMERA_FPS = 15.0
 # How often the runner looks at its nodes while the session plays (s).
 SUPERVISE_PERIOD = 0.2
 # A bridge that keeps dying is not respawned for ever: the run then fails.
@@ -356,7 +359,8 @@ class ChainRun:
         if self.config.rov_camera and (self.tether is None or self.tether.mode != 'namespaces'):
             if self.config.connection is None:
                 video_port = free_port('udp')
-                params[SIM]['video_udp'] = f'127.0.0.1:{video_port}'
+                params[SIM].update(video_udp=f'127.0.0.1:{video_port}',
+                                   camera_fps=ROV_CAMERA_FPS)
                 params['video_node'] = {'port': video_port, 'address': '127.0.0.1'}
             else:
                 params['video_node'] = {}
