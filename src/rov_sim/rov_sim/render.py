@@ -111,6 +111,10 @@ JAW_THICKNESS = 0.014
 JAW_HEIGHT = 0.035
 ZONE_LINE = 0.08        # m, width of the painted ring
 ZONE_SEGMENTS = 96
+# The six faces of a box whose corner i is at (x[i // 4], y[i // 2 % 2], z[i % 2]).
+BOX_FACES = np.array([(0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4),
+                      (1, 3, 7, 5)])
+BOX_TOP = 5   # the face at the higher z
 
 
 @functools.lru_cache(maxsize=2)
@@ -437,24 +441,20 @@ class Renderer:
 
     def _draw_box(self, pose: CameraPose, view: View, corners_body: np.ndarray,
                   albedo: np.ndarray, out: np.ndarray) -> None:
+        """Fill the faces of a box (8 corners, index 4 ix + 2 iy + iz) that face the camera."""
         world = body_points_to_world(corners_body, view.x, view.y, view.depth, view.yaw)
-        # Corner index = 4 ix + 2 iy + iz; the six faces, each with its outward axis.
-        faces = [((0, 1, 3, 2), 0, -1), ((4, 5, 7, 6), 0, 1), ((0, 1, 5, 4), 1, -1),
-                 ((2, 3, 7, 6), 1, 1), ((0, 2, 6, 4), 2, -1), ((1, 3, 7, 5), 2, 1)]
-        centre = world.mean(axis=0)
-        for idx, axis, sign in faces:
-            quad = world[list(idx)]
-            normal = quad.mean(axis=0) - centre
-            to_cam = pose.position - quad.mean(axis=0)
-            facing = float(normal @ to_cam) / (np.linalg.norm(normal) *
-                                               np.linalg.norm(to_cam) + 1e-12)
-            if facing <= 0.0:
-                continue
-            dist = float(np.linalg.norm(to_cam))
-            top = 1.3 if axis == 2 and sign > 0 else 1.0
-            colour = self.shade_point(albedo * top, -float(quad[:, 2].mean()), dist,
-                                      facing=facing)
-            polys = self._polygons_to_pixels(pose, quad[None])
+        quads = world[BOX_FACES]
+        centres = quads.mean(axis=1)
+        normals = centres - world.mean(axis=0)
+        to_cam = pose.position - centres
+        dist = np.linalg.norm(to_cam, axis=1)
+        facing = (normals * to_cam).sum(axis=1) / (np.linalg.norm(normals, axis=1) * dist +
+                                                   1e-12)
+        for i in np.nonzero(facing > 0.0)[0]:
+            top = 1.3 if i == BOX_TOP else 1.0
+            colour = self.shade_point(albedo * top, -float(centres[i, 2]), float(dist[i]),
+                                      facing=float(facing[i]))
+            polys = self._polygons_to_pixels(pose, quads[i:i + 1])
             if polys:
                 cv2.fillConvexPoly(out, polys[0], colour, cv2.LINE_AA, shift=4)
 
