@@ -9,8 +9,9 @@ it as RTP/H.264 to video_node, which publishes camera/* for the console (the def
 `--console`); `off`: the same without the ROV camera (`--no-rov-camera`). It prints the
 command latency the main job's summary reports (input stamp -> MAVLink send, the bridge's
 command_latency topics) for each run, the change from off to on (goal: within 10 %), what
-the camera delivered, and the machine, the date and the load. Alternate the order
-(off,on,on,off) where the machine's load drifts.
+the camera delivered, each process's CPU share over 10 s of the session (a figure the
+machine's load moves less than a latency), and the machine, the date and the load.
+Alternate the order (off,on,on,off) where the machine's load drifts.
 """
 import argparse
 import datetime
@@ -23,6 +24,7 @@ import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_camera import cpu_model  # noqa: E402
+from bench_perception import cpu_seconds  # noqa: E402
 
 
 def load() -> str:
@@ -50,8 +52,16 @@ def camera_fps(domain: int, seconds: float = 5.0) -> float:
         return float('nan')
 
 
-def one_run(rov_camera: bool, fps: float, out: Path) -> tuple[dict, float]:
-    """Run the main job with the console and a browser; return (latency figures, fps)."""
+def cpu_shares(pids: dict[str, int], seconds: float) -> dict[str, float]:
+    """Return each process's share of one core (%) over the next `seconds`."""
+    before = {name: cpu_seconds(pid) for name, pid in pids.items()}
+    time.sleep(seconds)
+    return {name: (cpu_seconds(pid) - before[name]) / seconds * 100.0
+            for name, pid in pids.items()}
+
+
+def one_run(rov_camera: bool, fps: float, out: Path) -> tuple[dict, float, dict]:
+    """Run the main job with the console and a browser: (latency, camera fps, CPU %)."""
     import threading
 
     from rov_common.domains import isolated_domain
@@ -65,6 +75,7 @@ def one_run(rov_camera: bool, fps: float, out: Path) -> tuple[dict, float]:
     console, url = start_console(free_port(), out / 'logs', domain)
     driver, _ = open_chromium()
     seen: list[float] = []
+    shares: dict[str, float] = {}
     try:
         driver.get(url)
         wait_for(lambda: driver.execute_script('return document.readyState') == 'complete',
@@ -75,7 +86,10 @@ def one_run(rov_camera: bool, fps: float, out: Path) -> tuple[dict, float]:
         run = ChainRun(config)
 
         def probe() -> None:
-            time.sleep(30)   # the session playing
+            time.sleep(25)   # the session playing
+            pids = {p.name: p.pid for p in run.processes if p.name != 'bag_record'}
+            pids['console_node'] = console.pid
+            shares.update(cpu_shares(pids, 10.0))
             seen.append(camera_fps(domain))
         thread = threading.Thread(target=probe, daemon=True)
         thread.start()
@@ -86,7 +100,7 @@ def one_run(rov_camera: bool, fps: float, out: Path) -> tuple[dict, float]:
         console.stop()
         if lease is not None:
             lease.close()
-    return summarise(bag)[0].latency_ms, (seen[0] if seen else float('nan'))
+    return summarise(bag)[0].latency_ms, (seen[0] if seen else float('nan')), shares
 
 
 def main() -> None:
@@ -108,13 +122,15 @@ def main() -> None:
         fps_asked = float(rate) if rate else args.fps
         key = f'on@{fps_asked:g}' if on == 'on' else 'off'
         before = load()
-        figures, fps = one_run(on == 'on', fps_asked, out / f'{n}_{key}')
+        figures, fps, shares = one_run(on == 'on', fps_asked, out / f'{n}_{key}')
         results.setdefault(key, []).append(figures)
         camera = (f'ROV camera {fps_asked:g} fps asked, {fps:.1f} fps on camera/camera_info'
                   if on == 'on' else 'no ROV camera')
         print(f'{key:6s}: command latency p50 {figures["p50"]:6.2f} ms, p99 '
               f'{figures["p99"]:6.2f} ms, max {figures["max"]:7.2f} ms (n={figures["n"]:.0f});'
               f' {camera}; load {before} -> {load()}', flush=True)
+        print('        CPU, % of one core over 10 s of the session: ' + ', '.join(
+            f'{name} {share:.0f}' for name, share in sorted(shares.items())), flush=True)
     off = results.get('off')
     for key, runs in results.items():
         if key == 'off' or not off:
