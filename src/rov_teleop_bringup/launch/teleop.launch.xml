@@ -9,6 +9,8 @@
        description="MAVLink URL of the vehicle (pymavlink or mavros style)"/>
   <arg name="camera" default="true"
        description="run the landmark node on image_raw (false: landmarks come from a bag)"/>
+  <arg name="rov_camera" default="false"
+       description="receive the ROV's camera (RTP/H.264 over UDP, as BlueOS sends it) with video_node"/>
 
   <node pkg="rov_sim" exec="sim_node" name="sim_node" if="$(var use_sim)">
     <param from="$(find-pkg-share rov_sim)/config/sim.yaml"/>
@@ -30,5 +32,10 @@
   <node pkg="rov_teleop_perception" exec="landmark_node" name="landmark_node"
         if="$(var camera)">
     <param from="$(find-pkg-share rov_teleop_perception)/config/landmark.yaml"/>
+  </node>
+  <!-- The topside's receiver of the ROV's video: camera/image_raw, camera_info and the
+       JPEG the console shows. With the simulator, sim_node's video_udp sends to it. -->
+  <node pkg="rov_video" exec="video_node" name="video_node" if="$(var rov_camera)">
+    <param from="$(find-pkg-share rov_video)/config/video_node.yaml"/>
   </node>
 </launch>

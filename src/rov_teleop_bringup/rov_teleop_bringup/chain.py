@@ -76,6 +76,11 @@ CAMERA_VIEW_RATE = 15.0
 # command latency (input stamp to MAVLink send, simulated s) exceeds this, so a busy CPU
 # slows the run instead of changing it (rov_sim.pacing; the input timeouts are 0.5 s).
 MAX_LAG = 0.15
+# Nice value of video_node (ChainConfig.rov_camera), as of the simulator's camera thread.
+VIDEO_NICE = 10
+# Frame rate of the ROV camera in the main job: half the camera's 30, so that on two cores
+# the control chain does not pay for the video (docs/rov_sim.md, "The ROV camera").
+ROV_CAMERA_FPS = 15.0
 # How often the runner looks at its nodes while the session plays (s).
 SUPERVISE_PERIOD = 0.2
 # A bridge that keeps dying is not respawned for ever: the run then fails. (Whether a node
@@ -211,6 +216,12 @@ def _stamp_ns(msg) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def video_argv(argv: list[str]) -> list[str]:
+    """Run the ROV camera's receiver niced: on a small machine the commands come first."""
+    nice = shutil.which('nice')
+    return [nice, '-n', str(VIDEO_NICE), *argv] if nice else argv
+
+
 def subscribers_to_wait_for(topic: str) -> int:
     """Return how many subscribers a played topic has once the chain is up.
 
@@ -264,6 +275,11 @@ class ChainConfig:
     publish_camera: bool = False
     # Start the operator console in the run's graph on this TCP port (0: a free one).
     console_port: int | None = None
+    # The ROV camera: the simulator renders it and streams RTP/H.264 to a free UDP port on
+    # loopback (as a BlueROV2 streams to the topside's port 5600), and video_node receives
+    # it and publishes camera/* for the console. With another vehicle (connection),
+    # video_node listens where BlueOS sends (UDP 5600). Not across a tether's namespaces.
+    rov_camera: bool = False
 
 
 class ChainError(RuntimeError):
@@ -408,7 +424,14 @@ class ChainRun:
         """Return the launch file's arguments for this run."""
         return {'use_sim': self.config.connection is None,
                 'camera': bool(self.config.video or self.images),
+                'rov_camera': self.rov_camera,
                 'connection': self.connection(port)}
+
+    @property
+    def rov_camera(self) -> bool:
+        """Whether the run receives the ROV's camera (not across a tether's namespaces)."""
+        return self.config.rov_camera and (self.tether is None or
+                                           self.tether.mode != 'namespaces')
 
     def connection(self, port: int) -> str:
         """Return the bridge's MAVLink URL (port: the simulator's TCP port)."""
@@ -444,6 +467,12 @@ class ChainRun:
             if SIM in params:
                 params[SIM].update(speed=float(self.config.rate), publish_clock=True,
                                    pace_max_lag=MAX_LAG)
+        if self.rov_camera:
+            if self.config.connection is None:
+                video_port = free_port('udp')
+                params[SIM].update(video_udp=f'127.0.0.1:{video_port}',
+                                   camera_fps=ROV_CAMERA_FPS)
+                params['video_node'].update(port=video_port, address='127.0.0.1')
         for node, extra in self.config.extra_params.items():
             params.setdefault(node, {}).update(extra)
         return params
@@ -480,11 +509,18 @@ class ChainRun:
                     *(['--landmarks'] if args['camera'] else [])]
             self.processes.append(Process('teleop_composed', argv + ros,
                                           self.log_dir / 'teleop_composed.log', self.env))
+            for node in launched:   # the topside's video receiver is a process apart
+                if node.name == 'video_node':
+                    self.processes.append(Process('video_node', video_argv(
+                        [executable(node.package, node.executable), *ros, *node.ros_args()]),
+                        self.log_dir / 'video_node.log', self.env))
             return
         for node in launched:  # the launch file's order: the vehicle side first
             argv = [executable(node.package, node.executable), *ros, *node.ros_args()]
             if node.name == SIM and self.tether is not None:
                 argv = self.tether.vehicle_argv(argv)  # the vehicle's own host
+            if node.name == 'video_node':
+                argv = video_argv(argv)
             self.processes.append(Process(node.name, argv,
                                           self.log_dir / f'{node.name}.log', self.env))
 

@@ -68,6 +68,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                         help='run the operator console beside the chain and print its URL')
     parser.add_argument('--console-port', type=int, default=8080,
                         help='TCP port of the console (default 8080; 0: any free port)')
+    parser.add_argument('--no-rov-camera', action='store_true',
+                        help='with --console: leave the ROV camera out (by default the '
+                        'simulator streams it as RTP/H.264 and video_node receives it)')
     return parser.parse_args(argv)
 
 
@@ -92,7 +95,9 @@ def main(args: list[str] | None = None) -> None:
                          # the console shows the camera of a --video or --camera run
                          publish_camera=opts.console,
                          # started by the run, in its graph (its ROS domain)
-                         console_port=opts.console_port if opts.console else None)
+                         console_port=opts.console_port if opts.console else None,
+                         # and the ROV's camera, streamed as a BlueROV2 streams it
+                         rov_camera=opts.console and not opts.no_rov_camera)
     if opts.tether and opts.console:
         config.tether_loopback = ("the console serves on this host's loopback, outside "
                                   'a topside namespace')
@@ -112,8 +117,9 @@ def main(args: list[str] | None = None) -> None:
     summary, series = summarise(bag, world)
     summary.domain_id, summary.domain_source = run.domain_id, run.domain_source
     summary.bridge_respawns = run.bridge_respawns
+    strip = camera_strip(bag, world) if summary.ground_truth else None
     png = plot(series, opts.out / 'run.png', title=f'teleoperation run: {session.name}',
-               world=world)
+               world=world, strip=strip)
     report = dict(summary.__dict__)
     if run.tether_counters is not None:
         report['tether'] = run.tether_counters
@@ -135,6 +141,17 @@ def stopped(run: ChainRun) -> None:
           f'({run.config.session.name}); every process of the run stopped; run bag: {bag}',
           file=sys.stderr, flush=True)
     sys.exit(128 + signal.Signals[run.stopped_by].value)
+
+
+def camera_strip(bag: Path, world: World) -> list | None:
+    """Return the ROV camera frames for run.png, or None (with a line) where they fail."""
+    from rov_teleop_bringup.camera_strip import strip_frames
+    try:
+        return strip_frames(bag, world.params) or None
+    except (ValueError, ImportError) as err:   # a world rov_sim refuses, no rov_sim
+        print(f'teleop_demo: no ROV camera strip in run.png: {err}', file=sys.stderr)
+        return None
+
 
 
 def tether_text(stats: dict) -> str:
