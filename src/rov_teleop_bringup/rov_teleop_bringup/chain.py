@@ -70,9 +70,9 @@ IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 CAMERA_VIEW_RATE = 15.0
 # Nice value of video_node (ChainConfig.rov_camera), as of the simulator's camera thread.
 VIDEO_NICE = 10
-# Frame rate of the ROV camera in the main job: half the camera's 30, so that on two cores
-# the control chain does not pay for the video (docs/rov_sim.md, "The ROV camera").
-ROV_CAMERA_FPS = 15.0
+# Frame rate of the ROV camera in the main job, the camera's own: on two cores the control
+# chain does not pay for it (bench_rov_camera; 15 fps is the fallback, docs/rov_sim.md).
+ROV_CAMERA_FPS = 30.0
 # How often the runner looks at its nodes while the session plays (s).
 SUPERVISE_PERIOD = 0.2
 # A bridge that keeps dying is not respawned for ever: the run then fails.
