@@ -23,6 +23,9 @@ import tempfile
 import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+# The console's browser support is test support, in its test folder (not installed).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / 'rov_teleop_console'
+                       / 'test'))
 from bench_camera import cpu_model
 from bench_perception import cpu_seconds
 
@@ -64,31 +67,31 @@ def one_run(rov_camera: bool, fps: float, out: Path) -> tuple[dict, float, dict]
     """Run the main job with the console and a browser: (latency, camera fps, CPU %)."""
     import threading
 
+    from console_testing.browser import open_chromium, wait_for
     from rov_common.domains import isolated_domain
     from rov_common.processes import free_port
     from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session, SIM
     from rov_teleop_bringup.session_report import summarise
-    from rov_teleop_bringup.teleop_demo import start_console
-    from rov_teleop_console.testing.browser import open_chromium, wait_for
     out.mkdir(parents=True, exist_ok=True)
     domain, lease = isolated_domain()
-    console, url = start_console(free_port(), out / 'logs', domain)
     driver, _ = open_chromium()
     seen: list[float] = []
     shares: dict[str, float] = {}
     try:
-        driver.get(url)
-        wait_for(lambda: driver.execute_script('return document.readyState') == 'complete',
-                 30, 'the page')
+        # The run starts the console in its own graph, as ./run.sh --console does.
         config = ChainConfig(session=default_session(), out_dir=out, domain_id=domain,
                              publish_camera=True, rov_camera=rov_camera,
+                             console_port=free_port(),
                              extra_params={SIM: {'camera_fps': fps}})
         run = ChainRun(config)
 
         def probe() -> None:
-            time.sleep(25)   # the session playing
+            wait_for(lambda: run.console_url is not None, 120, 'the console')
+            driver.get(run.console_url)
+            wait_for(lambda: driver.execute_script('return document.readyState') ==
+                     'complete', 30, 'the page')
+            time.sleep(20)   # the session playing
             pids = {p.name: p.pid for p in run.processes if p.name != 'bag_record'}
-            pids['console_node'] = console.pid
             shares.update(cpu_shares(pids, 10.0))
             seen.append(camera_fps(domain))
         thread = threading.Thread(target=probe, daemon=True)
@@ -97,7 +100,6 @@ def one_run(rov_camera: bool, fps: float, out: Path) -> tuple[dict, float, dict]
         thread.join(60)
     finally:
         driver.quit()
-        console.stop()
         if lease is not None:
             lease.close()
     return summarise(bag)[0].latency_ms, (seen[0] if seen else float('nan')), shares
