@@ -21,6 +21,7 @@ import os
 from pathlib import Path
 import queue
 import sys
+import time
 from typing import Any
 
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
@@ -35,12 +36,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 from rov_common.angles import euler_from_quaternion, unit_quaternion
 from rov_common.params import NodeParameters, Param, ParameterError, run_node
-from rov_common.qos import LATCHED, LOG, QUIET_SUBSCRIPTION, SENSOR
+from rov_common.qos import EVENTS, LATCHED, LOG, QUIET_SUBSCRIPTION, SENSOR
 from sensor_msgs.msg import BatteryState, CompressedImage, Image, Imu, JointState
 from std_msgs.msg import Bool, Float64, String
 from std_srvs.srv import SetBool, Trigger
 
-from rov_teleop_console.frames import RawFrame
+from rov_teleop_console.frames import jpeg_size, RawFrame
 from rov_teleop_console.landmarks import LandmarkError, pose_array_xy
 from rov_teleop_console.overlay import Overlay
 from rov_teleop_console.security import AccessPolicy
@@ -84,8 +85,14 @@ PARAMS = [
           'parameter): the landmarks are pixels of the mirrored image'),
     Param('focal_length_px', 0.0, 'camera focal length for drawing the head axes (0: the '
           'image width, as the landmark node assumes)', 'px', low=0.0, high=100000.0),
-    Param('max_fps', 15.0, 'most camera frames per second sent to each browser', 'Hz',
-          low=1.0, high=60.0),
+    Param('rov_image_topic', 'camera/image_raw/compressed', "the ROV's camera, the main "
+          'view (sensor_msgs/CompressedImage, JPEG: sent to the browser as it comes; '
+          "'' for none)", rule=lambda v: None if ' ' not in v else 'must have no spaces',
+          read_only=True),
+    Param('max_fps', 15.0, 'most operator camera frames per second sent to each browser',
+          'Hz', low=1.0, high=60.0),
+    Param('rov_max_fps', 30.0, 'most ROV camera frames per second sent to each browser',
+          'Hz', low=1.0, high=60.0),
     Param('jpeg_quality', 75, 'JPEG quality of the frames sent', low=10, high=95),
     Param('max_width', 0, 'frames wider than this are scaled down (0: never)', 'px',
           low=0, high=4096),
@@ -100,8 +107,15 @@ PARAMS = [
           rule=_no_spaces, read_only=True),
     Param('sim_name', 'sim_node', "the simulator node's name (its ground-truth topics)",
           rule=_no_spaces, read_only=True),
+    Param('grasp_name', 'grasp_feedback', "the grasp feedback node's name (its state and "
+          'events: what the HUD shows of the grasp)', rule=_no_spaces, read_only=True),
 ]
-LIVE = ('max_fps', 'jpeg_quality', 'max_width', 'telemetry_rate')
+LIVE = ('max_fps', 'rov_max_fps', 'jpeg_quality', 'max_width', 'telemetry_rate')
+# The grasp feedback node's events (grasp_feedback/events: 'kind: what was seen'), as the
+# log says them.
+GRASP_EVENTS = {'grasp': 'closed on an object', 'slip': 'the held object slipped',
+                'release': 'released', 'closed_empty': 'closed on nothing',
+                'closed': 'jaws closed (nothing measures whether on an object)'}
 # Landmarks and head pose older than this are not drawn on a frame (s).
 OVERLAY_MAX_AGE = 0.5
 
@@ -154,7 +168,7 @@ class ConsoleNode(Node):
             **{f'mode:{m}': self.create_client(Trigger, f'{p["bridge_name"]}/set_mode/{m}')
                for m in MODES},
         }
-        self._frame_times: list[float] = []
+        self._frame_times: dict[str, list[float]] = {'camera': [], 'rov_camera': []}
         # The newest perception results, drawn on the next frames: (arrival s, value).
         self._landmarks: tuple[float, np.ndarray | None] | None = None
         self._head: tuple[float, tuple | None, tuple | None] | None = None
@@ -172,7 +186,8 @@ class ConsoleNode(Node):
 
     def _settings(self) -> ServerSettings:
         p = self.params
-        return ServerSettings(max_fps=p['max_fps'], telemetry_rate=p['telemetry_rate'],
+        return ServerSettings(max_fps=p['max_fps'], rov_max_fps=p['rov_max_fps'],
+                              telemetry_rate=p['telemetry_rate'],
                               jpeg_quality=p['jpeg_quality'], max_width=p['max_width'],
                               max_clients=p['max_clients'], send_timeout=p['send_timeout'],
                               modes=MODES)
@@ -206,6 +221,7 @@ class ConsoleNode(Node):
             (PoseArray, f'{sim}/objects', self._on_sim_objects),
             (String, f'{sim}/grasped', lambda m: self._set('sim_grasped', held=m.data)),
             (JointState, f'{sim}/joint_states', self._on_sim_joints),
+            (DiagnosticStatus, f'{p["grasp_name"]}/state', self._on_grasp_state),
         ]
         subs_by_topic = {topic: callback for _, topic, callback in subs}
         latched = {'engaged': ('engaged', Bool, subs_by_topic['engaged']),
@@ -226,6 +242,10 @@ class ConsoleNode(Node):
         # still gets the recent lines (the last 50 STATUSTEXTs, the last 10 s of rosout).
         self._listen(Log, '/rosout', self._on_log, ROSOUT)
         self._listen(Log, 'vehicle/status_text', self._on_status_text, LOG)
+        self._listen(String, f'{p["grasp_name"]}/events', self._on_grasp_event, EVENTS)
+        if p['rov_image_topic']:
+            self._listen(CompressedImage, p['rov_image_topic'], self._on_rov_compressed,
+                         SENSOR)
         if p['image_transport'] == 'compressed':
             self._listen(CompressedImage, p['image_topic'], self._on_compressed, SENSOR)
         else:
@@ -367,6 +387,27 @@ class ConsoleNode(Node):
                       latency_p99_ms=_number(values, 'command_latency_p99_ms'),
                       level=LEVEL.get(status.level, '?'), message=status.message)
 
+    def _on_grasp_state(self, msg: DiagnosticStatus) -> None:
+        values = {kv.key: kv.value for kv in msg.values}
+        self._set('grasp', held=values.get('held') == 'true',
+                  jaw_opening=_number(values, 'jaw_opening'),
+                  jaw_source=values.get('jaw_source', '?'),
+                  command=_number(values, 'command'), last_event=values.get('last_event', ''),
+                  level=LEVEL.get(msg.level, '?'), message=msg.message)
+
+    def _on_grasp_event(self, msg: String) -> None:
+        # 'kind: what was seen', e.g. 'grasp: the jaws stopped at 0.48 while closing'.
+        kind, _, text = msg.data.partition(':')
+        kind, text = kind.strip(), text.strip()
+        self._set('grasp_event', kind=kind, text=text or kind, t=self._wall())
+        self.model.add_log('info', GRASP_EVENTS.get(kind, kind) + (f' ({text})' if text
+                                                                  else ''), 'grasp')
+        self.server.notify()
+
+    @staticmethod
+    def _wall() -> float:
+        return time.time()
+
     def _on_status_text(self, msg: Log) -> None:
         said = _stamp(msg) if msg.stamp.sec > 0 else None
         self.model.add_log(SEVERITY.get(msg.level, 'warning'), msg.msg, 'vehicle', said)
@@ -401,15 +442,16 @@ class ConsoleNode(Node):
                   gripper_opening=named.get('gripper', math.nan))
 
     # ----- camera ----------------------------------------------------------------------
-    def _camera(self, stamp: float, width: int, height: int, encoding: str) -> None:
+    def _camera(self, stamp: float, width: int, height: int, encoding: str,
+                group: str = 'camera') -> None:
         now = self.get_clock().now().nanoseconds * 1e-9
-        times = self._frame_times
+        times = self._frame_times[group]
         times.append(now)
         while times and now - times[0] > 2.0:
             times.pop(0)
         fps = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 and \
             times[-1] > times[0] else math.nan
-        self._set('camera', width=width, height=height, encoding=encoding, fps=fps,
+        self._set(group, width=width, height=height, encoding=encoding, fps=fps,
                   frame_age=now - stamp if stamp > 0 else math.nan)
 
     def _overlay(self) -> Overlay | None:
@@ -445,6 +487,16 @@ class ConsoleNode(Node):
         if self.server.has_clients:
             self.server.offer_frame(RawFrame(stamp, memoryview(msg.data), kind,
                                              overlay=self._overlay()))
+
+    def _on_rov_compressed(self, msg: CompressedImage) -> None:
+        # The main view: the camera's JPEG goes to the page unchanged (no decode, no
+        # encode); only its size is read from the JPEG's frame header.
+        stamp = _stamp(msg.header)
+        kind = 'png' if 'png' in msg.format.lower() else 'jpeg'
+        width, height = jpeg_size(msg.data) if kind == 'jpeg' else (0, 0)
+        self._camera(stamp, width, height, kind, 'rov_camera')
+        if self.server.has_clients:
+            self.server.offer_frame(RawFrame(stamp, memoryview(msg.data), kind), 'rov')
 
     # ----- actions (the server thread asks, the ROS thread calls) ----------------------
     def _request_action(self, action: str, args: dict[str, Any]) -> concurrent.futures.Future:

@@ -1,9 +1,10 @@
 """Camera frames for the page: raw image bytes to JPEG, and the binary message (ROS-free).
 
 A frame goes to the browser as one binary WebSocket message: a 16-byte header, then the
-JPEG. The header is `RVF1`, the console's frame number (uint32, little-endian) and the
-frame's own stamp (float64 s, the camera frame's header stamp), so the page can show
-how old the picture is and a benchmark can time it from the camera to the screen.
+JPEG. The header is four bytes naming the stream (`RVF1` the operator camera, `ROV1` the
+ROV camera), the stream's frame number (uint32, little-endian) and the frame's own stamp
+(float64 s, the camera frame's header stamp), so the page can show how old the picture
+is and a benchmark can time it from the camera to the screen.
 """
 from __future__ import annotations
 
@@ -16,6 +17,8 @@ import numpy as np
 from rov_teleop_console.overlay import draw, Overlay
 
 MAGIC = b'RVF1'
+# The magic of each stream: the operator's own camera and the ROV's camera (main view).
+STREAM_MAGIC = {'operator': MAGIC, 'rov': b'ROV1'}
 HEADER = struct.Struct('<4sId')
 # Encodings of sensor_msgs/Image the console shows, with their channel counts.
 CHANNELS = {'rgb8': 3, 'bgr8': 3, 'mono8': 1, 'rgba8': 4, 'bgra8': 4}
@@ -86,16 +89,57 @@ def to_jpeg(frame: RawFrame, quality: int = 75, max_width: int = 0) -> bytes:
     return jpeg.tobytes()
 
 
-def pack(seq: int, stamp: float, jpeg: bytes) -> bytes:
-    """Return the binary WebSocket message of one frame."""
-    return HEADER.pack(MAGIC, seq & 0xFFFFFFFF, stamp) + jpeg
+# JPEG start-of-frame markers (baseline, extended, progressive, lossless; not DHT/JPG/DAC).
+SOF_MARKERS = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+
+
+def jpeg_size(data: bytes | memoryview) -> tuple[int, int]:
+    """Return a JPEG's (width, height) from its frame header; (0, 0) where none is found.
+
+    Walks the marker segments from the start (a few hundred bytes), never decodes.
+    """
+    view = memoryview(data).cast('B') if not isinstance(data, bytes) else data
+    n = len(view)
+    if n < 4 or view[0] != 0xFF or view[1] != 0xD8:
+        return 0, 0
+    i = 2
+    while i + 4 <= n:
+        if view[i] != 0xFF:
+            return 0, 0
+        marker = view[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        length = (view[i + 2] << 8) | view[i + 3]
+        if marker in SOF_MARKERS:
+            if i + 9 > n:
+                return 0, 0
+            height = (view[i + 5] << 8) | view[i + 6]
+            width = (view[i + 7] << 8) | view[i + 8]
+            return width, height
+        if marker == 0xDA or length < 2:  # start of scan: no frame header before it
+            return 0, 0
+        i += 2 + length
+    return 0, 0
+
+
+def pack(seq: int, stamp: float, jpeg: bytes, stream: str = 'operator') -> bytes:
+    """Return the binary WebSocket message of one frame of a stream."""
+    return HEADER.pack(STREAM_MAGIC[stream], seq & 0xFFFFFFFF, stamp) + jpeg
+
+
+def unpack_stream(message: bytes) -> tuple[str, int, float, bytes]:
+    """Return (stream, frame number, stamp, JPEG) of a binary frame message."""
+    if len(message) < HEADER.size:
+        raise FrameError('a frame message shorter than its header')
+    magic, seq, stamp = HEADER.unpack_from(message)
+    for stream, known in STREAM_MAGIC.items():
+        if magic == known:
+            return stream, seq, stamp, message[HEADER.size:]
+    raise FrameError('not a console frame message')
 
 
 def unpack(message: bytes) -> tuple[int, float, bytes]:
     """Return (frame number, stamp, JPEG) of a binary frame message."""
-    if len(message) < HEADER.size:
-        raise FrameError('a frame message shorter than its header')
-    magic, seq, stamp = HEADER.unpack_from(message)
-    if magic != MAGIC:
-        raise FrameError('not a console frame message')
-    return seq, stamp, message[HEADER.size:]
+    _, seq, stamp, jpeg = unpack_stream(message)
+    return seq, stamp, jpeg

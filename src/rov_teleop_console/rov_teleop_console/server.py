@@ -3,8 +3,10 @@
 Nothing here waits on ROS, and ROS never waits on it. The node hands over camera frames
 (offer_frame) and says when telemetry changed (notify); both only store a reference and
 wake the loop. On the loop:
-- one encoder task turns the newest frame into JPEG (in a worker thread, at most
-  max_fps, and only while a client is connected) and leaves it in every client's queue;
+- one encoder task per camera stream (the operator's camera, annotated; the ROV's
+  camera, the main view) turns the newest frame into JPEG (in a worker thread, at most
+  max_fps, and only while a client is connected) and leaves it in every client's queue.
+  A JPEG with nothing to draw on it passes through as the camera sent it, on the loop;
 - one telemetry task takes a snapshot of the model at most telemetry_rate times a second
   (and at least once a second, as a heartbeat) and leaves it in every client's queue;
 - each client has a sender task that sends what its queue holds. A client whose send
@@ -31,7 +33,7 @@ from aiohttp import web, WSCloseCode, WSMsgType
 import cv2
 
 from rov_teleop_console.clients import ClientQueue
-from rov_teleop_console.frames import FrameError, pack, RawFrame, to_jpeg
+from rov_teleop_console.frames import FrameError, pack, RawFrame, STREAM_MAGIC, to_jpeg
 from rov_teleop_console.security import (
     AccessPolicy,
     bearer,
@@ -54,6 +56,9 @@ SECURITY_HEADERS = {
     'Referrer-Policy': 'no-referrer',
     'Cache-Control': 'no-store',
 }
+# What a client's queue holds, one slot each: telemetry and a frame of each stream.
+STREAM_KIND = {'operator': 'frame', 'rov': 'rov_frame'}
+KINDS = ('telemetry', *STREAM_KIND.values())
 # Action answer: (success, message). The future is resolved from the ROS thread.
 ActionHandler = Callable[[str, dict[str, Any]], concurrent.futures.Future]
 
@@ -65,6 +70,7 @@ class ServerSettings:
     """Limits and rates of the server (the node's parameters)."""
 
     max_fps: float = 15.0
+    rov_max_fps: float = 30.0
     telemetry_rate: float = 25.0
     jpeg_quality: int = 75
     max_width: int = 0
@@ -91,9 +97,9 @@ class Client:
         self.ws = ws
         self.request = request
         self.number = number
-        self.queue = ClientQueue()
+        self.queue = ClientQueue(KINDS)
         self.cursors: dict[str, int] = {}
-        self.sent = {'telemetry': 0, 'frame': 0}
+        self.sent = {kind: 0 for kind in KINDS}
         self.dropped_reason = ''
 
 
@@ -111,6 +117,7 @@ class ConsoleServer:
         self.clients: set[Client] = set()
         self.dropped = 0
         self.frames_encoded = 0
+        self.frames_sent = {stream: 0 for stream in STREAM_MAGIC}
         self.frame_errors = 0
         self.last_frame_error = ''
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -118,9 +125,10 @@ class ConsoleServer:
         self._runner: web.AppRunner | None = None
         self._ready = threading.Event()
         self._start_error: BaseException | None = None
-        self._frame: RawFrame | None = None
+        # The newest frame of each stream, and the event that wakes its encoder task.
+        self._frames: dict[str, RawFrame | None] = {stream: None for stream in STREAM_MAGIC}
         self._frame_lock = threading.Lock()
-        self._frame_event: asyncio.Event | None = None
+        self._frame_events: dict[str, asyncio.Event] = {}
         self._dirty: asyncio.Event | None = None
         self._dirty_pending = False
         self._tasks: list[asyncio.Task] = []
@@ -159,11 +167,11 @@ class ConsoleServer:
     def has_clients(self) -> bool:
         return bool(self.clients)
 
-    def offer_frame(self, frame: RawFrame) -> None:
-        """Keep this frame as the newest one; the encoder takes it when it is due."""
+    def offer_frame(self, frame: RawFrame, stream: str = 'operator') -> None:
+        """Keep this frame as its stream's newest; the stream's encoder takes it when due."""
         with self._frame_lock:
-            self._frame = frame
-        self._wake(self._frame_event)
+            self._frames[stream] = frame
+        self._wake(self._frame_events.get(stream))
 
     def notify(self) -> None:
         """Say that the model changed; wakes the telemetry task once per change burst."""
@@ -200,7 +208,7 @@ class ConsoleServer:
             loop.close()
 
     async def _startup(self) -> None:
-        self._frame_event = asyncio.Event()
+        self._frame_events = {stream: asyncio.Event() for stream in STREAM_MAGIC}
         self._dirty = asyncio.Event()
         app = web.Application(client_max_size=self.settings.max_request_bytes,
                               middlewares=[self._guard])
@@ -218,7 +226,8 @@ class ConsoleServer:
         server = site._server  # noqa: SLF001 - the only way to learn an ephemeral port
         self.port = server.sockets[0].getsockname()[1] if server and server.sockets \
             else self.policy.port
-        self._tasks = [asyncio.ensure_future(self._encode_frames()),
+        self._tasks = [*(asyncio.ensure_future(self._encode_frames(stream))
+                         for stream in STREAM_MAGIC),
                        asyncio.ensure_future(self._send_telemetry())]
 
     async def _shutdown(self) -> None:
@@ -233,45 +242,56 @@ class ConsoleServer:
         asyncio.get_running_loop().stop()
 
     # ----- producers -------------------------------------------------------------------
-    async def _encode_frames(self) -> None:
+    async def _encode_frames(self, stream: str) -> None:
         loop = asyncio.get_running_loop()
+        event = self._frame_events[stream]
+        kind = STREAM_KIND[stream]
         seq = 0
         # A token bucket, not a fixed period: the camera's own jitter must not make a frame
         # wait for the next slot, yet over a second no more than max_fps go out.
         allowance, last = 2.0, time.monotonic()
         while True:
-            await self._frame_event.wait()
-            self._frame_event.clear()
-            rate = self.settings.max_fps
+            await event.wait()
+            event.clear()
+            rate = self._max_fps(stream)
             now = time.monotonic()
             allowance = min(2.0, allowance + (now - last) * rate)
             last = now
             if allowance < 1.0:
                 await asyncio.sleep((1.0 - allowance) / rate)  # a newer frame may come: it wins
-                self._frame_event.clear()
+                event.clear()
                 now = time.monotonic()
                 allowance = min(2.0, allowance + (now - last) * rate)
                 last = now
             if not self.clients:
                 continue
             with self._frame_lock:
-                frame, self._frame = self._frame, None
+                frame, self._frames[stream] = self._frames[stream], None
             if frame is None:
                 continue
             allowance -= 1.0
+            # The ROV camera's JPEG goes out as the camera made it: no decode, no encode.
+            max_width = self.settings.max_width if stream == 'operator' else 0
             try:
-                jpeg = await loop.run_in_executor(self._encoder, to_jpeg, frame,
-                                                  self.settings.jpeg_quality,
-                                                  self.settings.max_width)
+                if frame.encoding == 'jpeg' and frame.overlay is None and not max_width:
+                    jpeg = bytes(frame.data)
+                else:
+                    jpeg = await loop.run_in_executor(self._encoder, to_jpeg, frame,
+                                                      self.settings.jpeg_quality, max_width)
             except FrameError as err:
                 self.frame_errors += 1
-                self.last_frame_error = str(err)
+                self.last_frame_error = f'{stream}: {err}'
                 continue
             seq += 1
-            self.frames_encoded += 1
-            message = pack(seq, frame.stamp, jpeg)
+            if stream == 'operator':
+                self.frames_encoded += 1
+            self.frames_sent[stream] += 1
+            message = pack(seq, frame.stamp, jpeg, stream)
             for client in list(self.clients):
-                client.queue.put('frame', message)
+                client.queue.put(kind, message)
+
+    def _max_fps(self, stream: str) -> float:
+        return self.settings.max_fps if stream == 'operator' else self.settings.rov_max_fps
 
     async def _send_telemetry(self) -> None:
         period = 1.0 / self.settings.telemetry_rate
@@ -291,7 +311,8 @@ class ConsoleServer:
 
     def stats(self) -> dict[str, Any]:
         return {'clients': len(self.clients), 'dropped': self.dropped,
-                'frames_encoded': self.frames_encoded, 'frame_errors': self.frame_errors,
+                'frames_encoded': self.frames_encoded, 'frames_sent': dict(self.frames_sent),
+                'frame_errors': self.frame_errors,
                 'last_frame_error': self.last_frame_error,
                 'per_client': [{'client': c.number, 'sent': dict(c.sent),
                                 'skipped': dict(c.queue.skipped)} for c in self.clients]}
@@ -454,7 +475,8 @@ class ConsoleServer:
         self.clients.add(client)
         await ws.send_str(json.dumps({
             'type': 'hello', 'client': client.number, 'modes': list(self.settings.modes),
-            'max_fps': self.settings.max_fps, 'telemetry_rate': self.settings.telemetry_rate}))
+            'max_fps': self.settings.max_fps, 'rov_max_fps': self.settings.rov_max_fps,
+            'telemetry_rate': self.settings.telemetry_rate}))
         self.notify()
         sender = asyncio.ensure_future(self._sender(client))
         incoming = RateLimiter(5.0, 20.0)

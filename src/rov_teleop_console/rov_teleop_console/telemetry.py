@@ -20,11 +20,12 @@ from typing import Any
 # How long each group may go without a message before it is stale (s). Streams at 10 Hz
 # or more get 1 s; what is republished once a second gets 3 s.
 DEFAULT_STALE_AFTER = 1.0
-STALE_AFTER: dict[str, float] = {'link': 3.0, 'battery': 5.0, 'latency': 3.0}
+STALE_AFTER: dict[str, float] = {'link': 3.0, 'battery': 5.0, 'latency': 3.0, 'grasp': 3.0}
 # State published on change (latched, rov_common.qos.LATCHED): an unchanged value is not
 # old, so these are stale only while no publisher is there; the age still says how long
 # the value has held.
-LATCHED_GROUPS = frozenset({'engaged', 'vehicle', 'sim_grasped', 'sim_objects', 'failsafes'})
+LATCHED_GROUPS = frozenset({'engaged', 'vehicle', 'sim_grasped', 'sim_objects', 'failsafes',
+                            'grasp_event'})
 
 
 def json_safe(value: Any) -> Any:

@@ -1,8 +1,11 @@
-// The operator console page: one WebSocket brings telemetry (JSON text messages) and
-// camera frames (binary: 16-byte header, then JPEG). Every value shows its age, counted
-// on here between messages, and greys out when older than its group's limit, so a page
-// whose server or link froze never looks healthy. Actions are POSTs, each confirmed
-// first; the page never sends motion.
+// The pilot's console page: one WebSocket brings telemetry (JSON text messages) and
+// camera frames (binary: 16-byte header, then JPEG; the header's magic says which camera:
+// ROV1 the ROV's, the main view; RVF1 the operator's, the picture in picture). The
+// instruments are drawn over the ROV camera (hud.js-like code below: DOM text for the
+// values, a canvas for the heading tape and the attitude). Every value shows its age,
+// counted on here between messages, and greys out when older than its group's limit, so
+// a page whose server or link froze never looks healthy. Actions are POSTs, each
+// confirmed first; the page never sends motion.
 'use strict';
 
 const state = {
@@ -15,11 +18,15 @@ const state = {
   framePending: null,
   frameUrl: null,
   shownTimes: [],
+  rov: { busy: false, pending: null, url: null, shownTimes: [], lastShown: 0 },
+  graspEventsSeen: null,   // the grasp_event group's count when last looked at
+  graspToastUntil: 0,
   track: [],
   pendingAction: null,
 };
 // For tests and benchmarks: when values and frames reached the DOM (ms, epoch).
-window.consoleStats = { frames: [], values: [], telemetry: 0, lastFrameSeq: 0 };
+window.consoleStats = { frames: [], values: [], telemetry: 0, lastFrameSeq: 0,
+  rovFrames: [], rovFrameCount: 0, lastRovSeq: 0, lastRovStamp: 0 };
 
 const now = () => performance.timeOrigin + performance.now();
 const $ = (id) => document.getElementById(id);
@@ -74,6 +81,7 @@ function renderValues() {
     if (window.consoleStats.values.length > 5000) window.consoleStats.values.shift();
   }
   renderSpecial();
+  renderHud();
 }
 
 function renderSpecial() {
@@ -125,6 +133,7 @@ function renderAges() {
   state.shownTimes = state.shownTimes.filter((s) => t - s < 2000);
   setText($('frame-fps'), (state.shownTimes.length / 2).toFixed(1));
   renderSpecial();
+  renderHud();
   for (const el of document.querySelectorAll('[data-g][data-k]')) {
     el.classList.toggle('stale', isStale(el.dataset.g));
   }
@@ -171,8 +180,54 @@ function onTelemetry(msg) {
 }
 
 function onFrame(buffer) {
+  const magic = String.fromCharCode(...new Uint8Array(buffer, 0, 4));
+  if (magic === 'ROV1') {
+    if (state.rov.busy) { state.rov.pending = buffer; return; }
+    showRovFrame(buffer);
+    return;
+  }
   if (state.frameBusy) { state.framePending = buffer; return; }
   showFrame(buffer);
+}
+
+// The ROV camera: the JPEG as the camera made it. Only the newest frame waits while one
+// decodes. A frame counts as shown at the first animation frame after it decoded (the
+// picture is on the screen from that paint on); the benchmark times that moment.
+function showRovFrame(buffer) {
+  const view = new DataView(buffer);
+  const seq = view.getUint32(4, true);
+  const stamp = view.getFloat64(8, true);
+  const url = URL.createObjectURL(new Blob([buffer.slice(16)], { type: 'image/jpeg' }));
+  const img = $('rov-camera');
+  const rov = state.rov;
+  rov.busy = true;
+  const done = (ok) => {
+    requestAnimationFrame(() => {
+      const t = now();
+      if (rov.url) URL.revokeObjectURL(rov.url);
+      rov.url = url;
+      if (ok) {
+        rov.lastShown = t;
+        rov.shownTimes.push(t);
+        const stats = window.consoleStats;
+        stats.lastRovSeq = seq;
+        stats.lastRovStamp = stamp;
+        stats.rovFrameCount += 1;
+        stats.rovFrames.push({ seq, stamp, shown: t });
+        if (stats.rovFrames.length > 5000) stats.rovFrames.shift();
+        updateVideoState();
+      }
+      rov.busy = false;
+      if (rov.pending) {
+        const next = rov.pending;
+        rov.pending = null;
+        showRovFrame(next);
+      }
+    });
+  };
+  img.onload = () => done(true);
+  img.onerror = () => done(false);
+  img.src = url;
 }
 
 function showFrame(buffer) {
@@ -254,6 +309,244 @@ function drawSim() {
   }
   ctx.fillStyle = '#9ab';
   ctx.fillText(`${span.toFixed(1)} m across`, 6, canvas.height - 6);
+}
+
+// ----- the HUD over the ROV camera -------------------------------------------------
+const GRASP_TEXT = { grasp: 'GRASPED', slip: 'SLIPPED', release: 'RELEASED',
+  closed_empty: 'CLOSED EMPTY', closed: 'JAWS CLOSED' };
+
+function heading() {
+  const h = value('odom', 'heading_deg');
+  if (typeof h === 'number') return { deg: h, group: 'odom' };
+  const yaw = value('imu', 'yaw_deg');   // ENU yaw: 0 east, counter-clockwise
+  if (typeof yaw === 'number') return { deg: ((90 - yaw) % 360 + 360) % 360, group: 'imu' };
+  return null;
+}
+
+function updateVideoState() {
+  const t = now();
+  const rov = state.rov;
+  rov.shownTimes = rov.shownTimes.filter((s) => t - s < 2000);
+  const since = rov.lastShown ? (t - rov.lastShown) / 1000 : Infinity;
+  const live = since < 1.0 && state.connected;
+  $('no-video').classList.toggle('hidden', live);
+  $('rov-camera').classList.toggle('stale', !live);
+  setText($('no-video-age'), Number.isFinite(since)
+    ? `last frame ${since.toFixed(1)} s ago` : 'no frame received');
+  const cam = state.groups.rov_camera;
+  const size = cam && cam.v && cam.v.width ? `${cam.v.width}x${cam.v.height} ` : '';
+  const age = cam && cam.v && typeof cam.v.frame_age === 'number'
+    ? ` · ${(cam.v.frame_age * 1000).toFixed(0)} ms` : '';
+  setText($('hud-video'), live ? `${size}${(rov.shownTimes.length / 2).toFixed(0)} fps${age}`
+    : (Number.isFinite(since) ? `none for ${since.toFixed(1)} s` : 'none'));
+  $('hud-video').classList.toggle('bad', !live);
+}
+
+function renderHud() {
+  const armed = value('vehicle', 'armed');
+  $('hud-armed').classList.toggle('armed', armed === true);
+  $('hud-armed').classList.toggle('disarmed', armed === false);
+  const fs = value('failsafes', 'active');
+  setText($('hud-failsafes'), fs && fs.length ? `FAILSAFE: ${fs.join(', ')}` : 'no failsafe');
+  $('hud-failsafes').classList.toggle('bad', !!(fs && fs.length));
+  $('hud-connected').classList.toggle('bad', value('vehicle', 'connected') === false);
+  const hb = value('link', 'heartbeat_age');
+  $('hud-heartbeat').classList.toggle('bad', typeof hb === 'number' && hb > 2.0);
+  const h = heading();
+  setText($('hud-heading'), h ? `${Math.round(h.deg) % 360}°` : '–');
+  $('hud-heading').classList.toggle('stale', !h || isStale(h.group));
+  // The gripper: the jaw (measured by a sensor, or estimated from the servo output) and
+  // what the servo is told; held is what grasp_feedback inferred, never a force.
+  const jaw = value('grasp', 'jaw_opening');
+  const source = value('grasp', 'jaw_source');
+  const graspStale = isStale('grasp');
+  setText($('hud-jaw'), typeof jaw === 'number'
+    ? `${(jaw * 100).toFixed(0)} % open${source === 'estimated' ? ' (est.)' : ''}` : '–');
+  $('hud-jaw').classList.toggle('stale', graspStale);
+  $('hud-jaw-fill').style.width = typeof jaw === 'number' ? `${Math.max(0, Math.min(1, jaw)) * 100}%` : '0';
+  const servo = value('joints', 'gripper');
+  setText($('hud-gripper'), typeof servo !== 'number' ? '–'
+    : servo < -0.02 ? `closing ${(-servo).toFixed(2)}` : servo > 0.02 ? `opening ${servo.toFixed(2)}`
+      : 'stopped');
+  $('hud-gripper').classList.toggle('stale', isStale('joints'));
+  const held = value('grasp', 'held');
+  setText($('hud-held'), held === undefined ? 'grasp: –' : held ? 'HELD' : 'empty');
+  $('hud-held').classList.toggle('held', held === true && !graspStale);
+  $('hud-held').classList.toggle('stale', graspStale);
+  // A grasp event: a toast for 2.5 s (the same moment the operator's gamepad rumbles).
+  const ev = state.groups.grasp_event;
+  if (ev) {
+    if (state.graspEventsSeen !== null && ev.n !== state.graspEventsSeen && ev.age < 3) {
+      const toast = $('hud-grasp-event');
+      toast.className = ev.v.kind;
+      setText(toast, GRASP_TEXT[ev.v.kind] || ev.v.kind.toUpperCase());
+      toast.title = ev.v.text;
+      state.graspToastUntil = now() + 2500;
+    }
+    state.graspEventsSeen = ev.n;
+  } else if (state.graspEventsSeen === null && state.connected && window.consoleStats.telemetry) {
+    state.graspEventsSeen = 0;   // no event yet: the first one to come is new
+  }
+  $('hud-grasp-event').classList.toggle('hidden', now() > state.graspToastUntil);
+  updateVideoState();
+  drawHud();
+}
+
+function drawHud() {
+  const canvas = $('hud-canvas');
+  const dpr = window.devicePixelRatio || 1;
+  const w = canvas.clientWidth;
+  const hgt = canvas.clientHeight;
+  if (canvas.width !== Math.round(w * dpr) || canvas.height !== Math.round(hgt * dpr)) {
+    canvas.width = Math.round(w * dpr);
+    canvas.height = Math.round(hgt * dpr);
+  }
+  const ctx = canvas.getContext('2d');
+  ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+  ctx.clearRect(0, 0, w, hgt);
+  const scale = Math.max(0.8, Math.min(1.6, w / 1000));
+  ctx.lineCap = 'round';
+  drawHeadingTape(ctx, w, scale);
+  drawAttitude(ctx, w, hgt, scale);
+  drawTilt(ctx, w, hgt, scale);
+}
+
+function stroke(ctx, draw, colour, width) {
+  // White lines with a dark outline stay readable over bright and dark water.
+  ctx.strokeStyle = 'rgba(0, 0, 0, 0.7)';
+  ctx.lineWidth = width + 2.5;
+  ctx.beginPath(); draw(); ctx.stroke();
+  ctx.strokeStyle = colour;
+  ctx.lineWidth = width;
+  ctx.beginPath(); draw(); ctx.stroke();
+}
+
+function drawHeadingTape(ctx, w, scale) {
+  const h = heading();
+  const stale = !h || isStale(h.group);
+  const colour = stale ? '#888' : '#f4f8fa';
+  const width = Math.min(w * 0.46, 720);
+  const x0 = (w - width) / 2;
+  const top = 10;
+  const span = 90;                        // degrees across the tape
+  const k = width / span;
+  ctx.fillStyle = 'rgba(8, 16, 24, 0.55)';
+  ctx.fillRect(x0, top, width, 52);
+  if (!h) return;
+  const names = { 0: 'N', 45: 'NE', 90: 'E', 135: 'SE', 180: 'S', 225: 'SW', 270: 'W', 315: 'NW' };
+  ctx.font = `${Math.round(Math.min(14, 12 * scale))}px monospace`;
+  ctx.textAlign = 'center';
+  const first = Math.ceil((h.deg - span / 2) / 5) * 5;
+  for (let d = first; d <= h.deg + span / 2; d += 5) {
+    const x = x0 + width / 2 + (d - h.deg) * k;
+    const norm = ((d % 360) + 360) % 360;
+    const major = norm % 15 === 0;
+    stroke(ctx, () => { ctx.moveTo(x, top + 2); ctx.lineTo(x, top + (major ? 15 : 8)); },
+      colour, major ? 2 : 1.2);
+    if (major) {
+      ctx.fillStyle = names[norm] ? '#7fe0ff' : colour;
+      ctx.fillText(names[norm] || String(norm), x, top + 30);
+    }
+  }
+  // The lubber line: where the vehicle points.
+  const cx = x0 + width / 2;
+  ctx.fillStyle = '#ffd24d';
+  ctx.beginPath();
+  ctx.moveTo(cx, top + 38); ctx.lineTo(cx - 7, top + 50); ctx.lineTo(cx + 7, top + 50); ctx.fill();
+}
+
+function drawAttitude(ctx, w, hgt, scale) {
+  const roll = value('imu', 'roll_deg');
+  const pitch = value('imu', 'pitch_deg');
+  const stale = isStale('imu') || typeof roll !== 'number';
+  const colour = stale ? '#888' : '#f4f8fa';
+  const cx = w / 2;
+  const cy = hgt / 2;
+  const pxPerDeg = hgt / 90;              // +-45 degrees of pitch in view
+  const r = (roll || 0) * Math.PI / 180;
+  ctx.save();
+  ctx.translate(cx, cy);
+  ctx.rotate(-r);
+  ctx.translate(0, (pitch || 0) * pxPerDeg);
+  // The horizon, broken in the middle, and the pitch ladder every 10 degrees.
+  const half = Math.min(w * 0.22, 340);
+  stroke(ctx, () => {
+    ctx.moveTo(-half, 0); ctx.lineTo(-half * 0.25, 0);
+    ctx.moveTo(half * 0.25, 0); ctx.lineTo(half, 0);
+  }, stale ? '#888' : '#7fe0ff', 2.5);
+  ctx.font = `${Math.round(11 * scale)}px monospace`;
+  ctx.fillStyle = colour;
+  for (let d = -20; d <= 20; d += 10) {
+    if (d === 0) continue;
+    const y = -d * pxPerDeg;
+    const len = half * 0.35;
+    stroke(ctx, () => {
+      ctx.setLineDash(d < 0 ? [6, 5] : []);
+      ctx.moveTo(-len, y); ctx.lineTo(-len * 0.4, y);
+      ctx.moveTo(len * 0.4, y); ctx.lineTo(len, y);
+    }, colour, 1.3);
+    ctx.setLineDash([]);
+    ctx.textAlign = 'right';
+    ctx.fillText(String(d), -len - 4, y + 4);
+    ctx.textAlign = 'left';
+    ctx.fillText(String(d), len + 4, y + 4);
+  }
+  ctx.restore();
+  // The vehicle's own symbol (fixed) and the roll scale below it (a bank indicator:
+  // the pointer hangs where the vehicle's bottom points).
+  stroke(ctx, () => {
+    ctx.moveTo(cx - 60 * scale, cy); ctx.lineTo(cx - 18 * scale, cy); ctx.lineTo(cx - 9 * scale, cy + 9 * scale);
+    ctx.moveTo(cx + 60 * scale, cy); ctx.lineTo(cx + 18 * scale, cy); ctx.lineTo(cx + 9 * scale, cy + 9 * scale);
+    ctx.moveTo(cx - 2, cy); ctx.lineTo(cx + 2, cy);
+  }, '#ffd24d', 3);
+  const rr = Math.min(hgt * 0.31, 260);
+  for (const d of [-45, -30, -20, -10, 0, 10, 20, 30, 45]) {
+    const a = (d + 90) * Math.PI / 180;
+    const l = d % 30 === 0 || Math.abs(d) === 45 ? 12 : 7;
+    stroke(ctx, () => {
+      ctx.moveTo(cx + rr * Math.cos(a), cy + rr * Math.sin(a));
+      ctx.lineTo(cx + (rr - l) * Math.cos(a), cy + (rr - l) * Math.sin(a));
+    }, colour, 1.5);
+  }
+  if (!stale) {
+    const a = ((roll || 0) + 90) * Math.PI / 180;
+    ctx.fillStyle = '#ffd24d';
+    ctx.beginPath();
+    const tx = cx + (rr - 14) * Math.cos(a);
+    const ty = cy + (rr - 14) * Math.sin(a);
+    ctx.moveTo(tx, ty);
+    ctx.lineTo(tx + 7 * Math.cos(a + 2.6), ty + 7 * Math.sin(a + 2.6));
+    ctx.lineTo(tx + 7 * Math.cos(a - 2.6), ty + 7 * Math.sin(a - 2.6));
+    ctx.fill();
+  }
+}
+
+function drawTilt(ctx, w, hgt, scale) {
+  // Camera tilt on a +-45 degree scale at the right edge: the pointer is where the
+  // camera looks, the hollow mark where it was asked to look.
+  const tilt = value('joints', 'camera_tilt_deg');
+  const asked = value('cmd_tilt', 'tilt_deg');
+  const x = w - 8;
+  const y0 = hgt * 0.3;
+  const y1 = hgt * 0.7;
+  const ym = (y0 + y1) / 2;
+  const k = (y1 - y0) / 90;
+  const colour = isStale('joints') ? '#888' : '#f4f8fa';
+  stroke(ctx, () => {
+    ctx.moveTo(x, y0); ctx.lineTo(x, y1);
+    for (const d of [-45, -30, -15, 0, 15, 30, 45]) {
+      ctx.moveTo(x, ym - d * k); ctx.lineTo(x - (d === 0 ? 10 : 6), ym - d * k);
+    }
+  }, colour, 1.5);
+  if (typeof asked === 'number') {
+    stroke(ctx, () => { ctx.rect(x - 22, ym - asked * k - 4, 10, 8); }, '#7fe0ff', 1.5);
+  }
+  if (typeof tilt === 'number') {
+    ctx.fillStyle = isStale('joints') ? '#888' : '#ffd24d';
+    const y = ym - Math.max(-50, Math.min(50, tilt)) * k;
+    ctx.beginPath();
+    ctx.moveTo(x - 11, y); ctx.lineTo(x - 22, y - 6); ctx.lineTo(x - 22, y + 6); ctx.fill();
+  }
 }
 
 function connect() {
@@ -343,6 +636,7 @@ function init() {
     $('confirm').classList.add('hidden');
   });
   setInterval(renderAges, 250);
+  window.addEventListener('resize', drawHud);
   connect();
 }
 

@@ -5,7 +5,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rov_teleop_console.clients import ClientQueue
-from rov_teleop_console.frames import FrameError, pack, RawFrame, to_jpeg, unpack
+from rov_teleop_console.frames import (
+    FrameError,
+    jpeg_size,
+    pack,
+    RawFrame,
+    to_jpeg,
+    unpack,
+    unpack_stream,
+)
 from rov_teleop_console.overlay import draw, head_axes_pixels, Overlay
 from rov_teleop_console.security import (
     AccessPolicy,
@@ -135,6 +143,27 @@ def test_frames_encode_rgb_and_pass_jpeg_through():
     assert cv2.imdecode(np.frombuffer(small, np.uint8), cv2.IMREAD_COLOR).shape[1] == 32
     seq, stamp, body = unpack(pack(7, 1.5, jpeg))
     assert (seq, stamp) == (7, 1.5) and body == jpeg
+
+
+def test_rov_frames_are_their_own_stream_and_their_size_is_read_without_decoding():
+    import array
+
+    import cv2
+    for w, h in ((640, 480), (1280, 720), (480, 640), (33, 17)):
+        jpeg = cv2.imencode('.jpg', np.full((h, w, 3), 90, np.uint8))[1].tobytes()
+        assert jpeg_size(jpeg) == (w, h)
+        assert jpeg_size(memoryview(array.array('B', jpeg))) == (w, h)  # as rclpy gives it
+        progressive = cv2.imencode('.jpg', np.full((h, w, 3), 90, np.uint8),
+                                   [cv2.IMWRITE_JPEG_PROGRESSIVE, 1])[1].tobytes()
+        assert jpeg_size(progressive) == (w, h)
+    assert jpeg_size(b'not a jpeg') == (0, 0)
+    assert jpeg_size(b'\xff\xd8\xff') == (0, 0)
+    assert jpeg_size(jpeg[:20]) == (0, 0)
+    stream, seq, stamp, body = unpack_stream(pack(3, 2.5, jpeg, 'rov'))
+    assert (stream, seq, stamp, body) == ('rov', 3, 2.5, jpeg)
+    assert unpack_stream(pack(4, 1.0, jpeg))[0] == 'operator'
+    with pytest.raises(FrameError, match='not a console frame'):
+        unpack(b'XXXX' + bytes(12) + jpeg)
 
 
 def test_bad_frames_are_refused_with_a_reason():

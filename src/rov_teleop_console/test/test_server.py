@@ -14,7 +14,7 @@ import time
 import aiohttp
 import numpy as np
 import pytest
-from rov_teleop_console.frames import RawFrame, unpack
+from rov_teleop_console.frames import RawFrame, unpack, unpack_stream
 from rov_teleop_console.security import AccessPolicy, COOKIE_NAME
 from rov_teleop_console.server import ConsoleServer, ServerSettings
 from rov_teleop_console.telemetry import TelemetryModel
@@ -292,3 +292,39 @@ def test_a_client_that_never_reads_is_dropped_and_the_others_keep_their_rate(con
     # The reading client got frames at about max_fps throughout, and fresh ones.
     assert len(ages) >= seconds * 15 * 0.6, (len(ages), seconds)
     assert sorted(ages)[len(ages) // 2] < 0.5
+
+
+def test_rov_frames_reach_the_page_as_the_camera_sent_them_beside_the_operator_camera(
+        console):
+    import cv2
+    jpegs = [cv2.imencode('.jpg', np.full((48, 64, 3), 10 * i, np.uint8))[1].tobytes()
+             for i in range(5)]
+    rgb = np.zeros((48, 64, 3), np.uint8).tobytes()
+
+    async def go() -> dict:
+        s = await session(console)
+        got: dict[str, list] = {'rov': [], 'operator': []}
+        async with s, s.ws_connect(base(console) + '/ws',
+                                   headers={'Origin': base(console)}) as ws:
+            deadline = time.monotonic() + 10
+            i = 0
+            while time.monotonic() < deadline and (len(got['rov']) < 5 or
+                                                   not got['operator']):
+                console.offer_frame(RawFrame(100.0 + i, jpegs[i % 5], 'jpeg'), 'rov')
+                console.offer_frame(RawFrame(200.0 + i, rgb, 'rgb8', 64, 48), 'operator')
+                i += 1
+                try:
+                    msg = await ws.receive(timeout=0.2)
+                except TimeoutError:
+                    continue
+                if msg.type == aiohttp.WSMsgType.BINARY:
+                    stream, seq, stamp, body = unpack_stream(msg.data)
+                    got[stream].append((seq, stamp, body))
+        return got
+    got = run(go())
+    assert len(got['rov']) >= 5 and got['operator']
+    for _seq, stamp, body in got['rov']:
+        # Passed through: the very bytes of the frame of that stamp, no re-encoding.
+        assert body == jpegs[int(stamp - 100.0) % 5]
+    assert [seq for seq, _, _ in got['rov']] == sorted({seq for seq, _, _ in got['rov']})
+    assert console.stats()['frames_sent']['rov'] >= 5
