@@ -26,6 +26,7 @@ setup(
     entry_points={
         'console_scripts': [
             'mapping_node = rov_teleop_mapping.mapping_node:main',
+            'grasp_feedback_node = rov_teleop_mapping.grasp_feedback_node:main',
             'optimal_map = rov_teleop_mapping.optimal_map:main',
         ],
     },

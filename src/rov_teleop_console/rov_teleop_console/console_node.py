@@ -389,7 +389,7 @@ class ConsoleNode(Node):
 
     def _on_grasp_state(self, msg: DiagnosticStatus) -> None:
         values = {kv.key: kv.value for kv in msg.values}
-        self._set('grasp', held=values.get('held') == 'true',
+        self._set('grasp', held={'true': True, 'false': False}.get(values.get('held')),
                   jaw_opening=_number(values, 'jaw_opening'),
                   jaw_source=values.get('jaw_source', '?'),
                   command=_number(values, 'command'), last_event=values.get('last_event', ''),

@@ -370,7 +370,8 @@ function renderHud() {
       : 'stopped');
   $('hud-gripper').classList.toggle('stale', isStale('joints'));
   const held = value('grasp', 'held');
-  setText($('hud-held'), held === undefined ? 'grasp: –' : held ? 'HELD' : 'empty');
+  setText($('hud-held'), held === undefined ? 'grasp: –' : held === null ? 'closed (not measured)'
+    : held ? 'HELD' : 'empty');
   $('hud-held').classList.toggle('held', held === true && !graspStale);
   $('hud-held').classList.toggle('stale', graspStale);
   // A grasp event: a toast for 2.5 s (the same moment the operator's gamepad rumbles).
