@@ -4,6 +4,10 @@ Run: . tools/env.sh && python benchmarks/bench_console.py [--seconds 20] [--fps 
      python benchmarks/bench_console.py --profile   # and where the console's CPU goes
      python benchmarks/bench_console.py --chain      # the chain's command latency,
                                                      # with and without a stalled client
+     python benchmarks/bench_console.py --rov [--fps 30] [--size 640x480]
+                                   # the ROV camera's path: JPEG on ROS -> drawn in the page
+     python benchmarks/bench_console.py --rov --external [--topic camera/image_raw/compressed]
+                                   # the same, fed by whatever publishes the topic now
 
 What runs: console_node as its own process; this process plays the chain's side. It
 publishes a 640x480 camera as image_raw/compressed (JPEG of a real photograph, the
@@ -17,6 +21,16 @@ value that changes 10 times a second. One headless Chromium (Debian's) shows the
   decoded and shown it (the image's load event);
 - CPU: the console process's user + system time over the measured window, as a share of
   one core (from /proc/<pid>/stat).
+
+--rov: the console's own path of the main view. This process publishes JPEG frames (a
+moving synthetic seabed, rov_teleop_console.testing.rov_frames) on
+camera/image_raw/compressed, each stamped with the clock when it is published; the page
+notes when each frame is drawn (the animation frame after its image decoded). The
+latency is drawn minus stamp. With --external nothing is published here: the console
+shows what the running chain publishes on --topic (the simulator's camera through RTP and
+video_node, or a real vehicle's), and the latency is the same drawn minus header stamp:
+from the moment the frame's stamp names (the time it was rendered, where the sender
+carries it) to the screen. The stamps must be on this machine's clock (not sim time).
 
 --chain: the bundled operator session through the real chain (rov_teleop_bringup.chain:
 sim, bridge, mapping, gesture node as processes) with the console and one reading browser, once
@@ -77,6 +91,20 @@ def print_profile(folder: Path, before: dict[int, float], after: dict[int, float
 
 def load_average() -> str:
     return ' '.join(f'{v:.2f}' for v in os.getloadavg())
+
+
+def machine() -> str:
+    """Return the CPU model and core count (lscpu), for every figure printed."""
+    import subprocess
+    model = ''
+    try:
+        for line in subprocess.run(['lscpu'], capture_output=True, text=True,
+                                   timeout=10).stdout.splitlines():
+            if line.startswith('Model name:'):
+                model = line.split(':', 1)[1].strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return f'{model or "unknown CPU"}, {os.cpu_count()} cores'
 
 
 def start_console(port: int, log: Path, extra: list[str] | None = None,
@@ -227,6 +255,108 @@ def bench_page(seconds: float, fps: float, profiled: bool = False) -> None:
         print_profile(logs / 'profile', threads0, threads1, wall1 - wall0)
 
 
+class RovCamera:
+    """Publishes the ROV camera: JPEG frames on camera/image_raw/compressed at fps."""
+
+    def __init__(self, fps: float, width: int, height: int, topic: str) -> None:
+        import rclpy
+        from rov_common.qos import SENSOR
+        from rov_teleop_console.testing.rov_frames import RovFrames
+        from sensor_msgs.msg import CompressedImage
+        rclpy.init()
+        self.node = rclpy.create_node('bench_rov_camera')
+        self.pub = self.node.create_publisher(CompressedImage, topic, SENSOR)
+        frames = RovFrames(width, height)
+        self.jpegs = [frames.jpeg(n) for n in range(30)]  # made before: no cost while timed
+        self.kind = CompressedImage
+        self.fps = fps
+        self.sent = 0
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        next_frame = time.monotonic()
+        while not self.stop.is_set():
+            msg = self.kind(format='jpeg', data=self.jpegs[self.sent % len(self.jpegs)])
+            msg.header.frame_id = 'camera_optical_frame'
+            msg.header.stamp = self.node.get_clock().now().to_msg()
+            self.pub.publish(msg)
+            self.sent += 1
+            next_frame += 1.0 / self.fps
+            self.stop.wait(max(0.0, next_frame - time.monotonic()))
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(5)
+        self.node.destroy_node()
+
+
+def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str) -> None:
+    """Measure the main view's latency: a frame's header stamp to the page drawing it."""
+    from rov_common.processes import free_port
+    from rov_teleop_console.testing.browser import ensure_chromium, open_chromium, wait_for
+    reason = ensure_chromium()
+    if reason:
+        raise SystemExit(f'no browser: {reason}')
+    width, height = (int(v) for v in size.lower().split('x'))
+    port = free_port()
+    logs = Path(tempfile.mkdtemp(prefix='bench_console_rov_'))
+    console = start_console(port, logs / 'console.log',
+                            extra=['-p', f'rov_image_topic:={topic}', '-p',
+                                   f'rov_max_fps:={max(fps, 30.0):g}'])
+    camera = None if external else RovCamera(fps, width, height, topic)
+    driver, _ = open_chromium()
+    driver.execute_cdp_cmd('Emulation.setDeviceMetricsOverride',
+                           {'width': 1920, 'height': 1080, 'deviceScaleFactor': 1,
+                            'mobile': False})
+    try:
+        if camera is not None:
+            camera.start()
+        driver.get(f'http://127.0.0.1:{port}/')
+        wait_for(lambda: driver.execute_script('return window.consoleStats.rovFrameCount') > 10,
+                 60, f'ROV frames from {topic} in the page')
+        time.sleep(3.0)  # warm-up
+        driver.execute_script('window.consoleStats.rovFrames = [];')
+        sent0 = camera.sent if camera else 0
+        cpu0, wall0 = cpu_seconds(console.pid), time.monotonic()
+        load = load_average()
+        started = time.strftime('%Y-%m-%d %H:%M:%S %Z')
+        time.sleep(seconds)
+        cpu1, wall1 = cpu_seconds(console.pid), time.monotonic()
+        sent = (camera.sent - sent0) if camera else None
+        stats = driver.execute_script('return window.consoleStats')
+    finally:
+        if camera is not None:
+            camera.close()
+        driver.quit()
+        console.stop()
+    frames = [f['shown'] / 1000.0 - f['stamp'] for f in stats['rovFrames']]
+    shown = len(frames)
+    print(f'machine: {machine()}; {started}; load average at start {load}, at end '
+          f'{load_average()} (the machine is shared)')
+    source = f'external publisher on {topic}' if external else \
+        f'{fps:g} fps {width}x{height} JPEG published here on {topic}'
+    print(f'ROV camera: {source}; console passes the JPEG through; one Chromium at '
+          f'1920x1080; {seconds:g} s measured')
+    print(f'ROV camera stamp -> drawn in the page: n={shown} ({shown / seconds:.1f} fps '
+          f'drawn{f", {sent} published" if sent is not None else ""}) '
+          f'p50={percentile(frames, 50) * 1e3:.1f} ms p99={percentile(frames, 99) * 1e3:.1f} '
+          f'ms max={max(frames, default=float("nan")) * 1e3:.1f} ms')
+    arrived = [f['received'] / 1000.0 - f['stamp'] for f in stats['rovFrames']]
+    drawn = [(f['shown'] - f['received']) / 1000.0 for f in stats['rovFrames']]
+    print(f'  of which stamp -> WebSocket message in the page: p50='
+          f'{percentile(arrived, 50) * 1e3:.1f} ms p99={percentile(arrived, 99) * 1e3:.1f} ms; '
+          f'message -> drawn: p50={percentile(drawn, 50) * 1e3:.1f} ms '
+          f'p99={percentile(drawn, 99) * 1e3:.1f} ms')
+    print(f'console_node CPU: {(cpu1 - cpu0) / (wall1 - wall0) * 100.0:.1f} % of one core')
+    if frames and not 0.0 <= percentile(frames, 50) < 10.0:
+        print('warning: the stamps are not on this clock (sim time?): the figures above '
+              'do not measure latency')
+
+
 def chain_latency(stalled: bool, out: Path) -> dict[str, float]:
     """Run the bundled session through the chain with the console; return latency figures."""
     import base64
@@ -278,7 +408,15 @@ def bench_chain(order: list[str]) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=20.0)
-    parser.add_argument('--fps', type=float, default=15.0)
+    parser.add_argument('--fps', type=float, default=None,
+                        help='camera frames per second (15; --rov: 30)')
+    parser.add_argument('--rov', action='store_true',
+                        help="the ROV camera's path (the main view): stamp -> drawn")
+    parser.add_argument('--external', action='store_true',
+                        help='--rov: publish nothing, measure what already publishes --topic')
+    parser.add_argument('--topic', default='camera/image_raw/compressed',
+                        help='--rov: the ROV camera topic (sensor_msgs/CompressedImage)')
+    parser.add_argument('--size', default='640x480', help='--rov: frame size published')
     parser.add_argument('--profile', action='store_true',
                         help="profile the console's threads (cProfile on each thread's own "
                         'CPU time) and print where the time goes')
@@ -291,8 +429,10 @@ def main() -> None:
     args = parser.parse_args()
     if args.chain:
         bench_chain(args.order.split(','))
+    elif args.rov:
+        bench_rov(args.seconds, args.fps or 30.0, args.size, args.external, args.topic)
     else:
-        bench_page(args.seconds, args.fps, args.profile)
+        bench_page(args.seconds, args.fps or 15.0, args.profile)
 
 
 if __name__ == '__main__':

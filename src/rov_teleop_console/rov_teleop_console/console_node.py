@@ -116,6 +116,8 @@ LIVE = ('max_fps', 'rov_max_fps', 'jpeg_quality', 'max_width', 'telemetry_rate')
 GRASP_EVENTS = {'grasp': 'closed on an object', 'slip': 'the held object slipped',
                 'release': 'released', 'closed_empty': 'closed on nothing',
                 'closed': 'jaws closed (nothing measures whether on an object)'}
+# The ROV camera's fps and age go to the page this often (s), not with every frame.
+ROV_REPORT_PERIOD = 0.25
 # Landmarks and head pose older than this are not drawn on a frame (s).
 OVERLAY_MAX_AGE = 0.5
 
@@ -169,6 +171,7 @@ class ConsoleNode(Node):
                for m in MODES},
         }
         self._frame_times: dict[str, list[float]] = {'camera': [], 'rov_camera': []}
+        self._rov_reported = -math.inf
         # The newest perception results, drawn on the next frames: (arrival s, value).
         self._landmarks: tuple[float, np.ndarray | None] | None = None
         self._head: tuple[float, tuple | None, tuple | None] | None = None
@@ -442,15 +445,20 @@ class ConsoleNode(Node):
                   gripper_opening=named.get('gripper', math.nan))
 
     # ----- camera ----------------------------------------------------------------------
-    def _camera(self, stamp: float, width: int, height: int, encoding: str,
-                group: str = 'camera') -> None:
+    def _count_frame(self, group: str) -> float:
+        """Note a frame's arrival; returns the group's fps over the last 2 s."""
         now = self.get_clock().now().nanoseconds * 1e-9
         times = self._frame_times[group]
         times.append(now)
         while times and now - times[0] > 2.0:
             times.pop(0)
-        fps = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 and \
+        return (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 and \
             times[-1] > times[0] else math.nan
+
+    def _camera(self, stamp: float, width: int, height: int, encoding: str,
+                group: str = 'camera') -> None:
+        fps = self._count_frame(group)
+        now = self.get_clock().now().nanoseconds * 1e-9
         self._set(group, width=width, height=height, encoding=encoding, fps=fps,
                   frame_age=now - stamp if stamp > 0 else math.nan)
 
@@ -493,10 +501,17 @@ class ConsoleNode(Node):
         # encode); only its size is read from the JPEG's frame header.
         stamp = _stamp(msg.header)
         kind = 'png' if 'png' in msg.format.lower() else 'jpeg'
-        width, height = jpeg_size(msg.data) if kind == 'jpeg' else (0, 0)
-        self._camera(stamp, width, height, kind, 'rov_camera')
         if self.server.has_clients:
             self.server.offer_frame(RawFrame(stamp, memoryview(msg.data), kind), 'rov')
+        # Its fps and age for the HUD, a few times a second: a telemetry update per frame
+        # would make the page redraw the instruments 30 times a second for nothing.
+        now = time.monotonic()
+        if now - self._rov_reported >= ROV_REPORT_PERIOD:
+            self._rov_reported = now
+            width, height = jpeg_size(msg.data) if kind == 'jpeg' else (0, 0)
+            self._camera(stamp, width, height, kind, 'rov_camera')
+        else:
+            self._count_frame('rov_camera')
 
     # ----- actions (the server thread asks, the ROS thread calls) ----------------------
     def _request_action(self, action: str, args: dict[str, Any]) -> concurrent.futures.Future:

@@ -1,8 +1,8 @@
 // The pilot's console page: one WebSocket brings telemetry (JSON text messages) and
 // camera frames (binary: 16-byte header, then JPEG; the header's magic says which camera:
 // ROV1 the ROV's, the main view; RVF1 the operator's, the picture in picture). The
-// instruments are drawn over the ROV camera (hud.js-like code below: DOM text for the
-// values, a canvas for the heading tape and the attitude). Every value shows its age,
+// instruments are drawn over the ROV camera (below: DOM text for the values, a canvas
+// for the heading tape, the attitude and the camera tilt). Every value shows its age,
 // counted on here between messages, and greys out when older than its group's limit, so
 // a page whose server or link froze never looks healthy. Actions are POSTs, each
 // confirmed first; the page never sends motion.
@@ -182,6 +182,7 @@ function onTelemetry(msg) {
 function onFrame(buffer) {
   const magic = String.fromCharCode(...new Uint8Array(buffer, 0, 4));
   if (magic === 'ROV1') {
+    buffer.received = now();
     if (state.rov.busy) { state.rov.pending = buffer; return; }
     showRovFrame(buffer);
     return;
@@ -213,7 +214,7 @@ function showRovFrame(buffer) {
         stats.lastRovSeq = seq;
         stats.lastRovStamp = stamp;
         stats.rovFrameCount += 1;
-        stats.rovFrames.push({ seq, stamp, shown: t });
+        stats.rovFrames.push({ seq, stamp, received: buffer.received, shown: t });
         if (stats.rovFrames.length > 5000) stats.rovFrames.shift();
         updateVideoState();
       }
@@ -225,9 +226,10 @@ function showRovFrame(buffer) {
       }
     });
   };
-  img.onload = () => done(true);
-  img.onerror = () => done(false);
   img.src = url;
+  // decode(): the JPEG is decoded off the page's main thread, and the promise says when
+  // it is ready to paint (the next animation frame draws it).
+  img.decode().then(() => done(true), () => done(false));
 }
 
 function showFrame(buffer) {
@@ -393,11 +395,22 @@ function renderHud() {
   drawHud();
 }
 
+let hudKey = '';
+
 function drawHud() {
   const canvas = $('hud-canvas');
   const dpr = window.devicePixelRatio || 1;
   const w = canvas.clientWidth;
   const hgt = canvas.clientHeight;
+  // Redraw only when something drawn changed: a full-view canvas repainted for nothing
+  // costs the browser (software compositing) time the video frames need.
+  const h = heading();
+  const key = [w, hgt, dpr, h && h.deg.toFixed(1), h && isStale(h.group),
+    value('imu', 'roll_deg'), value('imu', 'pitch_deg'), isStale('imu'),
+    value('joints', 'camera_tilt_deg'), value('cmd_tilt', 'tilt_deg'), isStale('joints')]
+    .map(String).join('|');
+  if (key === hudKey) return;
+  hudKey = key;
   if (canvas.width !== Math.round(w * dpr) || canvas.height !== Math.round(hgt * dpr)) {
     canvas.width = Math.round(w * dpr);
     canvas.height = Math.round(hgt * dpr);
