@@ -79,6 +79,19 @@ def start_console(port: int, log_dir: Path):
     sys.exit(f'teleop_demo: the console did not start:\n{proc.output()[-2000:]}')
 
 
+def start_grasp_feedback(log_dir: Path, simulated: bool):
+    """Start grasp_feedback_node: rumble on joy/set_feedback, grasp events for the HUD.
+
+    With the simulator its sim_node/joint_states stands in for a jaw sensor; a real
+    vehicle's Newton gripper has none, so there the jaw is estimated from the command.
+    """
+    from rov_common.processes import executable, Process
+    jaw = ['--ros-args', '-p', 'jaw_topic:=sim_node/joint_states'] if simulated else []
+    return Process('grasp_feedback_node',
+                   [executable('rov_teleop_mapping', 'grasp_feedback_node'), *jaw],
+                   log_dir / 'grasp_feedback_node.log')
+
+
 def main(args: list[str] | None = None) -> None:
     opts = parse_args(sys.argv[1:] if args is None else args)
     session = opts.session or default_session()
@@ -95,9 +108,10 @@ def main(args: list[str] | None = None) -> None:
                                       'a topside namespace')
         # A stop by SIGTERM runs the same clean-up as Ctrl-C: the tether's namespaces go.
         signal.signal(signal.SIGTERM, _stop_on_sigterm)
-    console = None
+    console = grasp = None
     if opts.console:
         console, url = start_console(opts.console_port, opts.out / 'logs')
+        grasp = start_grasp_feedback(opts.out / 'logs', opts.connection is None)
         print(f'operator console: {url}', flush=True)
     try:
         run = ChainRun(config, progress=stderr_progress)
@@ -108,8 +122,9 @@ def main(args: list[str] | None = None) -> None:
     except KeyboardInterrupt:  # Ctrl-C, or SIGTERM with a tether: the run cleaned up
         sys.exit('teleop_demo: interrupted; the run was stopped')
     finally:
-        if console is not None:
-            console.stop()
+        for proc in (grasp, console):
+            if proc is not None:
+                proc.stop()
     world = World.from_params(*run.sim_param_files())
     summary, series = summarise(bag, world)
     summary.domain_id, summary.domain_source = run.domain_id, run.domain_source
