@@ -6,10 +6,17 @@ frame, a telemetry update): a new item replaces the one still waiting, and the c
 replaced items says how many that client skipped. The producer never waits. The
 client's sender task takes whatever is waiting, oldest slot first, so a steady stream
 of frames cannot starve telemetry, and the other way round.
+
+A slot can be held (hold(kind, until)): its item stays, replaced by newer ones, and is
+not taken before the hold is released or expires. The server holds a camera stream
+while the page has not yet drawn the frames it was sent: a browser reads its socket
+whatever its page does with the messages, so without this a busy page collects seconds
+of frames in its own buffers.
 """
 from __future__ import annotations
 
 import asyncio
+import time
 from typing import Any
 
 
@@ -23,6 +30,7 @@ class ClientQueue:
         self.put_count = {k: 0 for k in kinds}
         self.skipped = {k: 0 for k in kinds}
         self.closed = False
+        self._held: dict[str, float] = {}   # kind -> monotonic time the hold expires
 
     def put(self, kind: str, item: Any) -> bool:
         """Leave an item for the client; returns False where it replaced an unsent one."""
@@ -40,9 +48,28 @@ class ClientQueue:
     def pending(self, kind: str) -> bool:
         return self._slots[kind] is not None
 
+    def hold(self, kind: str, until: float | None) -> None:
+        """Hold a slot until the monotonic time `until` (None: release it now)."""
+        if until is None:
+            if self._held.pop(kind, None) is not None:
+                self._ready.set()
+        else:
+            self._held[kind] = until
+
+    def held(self, kind: str, now: float | None = None) -> bool:
+        until = self._held.get(kind)
+        if until is None:
+            return False
+        if (time.monotonic() if now is None else now) >= until:
+            del self._held[kind]
+            return False
+        return True
+
     def take(self) -> tuple[str, Any] | None:
-        """Return the item waiting longest, or None."""
-        waiting = [(slot[0], kind) for kind, slot in self._slots.items() if slot is not None]
+        """Return the item waiting longest that is not held, or None."""
+        now = time.monotonic()
+        waiting = [(slot[0], kind) for kind, slot in self._slots.items()
+                   if slot is not None and not self.held(kind, now)]
         if not waiting:
             self._ready.clear()
             return None
@@ -59,7 +86,17 @@ class ClientQueue:
             found = self.take()
             if found is not None:
                 return found
-            await self._ready.wait()
+            # A held item becomes due when its hold expires, without a put to wake us.
+            expiry = min((until for kind, until in self._held.items()
+                          if self._slots[kind] is not None), default=None)
+            if expiry is None:
+                await self._ready.wait()
+            else:
+                try:
+                    await asyncio.wait_for(self._ready.wait(),
+                                           max(0.0, expiry - time.monotonic()))
+                except TimeoutError:
+                    pass
         return None
 
     def close(self) -> None:

@@ -33,7 +33,14 @@ from aiohttp import web, WSCloseCode, WSMsgType
 import cv2
 
 from rov_teleop_console.clients import ClientQueue
-from rov_teleop_console.frames import FrameError, pack, RawFrame, STREAM_MAGIC, to_jpeg
+from rov_teleop_console.frames import (
+    FrameError,
+    HEADER,
+    pack,
+    RawFrame,
+    STREAM_MAGIC,
+    to_jpeg,
+)
 from rov_teleop_console.security import (
     AccessPolicy,
     bearer,
@@ -76,6 +83,10 @@ class ServerSettings:
     max_width: int = 0
     max_clients: int = 8
     send_timeout: float = 2.0
+    # Frames of one camera stream sent to a page and not yet drawn there, at most; and how
+    # long a page's silence holds the next one (a lost acknowledgement must not stop it).
+    frames_in_flight: int = 2
+    ack_timeout: float = 1.0
     # The kernel's send buffer per client. Small on purpose: a large one (Linux grows it
     # to megabytes) would hold seconds of old frames for a slow browser, and hide a
     # client that stopped reading for as long.
@@ -101,6 +112,11 @@ class Client:
         self.cursors: dict[str, int] = {}
         self.sent = {kind: 0 for kind in KINDS}
         self.dropped_reason = ''
+        # Camera flow control, once the page acknowledges frames (the console's page
+        # does; a client that never acknowledges is sent frames as its socket takes them):
+        # the newest frame number sent and acknowledged per stream.
+        self.frame_sent: dict[str, int] = {}
+        self.frame_acked: dict[str, int] = {}
 
 
 class ConsoleServer:
@@ -333,6 +349,7 @@ class ConsoleServer:
                     await asyncio.wait_for(client.ws.send_str(message), timeout)
                 else:
                     await asyncio.wait_for(client.ws.send_bytes(payload), timeout)
+                    self._frame_sent(client, kind, payload)
                 client.sent[kind] += 1
             except TimeoutError:
                 self._drop(client, f'did not read for {timeout:g} s')
@@ -340,6 +357,34 @@ class ConsoleServer:
             except (ConnectionError, RuntimeError) as err:
                 self._drop(client, f'connection lost: {err}')
                 return
+
+    def _frame_sent(self, client: Client, kind: str, message: bytes) -> None:
+        seq = HEADER.unpack_from(message)[1]
+        client.frame_sent[kind] = seq
+        self._flow(client, kind)
+
+    def _flow(self, client: Client, kind: str) -> None:
+        """Hold a camera stream while the page has frames_in_flight not yet drawn."""
+        acked = client.frame_acked.get(kind)
+        if acked is None:
+            return   # a client that does not acknowledge: the socket's pace only
+        in_flight = (client.frame_sent.get(kind, acked) - acked) & 0xFFFFFFFF
+        if in_flight >= self.settings.frames_in_flight:
+            client.queue.hold(kind, time.monotonic() + self.settings.ack_timeout)
+        else:
+            client.queue.hold(kind, None)
+
+    def _acknowledged(self, client: Client, text: str) -> bool:
+        """Take a page's 'drawn up to frame N' message; False where it is not one."""
+        try:
+            msg = json.loads(text)
+            kind = STREAM_KIND[msg['ack']]
+            seq = int(msg['seq'])
+        except (ValueError, KeyError, TypeError):
+            return False
+        client.frame_acked[kind] = seq & 0xFFFFFFFF
+        self._flow(client, kind)
+        return True
 
     def _drop(self, client: Client, reason: str) -> None:
         if client not in self.clients:
@@ -480,9 +525,15 @@ class ConsoleServer:
         self.notify()
         sender = asyncio.ensure_future(self._sender(client))
         incoming = RateLimiter(5.0, 20.0)
+        # Acknowledgements come with every frame drawn: two cameras at up to 60 fps.
+        acks = RateLimiter(150.0, 300.0)
         try:
             async for msg in ws:
-                # The page sends nothing that changes state; anything else is bounded.
+                # The page sends nothing that changes state: only which frames it drew.
+                # Anything else is bounded.
+                if msg.type == WSMsgType.TEXT and acks.allow('ack') and \
+                        self._acknowledged(client, msg.data):
+                    continue
                 if msg.type == WSMsgType.ERROR or not incoming.allow('ws'):
                     await ws.close(code=WSCloseCode.POLICY_VIOLATION, message=b'too fast')
                     break

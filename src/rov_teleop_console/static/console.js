@@ -207,6 +207,7 @@ function showRovFrame(buffer) {
       const t = now();
       if (rov.url) URL.revokeObjectURL(rov.url);
       rov.url = url;
+      acknowledge('rov', seq);
       if (ok) {
         rov.lastShown = t;
         rov.shownTimes.push(t);
@@ -241,6 +242,7 @@ function showFrame(buffer) {
   state.frameBusy = true;
   img.onload = img.onerror = () => {
     const t = now();
+    acknowledge('operator', seq);
     if (state.frameUrl) URL.revokeObjectURL(state.frameUrl);
     state.frameUrl = url;
     state.lastFrameStamp = stamp;
@@ -561,6 +563,13 @@ function drawTilt(ctx, w, hgt, scale) {
     ctx.beginPath();
     ctx.moveTo(x - 11, y); ctx.lineTo(x - 22, y - 6); ctx.lineTo(x - 22, y + 6); ctx.fill();
   }
+}
+
+// Tell the server which frame of a stream this page has drawn: it sends the next ones
+// only while few are on their way, so a busy page gets fewer frames, never older ones.
+function acknowledge(stream, seq) {
+  const ws = state.ws;
+  if (ws && ws.readyState === WebSocket.OPEN) ws.send(JSON.stringify({ ack: stream, seq }));
 }
 
 function connect() {

@@ -14,8 +14,10 @@ import math
 import threading
 import time
 
+import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, PoseStamped
+from matplotlib import cbook
 from nav_msgs.msg import Odometry
 import pytest
 from rcl_interfaces.msg import Log
@@ -27,7 +29,7 @@ from rov_teleop_console.testing.browser import wait_for
 from rov_teleop_console.testing.rov_frames import RovFrames
 from selenium.webdriver.common.by import By
 from sensor_msgs.msg import CompressedImage, Imu, JointState
-from std_msgs.msg import String
+from std_msgs.msg import Bool, String
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(240)]
 
@@ -72,6 +74,18 @@ class Vehicle:
         self.status_text = pub(Log, 'vehicle/status_text', LOG)
         self.grasp_state = pub(DiagnosticStatus, 'grasp_feedback/state', SENSOR)
         self.grasp_events = pub(String, 'grasp_feedback/events', EVENTS)
+        # The operator's side, for the picture in picture: a camera with the hand and
+        # head the landmark node found, the gesture, engaged; and the simulator's truth.
+        self.engaged = pub(Bool, 'engaged', LATCHED)
+        self.operator = pub(CompressedImage, 'image_raw/compressed', SENSOR)
+        self.landmarks = pub(PoseArray, 'hand/landmarks', SENSOR)
+        self.head = pub(PoseStamped, 'head/pose', SENSOR)
+        self.hand = pub(JointState, 'hand/state', SENSOR)
+        self.sim_odom = pub(Odometry, 'sim_node/odom', SENSOR)
+        self.sim_objects = pub(PoseArray, 'sim_node/objects', SENSOR)
+        face = cv2.imread(str(cbook.get_sample_data('grace_hopper.jpg', asfileobj=False)))
+        self.operator_jpeg = cv2.imencode('.jpg', cv2.resize(face, (640, 480)))[1].tobytes()
+        self.ticks = 0
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(node)
         self.stopped = threading.Event()
@@ -101,6 +115,32 @@ class Vehicle:
     def publish_telemetry(self) -> None:
         v = dict(self.values)
         stamp = self.node.get_clock().now().to_msg()
+        self.ticks += 1
+        self.engaged.publish(Bool(data=True))
+        frame = CompressedImage(format='jpeg', data=self.operator_jpeg)
+        frame.header.stamp = stamp
+        self.operator.publish(frame)
+        hand = PoseArray(poses=[Pose(position=Point(x=420.0 + 9 * (i % 5) + 4 * (i // 5),
+                                                    y=400.0 - 14 * (i // 4) - 3 * (i % 4)))
+                                for i in range(21)])
+        hand.header.stamp = stamp
+        self.landmarks.publish(hand)
+        head = PoseStamped()
+        head.header.stamp = stamp
+        head.pose.orientation.z, head.pose.orientation.w = 0.1, 0.995
+        self.head.publish(head)
+        self.hand.publish(JointState(name=['hand_open', 'hand_open_probability',
+                                           'hand_openness'], position=[0.0, 0.08, 0.2]))
+        track = Odometry()
+        angle = self.ticks * 0.02
+        track.pose.pose.position.x = 3.0 * math.sin(angle)
+        track.pose.pose.position.y = 2.0 * (1 - math.cos(angle))
+        track.pose.pose.position.z = -v['depth']
+        track.pose.pose.orientation.z = math.sin(math.radians(90.0 - v['heading']) / 2)
+        track.pose.pose.orientation.w = math.cos(math.radians(90.0 - v['heading']) / 2)
+        self.sim_odom.publish(track)
+        self.sim_objects.publish(PoseArray(poses=[Pose(position=Point(x=4.0, y=0.0,
+                                                                      z=-9.97))]))
         self.state.publish(DiagnosticStatus(name='mavlink_bridge: vehicle', values=[
             KeyValue(key='connected', value='true'),
             KeyValue(key='armed', value=str(v['armed']).lower()),
@@ -200,12 +240,16 @@ def test_the_main_view_shows_moving_rov_frames_and_the_hud_follows_the_telemetry
     # Moving frames: the count, the stamp and the picture itself change.
     first, digest = stats(page), page.execute_script(DIGEST_JS)
     time.sleep(1.0)
+    published = vehicle.last_stamp   # before asking: a WebDriver call can take a while
     later, digest_later = stats(page), page.execute_script(DIGEST_JS)
     assert later['n'] >= first['n'] + 5, (first, later)
     assert later['seq'] > first['seq'] and later['stamp'] > first['stamp']
     assert digest != digest_later
-    # The stamp shown follows the camera's: within a second of the newest one published.
-    assert vehicle.last_stamp - later['stamp'] < 1.0
+    # The stamp shown follows the camera's: no backlog anywhere on the way (the page
+    # acknowledges the frames it drew). The bound is loose on purpose: frames take tens
+    # of ms on a quiet machine, up to about a second here at load 15 (the benchmark
+    # times it); a backlog was seconds and growing.
+    assert published - later['stamp'] < 2.0, published - later['stamp']
 
     # The HUD shows what the topics say.
     wait_for(lambda: text(page, 'hud-depth') == '2.35 m', 10, 'the depth')
