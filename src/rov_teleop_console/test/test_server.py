@@ -328,3 +328,57 @@ def test_rov_frames_reach_the_page_as_the_camera_sent_them_beside_the_operator_c
         assert body == jpegs[int(stamp - 100.0) % 5]
     assert [seq for seq, _, _ in got['rov']] == sorted({seq for seq, _, _ in got['rov']})
     assert console.stats()['frames_sent']['rov'] >= 5
+
+
+def test_a_page_that_acknowledges_frames_has_at_most_two_undrawn(console):
+    import json
+
+    import cv2
+    jpeg = cv2.imencode('.jpg', np.full((48, 64, 3), 90, np.uint8))[1].tobytes()
+
+    async def go() -> tuple[int, int, int]:
+        s = await session(console)
+        stop = asyncio.Event()
+
+        async def camera() -> None:   # 100 frames a second, far more than drawn
+            i = 0
+            while not stop.is_set():
+                console.offer_frame(RawFrame(float(i), jpeg, 'jpeg'), 'rov')
+                i += 1
+                await asyncio.sleep(0.01)
+
+        async def frames_for(ws, seconds: float) -> list[int]:
+            seqs = []
+            deadline = time.monotonic() + seconds
+            while time.monotonic() < deadline:
+                try:
+                    msg = await ws.receive(timeout=max(0.01, deadline - time.monotonic()))
+                except TimeoutError:
+                    break
+                if msg.type == aiohttp.WSMsgType.BINARY:
+                    stream, seq, _, _ = unpack_stream(msg.data)
+                    if stream == 'rov':
+                        seqs.append(seq)
+            return seqs
+        async with s, s.ws_connect(base(console) + '/ws',
+                                   headers={'Origin': base(console)}) as ws:
+            producer = asyncio.ensure_future(camera())
+            before = await frames_for(ws, 1.0)          # no acknowledgement yet: the
+            await ws.send_str(json.dumps({'ack': 'rov', 'seq': before[-1]}))  # socket's pace
+            silent = await frames_for(ws, 1.5)          # acknowledging nothing more
+            drawn = 0
+            deadline = time.monotonic() + 1.0
+            while time.monotonic() < deadline:          # a page drawing every frame
+                got = await frames_for(ws, 0.05)
+                if got:
+                    drawn += len(got)
+                    await ws.send_str(json.dumps({'ack': 'rov', 'seq': got[-1]}))
+            stop.set()
+            await producer
+        return len(before), len(silent), drawn
+    before, silent, drawn = run(go())
+    # rov_max_fps (30) without flow control; two, then one per ack_timeout (1 s), while
+    # the page draws nothing; about the rate again while it draws.
+    assert before >= 15, before
+    assert silent <= 2 + 2, silent
+    assert drawn >= 10, drawn
