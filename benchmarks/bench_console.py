@@ -124,7 +124,23 @@ def start_console(port: int, log: Path, extra: list[str] | None = None,
     return proc
 
 
-class Camera:
+class Publishing:
+    """A publisher thread (its _run) with its node: start, then close."""
+
+    node: object
+    stop: threading.Event
+    thread: threading.Thread
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(5)
+        self.node.destroy_node()
+
+
+class Camera(Publishing):
     """Publishes the camera, the perception results and a changing depth."""
 
     def __init__(self, fps: float) -> None:
@@ -184,15 +200,6 @@ class Camera:
                 self.depth.publish(depth)
                 next_depth += 0.1
             time.sleep(max(0.0, min(next_frame, next_depth) - time.monotonic()))
-
-    def start(self) -> None:
-        self.thread.start()
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(5)
-        self.node.destroy_node()
-
 
 def bench_page(seconds: float, fps: float, profiled: bool = False) -> None:
     from rov_common.processes import free_port
@@ -255,7 +262,7 @@ def bench_page(seconds: float, fps: float, profiled: bool = False) -> None:
         print_profile(logs / 'profile', threads0, threads1, wall1 - wall0)
 
 
-class RovCamera:
+class RovCamera(Publishing):
     """Publishes the ROV camera: JPEG frames on camera/image_raw/compressed at fps."""
 
     def __init__(self, fps: float, width: int, height: int, topic: str) -> None:
@@ -284,15 +291,6 @@ class RovCamera:
             self.sent += 1
             next_frame += 1.0 / self.fps
             self.stop.wait(max(0.0, next_frame - time.monotonic()))
-
-    def start(self) -> None:
-        self.thread.start()
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(5)
-        self.node.destroy_node()
-
 
 def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str) -> None:
     """Measure the main view's latency: a frame's header stamp to the page drawing it."""

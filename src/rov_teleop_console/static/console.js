@@ -194,11 +194,15 @@ function onFrame(buffer) {
 // The ROV camera: the JPEG as the camera made it. Only the newest frame waits while one
 // decodes. A frame counts as shown at the first animation frame after it decoded (the
 // picture is on the screen from that paint on); the benchmark times that moment.
-function showRovFrame(buffer) {
+function frameOf(buffer) {
+  // The 16-byte header (magic, frame number, stamp), then the JPEG, as a blob URL.
   const view = new DataView(buffer);
-  const seq = view.getUint32(4, true);
-  const stamp = view.getFloat64(8, true);
-  const url = URL.createObjectURL(new Blob([buffer.slice(16)], { type: 'image/jpeg' }));
+  return { seq: view.getUint32(4, true), stamp: view.getFloat64(8, true),
+    url: URL.createObjectURL(new Blob([buffer.slice(16)], { type: 'image/jpeg' })) };
+}
+
+function showRovFrame(buffer) {
+  const { seq, stamp, url } = frameOf(buffer);
   const img = $('rov-camera');
   const rov = state.rov;
   rov.busy = true;
@@ -234,10 +238,7 @@ function showRovFrame(buffer) {
 }
 
 function showFrame(buffer) {
-  const view = new DataView(buffer);
-  const seq = view.getUint32(4, true);
-  const stamp = view.getFloat64(8, true);
-  const url = URL.createObjectURL(new Blob([buffer.slice(16)], { type: 'image/jpeg' }));
+  const { seq, stamp, url } = frameOf(buffer);
   const img = $('camera');
   state.frameBusy = true;
   img.onload = img.onerror = () => {
