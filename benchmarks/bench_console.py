@@ -28,7 +28,8 @@ camera/image_raw/compressed, each stamped with the clock when it is published; t
 notes when each frame is drawn (the animation frame after its image decoded). The
 latency is drawn minus stamp. With --external nothing is published here: the console
 shows what the running chain publishes on --topic (the simulator's camera through RTP and
-video_node, or a real vehicle's), and the latency is the same drawn minus header stamp:
+video_node, or a real vehicle's; run it with the chain's ROS_DOMAIN_ID, which
+`teleop_demo` prints in its summary), and the latency is the same drawn minus header stamp:
 from the moment the frame's stamp names (the time it was rendered, where the sender
 carries it) to the screen. The stamps must be on this machine's clock (not sim time).
 
@@ -300,6 +301,12 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str)
     if reason:
         raise SystemExit(f'no browser: {reason}')
     width, height = (int(v) for v in size.lower().split('x'))
+    lease = None
+    if not external:
+        # A ROS graph of its own: nobody else's camera/image_raw/compressed in the figures.
+        from rov_common.domains import isolated_domain
+        domain, lease = isolated_domain()   # held until this process ends
+        os.environ['ROS_DOMAIN_ID'] = str(domain)
     port = free_port()
     logs = Path(tempfile.mkdtemp(prefix='bench_console_rov_'))
     console = start_console(port, logs / 'console.log',

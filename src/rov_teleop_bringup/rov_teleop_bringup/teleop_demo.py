@@ -15,6 +15,7 @@ with one line and exit code 1.
 """
 import argparse
 import json
+import os
 from pathlib import Path
 import signal
 import sys
@@ -108,8 +109,15 @@ def main(args: list[str] | None = None) -> None:
                                       'a topside namespace')
         # A stop by SIGTERM runs the same clean-up as Ctrl-C: the tether's namespaces go.
         signal.signal(signal.SIGTERM, _stop_on_sigterm)
-    console = grasp = None
+    console = grasp = lease = None
     if opts.console:
+        # The console and the grasp feedback node start before the run: give them the
+        # run's ROS graph by taking its domain now (the run then finds it in
+        # ROS_DOMAIN_ID); else they would sit in domain 0 while the run leases another.
+        if not os.environ.get('ROS_DOMAIN_ID', '').strip():
+            from rov_common.domains import isolated_domain
+            domain, lease = isolated_domain()   # held until the run is over
+            os.environ['ROS_DOMAIN_ID'] = str(domain)
         console, url = start_console(opts.console_port, opts.out / 'logs')
         grasp = start_grasp_feedback(opts.out / 'logs', opts.connection is None)
         print(f'operator console: {url}', flush=True)
@@ -125,6 +133,8 @@ def main(args: list[str] | None = None) -> None:
         for proc in (grasp, console):
             if proc is not None:
                 proc.stop()
+        if lease is not None:
+            lease.close()
     world = World.from_params(*run.sim_param_files())
     summary, series = summarise(bag, world)
     summary.domain_id, summary.domain_source = run.domain_id, run.domain_source
