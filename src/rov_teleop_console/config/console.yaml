@@ -6,11 +6,13 @@ console:
     bind_address: 127.0.0.1
     port: 8080
     token: ''
-    image_topic: image_raw/compressed   # the camera the landmark node reads
+    rov_image_topic: camera/image_raw/compressed   # the ROV camera: the main view
+    image_topic: image_raw/compressed   # the camera the landmark node reads (picture in picture)
     image_transport: compressed
     annotate: true                      # draw hand/landmarks and head/pose on it
     mirror: true                        # as the landmark node's mirror parameter
-    max_fps: 15.0
+    max_fps: 15.0                       # the operator camera
+    rov_max_fps: 30.0                   # the ROV camera
     jpeg_quality: 75
     telemetry_rate: 25.0
     max_clients: 8
@@ -18,3 +20,4 @@ console:
     bridge_name: mavlink_bridge
     mapping_name: mapping_node
     sim_name: sim_node
+    grasp_name: grasp_feedback
