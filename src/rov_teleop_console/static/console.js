@@ -176,7 +176,7 @@ function onTelemetry(msg) {
   }
   window.consoleStats.telemetry += 1;
   renderValues();
-  drawSim();
+  state.simDirty = true;
 }
 
 function onFrame(buffer) {
@@ -395,7 +395,17 @@ function renderHud() {
   }
   $('hud-grasp-event').classList.toggle('hidden', now() > state.graspToastUntil);
   updateVideoState();
-  drawHud();
+  state.hudDirty = true;
+}
+
+// The canvases are redrawn on a clock, not with every telemetry message (25 a second):
+// a full-view canvas repainted in software costs the page's main thread the time the
+// video frames, the text and a WebDriver need. 10 Hz for the instruments, 4 Hz the map.
+let canvasTicks = 0;
+function drawCanvases() {
+  canvasTicks += 1;
+  if (state.hudDirty) { state.hudDirty = false; drawHud(); }
+  if (state.simDirty && canvasTicks % 3 === 0) { state.simDirty = false; drawSim(); }
 }
 
 let hudKey = '';
@@ -408,10 +418,11 @@ function drawHud() {
   // Redraw only when something drawn changed: a full-view canvas repainted for nothing
   // costs the browser (software compositing) time the video frames need.
   const h = heading();
+  const tenth = (v) => (typeof v === 'number' ? v.toFixed(1) : String(v));
   const key = [w, hgt, dpr, h && h.deg.toFixed(1), h && isStale(h.group),
-    value('imu', 'roll_deg'), value('imu', 'pitch_deg'), isStale('imu'),
-    value('joints', 'camera_tilt_deg'), value('cmd_tilt', 'tilt_deg'), isStale('joints')]
-    .map(String).join('|');
+    tenth(value('imu', 'roll_deg')), tenth(value('imu', 'pitch_deg')), isStale('imu'),
+    tenth(value('joints', 'camera_tilt_deg')), tenth(value('cmd_tilt', 'tilt_deg')),
+    isStale('joints')].map(String).join('|');
   if (key === hudKey) return;
   hudKey = key;
   if (canvas.width !== Math.round(w * dpr) || canvas.height !== Math.round(hgt * dpr)) {
@@ -660,6 +671,7 @@ function init() {
     $('confirm').classList.add('hidden');
   });
   setInterval(renderAges, 250);
+  setInterval(drawCanvases, 100);
   window.addEventListener('resize', drawHud);
   connect();
 }
