@@ -58,7 +58,9 @@ class Vehicle:
         self.camera_on = threading.Event()
         self.camera_on.set()
         self.frames = RovFrames(640, 480)
-        self.jpegs = [self.frames.jpeg(n) for n in range(30)]  # a second of distinct frames
+        # Three seconds of distinct frames: two looks at the picture 1 s apart (plus what
+        # the WebDriver calls take) never see the same one.
+        self.jpegs = [self.frames.jpeg(n) for n in range(90)]
         self.sent = 0
         self.last_stamp = 0.0
         pub = node.create_publisher
