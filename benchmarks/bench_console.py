@@ -293,7 +293,8 @@ class RovCamera(Publishing):
             next_frame += 1.0 / self.fps
             self.stop.wait(max(0.0, next_frame - time.monotonic()))
 
-def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str) -> None:
+def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
+              viewport: str = '1920x1080') -> None:
     """Measure the main view's latency: a frame's header stamp to the page drawing it."""
     from rov_common.processes import free_port
     from rov_teleop_console.testing.browser import ensure_chromium, open_chromium, wait_for
@@ -314,8 +315,9 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str)
                                    f'rov_max_fps:={max(fps, 30.0):g}'])
     camera = None if external else RovCamera(fps, width, height, topic)
     driver, _ = open_chromium()
+    view_w, view_h = (int(v) for v in viewport.lower().split('x'))
     driver.execute_cdp_cmd('Emulation.setDeviceMetricsOverride',
-                           {'width': 1920, 'height': 1080, 'deviceScaleFactor': 1,
+                           {'width': view_w, 'height': view_h, 'deviceScaleFactor': 1,
                             'mobile': False})
     try:
         if camera is not None:
@@ -345,7 +347,7 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str)
     source = f'external publisher on {topic}' if external else \
         f'{fps:g} fps {width}x{height} JPEG published here on {topic}'
     print(f'ROV camera: {source}; console passes the JPEG through; one Chromium at '
-          f'1920x1080; {seconds:g} s measured')
+          f'{viewport}; {seconds:g} s measured')
     print(f'ROV camera stamp -> drawn in the page: n={shown} ({shown / seconds:.1f} fps '
           f'drawn{f", {sent} published" if sent is not None else ""}) '
           f'p50={percentile(frames, 50) * 1e3:.1f} ms p99={percentile(frames, 99) * 1e3:.1f} '
@@ -422,6 +424,7 @@ def main() -> None:
     parser.add_argument('--topic', default='camera/image_raw/compressed',
                         help='--rov: the ROV camera topic (sensor_msgs/CompressedImage)')
     parser.add_argument('--size', default='640x480', help='--rov: frame size published')
+    parser.add_argument('--viewport', default='1920x1080', help="--rov: the page's size")
     parser.add_argument('--profile', action='store_true',
                         help="profile the console's threads (cProfile on each thread's own "
                         'CPU time) and print where the time goes')
@@ -435,7 +438,8 @@ def main() -> None:
     if args.chain:
         bench_chain(args.order.split(','))
     elif args.rov:
-        bench_rov(args.seconds, args.fps or 30.0, args.size, args.external, args.topic)
+        bench_rov(args.seconds, args.fps or 30.0, args.size, args.external, args.topic,
+                  args.viewport)
     else:
         bench_page(args.seconds, args.fps or 15.0, args.profile)
 
