@@ -23,7 +23,7 @@ value that changes 10 times a second. One headless Chromium (Debian's) shows the
   one core (from /proc/<pid>/stat).
 
 --rov: the console's own path of the main view. This process publishes JPEG frames (a
-moving synthetic seabed, rov_teleop_console.testing.rov_frames) on
+moving synthetic seabed, test/console_testing/rov_frames.py) on
 camera/image_raw/compressed, each stamped with the clock when it is published; the page
 notes when each frame is drawn (the animation frame after its image decoded). The
 latency is drawn minus stamp. With --external nothing is published here: the console
@@ -47,7 +47,10 @@ import threading
 import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_perception import cpu_seconds  # noqa: E402
+# The console's browser support is test support, in its test folder (not installed).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / 'rov_teleop_console'
+                       / 'test'))
+from bench_perception import cpu_seconds
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -203,8 +206,8 @@ class Camera(Publishing):
             time.sleep(max(0.0, min(next_frame, next_depth) - time.monotonic()))
 
 def bench_page(seconds: float, fps: float, profiled: bool = False) -> None:
+    from console_testing.browser import ensure_chromium, open_chromium, wait_for
     from rov_common.processes import free_port
-    from rov_teleop_console.testing.browser import ensure_chromium, open_chromium, wait_for
     reason = ensure_chromium()
     if reason:
         raise SystemExit(f'no browser: {reason}')
@@ -267,9 +270,9 @@ class RovCamera(Publishing):
     """Publishes the ROV camera: JPEG frames on camera/image_raw/compressed at fps."""
 
     def __init__(self, fps: float, width: int, height: int, topic: str) -> None:
+        from console_testing.rov_frames import RovFrames
         import rclpy
         from rov_common.qos import SENSOR
-        from rov_teleop_console.testing.rov_frames import RovFrames
         from sensor_msgs.msg import CompressedImage
         rclpy.init()
         self.node = rclpy.create_node('bench_rov_camera')
@@ -296,8 +299,8 @@ class RovCamera(Publishing):
 def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
               viewport: str = '1920x1080') -> None:
     """Measure the main view's latency: a frame's header stamp to the page drawing it."""
+    from console_testing.browser import ensure_chromium, open_chromium, wait_for
     from rov_common.processes import free_port
-    from rov_teleop_console.testing.browser import ensure_chromium, open_chromium, wait_for
     reason = ensure_chromium()
     if reason:
         raise SystemExit(f'no browser: {reason}')
@@ -369,9 +372,9 @@ def chain_latency(stalled: bool, out: Path) -> dict[str, float]:
     import base64
     import socket
 
+    from console_testing.browser import open_chromium, wait_for
     from rov_common.processes import free_port
     from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
-    from rov_teleop_console.testing.browser import open_chromium, wait_for
     port = free_port()
     out.mkdir(parents=True, exist_ok=True)
     console = start_console(port, out / 'console.log')

@@ -117,10 +117,14 @@ class BridgeCore:
                  clock_ns: Callable[[], int] | None = None,
                  on_latency: Callable[[str, float], None] | None = None,
                  on_event: Callable[[str, str], None] | None = None,
-                 monotonic: Callable[[], float] | None = None) -> None:
+                 monotonic: Callable[[], float] | None = None,
+                 wait: Callable[[threading.Event, float], bool] | None = None) -> None:
         self.link = link
-        # The core's schedule clock (seconds); tests of the steady ticks give a synthetic one.
+        # The core's schedule clock (seconds); tests of the steady ticks give a synthetic one,
+        # a --rate run the node's simulated time. `wait(event, seconds)` waits that many of
+        # its seconds (rov_common.sim_clock.ClockPace for simulated time).
         self.monotonic = monotonic or time.monotonic
+        self._wait = wait or (lambda event, seconds: event.wait(seconds))
         self.config = config
         self.clock_ns = clock_ns or time.time_ns
         self.on_latency = on_latency or (lambda kind, seconds: None)
@@ -131,6 +135,7 @@ class BridgeCore:
         self._measured_stamp: dict[str, int] = {}
         self.depth: float | None = None  # m, + down, from the configured source
         self.depth_reached = False
+        self._depth_arrival_said = False
         self.manual_sent = 0
         self.period_errors = Samples(2000)  # s, actual minus planned send time
         self.pilot_timeout = ParamSync(link, 'FS_PILOT_TIMEOUT', config.pilot_timeout,
@@ -306,8 +311,28 @@ class BridgeCore:
         with self._lock:
             self._last_tilt_sent = None
             self._last_pwm = None
+        # Fresh pilot input before the lowered timeout: the vehicle's pilot-input timer
+        # runs from its boot, and a vehicle that has heard no MANUAL_CONTROL for longer
+        # than the new FS_PILOT_TIMEOUT would trip its failsafe the moment the PARAM_SET
+        # lands (one CI run in nine: an arm in the same moment was disarmed at once).
+        self.send_pilot_input()
         # Its pilot-input failsafe is what stops it when we cannot: make sure of it.
         self.pilot_timeout.restart(cfg.pilot_timeout)
+
+    def send_pilot_input(self) -> bool:
+        """Send the current MANUAL_CONTROL now (neutral once stale); whether it left.
+
+        For what must find fresh pilot input at the vehicle: a lowered FS_PILOT_TIMEOUT
+        on connect, an arm request. On a thin link the bytes come out of the command
+        budget (overdrawn if need be: the ticks after it stay silent until it is repaid).
+        """
+        with self._lock:
+            mc = self._current_manual(self.monotonic())
+            if self.config.command_budget > 0:
+                before = self.manual_sent
+                self._send_budgeted_manual(mc)
+                return self.manual_sent > before
+            return self._send_manual(mc)
 
     def _send_stream_stop(self) -> None:
         link = self.link
@@ -416,7 +441,7 @@ class BridgeCore:
             now = self.monotonic()
             wake_at = min(next_tick, self._next_send(now))
             if now < wake_at:
-                self._wake.wait(wake_at - now)
+                self._wait(self._wake, wake_at - now)
                 continue
             try:
                 if now >= next_tick:
@@ -638,11 +663,18 @@ class BridgeCore:
         if self._depth.value is None or now - self._depth.received > cfg.stale_timeout:
             return
         target = -self._depth.value['alt']
-        if self.depth is not None and abs(self.depth - target) <= cfg.depth_tolerance:
+        error = abs(self.depth - target) if self.depth is not None else None
+        if error is not None and error <= cfg.depth_tolerance:
             if not self.depth_reached:
                 self.depth_reached = True
-                self.on_event('info', f'depth target {target:.2f} m reached')
+                # Said once per arrival: a target that moves with the stick, the vehicle
+                # following within tolerance, is not a new arrival at every command.
+                if not self._depth_arrival_said:
+                    self._depth_arrival_said = True
+                    self.on_event('info', f'depth target {target:.2f} m reached')
             return
+        if error is not None and error > 2 * cfg.depth_tolerance:
+            self._depth_arrival_said = False  # away from the target: the next arrival is news
         self.depth_reached = False
         if cfg.depth_rate > 0 and now - self._last_depth_send >= 1.0 / cfg.depth_rate:
             self._send_depth(now)

@@ -9,6 +9,7 @@ from dataclasses import dataclass, replace
 import math
 import threading
 import time
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -41,7 +42,7 @@ class VehicleState:
     component_id: int = 0
     armed: bool = False
     custom_mode: int = -1
-    last_heartbeat: float = 0.0  # time.monotonic() of the last vehicle HEARTBEAT
+    last_heartbeat: float = 0.0  # VehicleLink.clock() of the last vehicle HEARTBEAT
     heartbeats: int = 0
 
 
@@ -75,8 +76,12 @@ class VehicleLink:
                  on_message: Callable[[object], None] | None = None,
                  on_event: EventSink | None = None,
                  on_reject: RejectSink | None = None,
-                 on_connect: Callable[[], None] | None = None) -> None:
+                 on_connect: Callable[[], None] | None = None,
+                 clock: Callable[[], float] | None = None) -> None:
         self.spec = spec
+        # The clock of the heartbeat schedule and of the vehicle's heartbeat age (seconds):
+        # simulated time in a --rate run, as the vehicle's own failsafe timers are.
+        self.clock = clock or time.monotonic
         self.source_system = source_system
         self.fixed_target = target_system
         self.heartbeat_period = 1.0 / heartbeat_rate if heartbeat_rate > 0 else 0.0
@@ -202,7 +207,8 @@ class VehicleLink:
         if not lock.acquire(timeout=timeout):
             return CommandOutcome(None, 0, time.monotonic() - started)
         attempts = 0
-        waiter = {'event': threading.Event(), 'result': None, 'progress': False}
+        waiter: dict[str, Any] = {'event': threading.Event(), 'result': None,
+                                  'progress': False}
         try:
             if not self.state.connected:
                 return CommandOutcome(None, 0, time.monotonic() - started)
@@ -276,12 +282,15 @@ class VehicleLink:
             if self._broken:
                 self._close(self._broken)
                 continue
-            now = time.monotonic()
+            now = self.clock()
             if self.heartbeat_period and now >= next_heartbeat:
                 self._send_heartbeat()
                 next_heartbeat = now + self.heartbeat_period
+            transport = self._transport
+            if transport is None:   # closed by a sender since the check above
+                continue
             try:
-                data = self._transport.read(min(0.05, max(0.0, next_heartbeat - now)))
+                data = transport.read(min(0.05, max(0.0, next_heartbeat - now)))
             except LinkError as err:
                 self._close(str(err))
                 continue
@@ -324,7 +333,7 @@ class VehicleLink:
 
     def _check_timeout(self) -> None:
         state = self.state
-        if state.connected and time.monotonic() - state.last_heartbeat > self.heartbeat_timeout:
+        if state.connected and self.clock() - state.last_heartbeat > self.heartbeat_timeout:
             self._set_disconnected(f'no heartbeat for {self.heartbeat_timeout:g} s')
 
     def _set_disconnected(self, reason: str) -> None:
@@ -414,7 +423,7 @@ class VehicleLink:
             state.component_id = comp
             state.armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
             state.custom_mode = msg.custom_mode
-            state.last_heartbeat = time.monotonic()
+            state.last_heartbeat = self.clock()
             state.heartbeats += 1
             self._cond.notify_all()
         if came_back:

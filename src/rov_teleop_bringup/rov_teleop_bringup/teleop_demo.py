@@ -4,9 +4,14 @@ Starts the simulator (or connects to another MAVLink vehicle), the bridge, the m
 and gesture nodes (and the landmark node for a video or a camera), arms the vehicle,
 replays the operator session through the chain, then prints what the vehicle did and
 writes plots of the run. With --console the operator console (rov_teleop_console) runs
-beside the chain for the whole run, and its URL is printed before the session starts.
+in the run's graph for the whole run, and its URL is printed before the session starts.
 SIGUSR1 ends the replay where it is: the run then ends as at the session's end (the tail
 recorded, the summary and plots written), for a caller that has seen what it needed.
+
+SIGINT (Ctrl-C), SIGTERM and SIGHUP stop the run one way (ChainRun.interrupt): the
+operator input first, the commands neutral, every process of the run ended, the tether's
+namespaces removed, the run bag closed; one line says where in the session it stopped,
+and the exit code is 128 + the signal's number.
 
 Each run is its own ROS graph: a free ROS domain leased for the run (ROS_DOMAIN_ID, where
 the user set it, wins), printed in the summary. Inputs are checked before any node
@@ -15,17 +20,17 @@ with one line and exit code 1.
 """
 import argparse
 import json
-import os
 from pathlib import Path
 import signal
 import sys
-import time
 
 from rov_teleop_bringup.chain import (
     ChainConfig,
     ChainError,
     ChainRun,
+    ChainStoppedError,
     default_session,
+    session_position,
     stderr_progress,
 )
 from rov_teleop_bringup.session_report import plot, summarise, World
@@ -48,7 +53,10 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                         '(e.g. tcp:127.0.0.1:5760, udpin:0.0.0.0:14550); default: start rov_sim')
     parser.add_argument('--composed', action='store_true',
                         help='run all nodes in one process on one executor')
-    parser.add_argument('--rate', type=float, default=1.0, help='replay rate (default 1)')
+    parser.add_argument('--rate', type=float, default=1.0,
+                        help='run R times faster than real time on simulated time: the '
+                        "simulator at speed R is every node's clock (default 1: real time; "
+                        'not with --connection, --tether, --video or --camera)')
     parser.add_argument('--out', type=Path, default=Path('out/teleop_demo'),
                         help='folder for the run bag, logs, summary and plots')
     parser.add_argument('--tether', metavar='PROFILE',
@@ -63,34 +71,14 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def start_console(port: int, log_dir: Path):
-    """Start console_node (loopback only) and return (process, URL)."""
-    from rov_common.processes import executable, Process
-    log_dir.mkdir(parents=True, exist_ok=True)
-    proc = Process('console_node', [executable('rov_teleop_console', 'console_node'),
-                                    '--ros-args', '-p', f'port:={port}'],
-                   log_dir / 'console_node.log')
-    deadline = time.monotonic() + 30.0
-    while time.monotonic() < deadline and proc.alive():
-        for line in proc.output().splitlines():
-            if line.startswith('console: http'):
-                return proc, line.split(' ', 1)[1]
-        time.sleep(0.1)
-    proc.stop()
-    sys.exit(f'teleop_demo: the console did not start:\n{proc.output()[-2000:]}')
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
-def start_grasp_feedback(log_dir: Path, simulated: bool):
-    """Start grasp_feedback_node: rumble on joy/set_feedback, grasp events for the HUD.
-
-    With the simulator its sim_node/joint_states stands in for a jaw sensor; a real
-    vehicle's Newton gripper has none, so there the jaw is estimated from the command.
-    """
-    from rov_common.processes import executable, Process
-    jaw = ['--ros-args', '-p', 'jaw_topic:=sim_node/joint_states'] if simulated else []
-    return Process('grasp_feedback_node',
-                   [executable('rov_teleop_mapping', 'grasp_feedback_node'), *jaw],
-                   log_dir / 'grasp_feedback_node.log')
+def progress(text: str) -> None:
+    """Say what the run does on stderr; the console's URL goes to stdout too."""
+    if text.startswith('operator console: '):
+        print(text, flush=True)
+    stderr_progress(text)
 
 
 def main(args: list[str] | None = None) -> None:
@@ -102,39 +90,24 @@ def main(args: list[str] | None = None) -> None:
                          video=video, quiet=False, tether=opts.tether,
                          play_topics=['/joy'] if video else None,
                          # the console shows the camera of a --video or --camera run
-                         publish_camera=opts.console)
-    if opts.tether:
-        if opts.console:
-            config.tether_loopback = ("the console serves on this host's loopback, outside "
-                                      'a topside namespace')
-        # A stop by SIGTERM runs the same clean-up as Ctrl-C: the tether's namespaces go.
-        signal.signal(signal.SIGTERM, _stop_on_sigterm)
-    console = grasp = lease = None
-    if opts.console:
-        # The console and the grasp feedback node start before the run: give them the
-        # run's ROS graph by taking its domain now (the run then finds it in
-        # ROS_DOMAIN_ID); else they would sit in domain 0 while the run leases another.
-        if not os.environ.get('ROS_DOMAIN_ID', '').strip():
-            from rov_common.domains import isolated_domain
-            domain, lease = isolated_domain()   # held until the run is over
-            os.environ['ROS_DOMAIN_ID'] = str(domain)
-        console, url = start_console(opts.console_port, opts.out / 'logs')
-        grasp = start_grasp_feedback(opts.out / 'logs', opts.connection is None)
-        print(f'operator console: {url}', flush=True)
+                         publish_camera=opts.console,
+                         # started by the run, in its graph (its ROS domain)
+                         console_port=opts.console_port if opts.console else None)
+    if opts.tether and opts.console:
+        config.tether_loopback = ("the console serves on this host's loopback, outside "
+                                  'a topside namespace')
+    run = ChainRun(config, progress=progress)
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, lambda signum, _: run.interrupt(signal.Signals(signum).name))
+    signal.signal(signal.SIGUSR1, lambda *_: run.end_session())
     try:
-        run = ChainRun(config, progress=stderr_progress)
-        signal.signal(signal.SIGUSR1, lambda *_: run.end_session())
         bag = run.run()
+    except ChainStoppedError:
+        stopped(run)
     except ChainError as err:
         sys.exit(f'teleop_demo: {err}')
-    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM with a tether: the run cleaned up
-        sys.exit('teleop_demo: interrupted; the run was stopped')
-    finally:
-        for proc in (grasp, console):
-            if proc is not None:
-                proc.stop()
-        if lease is not None:
-            lease.close()
+    if run.stopped_by:  # a signal while the run was ending: stopped all the same
+        stopped(run)
     world = World.from_params(*run.sim_param_files())
     summary, series = summarise(bag, world)
     summary.domain_id, summary.domain_source = run.domain_id, run.domain_source
@@ -152,8 +125,16 @@ def main(args: list[str] | None = None) -> None:
     print(f'\nplots: {png}\nrun bag: {bag}\nlogs: {opts.out / "logs"}')
 
 
-def _stop_on_sigterm(signum, frame) -> None:
-    raise KeyboardInterrupt
+def stopped(run: ChainRun) -> None:
+    """Say in one line where the session was stopped, and exit 128 + the signal's number."""
+    at, length = session_position(run.config.session, run.bag_path)
+    where = (f'at {at:.1f} s of the {length:.1f} s session' if at is not None
+             else 'before the session started')
+    bag = run.bag_path if (run.bag_path / 'metadata.yaml').is_file() else 'none'
+    print(f'teleop_demo: interrupted by {run.stopped_by} {where} '
+          f'({run.config.session.name}); every process of the run stopped; run bag: {bag}',
+          file=sys.stderr, flush=True)
+    sys.exit(128 + signal.Signals[run.stopped_by].value)
 
 
 def tether_text(stats: dict) -> str:

@@ -14,13 +14,11 @@ console started later); /rosout brings the bridge's and the mapping node's warni
 """
 from __future__ import annotations
 
-import argparse
 import concurrent.futures
 import math
 import os
 from pathlib import Path
 import queue
-import sys
 import time
 from typing import Any
 
@@ -30,12 +28,12 @@ from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import Log
-import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rov_common.angles import euler_from_quaternion, unit_quaternion
-from rov_common.params import NodeParameters, Param, ParameterError, run_node
+from rov_common.entry import node_main
+from rov_common.params import NodeParameters, Param, ParameterError
 from rov_common.qos import EVENTS, LATCHED, LOG, QUIET_SUBSCRIPTION, SENSOR
 from sensor_msgs.msg import BatteryState, CompressedImage, Image, Imu, JointState
 from std_msgs.msg import Bool, Float64, String
@@ -46,7 +44,7 @@ from rov_teleop_console.landmarks import LandmarkError, pose_array_xy
 from rov_teleop_console.overlay import Overlay
 from rov_teleop_console.security import AccessPolicy
 from rov_teleop_console.server import ConsoleServer, ServerSettings
-from rov_teleop_console.telemetry import FailsafeTracker, TelemetryModel
+from rov_teleop_console.telemetry import FailsafeTracker, TelemetryModel, VehicleEvents
 
 MODES = ('manual', 'stabilize', 'alt_hold', 'surface')
 # /rosout as rcl publishes it (reliable, transient local): the lines of the last seconds
@@ -162,6 +160,7 @@ class ConsoleNode(Node):
             raise self.params.error('static_dir', str(static), 'must hold index.html')
         self.model = TelemetryModel()
         self.failsafes = FailsafeTracker()
+        self.vehicle_events = VehicleEvents()
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
         self._wake = self.create_guard_condition(self._serve_actions)
         self._service_clients = {
@@ -343,6 +342,10 @@ class ConsoleNode(Node):
 
     def _on_vehicle(self, msg: DiagnosticStatus) -> None:
         values = {kv.key: kv.value for kv in msg.values}
+        for text in self.vehicle_events.state(values.get('connected') == 'true',
+                                              values.get('armed') == 'true',
+                                              values.get('mode', 'unknown')):
+            self.model.add_event(text)
         self._set('vehicle', connected=values.get('connected') == 'true',
                   armed=values.get('armed') == 'true', mode=values.get('mode', 'unknown'),
                   heartbeat_age=_number(values, 'heartbeat_age'),
@@ -416,6 +419,8 @@ class ConsoleNode(Node):
         self.model.add_log(SEVERITY.get(msg.level, 'warning'), msg.msg, 'vehicle', said)
         if self.failsafes.feed(msg.msg):
             self._set('failsafes', active=sorted(self.failsafes.active))
+        if VehicleEvents.failsafe_text(msg.msg):
+            self.model.add_event(f'"{msg.msg}"', said)
         self.server.notify()
 
     def _on_log(self, msg: Log) -> None:
@@ -549,12 +554,8 @@ class ConsoleNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    argv = sys.argv if args is None else args
-    parser = argparse.ArgumentParser(
-        prog='console_node',
-        description='The operator console: a web page served by this node (open the URL it '
-                    'prints). Parameters go after --ros-args, e.g. console_node --ros-args '
-                    '-p port:=8080 -p bind_address:=0.0.0.0 --params-file console.yaml. See '
-                    'docs/console.md.')
-    parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    run_node(ConsoleNode, args)
+    node_main(ConsoleNode, args, executor=None, description=(
+        'The operator console: a web page served by this node (open the URL it prints). '
+        'Parameters go after --ros-args, e.g. console_node --ros-args -p port:=8080 -p '
+        'bind_address:=0.0.0.0 --params-file console.yaml. See docs/console.md.'))
+

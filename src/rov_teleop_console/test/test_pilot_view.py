@@ -14,6 +14,8 @@ import math
 import threading
 import time
 
+from console_testing.browser import wait_for
+from console_testing.rov_frames import RovFrames
 import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, PoseStamped
@@ -25,8 +27,6 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rov_common.angles import quaternion_from_euler
 from rov_common.qos import COMMANDS, EVENTS, LATCHED, LOG, SENSOR
-from rov_teleop_console.testing.browser import wait_for
-from rov_teleop_console.testing.rov_frames import RovFrames
 from selenium.webdriver.common.by import By
 from sensor_msgs.msg import CompressedImage, Imu, JointState
 from std_msgs.msg import Bool, String

@@ -16,16 +16,14 @@ on change and at 2 Hz), which the console's HUD shows.
 """
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.utilities import remove_ros_args
-from rov_common.params import NodeParameters, Param, run_node
+from rov_common.entry import node_main
+from rov_common.params import NodeParameters, Param
 from rov_common.qos import EVENTS, QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
 from sensor_msgs.msg import JointState, JoyFeedback, JoyFeedbackArray
 from std_msgs.msg import String
@@ -221,17 +219,10 @@ class GraspFeedbackNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
-        prog='grasp_feedback_node',
-        description='Grasp feedback: the gripper command and jaw in; rumble on '
-                    'joy/set_feedback and grasp events out (see docs/console.md). '
-                    'Parameters go after --ros-args -p name:=value.')
-    try:
-        own = remove_ros_args(sys.argv if args is None else args)[1:]
-    except Exception:  # noqa: BLE001 - rcl's parser; run_node reports it in one line
-        own = []
-    parser.parse_args(own)
-    run_node(GraspFeedbackNode, args)
+    node_main(GraspFeedbackNode, args, executor=None, description=(
+        'Grasp feedback: the gripper command and jaw in; rumble on joy/set_feedback and '
+        'grasp events out (see docs/console.md). Parameters go after --ros-args -p '
+        'name:=value.'))
 
 
 if __name__ == '__main__':
