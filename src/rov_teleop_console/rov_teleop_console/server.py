@@ -83,9 +83,11 @@ class ServerSettings:
     max_width: int = 0
     max_clients: int = 8
     send_timeout: float = 2.0
-    # Frames of one camera stream sent to a page and not yet drawn there, at most; and how
+    # Frames of one camera stream sent to a page and not yet drawn there, at most (one
+    # drawn, one waiting, one on the way: two made the server hold frames for the
+    # acknowledgement's round trip, p99 41 against 23 ms to the page at load 6); and how
     # long a page's silence holds the next one (a lost acknowledgement must not stop it).
-    frames_in_flight: int = 2
+    frames_in_flight: int = 3
     ack_timeout: float = 1.0
     # The kernel's send buffer per client. Small on purpose: a large one (Linux grows it
     # to megabytes) would hold seconds of old frames for a slow browser, and hide a

@@ -330,7 +330,7 @@ def test_rov_frames_reach_the_page_as_the_camera_sent_them_beside_the_operator_c
     assert console.stats()['frames_sent']['rov'] >= 5
 
 
-def test_a_page_that_acknowledges_frames_has_at_most_two_undrawn(console):
+def test_a_page_that_acknowledges_frames_has_at_most_three_undrawn(console):
     import json
 
     import cv2
@@ -377,8 +377,8 @@ def test_a_page_that_acknowledges_frames_has_at_most_two_undrawn(console):
             await producer
         return len(before), len(silent), drawn
     before, silent, drawn = run(go())
-    # rov_max_fps (30) without flow control; two, then one per ack_timeout (1 s), while
-    # the page draws nothing; about the rate again while it draws.
+    # rov_max_fps (30) without flow control; frames_in_flight (3), then one per
+    # ack_timeout (1 s), while the page draws nothing; about the rate again while it draws.
     assert before >= 15, before
-    assert silent <= 2 + 2, silent
+    assert silent <= 3 + 2, silent
     assert drawn >= 10, drawn
