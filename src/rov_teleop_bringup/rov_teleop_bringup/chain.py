@@ -530,6 +530,13 @@ class ChainRun:
             executable('rov_teleop_console', 'console_node'), '--ros-args', '-p',
             f'port:={self.config.console_port}'], self.log_dir / 'console_node.log', self.env)
         self.processes.append(proc)
+        # With the console the operator's gamepad feels the grasp (docs/console.md); the
+        # simulator's jaw stands in for the jaw sensor a real Newton gripper lacks.
+        jaw = ['-p', 'jaw_topic:=sim_node/joint_states'] if self.config.connection is None \
+            else []
+        self.processes.append(Process('grasp_feedback_node', [
+            executable('rov_teleop_mapping', 'grasp_feedback_node'), '--ros-args', *jaw],
+            self.log_dir / 'grasp_feedback_node.log', self.env))
         deadline = time.monotonic() + NODE_START_TIMEOUT
         while time.monotonic() < deadline and proc.alive():
             for line in proc.output().splitlines():
