@@ -526,16 +526,19 @@ class ChainRun:
 
     def start_console(self) -> str:
         """Start the operator console in the run's graph; return its URL once it serves."""
+        # On simulated time the console's ages and the grasp's timing follow /clock too.
+        clock = ['-p', 'use_sim_time:=true'] if self.sim_time else []
         proc = Process('console_node', [
             executable('rov_teleop_console', 'console_node'), '--ros-args', '-p',
-            f'port:={self.config.console_port}'], self.log_dir / 'console_node.log', self.env)
+            f'port:={self.config.console_port}', *clock], self.log_dir / 'console_node.log',
+            self.env)
         self.processes.append(proc)
         # With the console the operator's gamepad feels the grasp (docs/console.md); the
         # simulator's jaw stands in for the jaw sensor a real Newton gripper lacks.
         jaw = ['-p', 'jaw_topic:=sim_node/joint_states'] if self.config.connection is None \
             else []
         self.processes.append(Process('grasp_feedback_node', [
-            executable('rov_teleop_mapping', 'grasp_feedback_node'), '--ros-args', *jaw],
+            executable('rov_teleop_mapping', 'grasp_feedback_node'), '--ros-args', *jaw, *clock],
             self.log_dir / 'grasp_feedback_node.log', self.env))
         deadline = time.monotonic() + NODE_START_TIMEOUT
         while time.monotonic() < deadline and proc.alive():
