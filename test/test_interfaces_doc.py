@@ -28,9 +28,11 @@ def build_nodes(free_port):
     from rov_mavlink_bridge.bridge_node import BridgeNode
     from rov_sim.sim_node import SimNode
     from rov_teleop_console.console_node import ConsoleNode
+    from rov_teleop_mapping.grasp_feedback_node import GraspFeedbackNode
     from rov_teleop_mapping.mapping_node import MappingNode
     from rov_teleop_perception.gesture_node import GestureNode
     from rov_teleop_perception.landmark_node import LandmarkNode
+    from rov_video.video_node import VideoNode
     kwargs = {'namespace': NAMESPACE}
     nobody = free_port('tcp')   # a port no vehicle listens on: the bridge just retries
     makers = [
@@ -42,6 +44,8 @@ def build_nodes(free_port):
         lambda: SimNode(parameter_overrides=[
             Parameter('tcp_port', value=free_port('tcp'))], **kwargs),
         lambda: ConsoleNode(parameter_overrides=[Parameter('port', value=0)], **kwargs),
+        lambda: GraspFeedbackNode(**kwargs),
+        lambda: VideoNode(parameter_overrides=[Parameter('port', value=0)], **kwargs),
     ]
     nodes = {}
     try:
