@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import functools
 import math
+from typing import Any
 
 import cv2
 import numpy as np
@@ -137,14 +138,14 @@ def seabed_texture(seed: int = 7, size: int = TEXTURE_SIZE) -> np.ndarray:
     ripples = np.sin(2 * np.pi * (40 * xx + 14 * yy) + 1.5 * height)
     relief = 0.6 * height + 0.25 * ripples + 0.08 * fine
     # Pebbles: bumps of the relief, wrapped around the tile.
-    bumps = np.zeros((size, size), np.float32)
+    bumps: np.ndarray = np.zeros((size, size), np.float32)
     for _ in range(260):
         cx, cy = rng.integers(0, size, 2)
         r = int(rng.integers(3, 14))
         for ox in (-size, 0, size):
             for oy in (-size, 0, size):
                 cv2.circle(bumps, (int(cx + ox), int(cy + oy)), r,
-                           float(rng.uniform(0.6, 1.4)), -1, cv2.LINE_AA)
+                           (float(rng.uniform(0.6, 1.4)),), -1, cv2.LINE_AA)
     pad = 16   # blur across the tile's edges as if it wrapped
     bumps = cv2.GaussianBlur(np.pad(bumps, pad, mode='wrap'), (0, 0), 2.0)[pad:-pad, pad:-pad]
     relief = relief + 1.2 * bumps
@@ -496,7 +497,7 @@ class Renderer:
         frame = cv2.multiply(base, t_full, scale=1.0 / 128.0)
         cv2.add(frame, b_full, dst=frame)
         # Objects and jaws, farthest first (the painter's depth test).
-        items = []
+        items: list[tuple[float, str, Any]] = []
         for obj in view.objects:
             d = float(np.linalg.norm(np.array([obj.x, obj.y, -obj.depth]) - pose.position))
             items.append((d, 'object', obj))

@@ -111,7 +111,7 @@ def parse_calibration(text: str, where: str = 'calibration') -> Calibration:
                                ) from None
     if not isinstance(data, dict):
         raise CalibrationError(f'{where}: must be a mapping (the camera_info YAML format)')
-    width, height = data.get('image_width'), data.get('image_height')
+    width, height = data.get('image_width', 0), data.get('image_height', 0)
     if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0
                for v in (width, height)):
         raise CalibrationError(f'{where}: image_width and image_height must be positive '
@@ -131,7 +131,7 @@ def parse_calibration(text: str, where: str = 'calibration') -> Calibration:
         p = _matrix(data, 'projection_matrix', 3, 4, where)
     else:  # monocular: P = [K | 0]
         p = (k[0], k[1], k[2], 0.0, k[3], k[4], k[5], 0.0, k[6], k[7], k[8], 0.0)
-    return Calibration(width, height, str(data.get('camera_name', 'camera')), k, model,
+    return Calibration(int(width), int(height), str(data.get('camera_name', 'camera')), k, model,
                        d, r, p)
 
 

@@ -218,8 +218,8 @@ class H264Packetizer:
     def packetize(self, access_unit: bytes | Iterable[bytes], timestamp: int,
                   capture_time_ns: int | None = None) -> list[bytes]:
         """Return the datagrams of one access unit (Annex-B bytes or a list of NAL units)."""
-        nals = split_annexb(access_unit) if isinstance(access_unit, (bytes, bytearray,
-                                                                     memoryview)) \
+        nals = split_annexb(bytes(access_unit)) if isinstance(access_unit, (bytes, bytearray,
+                                                                            memoryview)) \
             else [bytes(n) for n in access_unit if n]
         payloads = self._payloads(nals)
         extensions = {}
@@ -342,7 +342,7 @@ class H264Depacketizer:
         except RtpError as exc:
             self._malformed(str(exc))
             return []
-        if self.ssrc is None:
+        if self.ssrc is None or self._next_seq is None:
             self._resync(packet)
         else:
             gap = (packet.sequence - self._next_seq) & 0xFFFF

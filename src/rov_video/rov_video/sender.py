@@ -85,7 +85,7 @@ class RtpH264Sender:
         self._socket = socket.socket(family, kind, proto)
         # A keyframe at 1280x720 is a burst of 100+ datagrams: room for it in the kernel.
         self._socket.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
-        if family == socket.AF_INET and _is_multicast(address[0]):
+        if family == socket.AF_INET and _is_multicast(str(address[0])):
             self._socket.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
         self.stats = SenderStats()
         self._last_timestamp: int | None = None
