@@ -83,6 +83,8 @@ class PlaySummary:
     unacked: list[str] = field(default_factory=list)
     # --pace: seconds the replay was held for the consumers, how often, and how many
     # paced messages were never answered within --pace-timeout.
+    # p50, p99, max (ms) of how late messages left against the schedule.
+    lag_ms: tuple[float, float, float] | None = None
     held_seconds: float = 0.0
     holds: int = 0
     pace_timeouts: int = 0
@@ -107,6 +109,9 @@ class PlaySummary:
                  f', {self.loops} pass{"es" if self.loops != 1 else ""}'
                  f'{", stopped early" if self.stopped else ""})']
         lines += [f'  {topic}: {count}' for topic, count in sorted(self.counts.items())]
+        if self.lag_ms is not None:
+            lines.append('  late against the schedule: p50 {:.2f} ms, p99 {:.2f} ms, max '
+                         '{:.2f} ms'.format(*self.lag_ms))
         for topic, (msgtype, count, why) in sorted(self.skipped.items()):
             lines.append(f'  {topic}: skipped {count} messages [{msgtype}]: {why}')
         for topic, count in sorted(self.shortfall.items()):
@@ -214,7 +219,10 @@ class BagPlayer(Node):
         # Reliable topics: [published since all were acknowledged, history depth].
         self._unacked: dict[str, list[int]] = {}
         self._header_types = {}
-        self._stamp_offset_ns = 0
+        self._stamp_offset_ns: int | None = 0
+        self._origin_ns = 0
+        self._pass_start: float | None = None
+        self._lag_ms: list[float] = []
         # topic -> (type, count, reason): types without an importable Python class are
         # not published (rclpy publishes raw CDR only through the type's own support).
         self.skipped: dict[str, tuple[str, int, str]] = {}
@@ -276,7 +284,16 @@ class BagPlayer(Node):
         return self._stop.wait(min(seconds, 0.2)) or not self.context.ok()
 
     def _replay_clock(self) -> float:
-        return time.monotonic() - self._held
+        now = time.monotonic() - self._held
+        if self._pass_start is None:
+            self._pass_start = now
+        if self._stamp_offset_ns is None:
+            # replay() takes its start from its first call: the restamped stamps start at
+            # that very moment. Taken before the progress bar was set up (tqdm's import
+            # alone), they were 35 ms older than the schedule at load 10, and every
+            # stamp-based latency downstream was that much too long.
+            self._stamp_offset_ns = self.get_clock().now().nanoseconds - self._origin_ns
+        return now
 
     def _hold(self, topic: str) -> None:
         """Wait until the consumer answered the topic's previous message (--pace).
@@ -301,6 +318,11 @@ class BagPlayer(Node):
         if msg.topic in self._pace:
             self._hold(msg.topic)
         self.published += 1
+        if self._pass_start is not None:
+            # How late this message leaves against the schedule (the time held excluded):
+            # with --restamp, stamp-based latencies downstream count it.
+            due = self._pass_start + (msg.stamp_ns - self._origin_ns) / self.options.rate / 1e9
+            self._lag_ms.append((self._replay_clock() - due) * 1e3)
         pub = self._bag_pubs[msg.topic]
         unacked = self._unacked.get(msg.topic)
         if unacked is not None:
@@ -367,7 +389,8 @@ class BagPlayer(Node):
         if self._pace and self._pacer is None:
             self._pacer = _Pacer(self, self._pace, opts.wait_timeout)
         origin = reader.start_ns + int(opts.start_offset * 1e9)
-        self._stamp_offset_ns = self.get_clock().now().nanoseconds - origin
+        self._origin_ns = origin
+        self._stamp_offset_ns = None   # set when the replay's schedule starts
         summary = PlaySummary(skipped=dict(self.skipped))
         if reader.recovered and (reader.problems or reader.lost):
             summary.salvage = f'{sum(reader.lost.values())} messages lost' if reader.lost \
@@ -383,6 +406,7 @@ class BagPlayer(Node):
         try:
             while True:
                 progress = _Progress(bar, origin)
+                self._pass_start = None
                 stats = replay(reader.messages(self.topics, start_ns=origin), self._publish,
                                origin, opts.rate,
                                clock_period=1.0 / opts.clock_hz if opts.clock_hz > 0 else 0.0,
@@ -418,6 +442,10 @@ class BagPlayer(Node):
         summary.wall_seconds = time.monotonic() - started
         summary.held_seconds, summary.holds = self._held, self._holds
         summary.pace_timeouts = self._pace_timeouts
+        if self._lag_ms:
+            lag = sorted(self._lag_ms)
+            summary.lag_ms = (lag[len(lag) // 2], lag[min(len(lag) - 1, round(0.99 * len(lag)))],
+                              lag[-1])
         self.summary = summary
         summary.unacked = self.wait_for_acks()
         return summary
