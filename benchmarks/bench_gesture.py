@@ -1,4 +1,4 @@
-"""Gesture classifier inference time per sample, single and batched (goal: under 15 us).
+"""Gesture classifier time per sample, with its preprocessing (goal: under 15 us).
 
 Run: . tools/env.sh && python benchmarks/bench_gesture.py [--csv PATH] [--model M ...]
 Prints, for each model (default: both shipped ones, ``paper`` and ``distances``; a name or
@@ -158,6 +158,9 @@ def bench_model(clf, features: np.ndarray) -> None:
     row = features[:1]
     batch = features[:1024]
     pixels = row_to_pixels(one, scale=int(integer_scales(one)[0]) or 200) + 0.5
+    from rov_teleop_perception.landmarks_cdr import pose_array_bytes
+    landmarks_bytes = pose_array_bytes(1, 2, 'camera', np.column_stack(
+        [pixels, np.zeros(len(pixels))]))
     model = to_module(clf)
     tensor_one = torch.as_tensor(featurise(clf.features, row), dtype=torch.float32)
     tensor_batch = torch.as_tensor(featurise(clf.features, batch), dtype=torch.float32)
@@ -184,14 +187,36 @@ def bench_model(clf, features: np.ndarray) -> None:
             lambda: preprocess_landmarks(pixels), 1, 10000)),
         ('hand_openness (21, 2) px', per_sample_us(
             lambda: hand_openness(pixels), 1, 10000)),
+        ('classifier with preprocessing: predict_proba_open (21, 2) px', per_sample_us(
+            lambda: clf.predict_proba_open(pixels), 1, 10000)),
         ('node per frame: predict_proba_open + openness', per_sample_us(
             lambda: (clf.predict_proba_open(pixels), hand_openness(pixels)), 1, 5000)),
+        ('node: hand/landmarks bytes -> pixels, rclpy PoseArray', per_sample_us(
+            lambda: rclpy_pixels(landmarks_bytes), 1, 2000)),
+        ('node: hand/landmarks bytes -> pixels, raw (landmarks_cdr)', per_sample_us(
+            lambda: raw_pixels(landmarks_bytes), 1, 5000)),
     ]
     for name, us in rows:
-        print(f'  {name:<48} {us:8.2f} us')
-    single = rows[0][1]
-    print(f'goal: classifier inference under 15 us per sample -> '
-          f'{"met" if single < 15.0 else "NOT met"} ({single:.2f} us, numpy single sample)')
+        print(f'  {name:<60} {us:8.2f} us')
+    goal = rows[-4][1]
+    print(f'goal: the classifier with its preprocessing under 15 us per sample -> '
+          f'{"met" if goal < 15.0 else "NOT met"} ({goal:.2f} us, median of 7 repeats; load '
+          f'{" ".join(f"{v:.2f}" for v in os.getloadavg())})')
+
+
+def rclpy_pixels(data: bytes) -> np.ndarray:
+    """Read them as gesture_node did before: an rclpy PoseArray, 21 poses read in Python."""
+    from geometry_msgs.msg import PoseArray
+    from rclpy.serialization import deserialize_message
+    msg = deserialize_message(data, PoseArray)
+    return np.array([(p.position.x, p.position.y) for p in msg.poses])
+
+
+def raw_pixels(data: bytes) -> np.ndarray:
+    """Read them as gesture_node does: the raw bytes, by landmarks_cdr."""
+    from rov_teleop_perception.landmarks_cdr import parse_pose_array
+    _, poses = parse_pose_array(data)
+    return np.ascontiguousarray(poses[:, :2])
 
 
 if __name__ == '__main__':

@@ -32,7 +32,7 @@ from rov_teleop_perception.features import (
     featurise_one,
     LANDMARKS,
 )
-from rov_teleop_perception.preprocess import NUM_FEATURES, preprocess_landmarks, validate_features
+from rov_teleop_perception.preprocess import NUM_FEATURES, validate_features, wrist_relative
 
 CLASS_NAMES = ('open', 'closed')
 OPEN, CLOSED = 0, 1
@@ -222,7 +222,24 @@ class GestureClassifier:
 
         Raises LandmarkError (a ValueError) for a wrong shape or NaN/inf, never predicts.
         """
-        return self.p_open_features(preprocess_landmarks(pixels, width, height))
+        relative, scale = wrist_relative(pixels, width, height)
+        if self.features != LANDMARKS:
+            return self.p_open_features(relative.reshape(-1) / scale)
+        # The division by the scale moves past the first (linear) product: one array
+        # operation fewer on the per-frame path, the same values to rounding.
+        w0, b0 = self._weights[0], self._biases[0]
+        h = relative.reshape(-1) @ w0
+        h *= 1.0 / scale
+        h += b0
+        np.maximum(h, 0.0, out=h)
+        for w, b in zip(self._weights[1:-1], self._biases[1:-1], strict=True):
+            h = h @ w
+            h += b
+            np.maximum(h, 0.0, out=h)
+        diff = float(h @ self._w_diff) + self._b_diff
+        if diff > 700.0:
+            return 0.0
+        return 1.0 / (1.0 + math.exp(diff))
 
     def predict(self, batch: np.ndarray) -> np.ndarray:
         """(N, 42) preprocessed -> (N,) class indices (0 open, 1 closed)."""

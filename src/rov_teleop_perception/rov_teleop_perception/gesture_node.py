@@ -20,8 +20,10 @@ from rov_common.params import NodeParameters, Param, ParameterError, run_node
 from rov_common.qos import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
 from rov_common.spin import add_executor_argument, spinner
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 
 from rov_teleop_perception.hysteresis import HandState, HandStateTracker, HysteresisConfig
+from rov_teleop_perception.landmarks_cdr import CdrError, parse_pose_array
 from rov_teleop_perception.openness import hand_openness
 from rov_teleop_perception.preprocess import LandmarkError, NUM_LANDMARKS
 
@@ -92,7 +94,7 @@ class GestureNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10,
                                               event_callbacks=QUIET_PUBLISHER)
         self.create_subscription(PoseArray, 'hand/landmarks', self._on_landmarks, SENSOR,
-                                 event_callbacks=QUIET_SUBSCRIPTION)
+                                 event_callbacks=QUIET_SUBSCRIPTION, raw=True)
         self.create_timer(self.params['diagnostics_period'], self._publish_diagnostics)
         self.get_logger().info(f'gesture model {self.classifier.path} loaded '
                                f'({self.classifier.parameters} parameters)')
@@ -111,20 +113,28 @@ class GestureNode(Node):
 
     # Landmarks -> state ----------------------------------------------------------------
 
-    def _on_landmarks(self, msg: PoseArray) -> None:
+    def _on_landmarks(self, data: bytes) -> None:
         self.counts['messages'] += 1
-        stamp = msg.header.stamp
+        try:
+            # Raw: the 21 poses as one array (landmarks_cdr), not 21 Python objects.
+            header, poses = parse_pose_array(data)
+        except CdrError as exc:
+            self._invalid(f'not a PoseArray: {exc}')
+            header, poses = Header(), None
+        stamp = header.stamp
         t = stamp.sec + stamp.nanosec * 1e-9
         if t == 0.0:
             # An unstamped source: dwell times then follow this node's clock.
             t = self.get_clock().now().nanoseconds * 1e-9
         state = None
-        if not msg.poses:
+        if poses is None:
+            pass
+        elif not len(poses):
             self.counts['no_hand'] += 1
-        elif len(msg.poses) != NUM_LANDMARKS:
-            self._invalid(f'{len(msg.poses)} landmarks instead of {NUM_LANDMARKS}')
+        elif len(poses) != NUM_LANDMARKS:
+            self._invalid(f'{len(poses)} landmarks instead of {NUM_LANDMARKS}')
         else:
-            pixels = np.array([(p.position.x, p.position.y) for p in msg.poses])
+            pixels = np.ascontiguousarray(poses[:, :2])
             try:
                 started = time.perf_counter()
                 p_open = self.classifier.predict_proba_open(pixels)
@@ -139,7 +149,7 @@ class GestureNode(Node):
             state = self.tracker.no_hand(t)
         self._last = state
         out = JointState()
-        out.header = msg.header
+        out.header = header
         out.name, out.position = state.named_values()
         self.state_pub.publish(out)
 

@@ -15,6 +15,8 @@ data has no z.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from rov_teleop_perception.preprocess import LandmarkError, validate_landmarks
@@ -30,11 +32,18 @@ OPEN_RATIO = 2.05
 
 def openness_ratio(points: np.ndarray) -> float:
     """Mean fingertip-to-wrist distance over palm size for (21, 2) or (21, 3) landmarks."""
-    arr = validate_landmarks(points)
-    d = arr[_POINTS, :2] - arr[0, :2]
-    dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+    arr = points if isinstance(points, np.ndarray) and points.dtype == np.float64 \
+        and points.shape == (21, 2) and points.flags.c_contiguous else None
+    if arr is None:
+        arr = np.ascontiguousarray(validate_landmarks(points)[:, :2])
+    # (x, y) pairs read as complex numbers: the distances are one subtraction and one
+    # abs (the per-frame path; each numpy call costs more than its arithmetic here).
+    z = arr.view(np.complex128)[:, 0]
+    dist = np.abs(z[_POINTS] - z[0])
     tips = float(dist[:4].sum())
     palm = float(dist[4:].sum())
+    if not (math.isfinite(tips) and math.isfinite(palm)):
+        validate_landmarks(points)      # raises, naming the landmarks
     if palm <= 1e-9:
         raise LandmarkError('palm size is zero: knuckles on the wrist')
     return float(tips / palm)
@@ -52,6 +61,8 @@ def openness_ratios(batch: np.ndarray) -> np.ndarray:
 def ratio_to_openness(ratio: float | np.ndarray, fist_ratio: float = FIST_RATIO,
                       open_ratio: float = OPEN_RATIO) -> float | np.ndarray:
     """Map a ratio linearly so that fist_ratio -> 0 and open_ratio -> 1, clipped."""
+    if isinstance(ratio, float):        # one hand: plain floats, no array calls
+        return min(1.0, max(0.0, (ratio - fist_ratio) / (open_ratio - fist_ratio)))
     scaled = (np.asarray(ratio, dtype=np.float64) - fist_ratio) / (open_ratio - fist_ratio)
     clipped = np.clip(scaled, 0.0, 1.0)
     return float(clipped) if clipped.ndim == 0 else clipped

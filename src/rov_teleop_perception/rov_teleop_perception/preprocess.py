@@ -17,6 +17,8 @@ applied only when the caller passes the image size.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 NUM_LANDMARKS = 21
@@ -60,13 +62,37 @@ def preprocess_landmarks(pixels: np.ndarray | list, width: int | None = None,
     ``height``, when given, apply the training app's ``min(int(v), size - 1)`` clamp.
     Raises LandmarkError for a wrong shape, NaN/inf or all points on one pixel.
     """
-    arr = validate_landmarks(pixels)[:, :2]
-    ints = np.trunc(arr)
+    relative, scale = wrist_relative(pixels, width, height)
+    return relative.reshape(-1) / scale
+
+
+def wrist_relative(pixels: np.ndarray | list, width: int | None = None,
+                   height: int | None = None) -> tuple[np.ndarray, float]:
+    """Do steps 2-3 and find the scale of step 5: (wrist-relative integer pixels, max |v|).
+
+    The per-frame path: a handful of numpy calls on 42 values, where each call costs more
+    than its arithmetic. NaN or inf anywhere reaches the scale (truncated, subtracted and
+    taken the maximum of), so one finiteness test of it replaces a test of every value;
+    only a bad input pays for validate_landmarks' detailed reason.
+    """
+    arr = pixels if isinstance(pixels, np.ndarray) and pixels.dtype == np.float64 \
+        else None
+    if arr is None or arr.ndim != 2 or arr.shape[0] != NUM_LANDMARKS \
+            or arr.shape[1] not in (2, 3):
+        arr = validate_landmarks(pixels)
+    ints = np.trunc(arr[:, :2])
     if width is not None:
-        ints[:, 0] = np.minimum(ints[:, 0], width - 1)
+        np.minimum(ints[:, 0], width - 1, out=ints[:, 0])
     if height is not None:
-        ints[:, 1] = np.minimum(ints[:, 1], height - 1)
-    return normalise_relative(ints - ints[0])
+        np.minimum(ints[:, 1], height - 1, out=ints[:, 1])
+    ints -= ints[0]
+    scale = float(np.abs(ints).max())
+    if not math.isfinite(scale):
+        validate_landmarks(arr)         # raises, naming the landmarks
+        raise LandmarkError('landmarks contain NaN or inf')
+    if scale == 0.0:
+        raise LandmarkError('all landmarks fall on the same pixel: no hand shape to classify')
+    return ints, scale
 
 
 def preprocess_batch(pixels: np.ndarray, width: int | None = None,
