@@ -19,6 +19,9 @@ landmark_node:
     pad_fraction: 0.0           # ~0.25 for tightly cropped hand images
     focal_length_px: 0.0        # 0 = image width
     source_image_rate: 0.0      # Hz: republish a source's frames on image_raw/compressed
+    face_interval: 1            # frames: Face Mesh and head/pose on every this many
+    adapt_to_budget: true       # degrade (face rate, then lite hands) instead of dropping
+    budget_window: 30           # frames per judgement of the frame budget
     publish_debug_image: false
     cpu_wakeup_latency: 0       # us; 0: CPUs poll between frames (needs root); -1: no request
     diagnostics_period: 1.0     # s

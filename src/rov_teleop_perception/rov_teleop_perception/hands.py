@@ -37,6 +37,9 @@ class PerceptionConfig:
     enable_face: bool = True
     pad_fraction: float = 0.0
     focal_length_px: float = 0.0
+    # Run Face Mesh (and the head pose) on every this many frames; the frames between
+    # give no head pose (the last one stands, with its own frame's stamp).
+    face_interval: int = 1
 
     def validate(self) -> None:
         """Raise ValueError with the reason when a field is out of its range."""
@@ -59,6 +62,8 @@ class PerceptionConfig:
             raise ValueError('pad_fraction must be in [0, 1]')
         if self.focal_length_px < 0.0:
             raise ValueError('focal_length_px must be >= 0 (0: use the image width)')
+        if not 1 <= self.face_interval <= 30:
+            raise ValueError('face_interval must be in [1, 30] frames')
 
 
 @dataclass
@@ -87,6 +92,7 @@ class Perception:
     head: HeadPose | None = None
     hands_ms: float = 0.0
     face_ms: float = 0.0
+    face_ran: bool = False      # Face Mesh ran on this frame (face_interval)
 
 
 def choose_hand(hands: list[Hand], choice: str) -> Hand | None:
@@ -113,6 +119,7 @@ class Perceiver:
         c = self.config
         self._hands = None
         self._face = None
+        self._frames = 0
         if c.enable_hands:
             self._hands = HandTracker(
                 max_num_hands=c.max_num_hands, model_complexity=c.model_complexity,
@@ -165,7 +172,10 @@ class Perceiver:
         padded.flags.writeable = False
         out = Perception(width=width, height=height)
         face_job = None
-        if self._face is not None and self._pool is not None:
+        run_face = self._face is not None and (
+            c.static_image_mode or self._frames % c.face_interval == 0)
+        self._frames += 1
+        if run_face and self._pool is not None:
             face_job = self._pool.submit(self._run_face, padded)
         if self._hands is not None:
             t0 = time.perf_counter()
@@ -181,7 +191,8 @@ class Perceiver:
                     label = 'left' if label == 'right' else 'right'
                 out.hands.append(Hand(landmarks=pts, handedness=label, score=float(cls.score)))
             out.hand = choose_hand(out.hands, c.hand_choice)
-        if self._face is not None:
+        if run_face:
+            out.face_ran = True
             result, out.face_ms = face_job.result() if face_job is not None \
                 else self._run_face(padded)
             if result.multi_face_landmarks:

@@ -12,7 +12,7 @@ import time
 
 import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
+from geometry_msgs.msg import Point, PoseArray, PoseStamped, Quaternion
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 from rov_common.cpu_latency import CpuLatencyRequest, MAX_US
@@ -22,6 +22,7 @@ from rov_common.spin import add_executor_argument, spinner
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Header
 
+from rov_teleop_perception.budget import degraded, FrameBudget
 from rov_teleop_perception.hands import HAND_CHOICES, Perceiver, Perception, PerceptionConfig
 from rov_teleop_perception.image_cdr import CdrError, parse_image
 from rov_teleop_perception.images import (
@@ -30,6 +31,7 @@ from rov_teleop_perception.images import (
     ImageError,
     rgb_to_image_msg,
 )
+from rov_teleop_perception.landmarks_cdr import pose_array_bytes
 
 CONFIG_FIELDS = tuple(f.name for f in fields(PerceptionConfig))
 # Per-frame stages, in ms: camera stamp -> callback, callback -> worker, image decoding,
@@ -56,14 +58,15 @@ def stage_summary(samples: dict[str, list[float]]) -> dict[str, str]:
     return out
 
 
-def hand_to_pose_array(perception: Perception, header: Header) -> PoseArray:
-    """hand/landmarks for one frame: 21 poses, or none when no hand was followed."""
-    msg = PoseArray(header=header)
-    if perception.hand is not None:
-        msg.poses = [Pose(position=Point(x=float(x), y=float(y), z=float(z)),
-                          orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
-                     for x, y, z in perception.hand.landmarks]
-    return msg
+def hand_landmarks_bytes(perception: Perception, header: Header) -> bytes:
+    """hand/landmarks for one frame, serialised: 21 poses, or none when no hand was followed.
+
+    Written with numpy (landmarks_cdr), not built as 21 Pose objects: about a third of a
+    millisecond a frame less with the interpreter lock held.
+    """
+    hand = perception.hand
+    return pose_array_bytes(header.stamp.sec, header.stamp.nanosec, header.frame_id,
+                            None if hand is None else hand.landmarks)
 
 
 def head_to_pose(perception: Perception, header: Header) -> PoseStamped:
@@ -129,6 +132,15 @@ def landmark_params() -> list[Param]:
               'image_raw/compressed, at most this often and only while something '
               'subscribes, for a viewer such as the operator console (the chain turns it on '
               'with --console); 0: never', unit='Hz', low=0.0, high=60.0, read_only=True),
+        Param('face_interval', d.face_interval, 'run Face Mesh (and publish head/pose) on '
+              'every this many frames; the head pose then lags by up to this many frames '
+              'less one', unit='frames', low=1, high=30),
+        Param('adapt_to_budget', True, 'when the frames come faster than the worker takes '
+              'them, degrade in a fixed order (face every 2nd frame, every 3rd, then the lite '
+              'hand models) instead of dropping frames, and step back once there is room '
+              '(docs/perception.md); reported on /diagnostics'),
+        Param('budget_window', 30, 'frames per judgement of the frame budget', unit='frames',
+              low=2, high=1000, read_only=True),
         Param('publish_debug_image', False, 'publish an annotated image on ~/debug_image '
               '(landmarks, label, head axes)'),
         Param('cpu_wakeup_latency', 0, 'while the node runs, ask Linux (PM QoS, '
@@ -155,6 +167,9 @@ def _check_config(values) -> str | None:
 class LandmarkNode(Node):
     """MediaPipe Hands + Face Mesh on the newest camera frame."""
 
+    # What runs the models on a frame (a test may put a slow stand-in here).
+    perceiver_class = Perceiver
+
     def __init__(self, **kwargs) -> None:
         super().__init__('landmark_node', **kwargs)
         self._params = NodeParameters(self, landmark_params(), check=_check_config,
@@ -162,6 +177,8 @@ class LandmarkNode(Node):
         self._config = PerceptionConfig(**{k: self._params[k] for k in CONFIG_FIELDS})
         self._config_version = 0
         self._debug = bool(self._params['publish_debug_image'])
+        self._adapt = bool(self._params['adapt_to_budget'])
+        self._budget = FrameBudget(int(self._params['budget_window']))
         self._cpu_latency = self._request_cpu_latency(int(self._params['cpu_wakeup_latency']))
 
         self._cv = threading.Condition()
@@ -246,14 +263,21 @@ class LandmarkNode(Node):
                     self._config_version += 1
         if 'publish_debug_image' in changed:
             self._debug = bool(changed['publish_debug_image'])
+        if 'adapt_to_budget' in changed:
+            with self._cv:
+                self._adapt = bool(changed['adapt_to_budget'])
+                self._budget = FrameBudget(int(self._params['budget_window']))
+                self._config_version += 1   # back to the configuration as it is
 
     # --- input ------------------------------------------------------------------
     def _offer(self, kind: str, payload: object, header: Header) -> None:
         received_ns = self.get_clock().now().nanoseconds
         with self._cv:
             self._stats['frames_received'] += 1
+            self._budget.arrived(time.monotonic())
             if self._pending is not None:
                 self._stats['frames_dropped'] += 1
+                self._budget.dropped()
             self._pending = (kind, payload, header, received_ns)
             self._cv.notify()
 
@@ -350,7 +374,7 @@ class LandmarkNode(Node):
             # first frame would otherwise wait for.
             with self._cv:
                 config, version = self._config, self._config_version
-            perceiver = Perceiver(replace(config))
+            perceiver = self.perceiver_class(replace(config))
         except Exception as exc:  # noqa: BLE001 - retried with the first frame
             self.get_logger().error(f'models could not be loaded: {exc}')
             version = -1
@@ -361,15 +385,31 @@ class LandmarkNode(Node):
                 if self._stop:
                     break
                 item, self._pending = self._pending, None
-                config, want = self._config, self._config_version
+                budget = self._budget
+                level = budget.level if self._adapt else 0
+                config, want = degraded(self._config, level), (self._config_version, level)
             try:
+                if perceiver is not None and want != version and \
+                        replace(perceiver.config, face_interval=config.face_interval) == config:
+                    perceiver.config = replace(config)   # only the face rate: no rebuild
+                    version = want
                 if perceiver is None or want != version:
                     if perceiver is not None:
                         perceiver.close()
                     perceiver = None
-                    perceiver = Perceiver(replace(config))
+                    perceiver = self.perceiver_class(replace(config))
                     version = want
-                self._process(perceiver, *item)
+                    with self._cv:
+                        budget.restart()    # what it dropped meanwhile was the rebuild
+                work_ms = self._process(perceiver, *item)
+                if work_ms is not None and self._adapt:
+                    with self._cv:
+                        changed = budget.worked(work_ms)
+                    if changed is not None:
+                        self.get_logger().info(
+                            f'frame budget {budget.budget_ms:.1f} ms, work '
+                            f'{budget.work_ms or 0.0:.1f} ms: level {changed}, '
+                            f'{budget.description}')
             except Exception as exc:  # noqa: BLE001 - one bad frame must not end the node
                 self.get_logger().error(f'frame processing failed: {type(exc).__name__}: {exc}',
                                         throttle_duration_sec=1.0)
@@ -388,7 +428,8 @@ class LandmarkNode(Node):
             self._last_bad_log = (now, reason)
 
     def _process(self, perceiver: Perceiver, kind: str, payload, header: Header,
-                 received_ns: int) -> None:
+                 received_ns: int) -> float | None:
+        """Decode, run the models, publish; return the work (ms), None for a bad image."""
         start_ns = self.get_clock().now().nanoseconds
         t0 = time.perf_counter()
         try:
@@ -400,12 +441,12 @@ class LandmarkNode(Node):
                 rgb = payload
         except ImageError as exc:
             self._bad_image(str(exc))
-            return
+            return None
         t1 = time.perf_counter()
         perception = perceiver.process(rgb)
         t2 = time.perf_counter()
-        self._pub_hand.publish(hand_to_pose_array(perception, header))
-        if perceiver.config.enable_face:
+        self._pub_hand.publish(hand_landmarks_bytes(perception, header))
+        if perception.face_ran:
             self._pub_head.publish(head_to_pose(perception, header))
         done_ns = self.get_clock().now().nanoseconds
         t3 = time.perf_counter()
@@ -419,7 +460,7 @@ class LandmarkNode(Node):
                   'publish': (t3 - t2) * 1e3, 'total': (done_ns - stamp_ns) * 1e-6}
         if perceiver.config.enable_hands:
             stages['hands'] = perception.hands_ms
-        if perceiver.config.enable_face:
+        if perception.face_ran:
             stages['face'] = perception.face_ms
         with self._cv:
             self._stats['frames_processed'] += 1
@@ -428,6 +469,7 @@ class LandmarkNode(Node):
             self._proc_ms.append((time.perf_counter() - t0) * 1e3)
             for stage, ms in stages.items():
                 self._stage_ms[stage].append(ms)
+        return (t3 - t0) * 1e3
 
     def _publish_debug(self, perceiver: Perceiver, rgb, perception: Perception,
                        header: Header) -> None:
@@ -468,6 +510,9 @@ class LandmarkNode(Node):
             proc_ms, self._proc_ms = self._proc_ms, []
             stage_ms, self._stage_ms = self._stage_ms, {stage: [] for stage in STAGES}
             last_bad = self._last_bad
+            budget = self._budget
+            adapt = self._adapt
+            level, budget_ms, work_ms = budget.level, budget.budget_ms, budget.work_ms
         mean_ms = sum(proc_ms) / len(proc_ms) if proc_ms else 0.0
         if recent['frames_dropped']:
             self.get_logger().warning(
@@ -482,6 +527,12 @@ class LandmarkNode(Node):
         elif recent['bad_images']:
             status.level = DiagnosticStatus.WARN
             status.message = f'{recent["bad_images"]} bad images: {last_bad}'
+        elif adapt and level:
+            status.level = DiagnosticStatus.WARN
+            status.message = f'degraded to keep up with the frames: {budget.description}'
+            if recent['frames_dropped']:
+                status.message += (f'; still dropping old frames ({recent["frames_dropped"]} '
+                                   'this period)')
         elif recent['frames_dropped']:
             status.level = DiagnosticStatus.WARN
             status.message = f'dropping old frames ({recent["frames_dropped"]} this period)'
@@ -494,6 +545,11 @@ class LandmarkNode(Node):
                   'processing_ms_mean': round(mean_ms, 2), 'last_bad_image': last_bad,
                   'cpu_wakeup_latency': (self._cpu_latency.status() if self._cpu_latency
                                          else 'not asked'),
+                  'degradation_level': level if adapt else 0,
+                  'degradation': budget.description if adapt else 'off (adapt_to_budget false)',
+                  'degradation_changes': budget.changes,
+                  'frame_budget_ms': '' if budget_ms is None else f'{budget_ms:.2f}',
+                  'frame_work_ms': '' if work_ms is None else f'{work_ms:.2f}',
                   **stage_summary(stage_ms)}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         diag = DiagnosticArray(status=[status])

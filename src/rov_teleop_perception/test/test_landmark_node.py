@@ -1,6 +1,8 @@
 """landmark_node with real rclpy: nothing-seen messages, stamps, bad images, drops, params."""
 from pathlib import Path
 import sys
+import threading
+import time
 
 import cv2
 import numpy as np
@@ -10,7 +12,8 @@ from sensor_msgs.msg import CompressedImage
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from landmark_harness import Harness, stamp_key  # noqa: E402
-from rov_teleop_perception.hands import choose_hand, Hand  # noqa: E402
+from rov_teleop_perception.budget import DEGRADATION  # noqa: E402
+from rov_teleop_perception.hands import choose_hand, Hand, Perception, PerceptionConfig  # noqa: E402
 
 
 @pytest.fixture
@@ -253,3 +256,70 @@ def test_stage_summary_percentiles():
     assert values['hands_ms_p50'] == '51.00' and values['hands_ms_p99'] == '99.00'
     assert values['hands_ms_max'] == '100.00' and values['latency_samples'] == '1'
     assert 'face_ms_p50' not in values
+
+
+class SlowPerceiver:
+    """A stand-in for the models that takes 0.1 s a frame, whatever it is set to."""
+
+    used: list[tuple[int, int]] = []     # (face_interval, model_complexity) per frame
+    lock = threading.Lock()
+
+    def __init__(self, config: PerceptionConfig) -> None:
+        self.config = config
+        self._frames = 0
+
+    def process(self, rgb: np.ndarray) -> Perception:
+        time.sleep(0.1)   # never shorter: slower than any frame rate the test sends
+        with self.lock:
+            self.used.append((self.config.face_interval, self.config.model_complexity))
+        face = self._frames % self.config.face_interval == 0
+        self._frames += 1
+        return Perception(width=rgb.shape[1], height=rgb.shape[0], face_ran=face)
+
+    def prepare(self, rgb: np.ndarray) -> np.ndarray:
+        return rgb
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.mark.timeout(120)
+def test_a_slow_model_degrades_the_node_in_the_documented_order(rclpy_init, spin, monkeypatch):
+    from rov_teleop_perception.landmark_node import LandmarkNode
+    monkeypatch.setattr(LandmarkNode, 'perceiver_class', SlowPerceiver)
+    SlowPerceiver.used.clear()
+    h = Harness(spin, budget_window=5, diagnostics_period=0.2)
+    try:
+        frame = np.zeros((48, 64, 3), np.uint8)
+        msg = h.publish_rgb(frame, sec=1)
+
+        def degraded_fully() -> bool:
+            with SlowPerceiver.lock:
+                lite = (3, 0) in SlowPerceiver.used
+            return lite and h.latest_diag_values().get('degradation_level') == '3'
+        deadline = time.monotonic() + 90
+        sec = 1
+        while not degraded_fully() and time.monotonic() < deadline:
+            # Far more frames than a 0.1 s model takes: the budget is exceeded at every
+            # level (the stand-in is as slow at each), so the node goes through them all.
+            sec += 1
+            msg.header.stamp.sec = sec
+            h.pub_raw.publish(msg)
+            h.spin(lambda: False, 0.01)
+        values = h.latest_diag_values()
+        assert values.get('degradation_level') == '3', values
+        assert values['degradation'] == DEGRADATION[3][0]
+        assert int(values['degradation_changes']) == 3
+        with SlowPerceiver.lock:
+            used = list(SlowPerceiver.used)
+        order = [used[0]] + [b for a, b in zip(used, used[1:]) if b != a]
+        assert order == [(1, 1), (2, 1), (3, 1), (3, 0)], order
+        levels = [int(d['degradation_level']) for d in (
+            {kv.key: kv.value for kv in s.values} for diag in h.diags for s in diag.status
+            if s.name.startswith('landmark_node')) if 'degradation_level' in d]
+        assert levels == sorted(levels), 'a level was left before the last was reached'
+        status = [s for diag in h.diags for s in diag.status
+                  if s.name.startswith('landmark_node')][-1]
+        assert 'degraded to keep up' in status.message
+    finally:
+        h.close()
