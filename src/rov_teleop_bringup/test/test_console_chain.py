@@ -217,7 +217,12 @@ def test_the_console_follows_the_operator_session_and_disarms_the_simulator(
             wait_for(lambda: pages[0].find_element(By.ID, 'confirm').is_displayed(), 5,
                      'the confirmation')
             pages[0].find_element(By.ID, 'confirm-yes').click()
-            wait_for(lambda: topics.latest('armed') is False, 20, 'the simulator to disarm')
+            try:
+                wait_for(lambda: topics.latest('armed') is False, 20, 'the simulator to disarm')
+            except AssertionError as err:
+                # What the page says tells a refused or lost action from a slow vehicle.
+                raise AssertionError(f'{err}; the page: armed {text(pages[0], "armed")!r}, '
+                                     f'actions {text(pages[0], "actions-log")!r}') from None
             wait_for(lambda: all(text(p, 'armed') == 'disarmed' for p in pages), 10,
                      'both pages to show it')
             acked = wait_for(lambda: 'disarm: acknowledged' in text(pages[0], 'actions-log')
