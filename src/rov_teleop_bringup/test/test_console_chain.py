@@ -221,8 +221,11 @@ def test_the_console_follows_the_operator_session_and_disarms_the_simulator(
                 wait_for(lambda: topics.latest('armed') is False, 20, 'the simulator to disarm')
             except AssertionError as err:
                 # What the page says tells a refused or lost action from a slow vehicle.
+                seen = sorted(n for n, _ in topics.node.get_service_names_and_types()
+                              if 'mavlink_bridge' in n)
                 raise AssertionError(f'{err}; the page: armed {text(pages[0], "armed")!r}, '
-                                     f'actions {text(pages[0], "actions-log")!r}') from None
+                                     f'actions {text(pages[0], "actions-log")!r}; the '
+                                     f"bridge's services this test sees: {seen}") from None
             wait_for(lambda: all(text(p, 'armed') == 'disarmed' for p in pages), 10,
                      'both pages to show it')
             acked = wait_for(lambda: 'disarm: acknowledged' in text(pages[0], 'actions-log')
