@@ -8,7 +8,6 @@ detects only when it has lost the face.
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 import time
-from typing import Any
 
 import cv2
 import numpy as np
@@ -175,8 +174,9 @@ class Perceiver:
         run_face = self._face is not None and (
             c.static_image_mode or self._frames % c.face_interval == 0)
         self._frames += 1
+        geometry = (pw, ph, off_x, off_y, width, height)
         if run_face and self._pool is not None:
-            face_job = self._pool.submit(self._run_face, padded)
+            face_job = self._pool.submit(self._run_face, padded, geometry)
         if self._hands is not None:
             t0 = time.perf_counter()
             found = self._hands.process(padded)
@@ -193,17 +193,25 @@ class Perceiver:
             out.hand = choose_hand(out.hands, c.hand_choice)
         if run_face:
             out.face_ran = True
-            result, out.face_ms = face_job.result() if face_job is not None \
-                else self._run_face(padded)
-            if result.multi_face_landmarks:
-                lms = result.multi_face_landmarks[0].landmark
-                out.face = np.array([(lm.x * pw - off_x, lm.y * ph - off_y, lm.z * pw)
-                                     for lm in lms], dtype=np.float64)
-                out.head = head_pose_from_face(out.face, width, height, c.mirror,
-                                               c.focal_length_px)
+            out.face, out.head, out.face_ms = face_job.result() if face_job is not None \
+                else self._run_face(padded, geometry)
         return out
 
-    def _run_face(self, padded: np.ndarray) -> tuple[Any, float]:
+    def _run_face(self, padded: np.ndarray, geometry: tuple
+                  ) -> tuple[np.ndarray | None, HeadPose | None, float]:
+        """Face Mesh, its points in pixels and the head pose, all on the face's thread.
+
+        The conversion of the 468 points and the solver (2-3 ms here) used to run after
+        the hands, on the frame's critical path; here they overlap with the hand models.
+        """
         t0 = time.perf_counter()
+        c = self.config
+        pw, ph, off_x, off_y, width, height = geometry
         result = self._face.process(padded)
-        return result, (time.perf_counter() - t0) * 1e3
+        face = head = None
+        if result.multi_face_landmarks:
+            lms = result.multi_face_landmarks[0].landmark
+            face = np.array([(lm.x * pw - off_x, lm.y * ph - off_y, lm.z * pw)
+                             for lm in lms], dtype=np.float64)
+            head = head_pose_from_face(face, width, height, c.mirror, c.focal_length_px)
+        return face, head, (time.perf_counter() - t0) * 1e3
