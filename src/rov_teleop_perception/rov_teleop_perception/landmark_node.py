@@ -378,6 +378,10 @@ class LandmarkNode(Node):
         except Exception as exc:  # noqa: BLE001 - retried with the first frame
             self.get_logger().error(f'models could not be loaded: {exc}')
             version = -1
+        with self._cv:
+            # Frames that replaced each other while the models loaded say nothing about
+            # whether the node keeps up.
+            self._budget.restart()
         while True:
             with self._cv:
                 while self._pending is None and not self._stop:
