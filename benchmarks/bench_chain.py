@@ -1,9 +1,12 @@
 """Benchmark: camera stamp -> MAVLink send, stage by stage, beside MediaPipe alone.
 
-Run: . tools/env.sh && python benchmarks/bench_chain.py [--quick]
+Run: . tools/env.sh && python benchmarks/bench_chain.py [--quick] [--wakeup both|off|held]
 
-One run, the same frames for every phase (640x480 composites of real pictures: the
-portrait shipped with matplotlib beside the real hand video of ../shared/data):
+The header names the machine (CPU model, frequency, vector extensions, virtual or not,
+load). One run, the same frames for every phase (640x480 composites of real pictures: the
+portrait shipped with matplotlib beside the real hand video of ../shared/data), twice by
+default: without the landmark node's CPU wake-up request (cpu_wakeup_latency=-1, as an
+operator's laptop runs it, without root) and with it (0; held only as root). Each time:
 
 1. MediaPipe alone: the perception core (hands and Face Mesh, landmark_node's defaults)
    in this process, fed the frames at the camera rate. With --legacy also MediaPipe's
@@ -20,7 +23,9 @@ portrait shipped with matplotlib beside the real hand video of ../shared/data):
 config/fastdds_large_images.xml in every process; `default` with Fast DDS's defaults
 (which lose large frames); `jpeg` publishes CompressedImage (JPEG encoded beforehand, as
 an MJPEG camera gives it) on image_raw/compressed with the defaults.
-Prints figures and the load average; asserts nothing.
+Prints each phase's tables, then a summary row per phase (MediaPipe alone, the legacy
+solutions, the chain, their p99 ratio, the landmark node's frames and its degradation
+level at the end), with the load average; asserts nothing.
 """
 import argparse
 import contextlib
@@ -36,7 +41,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_perception import composite_frames, cpu_seconds, load, Samples  # noqa: E402
+from bench_perception import composite_frames, cpu_seconds, load, machine, Samples  # noqa: E402
 
 XML = REPO / 'src' / 'rov_teleop_perception' / 'config' / 'fastdds_large_images.xml'
 STAGE_ROWS = (('capture', 'camera stamp -> landmark_node callback'),
@@ -459,6 +464,10 @@ def main() -> int:
     parser.add_argument('--executor', choices=('events', 'single'), default=None,
                         help='executor of every node but the bridge (default: each '
                              "node's own, rov_common.spin)")
+    parser.add_argument('--wakeup', choices=('both', 'off', 'held'), default='both',
+                        help="the landmark node's CPU wake-up request: both phases, off "
+                             '(cpu_wakeup_latency=-1, the goal: no root) first, then held '
+                             '(0; needs root, else it reports "not held"); or only one')
     parser.add_argument('--profile', action='append', default=[], metavar='NODE',
                         help='run this node (e.g. mavlink_bridge) under cProfile and print '
                              "its main thread's top functions (repeatable; slows it)")
@@ -479,15 +488,52 @@ def main() -> int:
 
     warmup = int(opts.warmup * opts.fps)
     count = warmup + int(opts.seconds * opts.fps)
-    print(f'bench_chain {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}: '
-          f'{os.cpu_count()} cores, {load()}; {count} frames 640x480 at {opts.fps:.0f} fps '
-          f'({opts.warmup:.0f} s warm-up, {opts.seconds:.0f} s measured); transport '
-          f'{opts.transport}; landmark_node {opts.landmark_params or "defaults"}; '
+    print(f'bench_chain {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}: {machine()}')
+    print(f'{count} frames 640x480 at {opts.fps:.0f} fps ({opts.warmup:.0f} s warm-up, '
+          f'{opts.seconds:.0f} s measured) per phase; transport {opts.transport}; '
+          f'landmark_node {opts.landmark_params or "defaults"}; '
           f'{"composed in one process" if opts.composed else "one process per node"}; '
-          f'executor {opts.executor or "per node (rov_common.spin)"}')
+          f'executor {opts.executor or "per node (rov_common.spin)"}; CPU wake-up request: '
+          f'{opts.wakeup}')
     frames_rgb = composite_frames(count)
     frames_bgr = [cv2.cvtColor(f, cv2.COLOR_RGB2BGR) for f in frames_rgb]
+    settings = {'both': ('off', 'held'), 'off': ('off',), 'held': ('held',)}[opts.wakeup]
+    results = []
+    for setting in settings:
+        params = dict(opts.landmark_params)
+        if setting == 'off':
+            params['cpu_wakeup_latency'] = -1
+        elif 'cpu_wakeup_latency' not in params or int(params['cpu_wakeup_latency']) < 0:
+            params['cpu_wakeup_latency'] = 0
+        print()
+        print(f'=== phase: CPU wake-up request {setting} (landmark_node cpu_wakeup_latency='
+              f'{params["cpu_wakeup_latency"]}); {load()} ===')
+        code, summary = phase(opts, params, frames_rgb, frames_bgr, warmup)
+        if code:
+            return code
+        results.append((setting, summary))
+    print()
+    print(f'=== summary (camera stamp -> ms, p50 / p99; goal: chain p99 <= 33 ms and <= 0.5 x '
+          f'the legacy p99, every frame processed); {load()} ===')
+    print('| CPU wake-up request | MediaPipe alone (core) | legacy Hands + Face Mesh alone | '
+          'chain: MAVLink on the socket | chain p99 / legacy p99 | landmark_node frames '
+          'received / processed / dropped | degradation at the end |')
+    print('| --- | --- | --- | --- | --- | --- | --- |')
+    for setting, r in results:
+        print(f'| {setting} | {r["alone"]} | {r["legacy"]} | {r["chain"]} | {r["ratio"]} | '
+              f'{r["frames"]} | {r["degradation"]} |')
+    print(f'end: {load()}')
+    return 0
 
+
+def fmt(s: Samples) -> str:
+    return f'{s.p(50):.1f} / {s.p(99):.1f}' if s.n else '-'
+
+
+def phase(opts, landmark_params: dict, frames_rgb, frames_bgr, warmup: int
+          ) -> tuple[int, dict[str, str]]:
+    """MediaPipe alone (and the legacy solutions), then the chain; print their tables."""
+    opts.landmark_params = landmark_params
     alone_result = {}
     if not opts.no_alone:
         # MediaPipe alone under the same CPU wake-up request as the landmark node will make
@@ -574,11 +620,21 @@ def main() -> int:
               f'{end_to_end.p(99) / wall.p(99):.2f}x; overhead beyond the models: p50 '
               f'{end_to_end.p(50) - wall.p(50):+.1f} ms, p99 {end_to_end.p(99) - wall.p(99):+.1f}'
               f' ms (goal <= 3 ms)')
-    print(f'end: {load()}')
+    summary = {'alone': '-', 'legacy': '-', 'chain': fmt(end_to_end), 'ratio': '-',
+               'frames': f'{received} / {processed} / {dropped}',
+               'degradation': (observer.diags[-1].get('degradation', '?')
+                               if observer.diags else '?')}
+    if alone_result:
+        summary['alone'] = fmt(alone_result['core'][0])
+        if 'legacy' in alone_result:
+            legacy = alone_result['legacy']
+            summary['legacy'] = fmt(legacy)
+            if end_to_end.n and legacy.n:
+                summary['ratio'] = f'{end_to_end.p(99) / legacy.p(99):.2f}'
     if not end_to_end.n:
         print('no latency samples: the bridge sent nothing caused by a frame', file=sys.stderr)
-        return 1
-    return 0
+        return 1, summary
+    return 0, summary
 
 
 if __name__ == '__main__':

@@ -53,6 +53,32 @@ def load() -> str:
     return f'load average {one:.2f} (5 min {five:.2f})'
 
 
+def machine() -> str:
+    """Name the machine: CPU model, cores, frequency, vector extensions, hypervisor, load.
+
+    From /proc/cpuinfo (what lscpu reads): the figures of a benchmark only mean something
+    beside the machine they were taken on.
+    """
+    info: dict[str, str] = {}
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            key, _, value = line.partition(':')
+            info.setdefault(key.strip(), value.strip())
+    except OSError:
+        return f'{os.cpu_count()} CPUs (no /proc/cpuinfo); {load()}'
+    flags = set(info.get('flags', '').split())
+    vectors = [name for name in ('sse4_2', 'avx', 'avx2', 'fma', 'avx512f', 'avx512_vnni',
+                                 'avx_vnni', 'avx512_bf16', 'amx_tile') if name in flags]
+    mhz = info.get('cpu MHz', '?')
+    try:
+        mhz = f'{float(mhz) / 1000:.2f} GHz'
+    except ValueError:
+        pass
+    virtual = 'virtual machine' if 'hypervisor' in flags else 'bare metal'
+    return (f'{info.get("model name", "unknown CPU")}, {os.cpu_count()} CPUs at {mhz}, '
+            f'{" ".join(vectors) or "no AVX"}, {virtual}; {load()}')
+
+
 def cpu_seconds(pid: int) -> float:
     """User + system CPU time of a process and its threads so far (s)."""
     try:
@@ -96,8 +122,10 @@ def bench_models(frames: list[np.ndarray], quick: bool) -> None:
              ('face mesh', dict(enable_hands=False)),
              ('both, complexity 0', dict(model_complexity=0)),
              ('both, max 1 hand', dict(max_num_hands=1)),
-             ('both, search every frame', dict(hand_search_interval=1))]
-    for name, kwargs in cases[:3] if quick else cases:
+             ('both, search every frame', dict(hand_search_interval=1)),
+             ('both, face every 2nd frame', dict(face_interval=2)),
+             ('both, face every 3rd frame', dict(face_interval=3))]
+    for name, kwargs in cases[:3] + cases[-1:] if quick else cases:
         with Perceiver(PerceptionConfig(**kwargs)) as perceiver:
             for frame in frames[:5]:       # warm-up: graph start and first detection
                 perceiver.process(frame)
@@ -346,7 +374,8 @@ def main() -> int:
                              'ROUNDS alternating pairs of 30-frame blocks')
     opts = parser.parse_args()
     if opts.niceness:
-        print(f'machine: {os.cpu_count()} cores, {load()}')
+        print(f'bench_perception {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}: '
+              f'{machine()}')
         bench_niceness(composite_frames(300), opts.rate, opts.niceness)
         return 0
     if opts.quick:
@@ -356,7 +385,8 @@ def main() -> int:
             REPO / 'src' / 'rov_teleop_perception' / 'config' / 'fastdds_large_images.xml')
     else:
         os.environ.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
-    print(f'machine: {os.cpu_count()} cores, {load()}'
+    print(f'bench_perception {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}: '
+          f'{machine()}'
           + ('' if VIDEO.is_file() else '; hand video absent: portrait-only frames'))
     frames = composite_frames(opts.frames)
     bench_models(frames, opts.quick)
