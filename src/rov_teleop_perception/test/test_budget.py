@@ -3,13 +3,12 @@
 test_landmark_node.py has the node degrading under an injected slow model.
 """
 from dataclasses import replace
-from pathlib import Path
-import sys
 
+import pytest
 from rov_teleop_perception.budget import DEGRADATION, degraded, FrameBudget
 from rov_teleop_perception.hands import PerceptionConfig
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+pytestmark = [pytest.mark.unit, pytest.mark.timeout(30)]
 
 
 def test_the_levels_only_lower_what_the_user_set():
