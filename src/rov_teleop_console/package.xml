@@ -20,6 +20,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-aiohttp</exec_depend>
+  <test_depend>python3-matplotlib</test_depend>
   <test_depend>python3-pytest</test_depend>
   <!-- selenium: test/console_testing, the test support (not installed): its browser
        fixtures drive Debian's chromium and chromium-driver for this package's tests,
