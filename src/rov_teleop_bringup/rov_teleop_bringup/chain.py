@@ -286,8 +286,13 @@ class ChainError(RuntimeError):
     """The chain could not be brought up or the session could not be played."""
 
 
-class ChainStoppedError(ChainError):
-    """The run was stopped before its end (ChainRun.interrupt: a signal to the main job)."""
+class ChainStoppedError(BaseException):
+    """The run was stopped before its end (ChainRun.interrupt: a signal to the main job).
+
+    A BaseException, as KeyboardInterrupt is: raised from a signal handler into whatever
+    the runner is doing, it must pass through the libraries' `except Exception` (a bag
+    reader that took it for a damaged chunk reported the bundled session as unreadable).
+    """
 
 
 class ChainRun:
