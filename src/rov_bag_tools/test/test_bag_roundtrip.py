@@ -277,13 +277,18 @@ def test_pace_holds_the_replay_until_the_consumer_answered(rclpy_init, ros_proce
     answered: list[int] = []
     unanswered_at_arrival = []
     deadline = time.monotonic() + 60
+    due: list[tuple[float, int]] = []   # (when the slow model answers, frame stamp)
     while play.alive() and time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.02)
+        # The consumer keeps spinning while its model works (as the landmark node's
+        # worker thread lets it), so every message is taken in the order it came.
+        rclpy.spin_once(node, timeout_sec=0.01)
         stamps = [s for kind, s in got if kind == 'frame']
-        for stamp in stamps[len(answered):]:
+        for stamp in stamps[len(answered) + len(due):]:
             # Frames taken but not answered yet: only the one just taken, ever.
             unanswered_at_arrival.append(len(stamps) - len(answered))
-            time.sleep(0.1)   # the slow model
+            due.append((time.monotonic() + 0.1, stamp))   # the slow model
+        while due and due[0][0] <= time.monotonic():
+            _, stamp = due.pop(0)
             msg = PoseStamped()
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
             answers.publish(msg)
