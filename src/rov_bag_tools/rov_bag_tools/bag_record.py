@@ -80,6 +80,7 @@ class BagRecorder(Node):
         self.all_topics = all_topics
         self.wanted = {self.resolve_topic_name(t) for t in topics}
         self._recorded: dict[str, object] = {}
+        self._before_clock: list[tuple[str, bytes]] = []
         self._started = self.get_clock().now()
         self.max_duration = max_duration
         self.done = False
@@ -124,10 +125,22 @@ class BagRecorder(Node):
         self.get_logger().info(f'subscribed to {name} [{msgtype}]')
 
     def _on_message(self, topic: str, data: bytes) -> None:
-        self.writer.write(topic, self.get_clock().now().nanoseconds, data)
+        now = self.get_clock().now().nanoseconds
+        if now == 0:
+            # On simulated time (use_sim_time) before the first /clock: a latched value
+            # taken now is written with the clock's first time, not with time 0.
+            self._before_clock.append((topic, data))
+            return
+        for early_topic, early in self._before_clock:
+            self.writer.write(early_topic, now, early)
+        self._before_clock.clear()
+        self.writer.write(topic, now, data)
 
     def close(self) -> dict[str, int]:
         """Close the bag (writes metadata.yaml); returns the message count per topic."""
+        for topic, data in self._before_clock:   # the clock never came: time 0 it is
+            self.writer.write(topic, 0, data)
+        self._before_clock.clear()
         self.writer.close()
         return dict(self.writer.counts)
 

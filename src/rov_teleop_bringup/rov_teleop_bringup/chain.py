@@ -56,6 +56,8 @@ RECORDED_TOPICS = [
     '/mavlink_bridge/command_latency/gripper',
     '/sim_node/odom', '/sim_node/joint_states', '/sim_node/grasped', '/sim_node/objects',
 ]
+# The recorded topics whose first value is published once, at start-up (LATCHED).
+LATCHED_RECORDED = ['/engaged', '/vehicle/state', '/sim_node/grasped']
 SIM = 'sim_node'
 BRIDGE = 'mavlink_bridge'
 # Which nodes, their parameter files, remappings and respawns: launch/teleop.launch.xml,
@@ -624,6 +626,28 @@ class ChainRun:
             self.progress(f'armed: {message}')
         self._rearm = False
 
+    def wait_for_recorder(self) -> None:
+        """Wait until the recorder subscribes to the latched state the chain publishes.
+
+        A latched topic's first value (engaged False, nothing grasped) is published once,
+        at start-up. The recorder finds topics by discovery; one that subscribed only after
+        the session had changed the state recorded the new value alone, and the golden
+        comparison saw an event sequence without its start (a parallel suite, 2026-12-24).
+        """
+        node = self._client.node
+        deadline = time.monotonic() + NODE_START_TIMEOUT
+        while True:
+            missing = [t for t in LATCHED_RECORDED if node.count_publishers(t) and not any(
+                info.node_name == 'bag_record'
+                for info in node.get_subscriptions_info_by_topic(t))]
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                raise ChainError(f'the recorder did not subscribe to {", ".join(missing)} '
+                                 f'within {NODE_START_TIMEOUT:.0f} s')
+            self.supervise()
+            self._client.spin(0.05)
+
     # -- session ----------------------------------------------------------------------
     def run(self) -> Path:
         """Play the session through the chain; returns the recorded bag."""
@@ -657,6 +681,7 @@ class ChainRun:
                 BRIDGE, domain_id=self.domain_id,
                 watch_source='landmark_node' if 'landmark_node' in self.node_names else None)
             self.prepare_vehicle()
+            self.wait_for_recorder()
             self.progress(f'playing {cfg.session.name} at rate {cfg.rate}')
             if self.relay is not None:
                 if self.tether_later:

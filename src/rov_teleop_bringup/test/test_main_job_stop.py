@@ -236,7 +236,8 @@ def test_run_sh_console_shows_the_run_live_and_sigterm_stops_all_of_it(run_sh, b
     wait_for(lambda: live_values(page), 60, 'live values in the console')
     # The graph is the launch file's (separate processes, the simulator, no camera), the
     # console with its grasp feedback node, and the runner's own nodes.
-    launched = {n.name for n in launch_nodes({'use_sim': True, 'camera': False})}
+    launched = {n.name for n in launch_nodes({'use_sim': True, 'camera': False,
+                                              'rov_camera': True})}
     console = {'console', 'grasp_feedback'}
     seen = graph_nodes(domain, launched | RUNNER_NODES | console)
     assert seen - RUNNER_NODES - console - {'stop_test_probe'} == launched, seen

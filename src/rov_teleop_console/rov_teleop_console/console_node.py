@@ -116,6 +116,10 @@ GRASP_EVENTS = {'grasp': 'closed on an object', 'slip': 'the held object slipped
                 'closed': 'jaws closed (nothing measures whether on an object)'}
 # The ROV camera's fps and age go to the page this often (s), not with every frame.
 ROV_REPORT_PERIOD = 0.25
+# How long an action waits for its service to be matched before it is refused (s), and
+# how often it looks.
+ACTION_WAIT = 5.0
+ACTION_RETRY_PERIOD = 0.2
 # Landmarks and head pose older than this are not drawn on a frame (s).
 OVERLAY_MAX_AGE = 0.5
 
@@ -163,12 +167,17 @@ class ConsoleNode(Node):
         self.vehicle_events = VehicleEvents()
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
         self._wake = self.create_guard_condition(self._serve_actions)
-        self._service_clients = {
-            'arm': self.create_client(SetBool, f'{p["bridge_name"]}/arm'),
-            'recalibrate': self.create_client(Trigger, f'{p["mapping_name"]}/recalibrate'),
-            **{f'mode:{m}': self.create_client(Trigger, f'{p["bridge_name"]}/set_mode/{m}')
-               for m in MODES},
+        self._service_specs = {
+            'arm': (SetBool, f'{p["bridge_name"]}/arm'),
+            'recalibrate': (Trigger, f'{p["mapping_name"]}/recalibrate'),
+            **{f'mode:{m}': (Trigger, f'{p["bridge_name"]}/set_mode/{m}') for m in MODES},
         }
+        self._service_clients = {key: self.create_client(*spec)
+                                 for key, spec in self._service_specs.items()}
+        # Actions whose service is not matched yet: (deadline, key, request, answer).
+        self._pending: list[tuple[float, str, Any, concurrent.futures.Future]] = []
+        self._remade: set[str] = set()
+        self.create_timer(ACTION_RETRY_PERIOD, self._retry_pending)
         self._frame_times: dict[str, list[float]] = {'camera': [], 'rov_camera': []}
         self._rov_reported = -math.inf
         # The newest perception results, drawn on the next frames: (arrival s, value).
@@ -532,21 +541,40 @@ class ConsoleNode(Node):
             except queue.Empty:
                 return
             if action in ('arm', 'disarm'):
-                client = self._service_clients['arm']
-                request = SetBool.Request(data=action == 'arm')
+                key, request = 'arm', SetBool.Request(data=action == 'arm')
             elif action == 'mode':
-                client = self._service_clients[f'mode:{args["mode"]}']
-                request = Trigger.Request()
+                key, request = f'mode:{args["mode"]}', Trigger.Request()
             else:
-                client, request = self._service_clients['recalibrate'], Trigger.Request()
-            if not client.service_is_ready():
-                answer.set_result((False, f'service {client.srv_name} is not available'))
-                continue
+                key, request = 'recalibrate', Trigger.Request()
             self.get_logger().info(f'console: {action} {args or ""}'.rstrip())
-            future = client.call_async(request)
-            future.add_done_callback(lambda f, a=answer: a.set_result(
-                (bool(f.result().success), f.result().message) if f.result() is not None
-                else (False, 'the service call failed')))
+            self._pending.append((time.monotonic() + ACTION_WAIT, key, request, answer))
+        self._retry_pending()
+
+    def _retry_pending(self) -> None:
+        """Call each pending action's service once it is matched; refuse it after a wait.
+
+        A service seen in the graph is not always matched yet (its request and reply
+        topics discover separately): a disarm refused at once was lost where waiting a
+        moment sends it. A client still unmatched after half the wait is made again.
+        """
+        now, waiting = time.monotonic(), []
+        for deadline, key, request, answer in self._pending:
+            client = self._service_clients[key]
+            if client.service_is_ready():
+                future = client.call_async(request)
+                future.add_done_callback(lambda f, a=answer: a.set_result(
+                    (bool(f.result().success), f.result().message) if f.result() is not None
+                    else (False, 'the service call failed')))
+            elif now > deadline:
+                answer.set_result((False, f'service {client.srv_name} is not available '
+                                          f'(waited {ACTION_WAIT:g} s)'))
+            else:
+                if now > deadline - ACTION_WAIT / 2 and key not in self._remade:
+                    self.destroy_client(client)
+                    self._service_clients[key] = self.create_client(*self._service_specs[key])
+                    self._remade.add(key)
+                waiting.append((deadline, key, request, answer))
+        self._pending = waiting
 
     def destroy_node(self) -> None:
         self.server.stop()
