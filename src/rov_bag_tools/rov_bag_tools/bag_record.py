@@ -106,13 +106,18 @@ class BagRecorder(Node):
             self._subscribe(name, types)
 
     def _subscribe(self, name: str, types: Sequence[str]) -> None:
+        offered = [qos_spec(info.qos_profile)
+                   for info in self.get_publishers_info_by_topic(name)]
+        if not offered:
+            # Seen through a subscriber only: the publisher's QoS (latched or not) is not
+            # known yet. Subscribed now, a latched start-up value would be missed (the main
+            # job's own client subscribes to /engaged before the mapping node is seen).
+            return
         msgtype = types[0]
         if len(types) > 1:
             self.get_logger().warning(f'{name} has several types {types}; recording {msgtype}')
         try:
             cls = import_message_type(msgtype)
-            offered = [qos_spec(info.qos_profile)
-                       for info in self.get_publishers_info_by_topic(name)]
             self.writer.add_topic(name, msgtype, offered)
         except BagError as err:
             # Remember the topic so that the error is not repeated every discovery period.
