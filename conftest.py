@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Fixtures shared by every package's tests: isolated DDS, free ports, real processes.
 
 The tests import the packages from the colcon install space (test.sh sources

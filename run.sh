@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: Apache-2.0
 # The main job: set up (or reuse) the environment, build, and run the teleoperation demo on
 # its embedded default. Arguments go to the demo (./run.sh --help lists them).
 set -eo pipefail

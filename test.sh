@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: Apache-2.0
 # The whole test suite: set up (or reuse) the environment, build, lint, type-check the
 # ROS-free cores, run every test.
 # Extra arguments go to pytest, e.g. ./test.sh -k bridge -x

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Benchmark the MAVLink bridge as a real process: command latency, rate jitter, bytes/s.
 
 Run: . tools/env.sh && python benchmarks/bench_bridge.py [--seconds 10]

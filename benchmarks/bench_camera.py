@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Render time of the simulator's ROV camera (rov_sim.render), per frame, on one core.
 
 Renders the bundled session's world along a dive past the sample and the drop zone, at

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Benchmark: camera stamp -> MAVLink send, stage by stage, beside MediaPipe alone.
 
 Run: . tools/env.sh && python benchmarks/bench_chain.py [--quick] [--wakeup both|off|held]

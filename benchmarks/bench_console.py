@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Benchmark: the operator console, from ROS to a real browser's page.
 
 Run: . tools/env.sh && python benchmarks/bench_console.py [--seconds 20] [--fps 15]

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Gesture classifier time per sample, with its preprocessing (goal: under 15 us).
 
 Run: . tools/env.sh && python benchmarks/bench_gesture.py [--csv PATH] [--model M ...]

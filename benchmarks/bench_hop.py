@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Benchmark: one DDS hop between two processes, publish -> subscriber callback, per executor.
 
 Run: . tools/env.sh && python benchmarks/bench_hop.py [--seconds 10] [--rate 30]

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Benchmark of rov_teleop_mapping: mapping step time and optimal-map solver wall time.
 
 Run: . tools/env.sh && python benchmarks/bench_mapping.py [--iterations N] [--threads T]

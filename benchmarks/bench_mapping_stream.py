@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Benchmark of the mapping node's command stream: how often it publishes each output.
 
 The bundled operator session is played into a real mapping_node process (head/pose and

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Perception figures: model latency at 640x480, classifier time, the node fed at 30 fps.
 
 Run: . tools/env.sh && python benchmarks/bench_perception.py [--quick] [--frames N]

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Benchmark of bag replay: throughput of the landmark-level operator session.
 
 Run: . tools/env.sh && python benchmarks/bench_replay.py [--bag bags/operator_session]

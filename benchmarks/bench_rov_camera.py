@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Does the control chain pay for the ROV camera? The main job with and without it.
 
 Run: . tools/env.sh && python benchmarks/bench_rov_camera.py [--order off,on,on@15] [--fps 30]

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Simulated seconds per wall second: the physics alone, and with MAVLink telemetry running.
 
 Run: . tools/env.sh && python benchmarks/bench_sim.py

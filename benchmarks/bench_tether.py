@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Benchmark the suite over an impaired tether, two hosts in network namespaces.
 
 Run (root, iproute2): . tools/env.sh && python benchmarks/bench_tether.py

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The ROV video path: 1280x720 at 30 fps received and decoded, and sender -> video_node latency.
 
 1. receiver core, 1280x720 at 30 fps: a pre-encoded stream (the fish footage scaled up

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Benchmark: what waking up from idle costs, with and without a CPU wake-up request.
 
 Run: . tools/env.sh && python benchmarks/bench_wakeup.py [--rounds 2]

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Run console_node with every thread profiled by its own CPU time (for bench_console.py).
 
 Run as: python console_profile.py OUT_DIR [console_node arguments]. Each Python thread

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Where a main job's command latency goes, stage by stage, from its run bag.
 
 Run: . tools/env.sh && ./run.sh --out out/run [--composed]

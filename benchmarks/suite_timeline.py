@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Where the test suite's wall time goes: each test's span and CPU, per xdist worker.
 
 As a pytest plugin it writes one JSON line per test (node id, start and end wall time,

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The root conftest leaves unimported the modules that -m would deselect, and only those."""
 from pathlib import Path
 

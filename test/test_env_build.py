@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """tools/env.sh: colcon runs only when what the install is made from changed.
 
 A tiny workspace beside a copy of env.sh and the requirement files, on the environment

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """docs/interfaces.md's topic table is what the nodes create: names, types, QoS.
 
 Each node of the chain is built in this process (real rclpy, default parameters, in a

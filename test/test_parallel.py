@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Parallel runs: each pytest-xdist worker is a ROS graph of its own; narrowed runs stay serial.
 
 ./test.sh runs the suite with `-n auto --dist loadfile`; the root conftest.py gives the

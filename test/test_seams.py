@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Package seams that match the dependencies: no import loops, no test tools at run time.
 
 Read from the sources (ast) and the package.xml files, nothing imported: a module of the

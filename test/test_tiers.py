@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Test tiers: every module states its tier, and the unit tier refuses ROS.
 
 The root conftest.py fails the collection of a test module that states no tier

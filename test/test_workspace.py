@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The workspace as a ROS 2 user meets it: packages, executables, launch and config files.
 
 Everything is resolved through the ament index of the sourced install space, as

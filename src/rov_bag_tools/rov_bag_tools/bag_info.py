@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Describe a rosbag2 bag like `ros2 bag info`, with the counts read from its storage.
 
 Storage, metadata version, duration, start and end, files, compression, and per topic

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Replay a rosbag2 bag (mcap or sqlite3) with its recorded timing, as raw CDR.
 
 Like `ros2 bag play`: each topic is published with its recorded type and QoS, at the

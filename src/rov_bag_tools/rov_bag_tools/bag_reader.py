@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Read a rosbag2 bag from its storage files, whatever metadata.yaml says.
 
 `ros2 bag` trusts neither side alone and neither does this reader: the storage files

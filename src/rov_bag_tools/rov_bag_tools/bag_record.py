@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Record chosen topics into a rosbag2 bag (mcap or sqlite3) as raw CDR.
 
 Like `ros2 bag record`: each topic's type comes from the graph, its publishers' QoS is

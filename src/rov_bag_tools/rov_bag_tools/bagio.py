@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """ROS-free rosbag2 input and output: the writer, the replay schedule, the shared names.
 
 Writes rosbag2 version 9 (what `ros2 bag` writes on Jazzy) in mcap or sqlite3 with the

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The plain records every bag module shares: errors, QoS, topics, messages."""
 from __future__ import annotations
 

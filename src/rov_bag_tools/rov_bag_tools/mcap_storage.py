@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Read, verify and salvage MCAP storage files with the `mcap` package.
 
 Opening a file reads every record once, top level by top level, verifies each chunk and

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Read a rosbag2 metadata.yaml of any version (1 to 9) without trusting it.
 
 The file is what `ros2 bag info` shows; the storage is what replays. Early versions

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Read rosbag2 sqlite3 storage files of every schema, with the stdlib sqlite3 module.
 
 Schema 1 has topics(id, name, type, serialization_format); later ones add

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Decode what a bag carries, with the definitions the bag itself holds.
 
 rosbags' Jazzy typestore knows every common_interfaces type. Other types are registered

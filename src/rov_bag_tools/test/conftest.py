@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Fixtures of rov_bag_tools' tests."""
 from pathlib import Path
 

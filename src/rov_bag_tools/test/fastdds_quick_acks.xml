@@ -1,4 +1,5 @@
 <?xml version="1.0" encoding="UTF-8" ?>
+<!-- SPDX-License-Identifier: Apache-2.0 -->
 <!--
   Fast DDS profile for the bag_play processes of the replay tests (the tests pass it
   as FASTRTPS_DEFAULT_PROFILES_FILE to those processes only).

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The executables: --help, and bad bags ending with a named error, not a traceback."""
 from pathlib import Path
 import subprocess

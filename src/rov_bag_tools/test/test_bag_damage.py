@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Damaged MCAP and sqlite3 bags: refused with counts, or salvaged with --recover.
 
 The bags are made here (zstd chunks, two of them, as the session bags are) and damaged

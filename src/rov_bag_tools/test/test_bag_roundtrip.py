@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """bag_record and bag_play as real processes against real publishers and subscribers."""
 from pathlib import Path
 import re

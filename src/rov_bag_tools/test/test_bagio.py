@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The ROS-free bag core: write, read, validate, recover, schedule."""
 from pathlib import Path
 import shutil

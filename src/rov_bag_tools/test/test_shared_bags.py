@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The ten bags real `ros2 bag` wrote (../shared/data/rosbag2): read, described, replayed.
 
 The true counts are those of ../shared/data/rosbag2/README.md, read there from the

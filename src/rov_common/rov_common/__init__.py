@@ -1,1 +1,2 @@
+# SPDX-License-Identifier: Apache-2.0
 """Shared helpers of the ROV teleoperation suite (no nodes)."""

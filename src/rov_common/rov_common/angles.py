@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Angles and quaternions, REP 103: quaternions as (x, y, z, w), Z-Y-X Euler angles.
 
 Plain `math` on scalars, so the results are the same bit for bit on every CPU (numpy's

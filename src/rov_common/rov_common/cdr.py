@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Read fields of a serialised ROS message in place (plain CDR, ROS-free).
 
 Where a node needs a few fields of a large or frequent message (a camera frame, 21

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Keep the CPUs out of deep idle while a deadline matters (Linux PM QoS).
 
 A process that writes a 32-bit number of microseconds to /dev/cpu_dma_latency, and keeps

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Give each run of the chain a ROS graph of its own: a free ROS domain id, leased.
 
 Two runs on one host in one domain see each other's topics and services: one drives the

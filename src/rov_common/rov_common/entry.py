@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """One entry point for every node of the suite: `node_main(SimNode, args, description=..)`.
 
 What it does, in order, so that a node's `main` is three lines:

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """One parameter policy for every node of the suite.
 
 - Every parameter is declared with a descriptor: description, unit, range, read-only

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Start and stop the suite's executables as real processes, and find free resources.
 
 Used by the runners in rov_teleop_bringup (the main job, the chain regression) and by

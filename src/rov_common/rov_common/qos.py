@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The suite's QoS profiles, chosen once (docs/interfaces.md explains each choice).
 
 - COMMANDS: what the operator wants now. Reliable, so a command is not lost on an idle

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Every use of rclpy's private API in the suite, in one place.
 
 rclpy offers no public way to do these; each is checked against the pinned rclpy by

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Seconds of a node's ROS clock, and wall-clock waits measured in them.
 
 Under `use_sim_time` a node's clock follows `/clock` (the simulator's, in a `--rate R`

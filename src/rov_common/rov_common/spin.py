@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """One way for a node's process to spin: the executor and the start-up heap.
 
 - The executor: `events` (the default of the landmark, gesture, mapping and sim nodes),

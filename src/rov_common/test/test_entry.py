@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """rov_common.entry: one way for a node's process to start, stop and log.
 
 Real processes: a probe node run by node_main, and the mapping and bridge executables.

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The parameter policy with real rclpy nodes: start-up refusals and live changes."""
 import math
 import subprocess

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """rov_common.rclpy_compat: the private rclpy API the suite uses still works as assumed.
 
 Fails loudly, naming what to re-check, when the pinned rclpy changes under it: another

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """rov_common.spin: what the nodes rely on keeps working on both executors.
 
 In one process with real rclpy (a node spun by rov_common.spin on a thread, a client

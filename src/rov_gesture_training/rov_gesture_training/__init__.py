@@ -1,1 +1,2 @@
+# SPDX-License-Identifier: Apache-2.0
 """Training and evaluation of the hand-gesture classifier (torch); see docs/gesture.md."""

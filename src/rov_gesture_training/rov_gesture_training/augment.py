@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Training augmentation on preprocessed keypoint rows: the variation between recordings.
 
 Each row is 21 wrist-relative (x, y) points divided by their largest absolute value

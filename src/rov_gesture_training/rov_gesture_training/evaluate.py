@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """evaluate_gesture: score a gesture model file on keypoint CSVs, or the recipe by LORO.
 
 Prints accuracy, per-class precision and recall and the confusion matrix (rows = true

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The gesture network in torch, for training and as the reference of the numpy pass.
 
 Only the training (training.py, train_gesture --convert) and the tests import this module;

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Leave-one-recording-out (LORO) scores, the augmentation ablation, and the PNG.
 
 A split of one recording measures memory: its rows are frames of the same person, camera

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Scores of a classifier's predictions: accuracy, per-class precision and recall.
 
 Plain numpy, shared by evaluate_gesture, train_gesture and the leave-one-recording-out

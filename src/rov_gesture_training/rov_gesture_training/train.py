@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """train_gesture: train the open/closed classifier on keypoint CSVs (one per recording).
 
 The paper's recipe: cross-entropy on logits (Keras' sparse categorical cross-entropy),

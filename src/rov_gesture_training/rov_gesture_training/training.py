@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """One training run of the gesture network: the recipe (TrainConfig) and the torch loop.
 
 The paper's recipe: cross-entropy on logits (Keras' sparse categorical cross-entropy),

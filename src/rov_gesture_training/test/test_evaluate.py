@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """evaluate_gesture as a real process: per-recording scores, the LORO report, bad input."""
 import json
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The gesture network in torch: the paper's architecture, numpy against torch, .pt files."""
 import zipfile
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """train_gesture: the recipe on the real keypoints, deterministic, loadable without torch."""
 import functools
 import json

@@ -1,3 +1,4 @@
+<!-- SPDX-License-Identifier: Apache-2.0 -->
 <launch>
   <!-- MAVLink bridge. thin:=true picks the low-bandwidth profile (config/bridge_thin.yaml).
        Respawned if it dies: the new one re-syncs armed state and mode from the vehicle's

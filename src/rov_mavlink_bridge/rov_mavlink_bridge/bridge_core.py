@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """What the vehicle is told: command state, stale timeout, steady-rate sending, depth pursuit.
 
 ROS-free. BridgeCore owns a VehicleLink and a control thread (so an executor busy with

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """ROS 2 node around BridgeCore: command topics in, vehicle state and telemetry out."""
 import functools
 import math

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """ROS commands (SI units, REP 103) to ArduSub MAVLink fields.
 
 MANUAL_CONTROL axes: x forward, y right, r clockwise (seen from above), all in

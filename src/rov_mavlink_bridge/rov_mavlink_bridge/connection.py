@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Connection strings (pymavlink and mavros styles) and the byte transports behind them.
 
 The transports are deliberately small: the bridge owns reconnection, byte counting and

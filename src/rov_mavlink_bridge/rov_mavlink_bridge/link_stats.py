@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Link figures: packet loss from sequence numbers, byte rates, command latency.
 
 Every class here is written from one thread (the link thread, the control thread or a

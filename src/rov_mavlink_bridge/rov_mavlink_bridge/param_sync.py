@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Set one vehicle parameter on connect and keep asking until the vehicle confirms it.
 
 ArduPilot answers a PARAM_SET with a PARAM_VALUE carrying the value now in force (also

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """How often one kind of message may go to the vehicle: a token bucket.
 
 The bucket fills at `rate` tokens per second up to `burst`; a send takes one token. So over

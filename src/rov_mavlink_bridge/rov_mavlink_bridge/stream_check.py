@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Check the vehicle's streams against what the bridge asked for; re-send what did not take.
 
 The on-connect requests (REQUEST_DATA_STREAM stop-all, SET_MESSAGE_INTERVAL per message)

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """MAVLink telemetry (NED world, FRD body) to REP 103 values (ENU world, FLU body)."""
 import math
 

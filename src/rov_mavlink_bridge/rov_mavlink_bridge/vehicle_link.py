@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """One MAVLink link to one vehicle: I/O thread, GCS heartbeat, vehicle tracking, ACKs.
 
 ROS-free. All reading happens on the link's own thread; sending is thread-safe and

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """A raw MAVLink peer on a real loopback socket, standing in for ArduSub.
 
 Used where a test must control every byte (garbage, forged signatures, other system ids).

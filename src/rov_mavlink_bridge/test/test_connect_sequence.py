@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """What a vehicle hears first from the bridge: fresh pilot input, then the lowered timeout.
 
 The race CI saw once in nine runs (test_e2e_sim.py::test_drive_turn_depth_tilt_grip,

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """End to end: rov_sim's sim_server and bridge_node as real processes, real TCP, real DDS.
 
 The test node publishes the mapping node's commands and reads what the bridge reports

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The thin link's keepalive on the budgeted ticks, on a synthetic clock (no ROS, no socket).
 
 The core runs its real VehicleLink and MAVLink encoder; only the wire is a recorder that

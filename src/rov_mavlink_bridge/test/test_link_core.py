@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """BridgeCore + VehicleLink against a raw MAVLink peer on a real TCP socket (no ROS)."""
 from collections.abc import Callable
 import hashlib

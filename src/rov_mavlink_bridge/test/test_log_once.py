@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The bridge says a state change once: a depth target reached is one line per arrival.
 
 Before: "depth target ... m reached" went to the log at the command rate while the

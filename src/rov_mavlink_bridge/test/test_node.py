@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """BridgeNode in-process with real rclpy, a test node on the other side and a raw peer."""
 import math
 import threading

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """SendLimit on synthetic times: the window bound and what a camera-rate stream gets."""
 import random
 

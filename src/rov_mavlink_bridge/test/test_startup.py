@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """bridge_node refuses a bad start: one stderr line naming parameter, value and rule."""
 import subprocess
 

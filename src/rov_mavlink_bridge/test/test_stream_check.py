@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """StreamCheck: the vehicle's own stream decides whether the on-connect requests took."""
 import pytest
 from rov_mavlink_bridge.stream_check import StreamCheck

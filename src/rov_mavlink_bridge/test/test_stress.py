@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Diagnostics read at a high rate while the link thread is flooded with real telemetry.
 
 Issue 10 section 2: the bridge died with 'deque mutated during iteration' when the

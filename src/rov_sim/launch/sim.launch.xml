@@ -1,3 +1,4 @@
+<!-- SPDX-License-Identifier: Apache-2.0 -->
 <launch>
   <!-- The simulated BlueROV2: MAVLink on tcp 5760 like ArduSub SITL, ground truth on ROS. -->
   <arg name="tcp_port" default="5760"/>

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The ROV camera as a pinhole: intrinsics, the tilt mount, and world-to-pixel projection.
 
 Frames (REP 103 / REP 105):

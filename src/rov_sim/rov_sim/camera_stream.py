@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The simulator's camera on a thread of its own: render at a fixed rate, hand out frames.
 
 `CameraStream` takes snapshots of the running simulator (SimServer.snapshot), renders

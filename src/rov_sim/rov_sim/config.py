@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Every constant of the simulator, with its unit, default and range, in one flat table.
 
 The same keys are ROS parameters of sim_node and keys of the YAML file that

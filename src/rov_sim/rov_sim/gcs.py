@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """A small scripted ground station over pymavlink, for the demo, the benchmark and tests.
 
 It does what QGroundControl does for this job: HEARTBEAT at 1 Hz, MANUAL_CONTROL at 25 Hz

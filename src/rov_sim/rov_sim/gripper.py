@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The Newton gripper (a PWM-driven motor with end stops) and the camera tilt servo.
 
 The Newton is not a position servo: the PWM sets the motor's speed and direction,

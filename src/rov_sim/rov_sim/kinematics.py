@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The paper's kinematic vehicle with first-order response, plus sway and a sea floor.
 
 x_dot = u cos(yaw) - v sin(yaw), y_dot = u sin(yaw) + v cos(yaw), yaw_dot = r and

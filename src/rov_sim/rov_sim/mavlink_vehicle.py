@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The simulator's MAVLink 2 face: ArduSub's answers to this project's subset of messages.
 
 One `Link` per peer (each TCP client, the UDP peer) holds its own parser, signing state

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The simulator's speed in a --rate run: as fast as asked, but no faster than the chain.
 
 On simulated time the chain's processing delays count R times: at speed 5 a node held

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The ROV camera's picture, drawn with numpy and OpenCV on the CPU (no GPU, no engine).
 
 What it draws, in order:

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Scripted pick-and-place: a pymavlink GCS flies the simulated BlueROV2 over TCP.
 
 The simulator runs in this process (its own thread, real sockets); the GCS arms, dives in

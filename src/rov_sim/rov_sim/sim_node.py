@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """ROS 2 node around the simulator: MAVLink on its sockets, ground truth on topics.
 
 Commands reach the vehicle only over MAVLink, as they would reach a real one; the node

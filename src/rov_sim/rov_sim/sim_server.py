@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Run the simulated ArduSub vehicle on TCP and UDP like SITL, without ROS.
 
     sim_server [--tcp-port 5760] [--udp-port 0] [--udp-out HOST:PORT] [--bind 127.0.0.1]

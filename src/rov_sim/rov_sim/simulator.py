@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The simulated vehicle without any I/O: ArduSub's modes, arming, failsafes and outputs.
 
 `Simulator(config).step(dt)` advances simulated time in fixed sub-steps, so a given

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Objects on the sea floor, the drop zone, and grasping with the Newton gripper."""
 from __future__ import annotations
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The ROV camera's geometry: what the renderer draws lands where CameraInfo projects it."""
 import hashlib
 import math

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The simulator's pilot-input and GCS failsafes, step by step, against ArduSub's sequence.
 
 ROS-free and socket-free: the Simulator core, driven in simulated time. The reference is

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The Newton gripper, the camera tilt servo and grasping objects in the world."""
 import math
 

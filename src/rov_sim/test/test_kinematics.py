@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The kinematic model against closed-form results, limits and determinism."""
 import math
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """MAVProxy, a real ground station, connects to sim_server, sees a submarine and arms it."""
 import shutil
 import subprocess

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """LagPacer: the --rate run's simulator slows while the chain lags, and recovers."""
 import pytest
 from rov_sim.pacing import LagPacer

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """sim_server as a real process, driven by pymavlink over real sockets as a GCS would."""
 from concurrent.futures import ThreadPoolExecutor
 import math

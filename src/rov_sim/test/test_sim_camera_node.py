@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """sim_node's ROV camera: three topics, one stamp per frame, the optical frame, the size."""
 import cv2
 import numpy as np

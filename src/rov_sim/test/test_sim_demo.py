@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """sim_demo end to end: the scripted GCS delivers the object and writes its figures."""
 import json
 import subprocess

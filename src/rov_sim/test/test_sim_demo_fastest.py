@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """sim_demo --speed 0 ("as fast as possible"): paced to the pilot, it still delivers."""
 import json
 import subprocess

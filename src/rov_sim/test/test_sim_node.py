@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """sim_node: MAVLink in, ground truth out on ROS topics; parameters validated live."""
 import math
 import subprocess

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The simulation loop thread against the threads that reconfigure and read it (sim_node)."""
 import threading
 import time

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The simulator streams its camera as a BlueROV2 does: RTP/H.264 over UDP, decodable."""
 import socket
 import time

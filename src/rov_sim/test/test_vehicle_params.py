@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The simulator's parameter protocol in-process: ArduSub's PARAM_* answers, bytes in/out."""
 import math
 

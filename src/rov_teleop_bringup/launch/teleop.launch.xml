@@ -1,3 +1,4 @@
+<!-- SPDX-License-Identifier: Apache-2.0 -->
 <launch>
   <!-- The whole teleoperation chain. Against the simulator by default; for a vehicle:
        ros2 launch rov_teleop_bringup teleop.launch.xml use_sim:=false connection:=udpin:0.0.0.0:14550

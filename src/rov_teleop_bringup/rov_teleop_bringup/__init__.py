@@ -1,1 +1,2 @@
+# SPDX-License-Identifier: Apache-2.0
 """Bring-up of the teleoperation chain: runner, main job, sessions, golden regression."""

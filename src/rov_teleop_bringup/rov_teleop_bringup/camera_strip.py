@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """What the ROV camera saw at the moments of a run that matter, drawn after the run.
 
 The run's bag holds the simulator's ground truth (sim_node/odom, joint_states with the

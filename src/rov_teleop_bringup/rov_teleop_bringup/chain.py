@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Run the whole teleoperation chain on a recorded session and record what comes out.
 
 simulator -> bridge -> mapping -> gesture (-> landmarks, for image sessions), each node a

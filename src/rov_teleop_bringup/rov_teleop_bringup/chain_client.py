@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The runner's own ROS client: sees the bridge's vehicle state, arms, sets the mode.
 
 It is what a pilot does at the console before a dive, done over the bridge's services.

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Whole-chain regression: replay a session, compare with its golden run, or re-bless it.
 
 Compare (exit 1 on a change): chain_regress --golden bags/operator_session_golden

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Compare what a replayed session produced with its golden recording.
 
 ROS-free: reads rosbag2 files with rov_bag_tools' BagReader. Each compared topic is turned into

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The chain's graph, read from launch/teleop.launch.xml: its one description.
 
 `ros2 launch rov_teleop_bringup teleop.launch.xml` starts it for a ROS user; the main

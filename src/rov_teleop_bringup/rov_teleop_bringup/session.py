@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Generate the scripted operator session bag (landmark level), deterministically.
 
 A scripted operator approaches, dives, tilts the camera, grasps an object, carries it and

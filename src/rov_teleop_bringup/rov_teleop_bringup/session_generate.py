@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """session_generate: write the scripted operator session, or one from a video.
 
 The landmark-level session is session.py's; `--from-video` writes an image-level one

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Summarise a recorded chain run and plot it.
 
 Reads the run's rosbag2 bag (ground truth from the simulator, the hand state, the

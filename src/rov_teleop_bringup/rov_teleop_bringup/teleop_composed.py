@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Every node of the chain composed in one process, on one executor.
 
 The Python counterpart of a component container: the same node classes that run as

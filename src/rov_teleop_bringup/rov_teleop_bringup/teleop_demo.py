@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The main job: the whole teleoperation chain on a recorded operator session.
 
 Starts the simulator (or connects to another MAVLink vehicle), the bridge, the mapping

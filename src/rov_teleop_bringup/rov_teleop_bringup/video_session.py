@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """An image-level operator session built from a video: camera frames and a gamepad.
 
 Each frame of the video becomes a sensor_msgs/CompressedImage (JPEG) on

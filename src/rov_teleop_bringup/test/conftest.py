@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Fixtures of the bringup tests: the console's browser fixtures, and the user's environment.
 
 One Chromium set-up for every test that loads the console: the console package's test

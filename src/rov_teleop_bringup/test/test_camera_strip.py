@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """run.png's ROV camera strip, rendered from a recorded run's ground truth."""
 from pathlib import Path
 

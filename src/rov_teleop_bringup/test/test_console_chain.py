@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The console on the whole chain: real nodes, real MAVLink, a recorded session, Chromium.
 
 While a session replays through the chain and the simulator (the chain runner: sim,

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The golden comparison core: what counts as the same behaviour, and how it reports."""
 import copy
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """launch/teleop.launch.xml is the one description of the graph, and the main job starts it.
 
 The reader (rov_teleop_bringup.graph) against the installed file; the main job's process

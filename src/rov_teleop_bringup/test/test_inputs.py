@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The main job checks its inputs before it starts anything, and stops at once on a dead source.
 
 A bad session, video or camera ends the run with one line and exit code 1, before any

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The main job as a user runs it: `./run.sh` from the repository, a clean environment.
 
 - `./run.sh --console`: the console is in the run's graph (it listened on domain 0 while

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The main job's ROV camera: the simulator's RTP stream through video_node onto camera/*."""
 import threading
 import time

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The scripted operator session: deterministic, long enough, and holding its episodes."""
 import hashlib
 import json

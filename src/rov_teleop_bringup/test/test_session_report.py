@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The run summary's figures that do not need a run."""
 import pytest
 from rov_teleop_bringup.golden import Series

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The main job over a tether (issue 12, item 6): `./run.sh --tether PROFILE`.
 
 Where namespaces can be made, the vehicle runs in `rov-<tag>` behind the relay and the rest

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Image-level sessions from a video: frames as JPEG on the camera topic, a gamepad beside."""
 from pathlib import Path
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Whole-chain regression: the bundled session through every node, compared with its golden.
 
 Every node runs for real, over real DDS and real MAVLink.

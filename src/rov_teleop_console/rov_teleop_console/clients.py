@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Per-client outboxes that keep only the newest item of each kind (ROS-free, asyncio).
 
 A browser that reads slowly must never build a backlog, and one that stops reading must

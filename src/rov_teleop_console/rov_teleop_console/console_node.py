@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """ROS 2 node of the operator console: subscribes to the chain, serves the page.
 
 The node only listens and calls services. Its subscriptions fill the ROS-free

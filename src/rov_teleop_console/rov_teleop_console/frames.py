@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Camera frames for the page: raw image bytes to JPEG, and the binary message (ROS-free).
 
 A frame goes to the browser as one binary WebSocket message: a 16-byte header, then the

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Hand landmarks straight from the serialized message (ROS-free).
 
 The console subscribes to hand/landmarks raw: building 21 Pose, Point and Quaternion

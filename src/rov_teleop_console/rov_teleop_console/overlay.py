@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Draw what perception saw on the operator camera: hand skeleton, decision, head axes.
 
 ROS-free. The console draws this itself, from the camera frames and the landmark node's

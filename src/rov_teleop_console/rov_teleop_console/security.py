@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The console's access rules (ROS-free): token, Origin and Host, static paths, rates.
 
 - Bound to loopback, the console needs no token unless one is given; bound to any other

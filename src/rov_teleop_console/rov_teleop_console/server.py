@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The console's HTTP and WebSocket server: aiohttp on its own asyncio loop and thread.
 
 Nothing here waits on ROS, and ROS never waits on it. The node hands over camera frames

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """What the console knows, with the age of every piece of it (ROS-free).
 
 Values arrive in groups (one group per topic, e.g. 'depth' or 'vehicle'), each stamped

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The pilot's console page: one WebSocket brings telemetry (JSON text messages) and
 // camera frames (binary: 16-byte header, then JPEG; the header's magic says which camera:
 // ROV1 the ROV's, the main view; RVF1 the operator's, the picture in picture). The

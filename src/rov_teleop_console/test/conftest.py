@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Fixtures of the console's tests: headless Chromium, the console as a process."""
 from pathlib import Path
 import sys

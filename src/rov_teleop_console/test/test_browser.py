@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The console in a real headless Chromium, against the real simulator and bridge.
 
 sim_node, bridge_node and console_node run as processes over real MAVLink and DDS; the

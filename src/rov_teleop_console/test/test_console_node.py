@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The console node with real rclpy.
 
 Topics fill the page's model, actions call services, and the node never publishes a

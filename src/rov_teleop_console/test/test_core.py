@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The ROS-free core: the telemetry model, client queues, frames and access rules."""
 import asyncio
 from pathlib import Path

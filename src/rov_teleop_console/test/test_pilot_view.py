@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The pilot's view in a real headless Chromium: the ROV camera with the HUD over it.
 
 console_node runs as a process; this test plays the vehicle's side over real DDS: the

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The console's HTTP and WebSocket server over real sockets, without ROS.
 
 Access rules, limits, newest-only frames and a client that never reads.

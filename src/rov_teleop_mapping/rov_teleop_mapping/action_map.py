@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The operator-to-robot action map u = sat_U(G clip_A(a)) and its signal conditioning.
 
 Operator actions a = (a_pitch, a_yaw, v_o, a_z, a_hand) and robot actions

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Feeling the grasp: grasp events inferred from the gripper command and the jaw (ROS-free).
 
 The Newton gripper is a motor with end stops, not a servo with a sensor: the PWM sets

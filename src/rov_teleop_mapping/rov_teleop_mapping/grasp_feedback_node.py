@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """ROS 2 node around GraspDetector: the gripper command and jaw in, rumble and events out.
 
 In: `cmd_gripper` (what the mapping node tells the bridge to send: velocity -1 close ..

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Numerical solution of eq. (6) of Padrao et al. with torch autograd.
 
     min over G, a(t):  alpha |x_final - x(T)|^2 + beta int a'Ma dt + gamma int |x_dot| dt

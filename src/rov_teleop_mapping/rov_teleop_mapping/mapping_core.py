@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """What the operator wants: inputs, engagement, safety and filters around the action map.
 
 ROS-free: the node feeds it decoded inputs with their receipt times (s, node clock) and

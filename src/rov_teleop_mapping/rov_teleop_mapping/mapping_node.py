@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """ROS 2 node around MappingCore: head pose, hand state and joy in; vehicle commands out.
 
 Each of the four command topics goes out at least at `rate`. A head pose or hand state

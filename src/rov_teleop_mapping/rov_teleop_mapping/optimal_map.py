@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """optimal_map: solve eq. (6) of Padrao et al. and compare the intuitive map with others."""
 from __future__ import annotations
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Hauser's principles for the core map, as properties (hypothesis)."""
 import math
 

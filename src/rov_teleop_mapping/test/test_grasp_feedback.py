@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The grasp feedback core: events from the gripper command and the jaw, rumble patterns."""
 import pytest
 from rov_teleop_mapping.grasp_feedback import (

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """grasp_feedback_node with real rclpy: the gripper command and jaw in, rumble and events out.
 
 The test plays the mapping node (cmd_gripper), the bridge (joint_states: the servo

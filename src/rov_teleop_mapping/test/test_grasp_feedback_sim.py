@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Grasp feedback against the real simulator and bridge: the rumble matches the truth.
 
 sim_node (the sample between the jaws at the start), bridge_node and grasp_feedback_node

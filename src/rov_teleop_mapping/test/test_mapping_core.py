@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Engagement, fail-safes, recalibration and yaw modes of the ROS-free core."""
 from dataclasses import replace
 import math

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The mapping node in real rclpy: scripted inputs in, commands out, over Fast DDS."""
 import math
 from pathlib import Path

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The mapping node's parameters under the one policy: start-up refusals, live changes."""
 import math
 

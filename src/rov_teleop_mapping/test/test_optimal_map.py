@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The eq. (6) solver: convergence, the closed-form cases, and the optimal_map executable."""
 from pathlib import Path
 import subprocess

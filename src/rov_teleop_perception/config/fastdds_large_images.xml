@@ -1,4 +1,5 @@
 <?xml version="1.0" encoding="UTF-8" ?>
+<!-- SPDX-License-Identifier: Apache-2.0 -->
 <!--
   Fast DDS profile for processes that publish camera images on this machine (the camera
   driver, the landmark node's debug image, a bag player). Fast DDS's default shared-memory

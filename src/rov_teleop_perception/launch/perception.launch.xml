@@ -1,3 +1,4 @@
+<!-- SPDX-License-Identifier: Apache-2.0 -->
 <launch>
   <!-- Camera frames on image_raw (or a local camera/video: source:=camera:0) to
        hand/landmarks, head/pose and hand/state. -->

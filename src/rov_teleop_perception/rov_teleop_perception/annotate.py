@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Draw what perception saw on a frame: hand skeleton, label, face points, head axes."""
 import math
 

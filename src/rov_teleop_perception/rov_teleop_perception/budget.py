@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The landmark node's frame budget: degrade in a fixed order instead of dropping frames.
 
 The budget of a frame is the time until the next one arrives: the median spacing of the

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Keypoint CSV files (``class, x0, y0, ..., x20, y20``) and the reproducible split.
 
 The format is the real keypoints' (../shared/data/README.md) and the project's own

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """What the gesture network reads: the 42 preprocessed values, or features made from them.
 
 - ``landmarks`` (the paper's): the 42 wrist-relative values of preprocess.py as they are.

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The open/closed hand classifier at run time: numpy weights, no torch.
 
 The paper's network (Padrao et al.): 42 inputs, Dropout 0.2, Dense 20 ReLU, Dropout 0.4,

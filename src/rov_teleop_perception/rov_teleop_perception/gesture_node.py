@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """gesture_node: hand landmarks -> debounced open/closed hand state and openness.
 
 Subscribes ``hand/landmarks`` (geometry_msgs/PoseArray, best effort), publishes

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Hand tracking with the palm detector off the critical path (docs/perception.md).
 
 MediaPipe's legacy Hands graph runs its palm detector on every frame while it tracks fewer

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """MediaPipe hands and Face Mesh behind one ROS-free class: RGB frame in, pixels out.
 
 The models ship in the mediapipe 0.10.14 wheel, so nothing is downloaded at run time.

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Head orientation from face landmarks: a generic 3-D face model and cv2.solvePnP.
 
 Frames (REP 103 and docs/interfaces.md):

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Debouncing of the open/closed decision and smoothing of the openness value.
 
 The gripper must not toggle on a flicker: the classifier's P(open) passes through two

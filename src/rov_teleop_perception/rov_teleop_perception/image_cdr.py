@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """A serialised sensor_msgs/Image read in place, without rclpy's deserialisation.
 
 rclpy turns a 640x480 bgr8 frame's 0.9 MB `data` into an array.array in the executor's

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Decode and validate sensor_msgs/Image and CompressedImage into RGB numpy arrays.
 
 No cv_bridge here: the raw encodings are plain numpy reshapes, the compressed ones go

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Landmark node: camera frames in, hand landmarks and head pose out (docs/perception.md).
 
 The subscription callbacks only keep the newest frame; one worker thread runs MediaPipe

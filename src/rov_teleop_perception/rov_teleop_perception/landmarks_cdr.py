@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """hand/landmarks (geometry_msgs/PoseArray) as CDR bytes, written and read with numpy.
 
 21 Pose objects built field by field in Python, then serialised by rclpy, cost the

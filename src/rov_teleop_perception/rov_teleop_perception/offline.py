@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """perception_offline: the whole perception chain on a video, an image, or a folder of images.
 
 One JSON line per frame or image: index, name (the file name for images, the frame number

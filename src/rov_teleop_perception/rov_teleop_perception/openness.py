@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Continuous hand openness, 0 for a fist to 1 for a flat open hand, from the landmarks.
 
 Geometric, not learned: the mean fingertip-to-wrist distance of the four fingers (tips 8,

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Hand landmarks in pixels -> the 42 classifier inputs, made as the training data was made.
 
 The real keypoints (``../shared/data/README.md``) were produced by the recording app as:

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """record_landmarks: labelled hand samples in the training CSV format, for your own hands.
 
 Rows are `class, x0, y0, ..., x20, y20` (class 0 open, 1 closed; 42 values made as in

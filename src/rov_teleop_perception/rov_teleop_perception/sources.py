@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Frames from a local camera, a video file or a folder of images, through OpenCV.
 
 Specs: 'camera:N' (device index N), a video file path, or a folder of images

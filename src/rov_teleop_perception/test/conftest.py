@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Fixtures of the perception tests: the real keypoints, read once per run."""
 import functools
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """In-process harness for landmark_node tests: the node plus a probe node in one executor."""
 from collections.abc import Callable
 import time

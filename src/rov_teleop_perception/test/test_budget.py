@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The frame budget core: the degradation order, one level a window, and the way back.
 
 test_landmark_node.py has the node degrading under an injected slow model.

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The shipped .npz models, the numpy pass, bad model files; the run-time path has no torch.
 
 The torch side (the network as trained, numpy against torch) is rov_gesture_training's.

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """gesture_node in real rclpy: real keypoints in, debounced hand state out."""
 import functools
 import math

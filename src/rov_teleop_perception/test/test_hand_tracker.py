@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """HandTracker on real frames: one hand tracked, a second one found by the search, as before.
 
 The safety property it keeps (docs/perception.md): with `max_num_hands` 2 the operator's

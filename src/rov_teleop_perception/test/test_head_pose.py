@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Head pose solver core on synthetic faces: known angles recovered, REP 103 signs."""
 import math
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """A real face (matplotlib's Grace Hopper portrait) through the node: head/pose and signs."""
 import math
 from pathlib import Path

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Debouncing: a flicker never toggles the state; a sustained change does."""
 import math
 

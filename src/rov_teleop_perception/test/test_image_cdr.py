@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """image_cdr reads what rclpy serialises: same fields and pixels, clear errors otherwise."""
 import numpy as np
 import pytest

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Image decoding and validation: every supported encoding, and every rejection reason."""
 import cv2
 import numpy as np

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """config/landmark.yaml and launch/perception.launch.xml match what the node declares."""
 from pathlib import Path
 import xml.etree.ElementTree as ET

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """landmark_node with real rclpy: nothing-seen messages, stamps, bad images, drops, params."""
 from pathlib import Path
 import sys

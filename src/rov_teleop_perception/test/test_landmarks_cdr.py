@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """hand/landmarks written and read as CDR with numpy: the messages rclpy makes and reads."""
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion

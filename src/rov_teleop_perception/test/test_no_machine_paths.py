@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """No absolute path of one machine in the package, its model metadata or its docs."""
 from pathlib import Path
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """perception_offline on the labelled video, the photos, bad input, and the record format."""
 import io
 import json

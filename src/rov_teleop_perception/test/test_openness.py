@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Continuous openness: calibrated on the real keypoints, fist ~0, open ~1."""
 
 import numpy as np

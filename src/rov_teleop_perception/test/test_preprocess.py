@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """preprocess_landmarks reproduces the real keypoints' preprocessing exactly."""
 
 from hypothesis import given, settings

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Real hand photos through the node (real rclpy) and the classifier: >= 90 % right."""
 from pathlib import Path
 import sys

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """record_landmarks: bags, videos and bad input to the training CSV format."""
 import shutil
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The real hand video through the node: as Image messages, and read by the node itself."""
 import json
 from pathlib import Path

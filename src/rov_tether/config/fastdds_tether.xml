@@ -1,4 +1,5 @@
 <?xml version="1.0" encoding="UTF-8" ?>
+<!-- SPDX-License-Identifier: Apache-2.0 -->
 <!--
   Fast DDS profile for ROS processes whose reliable topics cross a tether (the bridge on
   the companion computer, the console topside; docs/tether.md, "ROS across the tether").

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Read a rig's records: MAVLink out of the relay's packet trace, events out of the probes.
 
 The relay trace (tether_relay --trace --trace-payload) holds every datagram with the wall

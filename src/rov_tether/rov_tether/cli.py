@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """tether_relay: impair a UDP or TCP link between two hosts, as a long or thin tether does.
 
     tether_relay --profile lossy --listen 127.0.0.1:14551 --forward 10.0.0.1:14550

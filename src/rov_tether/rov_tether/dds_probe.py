@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """One end of a ROS graph split across the tether: telemetry one way, commands the other.
 
     python -m rov_tether.dds_probe --role rov|topside

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """ROS split across the tether: one DDS probe per host, the relay between them.
 
 A DDS probe in `rov-<tag>`, one in `topside-<tag>`, and the tether between them a relay in

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The impairment model of one direction of a tether, without sockets or clocks.
 
 `Link.submit(size, now)` decides what happens to a packet arriving at time `now` (s, any

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Start the relay from a runner or a test: start_relay(...) -> RelayHandle.
 
     relay = start_relay('outage', listen='127.0.0.1:0', forward='10.77.0.1:14550',

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Start-or-clean-up: what a rig made before a failed start is undone before the error."""
 from __future__ import annotations
 

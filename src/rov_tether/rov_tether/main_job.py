@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The main job over a tether (`./run.sh --tether PROFILE`): two hosts where they can be made.
 
     tether = MainJobTether('lossy', log_dir, composed=False).start()

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Two hosts on one machine: network namespaces `topside-<tag>` and `rov-<tag>`, one veth.
 
     with TwoHosts('t1234') as hosts:

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Tether profiles: what the relay does to each direction of the link, read from YAML.
 
 A profile file is a mapping. Keys at the top level apply to both directions; a `forward:`

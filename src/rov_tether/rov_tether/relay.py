@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The relay on real sockets: UDP datagrams or TCP streams, impaired per direction.
 
 One thread, one selector, one heap of deliveries. `forward` is the direction from the

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The vehicle behind an impaired tether, the topside in front of it: one rig, real processes.
 
     rig = TetherRig(workdir, 'outage', bridge_params={'pilot_timeout': 0.5})

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """A scripted operator on the topside host: commands and requests in, what came back out.
 
     python -m rov_tether.topside_probe --plan plan.json --out topside.jsonl

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Watch the vehicle from its own side of the tether: what it does, not what the GCS hears.
 
     python -m rov_tether.vehicle_probe --connect tcp:127.0.0.1:5760 --out vehicle.jsonl

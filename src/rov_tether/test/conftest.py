@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Fixtures of the tether tests: a two-host rig per test, removed afterwards (also on failure)."""
 from collections.abc import Callable, Iterator
 import os

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """ROS discovery and data across the tether (issue 12, item 5).
 
 rov and topside in their own namespaces, every frame between them through the relay

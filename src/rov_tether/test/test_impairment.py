@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The per-direction model on a virtual clock: loss rates, bursts, FIFO, cap, outages."""
 import random
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The vehicle behind an impaired tether, two hosts in namespaces (issue 12, item 4).
 
 In `rov-<id>`: rov_sim's sim_server sending its MAVLink the way BlueOS does, through the

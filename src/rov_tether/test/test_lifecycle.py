@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """StartsOrCleansUp: a failed or interrupted start is cleaned up, then the error goes on."""
 import pytest
 from rov_tether.lifecycle import StartsOrCleansUp

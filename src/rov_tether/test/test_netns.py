@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Closing a pair of namespaces ends what is still inside them, never its caller."""
 import subprocess
 import time

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Profiles: the presets load with the issue's figures, bad files fail with one clear line."""
 import pytest
 from rov_tether.profile import from_mapping, load, PRESETS, ProfileError

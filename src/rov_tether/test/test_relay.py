@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The relay on real loopback sockets: UDP and TCP, in-process and as the CLI process."""
 import json
 import socket

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Camera calibration in the ROS camera_info YAML format, scaled to the stream's size: ROS-free.
 
 The format is camera_calibration_parsers' (what `cameracalibrator` writes and

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """An H.264 decoder for access units off the wire (PyAV's FFmpeg h264): ROS-free.
 
 FFmpeg's decoder follows SPS changes by itself (a new size, a new profile); what it

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """A low-latency H.264 encoder (PyAV's libx264), configured as a live camera stream: ROS-free.
 
 - preset ultrafast, tune zerolatency, no B-frames: every frame comes out as one access

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Receive an RTP/H.264 stream on UDP and decode it, on a thread of its own: ROS-free.
 
 `RtpH264Receiver` binds a UDP port (5600 by default, where QGroundControl listens), and

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """H.264 over RTP (RFC 3550, RFC 6184), as a BlueROV2 sends its camera: ROS-free.
 
 - `H264Packetizer` turns Annex-B access units into RTP packets: a NAL unit that fits is

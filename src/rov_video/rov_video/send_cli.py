@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """video_send: stream a video file as a BlueROV2 streams its camera (H.264, RTP, UDP).
 
     video_send FILE [--to HOST:PORT] [--fps N] [--loop] [--size WxH] ...

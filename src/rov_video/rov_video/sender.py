@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Send camera frames as H.264 in RTP over UDP, the way a BlueROV2 (BlueOS) does: ROS-free.
 
 `RtpH264Sender(host, port, fps)` encodes each frame given to `send(frame_bgr,

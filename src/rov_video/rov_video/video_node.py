@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """video_node: the ROV's RTP/H.264 stream in, the camera topics out (docs/video.md).
 
 A thin node around `RtpH264Receiver`: the receiver's thread reads UDP (5600 on every

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """camera_info YAML calibration files: parsed, refused with a reason, scaled to a size."""
 from pathlib import Path
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The H.264 encoder, the decoder and the RTP sender over a real UDP loopback socket."""
 import socket
 import time

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The receiver core over real UDP loopback: streams, restarts, sizes, garbage, stamps."""
 import os
 import socket

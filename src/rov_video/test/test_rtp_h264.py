@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """RFC 6184 packetizer and depacketizer, and the RFC 8285 capture-time extension."""
 import random
 import struct

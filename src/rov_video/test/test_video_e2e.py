@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """End to end over real UDP: video_send (a process) -> video_node (a process) -> rclpy here.
 
 Real footage (../shared/data/rov_videos/kazuhito00_fish.mp4) is encoded and sent the way

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """video_node with real rclpy: the camera topics, CameraInfo, diagnostics, bad parameters."""
 import os
 import socket

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Test support for the console and the tests that load it (never installed).
 
 It lives in the console's test folder, outside the installed package, because it needs

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Headless Chromium for the console's tests and benchmarks.
 
 Debian's chromium and chromium-driver, driven by selenium. Where they are missing they

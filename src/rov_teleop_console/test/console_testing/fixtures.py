@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Pytest fixtures for tests that load the console in a browser.
 
 Import them into a conftest.py (`from console_testing.fixtures import browser, out_dir,

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """A stand-in ROV camera for tests and benchmarks: moving underwater-looking JPEG frames.
 
 Until a simulator's camera or a video node runs, the console's main view is fed with
