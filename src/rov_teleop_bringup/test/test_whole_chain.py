@@ -32,12 +32,14 @@ DEMO = executable('rov_teleop_bringup', 'teleop_demo')
 GOLDEN = REPO / 'bags' / 'operator_session_golden'
 RUN_TIMEOUT = 400.0
 CHAIN_NODES = ('sim_node', 'mavlink_bridge', 'mapping_node', 'gesture_node')
-# The main job in separate processes runs on simulated time at rate 5 (docs/chain.md,
-# "--rate"): the golden was recorded at rate 1, and the verdict must be the same. The
-# composed job stays at rate 1: on simulated time each of its nodes hears /clock behind
-# every other callback of the one executor, its clock lags, and at rate 3-5 on 2 busy
-# cores its depth and gripper commands missed the golden's stamps (63-91 % covered).
-RATE = '5'
+# Both golden jobs run at rate 1. At rate 5 on simulated time (docs/chain.md, "--rate")
+# the separate-process job matched the golden on a quiet machine, but in the parallel
+# suite one run disengaged for 0.3 s at 8.1 s (2026-12-24, ci3): at rate 5 the mapping
+# node's 0.5 s joy timeout is 0.1 s of wall time, which a 2-core machine under the suite's
+# load does not always give it. The composed job lags on simulated time in any case (each
+# node hears /clock behind every other callback of the one executor: 63-91 % of the
+# golden's depth and gripper stamps covered at rate 3-5).
+RATE = '1'
 COMPOSED_RATE = '1'
 # A whole-chain run takes 80-200 s here, and the shared fixture runs two at once.
 pytestmark = [pytest.mark.chain, pytest.mark.timeout(600)]

@@ -12,10 +12,11 @@ release it felt happened.
 import threading
 import time
 
+from diagnostic_msgs.msg import DiagnosticStatus
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rov_common.qos import COMMANDS, EVENTS, LATCHED
+from rov_common.qos import COMMANDS, EVENTS, LATCHED, SENSOR
 from rov_teleop_mapping.grasp_feedback_node import FEEDBACK_QOS
 from sensor_msgs.msg import JointState, JoyFeedbackArray
 from std_msgs.msg import String
@@ -45,8 +46,10 @@ def test_closing_on_the_sample_rumbles_when_the_simulator_has_it_and_opening_rel
     ros_process('rov_mavlink_bridge', 'bridge_node',
                 params={'connection': f'tcp:127.0.0.1:{mav}'},
                 ros_args=['-r', '__node:=mavlink_bridge'])
+    # A loaded machine may hold the jaw samples back past the default 1 s; how long the
+    # node trusts one is not what this test checks.
     ros_process('rov_teleop_mapping', 'grasp_feedback_node',
-                params={'jaw_topic': 'sim_node/joint_states'})
+                params={'jaw_topic': 'sim_node/joint_states', 'jaw_timeout': 5.0})
     node = Node('grasp_sim_test')
     rumble: list[float] = []
     events: list[str] = []
@@ -58,6 +61,9 @@ def test_closing_on_the_sample_rumbles_when_the_simulator_has_it_and_opening_rel
                              EVENTS)
     node.create_subscription(String, 'sim_node/grasped', lambda m: grasped.append(m.data),
                              LATCHED)
+    sources: list[str] = []   # the node's jaw source, from its ~/state
+    node.create_subscription(DiagnosticStatus, 'grasp_feedback/state', lambda m: sources.extend(
+        v.value for v in m.values if v.key == 'jaw_source'), SENSOR)
     cmd = node.create_publisher(JointState, 'cmd_gripper', COMMANDS)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
@@ -77,6 +83,7 @@ def test_closing_on_the_sample_rumbles_when_the_simulator_has_it_and_opening_rel
     try:
         wait_for(lambda: node.count_publishers('grasp_feedback/events') and
                  node.count_subscribers('cmd_gripper') >= 2, 30, 'the nodes')
+        wait_for(lambda: 'measured' in sources, 30, 'the node to take the jaw samples')
         time.sleep(1.0)
         assert events == [] and rumble == []
         velocity[0] = -1.0   # close
