@@ -13,8 +13,8 @@ import argparse
 import datetime
 import math
 import os
-import platform
-import subprocess
+from pathlib import Path
+import sys
 import time
 
 import cv2
@@ -22,16 +22,8 @@ import numpy as np
 from rov_sim.camera_model import Intrinsics
 from rov_sim.render import ObjectView, Renderer, Scene, View
 
-
-def cpu_model() -> str:
-    try:
-        out = subprocess.run(['lscpu'], capture_output=True, text=True, timeout=10).stdout
-        for line in out.splitlines():
-            if line.startswith('Model name'):
-                return line.split(':', 1)[1].strip()
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return platform.processor() or 'unknown CPU'
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_perception import machine
 
 
 def views(count: int) -> list[View]:
@@ -74,9 +66,8 @@ def main() -> None:
     parser.add_argument('--frames', type=int, default=600)
     args = parser.parse_args()
     cv2.setNumThreads(1)   # as the simulator's camera thread runs it
-    print(f'machine: {cpu_model()}, {os.cpu_count()} cores; '
-          f'{datetime.datetime.now().astimezone():%Y-%m-%d %H:%M %Z}; '
-          f'load {" ".join(f"{v:.2f}" for v in os.getloadavg())} (before)')
+    print(f'machine: {machine()} (before); '
+          f'{datetime.datetime.now().astimezone():%Y-%m-%d %H:%M %Z}')
     for width, height in ((640, 480), (1280, 720)):
         render, cpu, jpeg = bench(width, height, args.frames)
         print(f'{width}x{height}: render p50 {np.percentile(render, 50):5.2f} ms, p99 '

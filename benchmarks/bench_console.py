@@ -51,7 +51,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 # The console's browser support is test support, in its test folder (not installed).
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / 'rov_teleop_console'
                        / 'test'))
-from bench_perception import cpu_seconds
+from bench_perception import cpu_seconds, machine
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -96,20 +96,6 @@ def print_profile(folder: Path, before: dict[int, float], after: dict[int, float
 
 def load_average() -> str:
     return ' '.join(f'{v:.2f}' for v in os.getloadavg())
-
-
-def machine() -> str:
-    """Return the CPU model and core count (lscpu), for every figure printed."""
-    import subprocess
-    model = ''
-    try:
-        for line in subprocess.run(['lscpu'], capture_output=True, text=True,
-                                   timeout=10).stdout.splitlines():
-            if line.startswith('Model name:'):
-                model = line.split(':', 1)[1].strip()
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return f'{model or "unknown CPU"}, {os.cpu_count()} cores'
 
 
 def start_console(port: int, log: Path, extra: list[str] | None = None,

@@ -27,12 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 # The console's browser support is test support, in its test folder (not installed).
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / 'rov_teleop_console'
                        / 'test'))
-from bench_camera import cpu_model
-from bench_perception import cpu_seconds
-
-
-def load() -> str:
-    return ' '.join(f'{v:.2f}' for v in os.getloadavg())
+from bench_perception import cpu_seconds, load, machine
 
 
 def camera_fps(domain: int, seconds: float = 5.0) -> float:
@@ -115,7 +110,7 @@ def main() -> None:
                         help='ROV camera rate of the "on" runs (default 30, the default)')
     args = parser.parse_args()
     out = Path(tempfile.mkdtemp(prefix='bench_rov_camera_'))
-    print(f'machine: {cpu_model()}, {os.cpu_count()} cores; '
+    print(f'machine: {machine()}; '
           f'{datetime.datetime.now().astimezone():%Y-%m-%d %H:%M %Z}; shared machine')
     results: dict[str, list[dict]] = {}
     for n, kind in enumerate(args.order.split(',')):
@@ -131,7 +126,7 @@ def main() -> None:
                   if on == 'on' else 'no ROV camera')
         print(f'{key:6s}: command latency p50 {figures["p50"]:6.2f} ms, p99 '
               f'{figures["p99"]:6.2f} ms, max {figures["max"]:7.2f} ms (n={figures["n"]:.0f});'
-              f' {camera}; load {before} -> {load()}', flush=True)
+              f' {camera}; {before} -> {load()}', flush=True)
         print('        CPU, % of one core over 10 s of the session: ' + ', '.join(
             f'{name} {share:.0f}' for name, share in sorted(shares.items())), flush=True)
     off = results.get('off')

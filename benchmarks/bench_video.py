@@ -21,7 +21,6 @@ import os
 from pathlib import Path
 import platform
 import socket
-import subprocess
 import sys
 import tempfile
 import threading
@@ -30,22 +29,11 @@ import time
 import cv2
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_perception import machine
+
 REPO = Path(__file__).resolve().parents[1]
 FOOTAGE = REPO.parent / 'shared' / 'data' / 'rov_videos' / 'kazuhito00_fish.mp4'
-
-
-def machine() -> str:
-    model = 'unknown CPU'
-    try:
-        for line in subprocess.run(['lscpu'], capture_output=True, text=True).stdout.splitlines():
-            if line.startswith('Model name:'):
-                model = line.split(':', 1)[1].strip()
-    except OSError:
-        pass
-    load = subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()
-    return (f'{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}\n'
-            f'date: {time.strftime("%Y-%m-%d %H:%M:%S %Z")}; uptime: {load}\n'
-            "the machine is shared with other engineers' work: figures vary with the load")
 
 
 def pct(values: list[float], q: float) -> float:
@@ -285,7 +273,9 @@ def main() -> None:
     parser.add_argument('--seconds', type=float, default=20.0, help='length of each phase')
     args = parser.parse_args()
     fps = 30.0
-    print(machine())
+    print(f'machine: {machine()}; {platform.system()} {platform.release()}\n'
+          f'date: {time.strftime("%Y-%m-%d %H:%M:%S %Z")}\n'
+          "the machine is shared with other engineers' work: figures vary with the load")
     count = int(args.seconds * fps)
     frames, what = source_frames(1280, 720, count)
     cpu0, wall0 = time.process_time(), time.monotonic()
