@@ -10,6 +10,7 @@ Every test module states its tier (README, "Test tiers"): `unit`, `node`, `e2e` 
 import ast
 from collections.abc import Callable, Iterator
 import contextlib
+import functools
 import itertools
 import os
 from pathlib import Path
@@ -446,6 +447,29 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f'real data not present at {SHARED_DATA} (a fresh clone has none)')
     return SHARED_DATA
+
+
+# The real open/closed keypoint recordings, for the perception and training tests.
+RECORDINGS = ('kazuhito00', 'huyg1108', 'bubupenguin')
+
+
+@functools.cache
+def _keypoints(path: Path):
+    from rov_teleop_perception.datasets import read_keypoint_csv
+    return read_keypoint_csv(path)
+
+
+@pytest.fixture
+def real_rows(shared_data):
+    """(features, labels) of the kazuhito00 open/closed keypoints, read once per run."""
+    return _keypoints(shared_data / 'keypoints' / 'kazuhito00_open_close.csv')
+
+
+@pytest.fixture
+def recordings(shared_data):
+    """{name: (features, labels)} of the three real recordings, in a fixed order."""
+    return {name: _keypoints(shared_data / 'keypoints' / f'{name}_open_close.csv')
+            for name in RECORDINGS}
 
 
 @pytest.fixture
