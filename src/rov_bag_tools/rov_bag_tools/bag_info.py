@@ -14,6 +14,8 @@ from collections.abc import Sequence
 from datetime import datetime, UTC
 import sys
 
+from rov_common.entry import tool_main
+
 from rov_bag_tools.bagio import (
     BagError,
     BagReader,
@@ -121,6 +123,12 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
 
 def main(args: list[str] | None = None) -> int:
     cli = parse_args(sys.argv[1:] if args is None else args[1:])
+    # No ROS: SIGINT, SIGTERM and SIGHUP interrupt it (exit 128 + the signal).
+    return tool_main(lambda tool: info(cli), ros=False)
+
+
+def info(cli: argparse.Namespace) -> int:
+    """Print the description of the bag; return the exit code."""
     try:
         # Opened as for salvage, so that a damaged bag is described as far as it reads.
         reader = BagReader(cli.bag, recover=True)

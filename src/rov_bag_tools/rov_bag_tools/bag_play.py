@@ -27,6 +27,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rov_common.entry import Tool, tool_main
 
 from rov_bag_tools.bagio import (
     BagError,
@@ -720,38 +721,40 @@ def main(args: list[str] | None = None) -> int:
         print(f'bag_play: warning: {reader.recovered}', file=sys.stderr)
     for note in reader.notes:
         print(f'bag_play: note: {note}', file=sys.stderr)
-    rclpy.init(args=ros_argv)
+    with reader:
+        return tool_main(lambda tool: play(tool, reader, options, cli.exit_on_end), ros_argv)
+
+
+def play(tool: Tool, reader: BagReader, options: PlayOptions, exit_on_end: bool) -> int:
+    """Play the bag once (or --loop) until its end or a stop; return the exit code."""
     node = None
-    code = 0
     try:
-        node = BagPlayer(reader, options)
+        node = tool.add(BagPlayer(reader, options))
+        tool.on_stop(node.stop)  # nothing more goes out after the signal
         for topic, (msgtype, count, why) in sorted(node.skipped.items()):
             if count:
                 print(f'bag_play: warning: skipping {topic} [{msgtype}], {count} messages: '
                       f'{why}', file=sys.stderr)
         summary = node.play()
         print(summary.text(), flush=True)
+        code = 0
         if not summary.complete and not summary.stopped:
             missing = sum(c for _, c, _ in summary.skipped.values()) + sum(
                 summary.shortfall.values())
             print(f'bag_play: incomplete: {missing} messages of the bag were not published '
                   '(listed above)', file=sys.stderr)
             code = 3
-        if not cli.exit_on_end:
-            rclpy.spin(node)
+        if not exit_on_end:
+            try:
+                rclpy.spin(node)
+            except ExternalShutdownException:  # the stop: still the code of the play
+                pass
+        return code
     except BagError as err:
         published = node.published if node is not None else 0
         print(f'bag_play: error: {err}' + (f' (after publishing {published} messages)'
                                            if published else ''), file=sys.stderr)
-        code = 3 if published else 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        reader.close()
-        rclpy.try_shutdown()
-    return code
+        return 3 if published else 2
 
 
 if __name__ == '__main__':

@@ -4,7 +4,7 @@
 Like `ros2 bag record`: each topic's type comes from the graph, its publishers' QoS is
 stored as offered_qos_profiles, messages are stamped with their receive time from the
 node clock. The bag is flushed every --flush-interval seconds so that a killed recorder
-leaves readable data; SIGINT and SIGTERM close it properly (metadata.yaml).
+leaves readable data; SIGINT, SIGTERM and SIGHUP close it properly (metadata.yaml).
 """
 from __future__ import annotations
 
@@ -14,7 +14,6 @@ from datetime import datetime
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -23,6 +22,7 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
+from rov_common.entry import Tool, tool_main
 
 from rov_bag_tools.bagio import (
     BagError,
@@ -185,27 +185,30 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
 def main(args: list[str] | None = None) -> int:
     argv, ros_argv = split_ros_args(sys.argv if args is None else args)
     options = parse_args(argv)
-    rclpy.init(args=ros_argv)
+    # A bag's close (the last chunk, metadata.yaml) is not cut short at node_main's 1.5 s:
+    # on a loaded machine it can take longer, and the bag would be left without metadata.
+    return tool_main(lambda tool: record(tool, options), ros_argv, stop_deadline=10.0)
+
+
+def record(tool: Tool, options: argparse.Namespace) -> int:
+    """Record until a stop (or --max-duration), then close the bag; return the exit code."""
     node = None
     try:
-        node = BagRecorder(options.output, options.topics, options.all, options.storage,
-                           options.flush_interval, options.discovery_period,
-                           options.max_duration, options.compress)
+        node = tool.add(BagRecorder(options.output, options.topics, options.all,
+                                    options.storage, options.flush_interval,
+                                    options.discovery_period, options.max_duration,
+                                    options.compress))
         while rclpy.ok() and not node.done:
             rclpy.spin_once(node, timeout_sec=0.1)
     except BagError as err:
         print(f'bag_record: error: {err}', file=sys.stderr)
         return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
     finally:
         if node is not None:
             counts = node.close()
             total = sum(counts.values())
             print(f'bag_record: wrote {total} messages to {options.output}: ' + ', '.join(
                 f'{topic} {count}' for topic, count in sorted(counts.items())), flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
     return 0
 
 

@@ -1,7 +1,10 @@
 # SPDX-License-Identifier: Apache-2.0
-"""One entry point for every node of the suite: `node_main(SimNode, args, description=..)`.
+"""One entry point for every node and ROS tool of the suite.
 
-What it does, in order, so that a node's `main` is three lines:
+`node_main(SimNode, args, description=..)` runs nodes until a stop; `tool_main(run, ..)`
+runs a bounded tool (bag_play, bag_record, the tether probes), whose own `run(tool)` loops
+until its work is done and returns the exit code. Both do the same around it; what
+node_main does, in order, so that a node's `main` is three lines:
 
 - arguments: the program's own options (`--executor` where it offers a choice, more from
   `options`) before `--ros-args`; a bad ROS argument or parameter file, or a bad
@@ -20,12 +23,15 @@ What it does, in order, so that a node's `main` is three lines:
 - Python `logging` (the console's web server, the simulator's MAVLink vehicle, the
   tether relay) goes to the first node's rclpy logger, so those lines reach /rosout.
 
-Exit codes: 0 after a stop, 1 for a bad argument or parameter or a forced exit.
+Exit codes: 0 after a stop, 1 for a bad argument or parameter or a forced exit. A tool
+returns its own code; one that uses no ROS (`tool_main(.., ros=False)`: bag_info) is
+interrupted by the same three signals and exits 128 + the signal's number.
 """
 from __future__ import annotations
 
 import argparse
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 import logging
 import os
 import select
@@ -33,6 +39,7 @@ import signal
 import sys
 import threading
 import time
+from typing import TypeVar
 
 import rclpy
 from rclpy.context import Context
@@ -51,6 +58,7 @@ STOP_DEADLINE = 1.5
 PARENT_PERIOD = 0.2
 
 Made = Node | Sequence[Node]
+N = TypeVar('N', bound=Node)
 
 
 def node_main(make: Callable[..., Made], args: list[str] | None = None, *, description: str,
@@ -84,6 +92,48 @@ def run(make: Callable[[], Made], argv: Sequence[str], kind: str = DEFAULT_EXECU
 
     The status is 0, or a one-line message (exit 1) for a bad ROS argument or parameter.
     """
+    def spin_made(tool: Tool) -> int:
+        made = make()
+        for node in [made] if isinstance(made, Node) else list(made):
+            tool.add(node)
+        spin(tool.nodes, kind)
+        return 0
+    return session(spin_made, argv, prog)
+
+
+def tool_main(run: Callable[[Tool], int], ros_argv: Sequence[str] | None = None, *,
+              prog: str | None = None, ros: bool = True,
+              stop_deadline: float | None = STOP_DEADLINE) -> int:
+    """Run a bounded tool: `run(tool)` does the work and returns the exit code.
+
+    The tool parses its own options (the bag tools keep a bare `from:=to` that rclpy's
+    remove_ros_args would take) and passes the argv for rclpy.init: the program's name and
+    the --ros-args part. Around `run` the same as node_main: rclpy.init (a bad ROS
+    argument: exit 1, one line), the stop on SIGINT, SIGTERM, SIGHUP or the parent's
+    death (`tool.on_stop` callbacks run at once, then the context goes down), Python logging to
+    the first node `tool.add` was given, and in the end those nodes destroyed (in reverse)
+    and rclpy shut down; a stop ends the tool with its code, or 0 where it raised from the
+    shut-down context. stop_deadline: s from a stop to a forced exit (None: none). ros=False:
+    no rclpy at all; the three signals interrupt `run` (exit 128 + the signal's number).
+    """
+    argv = list(sys.argv[:1] if ros_argv is None else ros_argv)
+    prog = prog or _program(argv)
+    if not ros:
+        return _interruptible(run)
+    code = session(run, argv, prog, stop_deadline)
+    if isinstance(code, str):
+        print(code, file=sys.stderr, flush=True)
+        return 1
+    return code
+
+
+def session(body: Callable[[Tool], int], argv: Sequence[str], prog: str,
+            stop_deadline: float | None = STOP_DEADLINE) -> int | str:
+    """Init rclpy, run `body(tool)` until it returns or a stop, clean up; return its status.
+
+    The status is `body`'s, 0 after a stop that ended it with an exception, or a one-line
+    message (exit 1) for a bad ROS argument or parameter.
+    """
     try:
         # No rclpy signal handlers: StopWatch below answers SIGINT, SIGTERM and SIGHUP
         # the same way (rclpy's own answer only SIGINT and SIGTERM).
@@ -92,18 +142,13 @@ def run(make: Callable[[], Made], argv: Sequence[str], kind: str = DEFAULT_EXECU
         message = str(err).strip().splitlines()[0] if str(err).strip() else repr(err)
         return f'{prog}: invalid ROS arguments: {message}'
     context = rclpy.get_default_context()
-    watch = StopWatch(context)
-    nodes: list[Node] = []
-    routed = None
-    failure: int | str = 0
+    watch = StopWatch(context, stop_deadline)
+    tool = Tool(watch)
+    status: int | str = 0
     try:
-        made = make()
-        nodes = [made] if isinstance(made, Node) else list(made)
-        routed = route_logging(nodes)
-        watch.node = nodes[0]
-        spin(nodes, kind)
+        status = body(tool)
     except ParameterError as err:
-        failure = str(err)
+        status = str(err)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
@@ -111,15 +156,74 @@ def run(make: Callable[[], Made], argv: Sequence[str], kind: str = DEFAULT_EXECU
             raise
         # A stop during start-up: what was being built failed on the shut-down context.
     finally:
-        if routed is not None:
-            logging.getLogger().removeHandler(routed)
-        # Reverse order: in a composed process the bridge sends neutral to a simulator
-        # that is still there.
-        for node in reversed(nodes):
-            node.destroy_node()
+        tool.close()
         rclpy.try_shutdown()
         watch.close()
-    return failure
+    return status
+
+
+@dataclass
+class Tool:
+    """What a tool's run function is handed: the stop, and the keeping of its nodes.
+
+    Without ROS (watch None) there is neither: the signals interrupt it instead.
+    """
+
+    watch: StopWatch | None = None
+    nodes: list[Node] = field(default_factory=list)
+    routed: logging.Handler | None = None
+
+    def add(self, node: N) -> N:
+        """Keep `node` (destroyed at the end); the first one gets Python logging."""
+        if self.watch is None:
+            raise TypeError('tool_main(.., ros=False) runs no nodes')
+        self.nodes.append(node)
+        if self.routed is None:
+            self.routed = route_logging([node])
+            self.watch.node = node
+        else:
+            _log_from(node)
+        return node
+
+    def on_stop(self, callback: Callable[[], None]) -> None:
+        """Call `callback` at a stop (from the watcher thread), before the context goes down.
+
+        E.g. bag_play's stop, so that no message goes out after the signal.
+        """
+        if self.watch is not None:
+            self.watch.callbacks.append(callback)
+
+    def close(self) -> None:
+        """Take the logging handler off and destroy the nodes, newest first."""
+        if self.routed is not None:
+            logging.getLogger().removeHandler(self.routed)
+            self.routed = None
+        # Reverse order: in a composed process the bridge sends neutral to a simulator
+        # that is still there.
+        for node in reversed(self.nodes):
+            node.destroy_node()
+        self.nodes.clear()
+
+
+class Interrupted(Exception):  # noqa: N818 - not an error: a signal
+    """SIGINT, SIGTERM or SIGHUP during a tool that uses no ROS."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _interruptible(run: Callable[[Tool], int]) -> int:
+    def interrupt(signum, frame) -> None:
+        raise Interrupted(signum)
+    previous = {sig: signal.signal(sig, interrupt) for sig in STOP_SIGNALS}
+    try:
+        return run(Tool())
+    except Interrupted as stop:
+        return 128 + stop.signum
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 class StopWatch:
@@ -131,9 +235,11 @@ class StopWatch:
     reading that pipe shuts the context down, which wakes the executor.
     """
 
-    def __init__(self, context: Context) -> None:
+    def __init__(self, context: Context, deadline: float | None = STOP_DEADLINE) -> None:
         self.context = context
+        self.deadline = deadline
         self.node: Node | None = None
+        self.callbacks: list[Callable[[], None]] = []
         self.stopping = ''
         self._parent = os.getppid()
         self._read, self._write = os.pipe()
@@ -171,16 +277,20 @@ class StopWatch:
                 self.node.get_logger().info(f'stopping: {why}')
             except Exception:  # noqa: BLE001 - a logger of a node being destroyed
                 pass
+        for callback in self.callbacks:
+            callback()
         self.context.try_shutdown()
-        threading.Thread(target=self._deadline, daemon=True, name='stop_deadline').start()
+        if self.deadline is not None:
+            threading.Thread(target=self._deadline, args=(self.deadline,), daemon=True,
+                             name='stop_deadline').start()
 
-    def _deadline(self) -> None:
+    def _deadline(self, deadline: float) -> None:
         # A daemon thread: a process that ends in time ends it too. It outlives close()
         # on purpose, for an exit held up after the clean-up (a thread someone forgot to
         # make a daemon, which the interpreter waits for).
-        time.sleep(STOP_DEADLINE)
+        time.sleep(deadline)
         cleaned = self._closed.is_set()
-        print(f'{_program(sys.argv)}: still running {STOP_DEADLINE} s after the stop '
+        print(f'{_program(sys.argv)}: still running {deadline} s after the stop '
               f'({self.stopping}), {"after" if cleaned else "before"} the clean-up: '
               'exiting now', file=sys.stderr, flush=True)
         os._exit(0 if cleaned else 1)
@@ -228,10 +338,14 @@ def route_logging(nodes: Sequence[Node], level: int = logging.INFO) -> logging.H
     handler = RosoutHandler(nodes[0])
     logging.getLogger().addHandler(handler)
     for node in nodes:
-        package = logging.getLogger(type(node).__module__.split('.')[0])
-        if package.level == logging.NOTSET:
-            package.setLevel(level)
+        _log_from(node, level)
     return handler
+
+
+def _log_from(node: Node, level: int = logging.INFO) -> None:
+    package = logging.getLogger(type(node).__module__.split('.')[0])
+    if package.level == logging.NOTSET:
+        package.setLevel(level)
 
 
 def user_args(argv: Sequence[str], prog: str) -> list[str]:

@@ -35,9 +35,10 @@ import time
 
 from geometry_msgs.msg import PointStamped, TwistStamped
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rov_common.entry import Tool, tool_main
 
 from rov_tether.analysis import percentiles
 
@@ -214,38 +215,34 @@ def main(argv: list[str] | None = None) -> int:
                    help='s: samples this much older than the newest count as settled')
     p.add_argument('--out', required=True)
     args, ros_args = p.parse_known_args(argv)
-    rclpy.init(args=ros_args)
-    node = None
-    try:
-        node = DdsProbe(args.role, args.stream)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        print('dds_probe ready', flush=True)
-        warm = time.monotonic() + args.warmup
-        early = args.warmup_after_data is not None
-        while time.monotonic() < warm:
-            executor.spin_once(timeout_sec=0.05)
-            if early and node.has_data():
-                early = False
-                warm = min(warm, time.monotonic() + args.warmup_after_data)
-        node.clear()
-        end = time.monotonic() + args.seconds
-        while rclpy.ok() and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-        # Whole or not at all: a caller may take the file's existence for the window's end.
-        part = f'{args.out}.part'
-        with open(part, 'w', encoding='utf-8') as out:
-            json.dump(node.summary(args.settle), out)
-        os.replace(part, args.out)
-        linger = time.monotonic() + args.linger
-        while rclpy.ok() and time.monotonic() < linger:
-            executor.spin_once(timeout_sec=0.05)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return tool_main(lambda tool: probe(tool, args), [p.prog, *ros_args])
+
+
+def probe(tool: Tool, args: argparse.Namespace) -> int:
+    """Warm up, measure the window, write the summary, linger; return the exit code."""
+    node = tool.add(DdsProbe(args.role, args.stream))
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    print('dds_probe ready', flush=True)
+    warm = time.monotonic() + args.warmup
+    early = args.warmup_after_data is not None
+    while time.monotonic() < warm:
+        executor.spin_once(timeout_sec=0.05)
+        if early and node.has_data():
+            early = False
+            warm = min(warm, time.monotonic() + args.warmup_after_data)
+    node.clear()
+    end = time.monotonic() + args.seconds
+    while rclpy.ok() and time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    # Whole or not at all: a caller may take the file's existence for the window's end.
+    part = f'{args.out}.part'
+    with open(part, 'w', encoding='utf-8') as out:
+        json.dump(node.summary(args.settle), out)
+    os.replace(part, args.out)
+    linger = time.monotonic() + args.linger
+    while rclpy.ok() and time.monotonic() < linger:
+        executor.spin_once(timeout_sec=0.05)
     return 0
 
 

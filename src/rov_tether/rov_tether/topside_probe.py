@@ -35,9 +35,10 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
 import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rov_common.entry import Tool, tool_main
 from sensor_msgs.msg import Imu
 from std_srvs.srv import SetBool, Trigger
 
@@ -172,32 +173,28 @@ def main(argv: list[str] | None = None) -> int:
     args, ros_args = p.parse_known_args(argv)
     with open(args.plan, encoding='utf-8') as stream:
         plan = json.load(stream)
-    rclpy.init(args=ros_args)
-    node = None
-    try:
-        with open(args.out, 'w', encoding='utf-8', buffering=1) as out:
-            node = TopsideProbe(plan, out)
-            print('topside_probe ready', flush=True)
-            executor = SingleThreadedExecutor()
-            executor.add_node(node)
-            # Bounded: the plan's wait and duration, plus room for answers still on the way.
-            limit = time.monotonic() + float(plan.get('wait_connected', 30.0)) + float(
-                plan.get('duration', 30.0)) + 15.0
-            grace = None
-            while rclpy.ok() and time.monotonic() < limit:
-                executor.spin_once(timeout_sec=0.05)
-                if node.finished:
-                    grace = grace or time.monotonic() + float(plan.get('grace', 8.0))
-                    if time.monotonic() > grace or (plan.get('grace_until_answered')
-                                                    and node.outstanding == 0):
-                        break
-            node.write({'ev': 'end'})
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return tool_main(lambda tool: operate(tool, plan, args.out), [p.prog, *ros_args])
+
+
+def operate(tool: Tool, plan: dict[str, Any], out_path: str) -> int:
+    """Run the plan, bounded by its wait, duration and grace; return the exit code."""
+    with open(out_path, 'w', encoding='utf-8', buffering=1) as out:
+        node = tool.add(TopsideProbe(plan, out))
+        print('topside_probe ready', flush=True)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        # Bounded: the plan's wait and duration, plus room for answers still on the way.
+        limit = time.monotonic() + float(plan.get('wait_connected', 30.0)) + float(
+            plan.get('duration', 30.0)) + 15.0
+        grace = None
+        while rclpy.ok() and time.monotonic() < limit:
+            executor.spin_once(timeout_sec=0.05)
+            if node.finished:
+                grace = grace or time.monotonic() + float(plan.get('grace', 8.0))
+                if time.monotonic() > grace or (plan.get('grace_until_answered')
+                                                and node.outstanding == 0):
+                    break
+        node.write({'ev': 'end'})
     return 0
 
 
