@@ -5,7 +5,9 @@ Real processes: a probe node run by node_main, and the mapping and bridge execut
 SIGINT, SIGTERM and SIGHUP each end a node within 2 s with exit code 0; so does the end of
 the process that started it; a node whose clean-up hangs is ended anyway within 2 s; a
 node stops within 2 s while its peers still publish to it (issue 20: an orphaned
-mapping_node ignored SIGTERM for 16 minutes); Python logging reaches /rosout.
+mapping_node ignored SIGTERM for 16 minutes); Python logging reaches /rosout. A bounded
+tool run by tool_main stops the same way with its own exit code; one without ROS exits
+128 + the signal.
 """
 import signal
 import subprocess
@@ -100,6 +102,49 @@ def test_each_stop_signal_ends_a_node_cleanly_and_at_once(probe, sig):
     assert code == 0 and took < STOP_WITHIN, (took, code, proc.output())
     assert f'stopping: {sig.name}' in proc.output(), proc.output()
     assert 'Traceback' not in proc.output(), proc.output()
+
+
+# A bounded tool: its own loop, its own exit code (5 after its loop ended on the stop).
+TOOL = '''
+import sys, time
+import rclpy
+from rclpy.node import Node
+from rov_common.entry import tool_main
+
+def work(tool):
+    node = tool.add(Node('tool_probe'))
+    tool.on_stop(lambda: print('on_stop ran', flush=True))
+    print('tool working', flush=True)
+    while rclpy.ok():
+        time.sleep(0.02)
+    node.get_name()  # not destroyed yet: tool_main does it after the return
+    return 5
+
+def idle(tool):
+    print('tool working', flush=True)
+    time.sleep(60)
+    return 0
+
+sys.exit(tool_main(work if sys.argv[1] == 'ros' else idle, sys.argv[:1],
+                   ros=sys.argv[1] == 'ros'))
+'''
+
+
+@pytest.mark.parametrize(('kind', 'sig', 'expected'), [('ros', signal.SIGHUP, 5),
+                                                       ('plain', signal.SIGTERM, 143)])
+def test_a_tool_stops_at_once_with_its_own_exit_code(tmp_path, kind, sig, expected):
+    script = tmp_path / 'tool.py'
+    script.write_text(TOOL)
+    proc = Process('tool', [sys.executable, str(script), kind], tmp_path / 'tool.log')
+    try:
+        assert wait_for(lambda: 'tool working' in proc.output(), 30), proc.output()
+        took, code = stop_time(proc.proc, sig)
+        assert code == expected and took < STOP_WITHIN, (took, code, proc.output())
+        assert 'Traceback' not in proc.output(), proc.output()
+        if kind == 'ros':
+            assert 'on_stop ran' in proc.output() and f'stopping: {sig.name}' in proc.output()
+    finally:
+        proc.kill()
 
 
 def test_a_node_whose_clean_up_hangs_still_ends_within_two_seconds(probe):
