@@ -47,16 +47,18 @@ def load_tasks(path: Path) -> list[Task]:
 
 def parse_task(text: str) -> Task:
     """'x0,y0,th0,z0:x1,y1,th1,z1:T' (depth may be left out: 3 values each)."""
-    from rov_teleop_mapping.map_solver import Task
     try:
         start_s, goal_s, duration_s = text.split(':')
         start = [float(v) for v in start_s.split(',')]
         goal = [float(v) for v in goal_s.split(',')]
         start += [0.0] * (4 - len(start))
         goal += [0.0] * (4 - len(goal))
-        task = Task(tuple(start[:4]), tuple(goal[:4]), float(duration_s))
+        duration = float(duration_s)
     except ValueError as err:
         raise argparse.ArgumentTypeError(f'task {text!r}: {err}') from err
+    # Only a good task imports the solver (torch, seconds): a typo is answered at once.
+    from rov_teleop_mapping.map_solver import Task
+    task = Task(tuple(start[:4]), tuple(goal[:4]), duration)
     if task.duration <= 0.0:
         raise argparse.ArgumentTypeError(f'task {text!r}: duration must be > 0')
     return task
