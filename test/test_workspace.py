@@ -67,18 +67,18 @@ def test_every_executable_is_where_ros2_run_looks_and_starts():
         pkg, exe = item
         path = Path(get_package_prefix(pkg)) / 'lib' / pkg / exe
         if not os.access(path, os.X_OK):
-            return item, None, f'not an executable at {path}'
+            return item, None, f'not an executable at {path}', ''
         proc = subprocess.run([str(path), '--help'], capture_output=True, text=True,
                               timeout=120)
-        return item, proc.returncode, proc.stdout + proc.stderr
+        return item, proc.returncode, proc.stdout, proc.stderr
 
     with ThreadPoolExecutor(max_workers=2) as pool:
         results = list(pool.map(run_help, executables))
-    failures = [f'{pkg}/{exe}: exit {code}\n{out[-800:]}'
-                for (pkg, exe), code, out in results if code != 0]
+    failures = [f'{pkg}/{exe}: exit {code}\n{(out + err)[-800:]}'
+                for (pkg, exe), code, out, err in results if code != 0]
     assert not failures, '\n'.join(failures)
-    for (pkg, exe), _code, out in results:
-        assert 'usage' in out.lower(), f'{pkg}/{exe} --help printed no usage'
+    for (pkg, exe), _code, out, _err in results:
+        assert 'usage' in out.lower(), f'{pkg}/{exe} --help printed no usage on stdout'
 
 
 def _installed_launch_files() -> list[Path]:

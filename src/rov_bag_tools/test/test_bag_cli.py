@@ -1,5 +1,8 @@
 # SPDX-License-Identifier: Apache-2.0
-"""The executables: --help, and bad bags ending with a named error, not a traceback."""
+"""The executables: bad bags end with a named error, not a traceback.
+
+(Their --help: test/test_workspace.py, for every executable of the workspace.)
+"""
 from pathlib import Path
 import subprocess
 
@@ -27,13 +30,6 @@ def good_bag(path: Path, count: int = 50) -> Path:
             writer.write('/cli/a', 10**18 + i * 10**7,
                          bytes(store.serialize_cdr(cls(data=f'{i}' * 50), cls.__msgtype__)))
     return path
-
-
-@pytest.mark.parametrize('executable', ['bag_record', 'bag_play', 'bag_info'])
-def test_help_answers_quickly(executable):
-    done = run(executable, '--help', timeout=60.0)
-    assert done.returncode == 0, done.stderr
-    assert 'usage' in done.stdout
 
 
 def expect_error(done: subprocess.CompletedProcess, *words: str) -> None:
