@@ -5,11 +5,9 @@ The true counts are those of ../shared/data/rosbag2/README.md, read there from t
 storage files. The folder is read-only and stays untouched: no -wal or -shm file appears.
 """
 from pathlib import Path
-import subprocess
 import time
 import uuid
 
-from ament_index_python.packages import get_package_prefix
 import pytest
 from rov_bag_tools.bagio import BagError, BagReader, import_message_type
 
@@ -37,10 +35,6 @@ DECODABLE = {'sqlite3_v4_zstd_file', 'sqlite3_v4_zstd_message', 'sqlite3_v8_topi
              'mcap_v4_wbag_5files', 'mcap_v5_convert_a', 'mcap_v7_cdr_test',
              'mcap_v8_topics_services'}
 BAGS = sorted(TRUE_COUNTS)
-
-
-def tool(name: str) -> str:
-    return str(Path(get_package_prefix('rov_bag_tools')) / 'lib' / 'rov_bag_tools' / name)
 
 
 def snapshot(folder: Path) -> dict[str, tuple[int, int]]:
@@ -118,14 +112,16 @@ def test_service_events_decode_from_the_srv_definition(rosbag2):
             assert [(len(e.request), len(e.response)) for e in events] == [(1, 0), (0, 1)] * 2
 
 
-@pytest.mark.e2e  # runs the bag_info executable
 @pytest.mark.shared_data
 @pytest.mark.parametrize('name', BAGS)
-def test_bag_info_describes_every_bag(rosbag2, name):
-    done = subprocess.run([tool('bag_info'), str(rosbag2 / name)], capture_output=True,
-                          text=True, timeout=120)
-    assert done.returncode == 0, done.stdout + done.stderr
-    out = done.stdout
+def test_bag_info_describes_every_bag(rosbag2, name, capsys):
+    # bag_info's main in this process: what differs from bag to bag is the description,
+    # not the executable (test_bag_damage and test_workspace run that).
+    from rov_bag_tools import bag_info
+    code = bag_info.main(['bag_info', str(rosbag2 / name)])
+    done = capsys.readouterr()
+    assert code == 0, done.out + done.err
+    out = done.out
     storage = name.split('_')[0]
     assert f'Storage id:        {storage}' in out
     version = name.split('_')[1].lstrip('v')
@@ -138,7 +134,7 @@ def test_bag_info_describes_every_bag(rosbag2, name):
     assert ('zstd message' in out) == (name == 'sqlite3_v4_zstd_message')
     if name == 'sqlite3_v3_cdr_test':
         assert 'Metadata and storage disagree' in out
-    assert 'DAMAGED' not in out and 'Traceback' not in done.stderr
+    assert 'DAMAGED' not in out and 'Traceback' not in done.err
 
 
 def wait_until(node, predicate, timeout: float) -> bool:
