@@ -3,6 +3,7 @@
 
 (Their --help: test/test_workspace.py, for every executable of the workspace.)
 """
+import importlib
 from pathlib import Path
 import subprocess
 
@@ -32,6 +33,14 @@ def good_bag(path: Path, count: int = 50) -> Path:
     return path
 
 
+def in_process(capsys, executable: str, *args: str) -> subprocess.CompletedProcess:
+    """Run an executable's main() in this process, for an error it gives before ROS starts."""
+    module = importlib.import_module(f'rov_bag_tools.{executable}')
+    code = module.main([executable, *args])
+    out = capsys.readouterr()
+    return subprocess.CompletedProcess([executable, *args], code, out.out, out.err)
+
+
 def expect_error(done: subprocess.CompletedProcess, *words: str) -> None:
     assert done.returncode == 2, done.stdout + done.stderr
     assert 'Traceback' not in done.stderr, done.stderr
@@ -39,7 +48,10 @@ def expect_error(done: subprocess.CompletedProcess, *words: str) -> None:
         assert word in done.stderr, done.stderr
 
 
-def test_bad_bags_are_named(tmp_path):
+@pytest.mark.unit  # refused before ROS starts: bag_play's main in this process
+def test_bad_bags_are_named(tmp_path, capsys):
+    def run(*args: str) -> subprocess.CompletedProcess:
+        return in_process(capsys, *args)
     # Missing.
     expect_error(run('bag_play', str(tmp_path / 'absent')), 'does not exist')
     # Truncated mcap, with its metadata.yaml.
