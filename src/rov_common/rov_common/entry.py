@@ -1,8 +1,8 @@
 # SPDX-License-Identifier: Apache-2.0
 """One entry point for every node and ROS tool of the suite.
 
-`node_main(SimNode, args, description=..)` runs nodes until a stop; `tool_main(run, ..)`
-runs a bounded tool (bag_play, bag_record, the tether probes), whose own `run(tool)` loops
+`node_main(SimNode, args, description=..)` runs nodes until a stop; `tool_main(work, ..)`
+runs a bounded tool (bag_play, bag_record, the tether probes), whose own `work(tool)` loops
 until its work is done and returns the exit code. Both do the same around it; what
 node_main does, in order, so that a node's `main` is three lines:
 
@@ -101,26 +101,26 @@ def run(make: Callable[[], Made], argv: Sequence[str], kind: str = DEFAULT_EXECU
     return session(spin_made, argv, prog)
 
 
-def tool_main(run: Callable[[Tool], int], ros_argv: Sequence[str] | None = None, *,
+def tool_main(work: Callable[[Tool], int], ros_argv: Sequence[str] | None = None, *,
               prog: str | None = None, ros: bool = True,
               stop_deadline: float | None = STOP_DEADLINE) -> int:
-    """Run a bounded tool: `run(tool)` does the work and returns the exit code.
+    """Run a bounded tool: `work(tool)` does the work and returns the exit code.
 
     The tool parses its own options (the bag tools keep a bare `from:=to` that rclpy's
     remove_ros_args would take) and passes the argv for rclpy.init: the program's name and
-    the --ros-args part. Around `run` the same as node_main: rclpy.init (a bad ROS
+    the --ros-args part. Around `work` the same as node_main: rclpy.init (a bad ROS
     argument: exit 1, one line), the stop on SIGINT, SIGTERM, SIGHUP or the parent's
     death (`tool.on_stop` callbacks run at once, then the context goes down), Python logging to
     the first node `tool.add` was given, and in the end those nodes destroyed (in reverse)
     and rclpy shut down; a stop ends the tool with its code, or 0 where it raised from the
     shut-down context. stop_deadline: s from a stop to a forced exit (None: none). ros=False:
-    no rclpy at all; the three signals interrupt `run` (exit 128 + the signal's number).
+    no rclpy at all; the three signals interrupt `work` (exit 128 + the signal's number).
     """
     argv = list(sys.argv[:1] if ros_argv is None else ros_argv)
     prog = prog or _program(argv)
     if not ros:
-        return _interruptible(run)
-    code = session(run, argv, prog, stop_deadline)
+        return _interruptible(work)
+    code = session(work, argv, prog, stop_deadline)
     if isinstance(code, str):
         print(code, file=sys.stderr, flush=True)
         return 1
@@ -164,7 +164,7 @@ def session(body: Callable[[Tool], int], argv: Sequence[str], prog: str,
 
 @dataclass
 class Tool:
-    """What a tool's run function is handed: the stop, and the keeping of its nodes.
+    """What a tool's work function is handed: the stop, and the keeping of its nodes.
 
     Without ROS (watch None) there is neither: the signals interrupt it instead.
     """
@@ -213,12 +213,12 @@ class Interrupted(Exception):  # noqa: N818 - not an error: a signal
         self.signum = signum
 
 
-def _interruptible(run: Callable[[Tool], int]) -> int:
+def _interruptible(work: Callable[[Tool], int]) -> int:
     def interrupt(signum, frame) -> None:
         raise Interrupted(signum)
     previous = {sig: signal.signal(sig, interrupt) for sig in STOP_SIGNALS}
     try:
-        return run(Tool())
+        return work(Tool())
     except Interrupted as stop:
         return 128 + stop.signum
     finally:
