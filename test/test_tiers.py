@@ -90,15 +90,16 @@ def synthetic_suite(tmp_path: Path) -> Path:
 def test_a_module_that_states_no_tier_fails_its_collection(synthetic_suite):
     (synthetic_suite / 'test_unsaid.py').write_text(
         'import rclpy\n\n\ndef test_something():\n    assert rclpy\n')
+    # A test's own mark does not make up for the module's silence (one collection for
+    # both modules: each is named).
+    (synthetic_suite / 'test_unsaid_but_marked.py').write_text(
+        'import pytest\n\n\n@pytest.mark.node\ndef test_something():\n    pass\n')
     done = run_pytest(synthetic_suite, '--collect-only', '-q')
     assert done.returncode != 0, done.stdout + done.stderr
     assert 'test_unsaid.py states no test tier: put `pytestmark = pytest.mark.unit`' in \
         done.stdout, done.stdout
-    # A test's own mark does not make up for the module's silence.
-    (synthetic_suite / 'test_unsaid.py').write_text(
-        'import pytest\n\n\n@pytest.mark.node\ndef test_something():\n    pass\n')
-    done = run_pytest(synthetic_suite, '--collect-only', '-q')
-    assert done.returncode != 0 and 'test_unsaid.py states no test tier' in done.stdout
+    assert 'test_unsaid_but_marked.py states no test tier' in done.stdout, done.stdout
+    assert 'test_synthetic.py states no test tier' not in done.stdout, done.stdout
 
 
 def test_a_tests_own_mark_wins_and_it_is_in_that_tier_only(synthetic_suite):
