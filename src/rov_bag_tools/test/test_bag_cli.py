@@ -1,5 +1,9 @@
 # SPDX-License-Identifier: Apache-2.0
-"""The executables: --help, and bad bags ending with a named error, not a traceback."""
+"""The executables: bad bags end with a named error, not a traceback.
+
+(Their --help: test/test_workspace.py, for every executable of the workspace.)
+"""
+import importlib
 from pathlib import Path
 import subprocess
 
@@ -29,11 +33,12 @@ def good_bag(path: Path, count: int = 50) -> Path:
     return path
 
 
-@pytest.mark.parametrize('executable', ['bag_record', 'bag_play', 'bag_info'])
-def test_help_answers_quickly(executable):
-    done = run(executable, '--help', timeout=60.0)
-    assert done.returncode == 0, done.stderr
-    assert 'usage' in done.stdout
+def in_process(capsys, executable: str, *args: str) -> subprocess.CompletedProcess:
+    """Run an executable's main() in this process, for an error it gives before ROS starts."""
+    module = importlib.import_module(f'rov_bag_tools.{executable}')
+    code = module.main([executable, *args])
+    out = capsys.readouterr()
+    return subprocess.CompletedProcess([executable, *args], code, out.out, out.err)
 
 
 def expect_error(done: subprocess.CompletedProcess, *words: str) -> None:
@@ -43,7 +48,10 @@ def expect_error(done: subprocess.CompletedProcess, *words: str) -> None:
         assert word in done.stderr, done.stderr
 
 
-def test_bad_bags_are_named(tmp_path):
+@pytest.mark.unit  # refused before ROS starts: bag_play's main in this process
+def test_bad_bags_are_named(tmp_path, capsys):
+    def run(*args: str) -> subprocess.CompletedProcess:
+        return in_process(capsys, *args)
     # Missing.
     expect_error(run('bag_play', str(tmp_path / 'absent')), 'does not exist')
     # Truncated mcap, with its metadata.yaml.
