@@ -283,6 +283,53 @@ class RovCamera(Publishing):
             next_frame += 1.0 / self.fps
             self.stop.wait(max(0.0, next_frame - time.monotonic()))
 
+# The page's moments of a ROV frame (ms on the page's clock), and the stages timed.
+PAGE_TIMES = ('received', 'decoded', 'drawn', 'shown')
+STAGES = {
+    'stamp -> console callback (DDS, executor)': ('stamp', 'arrived'),
+    'callback -> queued for the clients (loop)': ('arrived', 'queued'),
+    'queued -> sent (held while 3 are not drawn)': ('queued', 'sent'),
+    'sent -> WebSocket message in the page': ('sent', 'received'),
+    'message -> decoded': ('received', 'decoded'),
+    'decoded -> drawn (the next animation frame)': ('decoded', 'drawn'),
+    'drawn -> shown (the animation frame after)': ('drawn', 'shown'),
+}
+
+
+def browser_cpu(profile: str) -> float:
+    """Return the CPU seconds of every Chromium process of this profile (its folder)."""
+    total = 0.0
+    for proc in Path('/proc').iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            if profile.encode() not in (proc / 'cmdline').read_bytes():
+                continue
+            fields = (proc / 'stat').read_text().rsplit(')', 1)[1].split()
+        except (FileNotFoundError, ProcessLookupError, PermissionError):
+            continue
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    return total
+
+
+def clock_offset(driver) -> tuple[float, float]:
+    """Return (the page's clock - the system's wall clock, their spread) in s.
+
+    The page times with performance.timeOrigin + performance.now() (a monotonic clock
+    from the moment the page opened); the stamps and the console's times are the
+    system's wall clock, which the page reads as Date.now() (whole ms). Compared in the
+    page, with no WebDriver round trip in between.
+    """
+    diffs = driver.execute_script('''
+        const out = [];
+        for (let i = 0; i < 200; i += 1) {
+          const wall = Date.now() + 0.5;
+          out.push(performance.timeOrigin + performance.now() - wall);
+        }
+        return out;''')
+    return percentile(diffs, 50) / 1000.0, (max(diffs) - min(diffs)) / 2000.0
+
+
 def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
               viewport: str = '1920x1080') -> None:
     """Measure the main view's latency: a frame's header stamp to the page drawing it."""
@@ -304,7 +351,7 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
                             extra=['-p', f'rov_image_topic:={topic}', '-p',
                                    f'rov_max_fps:={max(fps, 30.0):g}'])
     camera = None if external else RovCamera(fps, width, height, topic)
-    driver, _ = open_chromium()
+    driver, profile = open_chromium()
     view_w, view_h = (int(v) for v in viewport.lower().split('x'))
     driver.execute_cdp_cmd('Emulation.setDeviceMetricsOverride',
                            {'width': view_w, 'height': view_h, 'deviceScaleFactor': 1,
@@ -319,18 +366,24 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
         driver.execute_script('window.consoleStats.rovFrames = [];')
         sent0 = camera.sent if camera else 0
         cpu0, wall0 = cpu_seconds(console.pid), time.monotonic()
+        browser0 = browser_cpu(profile)
         load = load_average()
         started = time.strftime('%Y-%m-%d %H:%M:%S %Z')
         time.sleep(seconds)
         cpu1, wall1 = cpu_seconds(console.pid), time.monotonic()
+        browser1 = browser_cpu(profile)
         sent = (camera.sent - sent0) if camera else None
         stats = driver.execute_script('return window.consoleStats')
+        offset, spread = clock_offset(driver)
     finally:
         if camera is not None:
             camera.close()
         driver.quit()
         console.stop()
-    frames = [f['shown'] / 1000.0 - f['stamp'] for f in stats['rovFrames']]
+    # The page's times on this process's clock (the stamps and the console's are on it).
+    page = [{k: (v / 1000.0 - offset if k in PAGE_TIMES else v) for k, v in f.items()}
+            for f in stats['rovFrames'] if all(f.get(k) for k in PAGE_TIMES)]
+    frames = [f['shown'] - f['stamp'] for f in page]
     shown = len(frames)
     print(f'machine: {machine()}; {started}; load average at start {load}, at end '
           f'{load_average()} (the machine is shared)')
@@ -338,18 +391,22 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
         f'{fps:g} fps {width}x{height} JPEG published here on {topic}'
     print(f'ROV camera: {source}; console passes the JPEG through; one Chromium at '
           f'{viewport}; {seconds:g} s measured')
-    print(f'ROV camera stamp -> drawn in the page: n={shown} ({shown / seconds:.1f} fps '
-          f'drawn{f", {sent} published" if sent is not None else ""}) '
+    print(f'page clock - wall clock: {offset * 1e3:+.2f} ms '
+          f'(+/- {max(spread, 5e-4) * 1e3:.1f} ms), '
+          f'taken out of the figures; the page decodes with {stats.get("rovDecoder", "?")}')
+    print(f'ROV camera stamp -> shown in the page: n={shown} ({shown / seconds:.1f} fps '
+          f'shown{f", {sent} published" if sent is not None else ""}) '
           f'p50={percentile(frames, 50) * 1e3:.1f} ms p99={percentile(frames, 99) * 1e3:.1f} '
           f'ms max={max(frames, default=float("nan")) * 1e3:.1f} ms')
-    arrived = [f['received'] / 1000.0 - f['stamp'] for f in stats['rovFrames']]
-    drawn = [(f['shown'] - f['received']) / 1000.0 for f in stats['rovFrames']]
-    print(f'  of which stamp -> WebSocket message in the page: p50='
-          f'{percentile(arrived, 50) * 1e3:.1f} ms p99={percentile(arrived, 99) * 1e3:.1f} ms; '
-          f'message -> drawn: p50={percentile(drawn, 50) * 1e3:.1f} ms '
-          f'p99={percentile(drawn, 99) * 1e3:.1f} ms')
-    print(f'console_node CPU: {(cpu1 - cpu0) / (wall1 - wall0) * 100.0:.1f} % of one core')
-    if frames and not 0.0 <= percentile(frames, 50) < 10.0:
+    print("  stage by stage (p50 / p99 ms; each frame's own times, so the rows do not add "
+          'up at p99):')
+    for name, (a, b) in STAGES.items():
+        values = [f[b] - f[a] for f in page if f.get(a) and f.get(b)]
+        print(f'  {name:<44} {percentile(values, 50) * 1e3:7.1f} / '
+              f'{percentile(values, 99) * 1e3:7.1f}')
+    print(f'CPU, % of one core: console_node {(cpu1 - cpu0) / (wall1 - wall0) * 100.0:.1f}, '
+          f'Chromium (all its processes) {(browser1 - browser0) / (wall1 - wall0) * 100.0:.1f}')
+    if frames and not 0.0 <= percentile(frames, 50) < 10.0:  # s
         print('warning: the stamps are not on this clock (sim time?): the figures above '
               'do not measure latency')
 

@@ -501,7 +501,7 @@ class ConsoleNode(Node):
         if self.server.has_clients:  # no client: no copy, no encoding
             self.server.offer_frame(RawFrame(stamp, memoryview(msg.data), msg.encoding,
                                              msg.width, msg.height, msg.step,
-                                             self._overlay()))
+                                             self._overlay(), time.time()))
 
     def _on_compressed(self, msg: CompressedImage) -> None:
         stamp = _stamp(msg.header)
@@ -509,7 +509,7 @@ class ConsoleNode(Node):
         self._camera(stamp, 0, 0, kind)
         if self.server.has_clients:
             self.server.offer_frame(RawFrame(stamp, memoryview(msg.data), kind,
-                                             overlay=self._overlay()))
+                                             overlay=self._overlay(), arrived=time.time()))
 
     def _on_rov_compressed(self, msg: CompressedImage) -> None:
         # The main view: the camera's JPEG goes to the page unchanged (no decode, no
@@ -517,7 +517,8 @@ class ConsoleNode(Node):
         stamp = _stamp(msg.header)
         kind = 'png' if 'png' in msg.format.lower() else 'jpeg'
         if self.server.has_clients:
-            self.server.offer_frame(RawFrame(stamp, memoryview(msg.data), kind), 'rov')
+            self.server.offer_frame(RawFrame(stamp, memoryview(msg.data), kind,
+                                             arrived=time.time()), 'rov')
         # Its fps and age for the HUD, a few times a second: a telemetry update per frame
         # would make the page redraw the instruments 30 times a second for nothing.
         now = time.monotonic()

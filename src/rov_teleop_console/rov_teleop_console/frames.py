@@ -1,11 +1,14 @@
 # SPDX-License-Identifier: Apache-2.0
 """Camera frames for the page: raw image bytes to JPEG, and the binary message (ROS-free).
 
-A frame goes to the browser as one binary WebSocket message: a 16-byte header, then the
-JPEG. The header is four bytes naming the stream (`RVF1` the operator camera, `ROV1` the
-ROV camera), the stream's frame number (uint32, little-endian) and the frame's own stamp
-(float64 s, the camera frame's header stamp), so the page can show how old the picture
-is and a benchmark can time it from the camera to the screen.
+A frame goes to the browser as one binary WebSocket message: a 40-byte header, then the
+JPEG. The header is four bytes naming the stream (`RVF2` the operator camera, `ROV2` the
+ROV camera), the stream's frame number (uint32, little-endian), the frame's own stamp
+(float64 s, the camera frame's header stamp), and three moments on the console's wall
+clock (float64 s since the epoch): when the node's callback got the frame, when the
+server left it for the clients and when it handed it to this client's socket. So the
+page can show how old the picture is, and a benchmark can time it from the camera to the
+screen stage by stage.
 """
 from __future__ import annotations
 
@@ -17,10 +20,13 @@ import numpy as np
 
 from rov_teleop_console.overlay import draw, Overlay
 
-MAGIC = b'RVF1'
+MAGIC = b'RVF2'
 # The magic of each stream: the operator's own camera and the ROV's camera (main view).
-STREAM_MAGIC = {'operator': MAGIC, 'rov': b'ROV1'}
-HEADER = struct.Struct('<4sId')
+STREAM_MAGIC = {'operator': MAGIC, 'rov': b'ROV2'}
+HEADER = struct.Struct('<4sIdddd')
+# Where the send time is in the header: the sender writes it into its client's copy.
+SENT = struct.Struct('<d')
+SENT_OFFSET = 32
 # Encodings of sensor_msgs/Image the console shows, with their channel counts.
 CHANNELS = {'rgb8': 3, 'bgr8': 3, 'mono8': 1, 'rgba8': 4, 'bgra8': 4}
 
@@ -40,6 +46,7 @@ class RawFrame:
     height: int = 0
     step: int = 0
     overlay: Overlay | None = None   # drawn on the frame before it is encoded
+    arrived: float = 0.0             # wall clock (s) when the node's callback got it
 
 
 def to_bgr(frame: RawFrame) -> np.ndarray:
@@ -124,16 +131,25 @@ def jpeg_size(data: bytes | memoryview) -> tuple[int, int]:
     return 0, 0
 
 
-def pack(seq: int, stamp: float, jpeg: bytes, stream: str = 'operator') -> bytes:
-    """Return the binary WebSocket message of one frame of a stream."""
-    return HEADER.pack(STREAM_MAGIC[stream], seq & 0xFFFFFFFF, stamp) + jpeg
+def pack(seq: int, stamp: float, jpeg: bytes, stream: str = 'operator', arrived: float = 0.0,
+         queued: float = 0.0) -> bytes:
+    """Return the binary WebSocket message of one frame of a stream (sent time 0)."""
+    return HEADER.pack(STREAM_MAGIC[stream], seq & 0xFFFFFFFF, stamp, arrived, queued,
+                       0.0) + jpeg
+
+
+def stamp_sent(message: bytes, sent: float) -> bytearray:
+    """Return a copy of a frame message with the time it goes to a client's socket."""
+    copy = bytearray(message)
+    SENT.pack_into(copy, SENT_OFFSET, sent)
+    return copy
 
 
 def unpack_stream(message: bytes) -> tuple[str, int, float, bytes]:
     """Return (stream, frame number, stamp, JPEG) of a binary frame message."""
     if len(message) < HEADER.size:
         raise FrameError('a frame message shorter than its header')
-    magic, seq, stamp = HEADER.unpack_from(message)
+    magic, seq, stamp, *_ = HEADER.unpack_from(message)
     for stream, known in STREAM_MAGIC.items():
         if magic == known:
             return stream, seq, stamp, message[HEADER.size:]

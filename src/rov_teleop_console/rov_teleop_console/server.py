@@ -39,6 +39,7 @@ from rov_teleop_console.frames import (
     HEADER,
     pack,
     RawFrame,
+    stamp_sent,
     STREAM_MAGIC,
     to_jpeg,
 )
@@ -305,7 +306,7 @@ class ConsoleServer:
             if stream == 'operator':
                 self.frames_encoded += 1
             self.frames_sent[stream] += 1
-            message = pack(seq, frame.stamp, jpeg, stream)
+            message = pack(seq, frame.stamp, jpeg, stream, frame.arrived, time.time())
             for client in list(self.clients):
                 client.queue.put(kind, message)
 
@@ -351,7 +352,9 @@ class ConsoleServer:
                     message = json.dumps({**payload, 'series': series}, separators=(',', ':'))
                     await asyncio.wait_for(client.ws.send_str(message), timeout)
                 else:
-                    await asyncio.wait_for(client.ws.send_bytes(payload), timeout)
+                    await asyncio.wait_for(client.ws.send_bytes(stamp_sent(payload,
+                                                                           time.time())),
+                                           timeout)
                     self._frame_sent(client, kind, payload)
                 client.sent[kind] += 1
             except TimeoutError:

@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 // The pilot's console page: one WebSocket brings telemetry (JSON text messages) and
-// camera frames (binary: 16-byte header, then JPEG; the header's magic says which camera:
-// ROV1 the ROV's, the main view; RVF1 the operator's, the picture in picture). The
+// camera frames (binary: 40-byte header, then JPEG; the header's magic says which camera:
+// ROV2 the ROV's, the main view; RVF2 the operator's, the picture in picture). The
 // instruments are drawn over the ROV camera (below: DOM text for the values, a canvas
 // for the heading tape, the attitude and the camera tilt). Every value shows its age,
 // counted on here between messages, and greys out when older than its group's limit, so
@@ -19,7 +19,8 @@ const state = {
   framePending: null,
   frameUrl: null,
   shownTimes: [],
-  rov: { busy: false, pending: null, url: null, shownTimes: [], lastShown: 0 },
+  rov: { decoding: false, pending: null, ready: null, drawRequested: false, ctx: null,
+    live: false, errors: 0, shownTimes: [], lastShown: 0 },
   graspEventsSeen: null,   // the grasp_event group's count when last looked at
   graspToastUntil: 0,
   track: [],
@@ -187,60 +188,114 @@ function onTelemetry(msg) {
 
 function onFrame(buffer) {
   const magic = String.fromCharCode(...new Uint8Array(buffer, 0, 4));
-  if (magic === 'ROV1') {
-    buffer.received = now();
-    if (state.rov.busy) { state.rov.pending = buffer; return; }
-    showRovFrame(buffer);
+  if (magic === 'ROV2') {
+    onRovFrame(buffer);
     return;
   }
   if (state.frameBusy) { state.framePending = buffer; return; }
   showFrame(buffer);
 }
 
-// The ROV camera: the JPEG as the camera made it. Only the newest frame waits while one
-// decodes. A frame counts as shown at the first animation frame after it decoded (the
-// picture is on the screen from that paint on); the benchmark times that moment.
+const FRAME_HEADER = 40;
 function frameOf(buffer) {
-  // The 16-byte header (magic, frame number, stamp), then the JPEG, as a blob URL.
+  // The header (magic, frame number, stamp, the console's arrival, queueing and sending
+  // times), then the JPEG, as a blob URL.
   const view = new DataView(buffer);
   return { seq: view.getUint32(4, true), stamp: view.getFloat64(8, true),
-    url: URL.createObjectURL(new Blob([buffer.slice(16)], { type: 'image/jpeg' })) };
+    url: URL.createObjectURL(new Blob([buffer.slice(FRAME_HEADER)], { type: 'image/jpeg' })) };
 }
 
-function showRovFrame(buffer) {
-  const { seq, stamp, url } = frameOf(buffer);
-  const img = $('rov-camera');
+// ----- the ROV camera: the main view ------------------------------------------------
+// The JPEG as the camera made it, decoded off the main thread and drawn on a canvas at
+// the next animation frame. One frame decodes at a time and only the newest one waits
+// (a newer one replaces it); a decoded frame not drawn yet is replaced by a newer one
+// too: the page never works through a backlog. WebCodecs' ImageDecoder takes the bytes
+// as they are (no Blob, whose data goes through the browser process and back); where
+// it is missing (a page not on a secure context, such as http://<vehicle-address>),
+// createImageBitmap on a Blob. `?decoder=bitmap` takes the second way anyway.
+const ROV_DECODER = typeof ImageDecoder === 'function' && !/[?&]decoder=bitmap/.test(location.search)
+  ? 'ImageDecoder' : 'createImageBitmap';
+window.consoleStats.rovDecoder = ROV_DECODER;
+
+async function decodeJpeg(bytes) {
+  if (ROV_DECODER === 'ImageDecoder') {
+    const decoder = new ImageDecoder({ data: bytes, type: 'image/jpeg' });
+    try {
+      return (await decoder.decode()).image;   // a VideoFrame
+    } finally {
+      decoder.close();
+    }
+  }
+  return createImageBitmap(new Blob([bytes], { type: 'image/jpeg' }));
+}
+
+function onRovFrame(buffer) {
   const rov = state.rov;
-  rov.busy = true;
-  const done = (ok) => {
-    requestAnimationFrame(() => {
-      const t = now();
-      if (rov.url) URL.revokeObjectURL(rov.url);
-      rov.url = url;
-      acknowledge('rov', seq);
-      if (ok) {
-        rov.lastShown = t;
-        rov.shownTimes.push(t);
-        const stats = window.consoleStats;
-        stats.lastRovSeq = seq;
-        stats.lastRovStamp = stamp;
-        stats.rovFrameCount += 1;
-        stats.rovFrames.push({ seq, stamp, received: buffer.received, shown: t });
-        if (stats.rovFrames.length > 5000) stats.rovFrames.shift();
-        updateVideoState();
-      }
-      rov.busy = false;
-      if (rov.pending) {
-        const next = rov.pending;
-        rov.pending = null;
-        showRovFrame(next);
-      }
-    });
-  };
-  img.src = url;
-  // decode(): the JPEG is decoded off the page's main thread, and the promise says when
-  // it is ready to paint (the next animation frame draws it).
-  img.decode().then(() => done(true), () => done(false));
+  const view = new DataView(buffer);
+  // The times the benchmark splits the path at (ms; stamp, arrived, queued, sent in s).
+  const times = { seq: view.getUint32(4, true), stamp: view.getFloat64(8, true),
+    arrived: view.getFloat64(16, true), queued: view.getFloat64(24, true),
+    sent: view.getFloat64(32, true), received: now() };
+  const frame = { bytes: new Uint8Array(buffer, FRAME_HEADER), times };
+  if (rov.decoding) { rov.pending = frame; return; }
+  decodeRov(frame);
+}
+
+async function decodeRov(frame) {
+  const rov = state.rov;
+  rov.decoding = true;
+  let image = null;
+  try {
+    image = await decodeJpeg(frame.bytes);
+    frame.times.decoded = now();
+  } catch (err) {
+    rov.errors += 1;
+    acknowledge('rov', frame.times.seq);   // not drawable: the next one may come
+  }
+  rov.decoding = false;
+  if (image) {
+    if (rov.ready) rov.ready.image.close();
+    rov.ready = { image, times: frame.times };
+    if (!rov.drawRequested) {
+      rov.drawRequested = true;
+      requestAnimationFrame(drawRov);
+    }
+  }
+  if (rov.pending) {
+    const next = rov.pending;
+    rov.pending = null;
+    decodeRov(next);
+  }
+}
+
+function drawRov() {
+  const rov = state.rov;
+  rov.drawRequested = false;
+  const { image, times } = rov.ready;
+  rov.ready = null;
+  const canvas = $('rov-camera');
+  const w = image.displayWidth || image.width;
+  const h = image.displayHeight || image.height;
+  if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
+  if (!rov.ctx) rov.ctx = canvas.getContext('2d', { alpha: false });
+  rov.ctx.drawImage(image, 0, 0);
+  image.close();
+  const t = now();
+  times.drawn = t;
+  acknowledge('rov', times.seq);
+  rov.lastShown = t;
+  rov.shownTimes.push(t);
+  if (!rov.live) updateVideoState();   // NO VIDEO goes at once; the fps text on a clock
+  // Shown: the next animation frame, by when the frame it was drawn in has been painted.
+  requestAnimationFrame(() => {
+    times.shown = now();
+    const stats = window.consoleStats;
+    stats.lastRovSeq = times.seq;
+    stats.lastRovStamp = times.stamp;
+    stats.rovFrameCount += 1;
+    stats.rovFrames.push(times);
+    if (stats.rovFrames.length > 5000) stats.rovFrames.shift();
+  });
 }
 
 function showFrame(buffer) {
@@ -340,6 +395,7 @@ function updateVideoState() {
   rov.shownTimes = rov.shownTimes.filter((s) => t - s < 2000);
   const since = rov.lastShown ? (t - rov.lastShown) / 1000 : Infinity;
   const live = since < 1.0 && state.connected;
+  rov.live = live;
   $('no-video').classList.toggle('hidden', live);
   $('rov-camera').classList.toggle('stale', !live);
   setText($('no-video-age'), Number.isFinite(since)

@@ -166,7 +166,7 @@ def test_rov_frames_are_their_own_stream_and_their_size_is_read_without_decoding
     assert (stream, seq, stamp, body) == ('rov', 3, 2.5, jpeg)
     assert unpack_stream(pack(4, 1.0, jpeg))[0] == 'operator'
     with pytest.raises(FrameError, match='not a console frame'):
-        unpack(b'XXXX' + bytes(12) + jpeg)
+        unpack(b'XXXX' + bytes(36) + jpeg)
 
 
 def test_bad_frames_are_refused_with_a_reason():

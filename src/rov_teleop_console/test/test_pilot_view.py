@@ -34,10 +34,10 @@ from std_msgs.msg import Bool, String
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(240)]
 
-# What the page draws from the ROV camera element: a digest of a 64x48 copy.
+# What the page drew on the ROV camera's canvas: a digest of a 64x48 copy.
 DIGEST_JS = '''
 const img = document.getElementById('rov-camera');
-if (!img.naturalWidth) return null;
+if (!img.width) return null;
 const c = document.createElement('canvas'); c.width = 64; c.height = 48;
 const ctx = c.getContext('2d'); ctx.drawImage(img, 0, 0, 64, 48);
 const d = ctx.getImageData(0, 0, 64, 48).data;
