@@ -296,19 +296,24 @@ STAGES = {
 }
 
 
-def browser_cpu(profile: str) -> float:
-    """Return the CPU seconds of every Chromium process of this profile (its folder)."""
-    total = 0.0
+def browser_cpu(profile: str) -> dict[str, float]:
+    """Return the CPU seconds of the Chromium processes of this profile, by process type."""
+    total: dict[str, float] = {}
     for proc in Path('/proc').iterdir():
         if not proc.name.isdigit():
             continue
         try:
-            if profile.encode() not in (proc / 'cmdline').read_bytes():
-                continue
+            # The zygote's children rewrite theirs: one string, the arguments spaced.
+            cmdline = (proc / 'cmdline').read_bytes().replace(b'\0', b' ')
             fields = (proc / 'stat').read_text().rsplit(')', 1)[1].split()
         except (FileNotFoundError, ProcessLookupError, PermissionError):
             continue
-        total += (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+        if b'--user-data-dir=' + profile.encode() not in cmdline:
+            continue
+        kind = cmdline.split(b'--type=', 1)[1].split(b' ', 1)[0].decode() \
+            if b'--type=' in cmdline else 'browser'
+        total[kind] = total.get(kind, 0.0) + (int(fields[11]) + int(fields[12])) / \
+            os.sysconf('SC_CLK_TCK')
     return total
 
 
@@ -331,7 +336,8 @@ def clock_offset(driver) -> tuple[float, float]:
 
 
 def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
-              viewport: str = '1920x1080') -> None:
+              viewport: str = '1920x1080', decoder: str = '',
+              flags: tuple[str, ...] = ()) -> None:
     """Measure the main view's latency: a frame's header stamp to the page drawing it."""
     from console_testing.browser import ensure_chromium, open_chromium, wait_for
     from rov_common.processes import free_port
@@ -351,7 +357,7 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
                             extra=['-p', f'rov_image_topic:={topic}', '-p',
                                    f'rov_max_fps:={max(fps, 30.0):g}'])
     camera = None if external else RovCamera(fps, width, height, topic)
-    driver, profile = open_chromium()
+    driver, profile = open_chromium(flags=flags)
     view_w, view_h = (int(v) for v in viewport.lower().split('x'))
     driver.execute_cdp_cmd('Emulation.setDeviceMetricsOverride',
                            {'width': view_w, 'height': view_h, 'deviceScaleFactor': 1,
@@ -359,7 +365,7 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
     try:
         if camera is not None:
             camera.start()
-        driver.get(f'http://127.0.0.1:{port}/')
+        driver.get(f'http://127.0.0.1:{port}/' + (f'?decoder={decoder}' if decoder else ''))
         wait_for(lambda: driver.execute_script('return window.consoleStats.rovFrameCount') > 10,
                  60, f'ROV frames from {topic} in the page')
         time.sleep(3.0)  # warm-up
@@ -390,7 +396,7 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
     source = f'external publisher on {topic}' if external else \
         f'{fps:g} fps {width}x{height} JPEG published here on {topic}'
     print(f'ROV camera: {source}; console passes the JPEG through; one Chromium at '
-          f'{viewport}; {seconds:g} s measured')
+          f'{viewport}{" with " + " ".join(flags) if flags else ""}; {seconds:g} s measured')
     print(f'page clock - wall clock: {offset * 1e3:+.2f} ms '
           f'(+/- {max(spread, 5e-4) * 1e3:.1f} ms), '
           f'taken out of the figures; the page decodes with {stats.get("rovDecoder", "?")}')
@@ -404,8 +410,12 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
         values = [f[b] - f[a] for f in page if f.get(a) and f.get(b)]
         print(f'  {name:<44} {percentile(values, 50) * 1e3:7.1f} / '
               f'{percentile(values, 99) * 1e3:7.1f}')
-    print(f'CPU, % of one core: console_node {(cpu1 - cpu0) / (wall1 - wall0) * 100.0:.1f}, '
-          f'Chromium (all its processes) {(browser1 - browser0) / (wall1 - wall0) * 100.0:.1f}')
+    wall = wall1 - wall0
+    chromium = ', '.join(f'{kind} {(browser1[kind] - browser0.get(kind, 0.0)) / wall * 100:.1f}'
+                         for kind in sorted(browser1))
+    total = (sum(browser1.values()) - sum(browser0.values())) / wall * 100.0
+    print(f'CPU, % of one core: console_node {(cpu1 - cpu0) / wall * 100.0:.1f}; Chromium '
+          f'{total:.1f} ({chromium})')
     if frames and not 0.0 <= percentile(frames, 50) < 10.0:  # s
         print('warning: the stamps are not on this clock (sim time?): the figures above '
               'do not measure latency')
@@ -472,6 +482,11 @@ def main() -> None:
                         help='--rov: the ROV camera topic (sensor_msgs/CompressedImage)')
     parser.add_argument('--size', default='640x480', help='--rov: frame size published')
     parser.add_argument('--viewport', default='1920x1080', help="--rov: the page's size")
+    parser.add_argument('--decoder', default='', choices=('', 'bitmap'),
+                        help='--rov: bitmap: the page decodes with createImageBitmap, as '
+                        'where ImageDecoder is missing')
+    parser.add_argument('--chromium-flag', action='append', default=[],
+                        help='--rov: one more Chromium flag (repeat it for more)')
     parser.add_argument('--profile', action='store_true',
                         help="profile the console's threads (cProfile on each thread's own "
                         'CPU time) and print where the time goes')
@@ -486,7 +501,7 @@ def main() -> None:
         bench_chain(args.order.split(','))
     elif args.rov:
         bench_rov(args.seconds, args.fps or 30.0, args.size, args.external, args.topic,
-                  args.viewport)
+                  args.viewport, args.decoder, tuple(args.chromium_flag))
     else:
         bench_page(args.seconds, args.fps or 15.0, args.profile)
 

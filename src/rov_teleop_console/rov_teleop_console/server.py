@@ -268,20 +268,24 @@ class ConsoleServer:
         kind = STREAM_KIND[stream]
         seq = 0
         # A token bucket, not a fixed period: the camera's own jitter must not make a frame
-        # wait for the next slot, yet over a second no more than max_fps go out.
+        # wait for the next slot, yet on average no more than max_fps go out. It holds a
+        # second's worth: with two, a camera at just max_fps (30 fps, the default of
+        # both) hit the empty bucket whenever its frames bunched, and waited (p50 13 ms
+        # between the callback and the clients' queues at load 20).
         allowance, last = 2.0, time.monotonic()
         while True:
             await event.wait()
             event.clear()
             rate = self._max_fps(stream)
+            depth = max(2.0, rate)
             now = time.monotonic()
-            allowance = min(2.0, allowance + (now - last) * rate)
+            allowance = min(depth, allowance + (now - last) * rate)
             last = now
             if allowance < 1.0:
                 await asyncio.sleep((1.0 - allowance) / rate)  # a newer frame may come: it wins
                 event.clear()
                 now = time.monotonic()
-                allowance = min(2.0, allowance + (now - last) * rate)
+                allowance = min(depth, allowance + (now - last) * rate)
                 last = now
             if not self.clients:
                 continue

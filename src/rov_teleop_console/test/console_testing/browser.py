@@ -51,14 +51,17 @@ def ensure_chromium() -> str | None:
 
 
 
-def open_chromium(profile: str | None = None):
-    """Open a fresh headless Chromium; returns (driver, profile folder to remove)."""
+def open_chromium(profile: str | None = None, flags: tuple[str, ...] = ()):
+    """Open a fresh headless Chromium; returns (driver, profile folder to remove).
+
+    It runs with CHROMIUM_FLAGS, then flags.
+    """
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
     options = webdriver.ChromeOptions()
     options.binary_location = CHROMIUM
     profile = profile or tempfile.mkdtemp(prefix='console_chromium_')
-    for flag in CHROMIUM_FLAGS:
+    for flag in (*CHROMIUM_FLAGS, *flags):
         options.add_argument(flag)
     options.add_argument(f'--user-data-dir={profile}')
     driver = webdriver.Chrome(options=options, service=Service(CHROMEDRIVER))
