@@ -335,6 +335,41 @@ def clock_offset(driver) -> tuple[float, float]:
     return percentile(diffs, 50) / 1000.0, (max(diffs) - min(diffs)) / 2000.0
 
 
+class SimClockWatch(Publishing):
+    """Listens to /clock: how far the simulated time is behind this machine's wall clock.
+
+    On simulated time (the main job) the simulator stamps its camera frames with it; a
+    frame's latency is the page's wall clock minus that stamp, so a simulated time behind
+    the wall clock would count as latency. Each /clock message gives wall - clock at its
+    arrival: the offset plus a delivery delay, so the smallest is the offset's bound.
+    """
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import qos_profile_sensor_data
+        from rosgraph_msgs.msg import Clock
+        rclpy.init()
+        self.node = rclpy.create_node('bench_sim_clock')
+        self.lags: list[float] = []
+        self.node.create_subscription(Clock, '/clock', self._on_clock, qos_profile_sensor_data)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _on_clock(self, msg) -> None:
+        self.lags.append(time.time() - (msg.clock.sec + msg.clock.nanosec * 1e-9))
+
+    def _run(self) -> None:
+        while not self.stop.is_set():
+            self.executor.spin_once(timeout_sec=0.1)
+
+    def lag(self) -> float | None:
+        """Return the smallest wall - simulated time seen (s), None without /clock."""
+        return min(self.lags) if self.lags else None
+
+
 def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
               viewport: str = '1920x1080', decoder: str = '',
               flags: tuple[str, ...] = ()) -> None:
@@ -357,14 +392,16 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
                             extra=['-p', f'rov_image_topic:={topic}', '-p',
                                    f'rov_max_fps:={max(fps, 30.0):g}'])
     camera = None if external else RovCamera(fps, width, height, topic)
+    sim_clock = SimClockWatch() if external else None
     driver, profile = open_chromium(flags=flags)
     view_w, view_h = (int(v) for v in viewport.lower().split('x'))
     driver.execute_cdp_cmd('Emulation.setDeviceMetricsOverride',
                            {'width': view_w, 'height': view_h, 'deviceScaleFactor': 1,
                             'mobile': False})
     try:
-        if camera is not None:
-            camera.start()
+        for helper in (camera, sim_clock):
+            if helper is not None:
+                helper.start()
         driver.get(f'http://127.0.0.1:{port}/' + (f'?decoder={decoder}' if decoder else ''))
         wait_for(lambda: driver.execute_script('return window.consoleStats.rovFrameCount') > 10,
                  60, f'ROV frames from {topic} in the page')
@@ -382,8 +419,9 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
         stats = driver.execute_script('return window.consoleStats')
         offset, spread = clock_offset(driver)
     finally:
-        if camera is not None:
-            camera.close()
+        for helper in (camera, sim_clock):
+            if helper is not None:
+                helper.close()
         driver.quit()
         console.stop()
     # The page's times on this process's clock (the stamps and the console's are on it).
@@ -391,6 +429,7 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
             for f in stats['rovFrames'] if all(f.get(k) for k in PAGE_TIMES)]
     frames = [f['shown'] - f['stamp'] for f in page]
     shown = len(frames)
+    lag = sim_clock.lag() if sim_clock is not None else None
     print(f'machine: {machine()}; {started}; load average at start {load}, at end '
           f'{load_average()} (the machine is shared)')
     source = f'external publisher on {topic}' if external else \
@@ -400,6 +439,10 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
     print(f'page clock - wall clock: {offset * 1e3:+.2f} ms '
           f'(+/- {max(spread, 5e-4) * 1e3:.1f} ms), '
           f'taken out of the figures; the page decodes with {stats.get("rovDecoder", "?")}')
+    if lag is not None:
+        print(f'simulated time (/clock) behind the wall clock by {lag * 1e3:.1f} ms at least '
+              f'({len(sim_clock.lags)} messages): counted in the figures below where the '
+              'stamps are simulated time (left in: the smallest seen also holds a delivery)')
     print(f'ROV camera stamp -> shown in the page: n={shown} ({shown / seconds:.1f} fps '
           f'shown{f", {sent} published" if sent is not None else ""}) '
           f'p50={percentile(frames, 50) * 1e3:.1f} ms p99={percentile(frames, 99) * 1e3:.1f} '
@@ -414,8 +457,9 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
     chromium = ', '.join(f'{kind} {(browser1[kind] - browser0.get(kind, 0.0)) / wall * 100:.1f}'
                          for kind in sorted(browser1))
     total = (sum(browser1.values()) - sum(browser0.values())) / wall * 100.0
+    per_frame = total * 10.0 / (shown / seconds) if shown else float('nan')
     print(f'CPU, % of one core: console_node {(cpu1 - cpu0) / wall * 100.0:.1f}; Chromium '
-          f'{total:.1f} ({chromium})')
+          f'{total:.1f} ({chromium}); Chromium per frame shown {per_frame:.1f} ms')
     if frames and not 0.0 <= percentile(frames, 50) < 10.0:  # s
         print('warning: the stamps are not on this clock (sim time?): the figures above '
               'do not measure latency')
