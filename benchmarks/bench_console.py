@@ -317,6 +317,15 @@ def browser_cpu(profile: str) -> dict[str, float]:
     return total
 
 
+MAIN_THREAD = ('TaskDuration', 'ScriptDuration', 'LayoutDuration', 'RecalcStyleDuration')
+
+
+def page_metrics(driver) -> dict[str, float]:
+    """Return the page's main-thread time so far (s) by kind, from DevTools' metrics."""
+    metrics = driver.execute_cdp_cmd('Performance.getMetrics', {})['metrics']
+    return {m['name']: m['value'] for m in metrics if m['name'] in MAIN_THREAD}
+
+
 def clock_offset(driver) -> tuple[float, float]:
     """Return (the page's clock - the system's wall clock, their spread) in s.
 
@@ -372,7 +381,7 @@ class SimClockWatch(Publishing):
 
 def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
               viewport: str = '1920x1080', decoder: str = '',
-              flags: tuple[str, ...] = ()) -> None:
+              flags: tuple[str, ...] = (), page_js: str = '') -> None:
     """Measure the main view's latency: a frame's header stamp to the page drawing it."""
     from console_testing.browser import ensure_chromium, open_chromium, wait_for
     from rov_common.processes import free_port
@@ -405,8 +414,12 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
         driver.get(f'http://127.0.0.1:{port}/' + (f'?decoder={decoder}' if decoder else ''))
         wait_for(lambda: driver.execute_script('return window.consoleStats.rovFrameCount') > 10,
                  60, f'ROV frames from {topic} in the page')
+        if page_js:
+            driver.execute_script(page_js)
+        driver.execute_cdp_cmd('Performance.enable', {})
         time.sleep(3.0)  # warm-up
         driver.execute_script('window.consoleStats.rovFrames = [];')
+        metrics0 = page_metrics(driver)
         sent0 = camera.sent if camera else 0
         cpu0, wall0 = cpu_seconds(console.pid), time.monotonic()
         browser0 = browser_cpu(profile)
@@ -416,6 +429,7 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
         cpu1, wall1 = cpu_seconds(console.pid), time.monotonic()
         browser1 = browser_cpu(profile)
         sent = (camera.sent - sent0) if camera else None
+        metrics1 = page_metrics(driver)
         stats = driver.execute_script('return window.consoleStats')
         offset, spread = clock_offset(driver)
     finally:
@@ -460,6 +474,10 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
     per_frame = total * 10.0 / (shown / seconds) if shown else float('nan')
     print(f'CPU, % of one core: console_node {(cpu1 - cpu0) / wall * 100.0:.1f}; Chromium '
           f'{total:.1f} ({chromium}); Chromium per frame shown {per_frame:.1f} ms')
+    busy = {k.replace('Duration', ''): (metrics1.get(k, 0.0) - metrics0.get(k, 0.0)) / wall * 100
+            for k in MAIN_THREAD}
+    print("the page's main thread, % of the time: " + ', '.join(f'{k} {v:.1f}'
+                                                               for k, v in busy.items()))
     if frames and not 0.0 <= percentile(frames, 50) < 10.0:  # s
         print('warning: the stamps are not on this clock (sim time?): the figures above '
               'do not measure latency')
@@ -531,6 +549,10 @@ def main() -> None:
                         'where ImageDecoder is missing')
     parser.add_argument('--chromium-flag', action='append', default=[],
                         help='--rov: one more Chromium flag (repeat it for more)')
+    parser.add_argument('--page-js', default='',
+                        help='--rov: a script run in the page before the warm-up (to try '
+                        "a change, e.g. \"document.getElementById('hud-canvas').style"
+                        ".display = 'none'\")")
     parser.add_argument('--profile', action='store_true',
                         help="profile the console's threads (cProfile on each thread's own "
                         'CPU time) and print where the time goes')
@@ -545,7 +567,7 @@ def main() -> None:
         bench_chain(args.order.split(','))
     elif args.rov:
         bench_rov(args.seconds, args.fps or 30.0, args.size, args.external, args.topic,
-                  args.viewport, args.decoder, tuple(args.chromium_flag))
+                  args.viewport, args.decoder, tuple(args.chromium_flag), args.page_js)
     else:
         bench_page(args.seconds, args.fps or 15.0, args.profile)
 

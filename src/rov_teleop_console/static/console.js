@@ -182,8 +182,15 @@ function onTelemetry(msg) {
     if (state.track.length > 5000) state.track.splice(0, state.track.length - 5000);
   }
   window.consoleStats.telemetry += 1;
-  renderValues();
   state.simDirty = true;
+  // The values go into the page at the next animation frame, once for however many
+  // messages came since: a page that falls behind (a busy machine) writes the newest
+  // values once instead of every message's in turn, and the ROV camera's frames, drawn
+  // at animation frames too, do not wait behind them.
+  if (!state.valuesPending) {
+    state.valuesPending = true;
+    requestAnimationFrame(() => { state.valuesPending = false; renderValues(); });
+  }
 }
 
 function onFrame(buffer) {
