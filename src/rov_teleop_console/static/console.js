@@ -15,12 +15,8 @@ const state = {
   connected: false,
   lastMessage: 0,
   modes: [],
-  frameBusy: false,    // a JPEG is being decoded: newer ones wait, only the newest
-  framePending: null,
-  frameUrl: null,
-  shownTimes: [],
-  rov: { decoding: false, pending: null, ready: null, drawRequested: false, ctx: null,
-    live: false, errors: 0, shownTimes: [], lastShown: 0 },
+  shownTimes: [],      // the operator camera's frames drawn in the last 2 s (ms)
+  rov: { live: false, shownTimes: [], lastShown: 0 },
   graspEventsSeen: null,   // the grasp_event group's count when last looked at
   graspToastUntil: 0,
   track: [],
@@ -193,33 +189,15 @@ function onTelemetry(msg) {
   }
 }
 
-function onFrame(buffer) {
-  const magic = String.fromCharCode(...new Uint8Array(buffer, 0, 4));
-  if (magic === 'ROV2') {
-    onRovFrame(buffer);
-    return;
-  }
-  if (state.frameBusy) { state.framePending = buffer; return; }
-  showFrame(buffer);
-}
-
-const FRAME_HEADER = 40;
-function frameOf(buffer) {
-  // The header (magic, frame number, stamp, the console's arrival, queueing and sending
-  // times), then the JPEG, as a blob URL.
-  const view = new DataView(buffer);
-  return { seq: view.getUint32(4, true), stamp: view.getFloat64(8, true),
-    url: URL.createObjectURL(new Blob([buffer.slice(FRAME_HEADER)], { type: 'image/jpeg' })) };
-}
-
-// ----- the ROV camera: the main view ------------------------------------------------
-// The JPEG as the camera made it, decoded off the main thread and drawn on a canvas at
-// the next animation frame. One frame decodes at a time and only the newest one waits
-// (a newer one replaces it); a decoded frame not drawn yet is replaced by a newer one
-// too: the page never works through a backlog. WebCodecs' ImageDecoder takes the bytes
-// as they are (no Blob, whose data goes through the browser process and back); where
-// it is missing (a page not on a secure context, such as http://<vehicle-address>),
+// ----- the cameras: the ROV's (the main view) and the operator's (picture in picture) --
+// Each JPEG is decoded off the main thread and drawn on its canvas at the next animation
+// frame. One frame of a camera decodes at a time and only the newest one waits (a newer
+// one replaces it); a decoded frame not drawn yet is replaced by a newer one too: the
+// page never works through a backlog. WebCodecs' ImageDecoder takes the bytes as they
+// are (no Blob, whose data goes through the browser process and back); where it is
+// missing (a page not on a secure context, such as http://<vehicle-address>),
 // createImageBitmap on a Blob. `?decoder=bitmap` takes the second way anyway.
+const FRAME_HEADER = 40;
 const ROV_DECODER = typeof ImageDecoder === 'function' && !/[?&]decoder=bitmap/.test(location.search)
   ? 'ImageDecoder' : 'createImageBitmap';
 window.consoleStats.rovDecoder = ROV_DECODER;
@@ -236,98 +214,94 @@ async function decodeJpeg(bytes) {
   return createImageBitmap(new Blob([bytes], { type: 'image/jpeg' }));
 }
 
-function onRovFrame(buffer) {
-  const rov = state.rov;
-  const view = new DataView(buffer);
-  // The times the benchmark splits the path at (ms; stamp, arrived, queued, sent in s).
-  const times = { seq: view.getUint32(4, true), stamp: view.getFloat64(8, true),
-    arrived: view.getFloat64(16, true), queued: view.getFloat64(24, true),
-    sent: view.getFloat64(32, true), received: now() };
-  const frame = { bytes: new Uint8Array(buffer, FRAME_HEADER), times };
-  if (rov.decoding) { rov.pending = frame; return; }
-  decodeRov(frame);
+function cameraView(canvasId, stream, drawn, shown) {
+  return { canvasId, stream, drawn, shown, decoding: false, pending: null, ready: null,
+    drawRequested: false, ctx: null, errors: 0 };
 }
 
-async function decodeRov(frame) {
-  const rov = state.rov;
-  rov.decoding = true;
-  let image = null;
-  try {
-    image = await decodeJpeg(frame.bytes);
-    frame.times.decoded = now();
-  } catch (err) {
-    rov.errors += 1;
-    acknowledge('rov', frame.times.seq);   // not drawable: the next one may come
-  }
-  rov.decoding = false;
-  if (image) {
-    if (rov.ready) rov.ready.image.close();
-    rov.ready = { image, times: frame.times };
-    if (!rov.drawRequested) {
-      rov.drawRequested = true;
-      requestAnimationFrame(drawRov);
-    }
-  }
-  if (rov.pending) {
-    const next = rov.pending;
-    rov.pending = null;
-    decodeRov(next);
-  }
-}
-
-function drawRov() {
-  const rov = state.rov;
-  rov.drawRequested = false;
-  const { image, times } = rov.ready;
-  rov.ready = null;
-  const canvas = $('rov-camera');
-  const w = image.displayWidth || image.width;
-  const h = image.displayHeight || image.height;
-  if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
-  if (!rov.ctx) rov.ctx = canvas.getContext('2d', { alpha: false });
-  rov.ctx.drawImage(image, 0, 0);
-  image.close();
-  const t = now();
-  times.drawn = t;
-  acknowledge('rov', times.seq);
-  rov.lastShown = t;
-  rov.shownTimes.push(t);
-  if (!rov.live) updateVideoState();   // NO VIDEO goes at once; the fps text on a clock
-  // Shown: the next animation frame, by when the frame it was drawn in has been painted.
-  requestAnimationFrame(() => {
-    times.shown = now();
+const views = {
+  ROV2: cameraView('rov-camera', 'rov', (times) => {
+    const rov = state.rov;
+    rov.lastShown = times.drawn;
+    rov.shownTimes.push(times.drawn);
+    if (!rov.live) updateVideoState();   // NO VIDEO goes at once; the fps text on a clock
+  }, (times) => {
     const stats = window.consoleStats;
     stats.lastRovSeq = times.seq;
     stats.lastRovStamp = times.stamp;
     stats.rovFrameCount += 1;
     stats.rovFrames.push(times);
     if (stats.rovFrames.length > 5000) stats.rovFrames.shift();
-  });
+  }),
+  RVF2: cameraView('camera', 'operator', (times) => {
+    state.lastFrameStamp = times.stamp;
+    state.shownTimes.push(times.drawn);
+  }, (times) => {
+    const stats = window.consoleStats;
+    stats.lastFrameSeq = times.seq;
+    stats.frames.push({ seq: times.seq, stamp: times.stamp, shown: times.shown });
+    if (stats.frames.length > 5000) stats.frames.shift();
+  }),
+};
+
+function onFrame(buffer) {
+  const view = views[String.fromCharCode(...new Uint8Array(buffer, 0, 4))];
+  if (!view || buffer.byteLength <= FRAME_HEADER) return;
+  const header = new DataView(buffer);
+  // The times the benchmark splits the path at (ms; stamp, arrived, queued, sent in s).
+  const times = { seq: header.getUint32(4, true), stamp: header.getFloat64(8, true),
+    arrived: header.getFloat64(16, true), queued: header.getFloat64(24, true),
+    sent: header.getFloat64(32, true), received: now() };
+  const frame = { bytes: new Uint8Array(buffer, FRAME_HEADER), times };
+  if (view.decoding) { view.pending = frame; return; }
+  decodeFrame(view, frame);
 }
 
-function showFrame(buffer) {
-  const { seq, stamp, url } = frameOf(buffer);
-  const img = $('camera');
-  state.frameBusy = true;
-  img.onload = img.onerror = () => {
-    const t = now();
-    acknowledge('operator', seq);
-    if (state.frameUrl) URL.revokeObjectURL(state.frameUrl);
-    state.frameUrl = url;
-    state.lastFrameStamp = stamp;
-    state.shownTimes.push(t);
-    const stats = window.consoleStats;
-    stats.lastFrameSeq = seq;
-    stats.frames.push({ seq, stamp, shown: t });
-    if (stats.frames.length > 5000) stats.frames.shift();
-    state.frameBusy = false;
-    if (state.framePending) {
-      const next = state.framePending;
-      state.framePending = null;
-      showFrame(next);
+async function decodeFrame(view, frame) {
+  view.decoding = true;
+  let image = null;
+  try {
+    image = await decodeJpeg(frame.bytes);
+    frame.times.decoded = now();
+  } catch (err) {
+    view.errors += 1;
+    acknowledge(view.stream, frame.times.seq);   // not drawable: the next one may come
+  }
+  view.decoding = false;
+  if (image) {
+    if (view.ready) view.ready.image.close();
+    view.ready = { image, times: frame.times };
+    if (!view.drawRequested) {
+      view.drawRequested = true;
+      requestAnimationFrame(() => drawFrame(view));
     }
-  };
-  img.src = url;
+  }
+  if (view.pending) {
+    const next = view.pending;
+    view.pending = null;
+    decodeFrame(view, next);
+  }
+}
+
+function drawFrame(view) {
+  view.drawRequested = false;
+  const { image, times } = view.ready;
+  view.ready = null;
+  const canvas = $(view.canvasId);
+  const w = image.displayWidth || image.width;
+  const h = image.displayHeight || image.height;
+  if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
+  if (!view.ctx) view.ctx = canvas.getContext('2d', { alpha: false });
+  view.ctx.drawImage(image, 0, 0);
+  image.close();
+  times.drawn = now();
+  acknowledge(view.stream, times.seq);
+  view.drawn(times);
+  // Shown: the next animation frame, by when the frame it was drawn in has been painted.
+  requestAnimationFrame(() => {
+    times.shown = now();
+    view.shown(times);
+  });
 }
 
 function drawSim() {
