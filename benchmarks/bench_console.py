@@ -326,6 +326,21 @@ def page_metrics(driver) -> dict[str, float]:
     return {m['name']: m['value'] for m in metrics if m['name'] in MAIN_THREAD}
 
 
+def print_page_profile(profile: dict, top: int = 12) -> None:
+    """Print the page's functions by own time (DevTools' sampling profile)."""
+    nodes = {n['id']: n for n in profile['nodes']}
+    own: dict[str, int] = {}
+    for sample in profile['samples']:
+        frame = nodes[sample]['callFrame']
+        name = f"{frame['functionName'] or '(anonymous)'} " \
+               f"{frame['url'].rsplit('/', 1)[-1]}:{frame['lineNumber'] + 1}"
+        own[name] = own.get(name, 0) + 1
+    total = max(1, len(profile['samples']))
+    print(f"the page's script by own time ({total} samples of its main thread):")
+    for name, n in sorted(own.items(), key=lambda kv: -kv[1])[:top]:
+        print(f'  {n / total * 100:5.1f} %  {name}')
+
+
 def clock_offset(driver) -> tuple[float, float]:
     """Return (the page's clock - the system's wall clock, their spread) in s.
 
@@ -381,7 +396,8 @@ class SimClockWatch(Publishing):
 
 def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
               viewport: str = '1920x1080', decoder: str = '',
-              flags: tuple[str, ...] = (), page_js: str = '') -> None:
+              flags: tuple[str, ...] = (), page_js: str = '',
+              page_profile: bool = False) -> None:
     """Measure the main view's latency: a frame's header stamp to the page drawing it."""
     from console_testing.browser import ensure_chromium, open_chromium, wait_for
     from rov_common.processes import free_port
@@ -420,6 +436,9 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
         time.sleep(3.0)  # warm-up
         driver.execute_script('window.consoleStats.rovFrames = [];')
         metrics0 = page_metrics(driver)
+        if page_profile:
+            driver.execute_cdp_cmd('Profiler.enable', {})
+            driver.execute_cdp_cmd('Profiler.start', {})
         sent0 = camera.sent if camera else 0
         cpu0, wall0 = cpu_seconds(console.pid), time.monotonic()
         browser0 = browser_cpu(profile)
@@ -430,6 +449,8 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
         browser1 = browser_cpu(profile)
         sent = (camera.sent - sent0) if camera else None
         metrics1 = page_metrics(driver)
+        profiled = driver.execute_cdp_cmd('Profiler.stop', {})['profile'] if page_profile \
+            else None
         stats = driver.execute_script('return window.consoleStats')
         offset, spread = clock_offset(driver)
     finally:
@@ -478,6 +499,8 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
             for k in MAIN_THREAD}
     print("the page's main thread, % of the time: " + ', '.join(f'{k} {v:.1f}'
                                                                for k, v in busy.items()))
+    if profiled is not None:
+        print_page_profile(profiled)
     if frames and not 0.0 <= percentile(frames, 50) < 10.0:  # s
         print('warning: the stamps are not on this clock (sim time?): the figures above '
               'do not measure latency')
@@ -549,6 +572,8 @@ def main() -> None:
                         'where ImageDecoder is missing')
     parser.add_argument('--chromium-flag', action='append', default=[],
                         help='--rov: one more Chromium flag (repeat it for more)')
+    parser.add_argument('--page-profile', action='store_true',
+                        help="--rov: profile the page's script (DevTools) while measuring")
     parser.add_argument('--page-js', default='',
                         help='--rov: a script run in the page before the warm-up (to try '
                         "a change, e.g. \"document.getElementById('hud-canvas').style"
@@ -567,7 +592,8 @@ def main() -> None:
         bench_chain(args.order.split(','))
     elif args.rov:
         bench_rov(args.seconds, args.fps or 30.0, args.size, args.external, args.topic,
-                  args.viewport, args.decoder, tuple(args.chromium_flag), args.page_js)
+                  args.viewport, args.decoder, tuple(args.chromium_flag), args.page_js,
+                  args.page_profile)
     else:
         bench_page(args.seconds, args.fps or 15.0, args.profile)
 
