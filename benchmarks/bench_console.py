@@ -283,8 +283,121 @@ class RovCamera(Publishing):
             next_frame += 1.0 / self.fps
             self.stop.wait(max(0.0, next_frame - time.monotonic()))
 
+# The page's moments of a ROV frame (ms on the page's clock), and the stages timed.
+PAGE_TIMES = ('received', 'decoded', 'drawn', 'shown')
+STAGES = {
+    'stamp -> console callback (DDS, executor)': ('stamp', 'arrived'),
+    'callback -> queued for the clients (loop)': ('arrived', 'queued'),
+    'queued -> sent (held while 3 are not drawn)': ('queued', 'sent'),
+    'sent -> WebSocket message in the page': ('sent', 'received'),
+    'message -> decoded': ('received', 'decoded'),
+    'decoded -> drawn (the next animation frame)': ('decoded', 'drawn'),
+    'drawn -> shown (the animation frame after)': ('drawn', 'shown'),
+}
+
+
+def browser_cpu(profile: str) -> dict[str, float]:
+    """Return the CPU seconds of the Chromium processes of this profile, by process type."""
+    total: dict[str, float] = {}
+    for proc in Path('/proc').iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            # The zygote's children rewrite theirs: one string, the arguments spaced.
+            cmdline = (proc / 'cmdline').read_bytes().replace(b'\0', b' ')
+            fields = (proc / 'stat').read_text().rsplit(')', 1)[1].split()
+        except (FileNotFoundError, ProcessLookupError, PermissionError):
+            continue
+        if b'--user-data-dir=' + profile.encode() not in cmdline:
+            continue
+        kind = cmdline.split(b'--type=', 1)[1].split(b' ', 1)[0].decode() \
+            if b'--type=' in cmdline else 'browser'
+        total[kind] = total.get(kind, 0.0) + (int(fields[11]) + int(fields[12])) / \
+            os.sysconf('SC_CLK_TCK')
+    return total
+
+
+MAIN_THREAD = ('TaskDuration', 'ScriptDuration', 'LayoutDuration', 'RecalcStyleDuration')
+
+
+def page_metrics(driver) -> dict[str, float]:
+    """Return the page's main-thread time so far (s) by kind, from DevTools' metrics."""
+    metrics = driver.execute_cdp_cmd('Performance.getMetrics', {})['metrics']
+    return {m['name']: m['value'] for m in metrics if m['name'] in MAIN_THREAD}
+
+
+def print_page_profile(profile: dict, top: int = 12) -> None:
+    """Print the page's functions by own time (DevTools' sampling profile)."""
+    nodes = {n['id']: n for n in profile['nodes']}
+    own: dict[str, int] = {}
+    for sample in profile['samples']:
+        frame = nodes[sample]['callFrame']
+        name = f"{frame['functionName'] or '(anonymous)'} " \
+               f"{frame['url'].rsplit('/', 1)[-1]}:{frame['lineNumber'] + 1}"
+        own[name] = own.get(name, 0) + 1
+    total = max(1, len(profile['samples']))
+    print(f"the page's script by own time ({total} samples of its main thread):")
+    for name, n in sorted(own.items(), key=lambda kv: -kv[1])[:top]:
+        print(f'  {n / total * 100:5.1f} %  {name}')
+
+
+def clock_offset(driver) -> tuple[float, float]:
+    """Return (the page's clock - the system's wall clock, their spread) in s.
+
+    The page times with performance.timeOrigin + performance.now() (a monotonic clock
+    from the moment the page opened); the stamps and the console's times are the
+    system's wall clock, which the page reads as Date.now() (whole ms). Compared in the
+    page, with no WebDriver round trip in between.
+    """
+    diffs = driver.execute_script('''
+        const out = [];
+        for (let i = 0; i < 200; i += 1) {
+          const wall = Date.now() + 0.5;
+          out.push(performance.timeOrigin + performance.now() - wall);
+        }
+        return out;''')
+    return percentile(diffs, 50) / 1000.0, (max(diffs) - min(diffs)) / 2000.0
+
+
+class SimClockWatch(Publishing):
+    """Listens to /clock: how far the simulated time is behind this machine's wall clock.
+
+    On simulated time (the main job) the simulator stamps its camera frames with it; a
+    frame's latency is the page's wall clock minus that stamp, so a simulated time behind
+    the wall clock would count as latency. Each /clock message gives wall - clock at its
+    arrival: the offset plus a delivery delay, so the smallest is the offset's bound.
+    """
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import qos_profile_sensor_data
+        from rosgraph_msgs.msg import Clock
+        rclpy.init()
+        self.node = rclpy.create_node('bench_sim_clock')
+        self.lags: list[float] = []
+        self.node.create_subscription(Clock, '/clock', self._on_clock, qos_profile_sensor_data)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _on_clock(self, msg) -> None:
+        self.lags.append(time.time() - (msg.clock.sec + msg.clock.nanosec * 1e-9))
+
+    def _run(self) -> None:
+        while not self.stop.is_set():
+            self.executor.spin_once(timeout_sec=0.1)
+
+    def lag(self) -> float | None:
+        """Return the smallest wall - simulated time seen (s), None without /clock."""
+        return min(self.lags) if self.lags else None
+
+
 def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
-              viewport: str = '1920x1080') -> None:
+              viewport: str = '1920x1080', decoder: str = '',
+              flags: tuple[str, ...] = (), page_js: str = '',
+              page_profile: bool = False) -> None:
     """Measure the main view's latency: a frame's header stamp to the page drawing it."""
     from console_testing.browser import ensure_chromium, open_chromium, wait_for
     from rov_common.processes import free_port
@@ -304,52 +417,91 @@ def bench_rov(seconds: float, fps: float, size: str, external: bool, topic: str,
                             extra=['-p', f'rov_image_topic:={topic}', '-p',
                                    f'rov_max_fps:={max(fps, 30.0):g}'])
     camera = None if external else RovCamera(fps, width, height, topic)
-    driver, _ = open_chromium()
+    sim_clock = SimClockWatch() if external else None
+    driver, profile = open_chromium(flags=flags)
     view_w, view_h = (int(v) for v in viewport.lower().split('x'))
     driver.execute_cdp_cmd('Emulation.setDeviceMetricsOverride',
                            {'width': view_w, 'height': view_h, 'deviceScaleFactor': 1,
                             'mobile': False})
     try:
-        if camera is not None:
-            camera.start()
-        driver.get(f'http://127.0.0.1:{port}/')
+        for helper in (camera, sim_clock):
+            if helper is not None:
+                helper.start()
+        driver.get(f'http://127.0.0.1:{port}/' + (f'?decoder={decoder}' if decoder else ''))
         wait_for(lambda: driver.execute_script('return window.consoleStats.rovFrameCount') > 10,
                  60, f'ROV frames from {topic} in the page')
+        if page_js:
+            driver.execute_script(page_js)
+        driver.execute_cdp_cmd('Performance.enable', {})
         time.sleep(3.0)  # warm-up
         driver.execute_script('window.consoleStats.rovFrames = [];')
+        metrics0 = page_metrics(driver)
+        if page_profile:
+            driver.execute_cdp_cmd('Profiler.enable', {})
+            driver.execute_cdp_cmd('Profiler.start', {})
         sent0 = camera.sent if camera else 0
         cpu0, wall0 = cpu_seconds(console.pid), time.monotonic()
+        browser0 = browser_cpu(profile)
         load = load_average()
         started = time.strftime('%Y-%m-%d %H:%M:%S %Z')
         time.sleep(seconds)
         cpu1, wall1 = cpu_seconds(console.pid), time.monotonic()
+        browser1 = browser_cpu(profile)
         sent = (camera.sent - sent0) if camera else None
+        metrics1 = page_metrics(driver)
+        profiled = driver.execute_cdp_cmd('Profiler.stop', {})['profile'] if page_profile \
+            else None
         stats = driver.execute_script('return window.consoleStats')
+        offset, spread = clock_offset(driver)
     finally:
-        if camera is not None:
-            camera.close()
+        for helper in (camera, sim_clock):
+            if helper is not None:
+                helper.close()
         driver.quit()
         console.stop()
-    frames = [f['shown'] / 1000.0 - f['stamp'] for f in stats['rovFrames']]
+    # The page's times on this process's clock (the stamps and the console's are on it).
+    page = [{k: (v / 1000.0 - offset if k in PAGE_TIMES else v) for k, v in f.items()}
+            for f in stats['rovFrames'] if all(f.get(k) for k in PAGE_TIMES)]
+    frames = [f['shown'] - f['stamp'] for f in page]
     shown = len(frames)
+    lag = sim_clock.lag() if sim_clock is not None else None
     print(f'machine: {machine()}; {started}; load average at start {load}, at end '
           f'{load_average()} (the machine is shared)')
     source = f'external publisher on {topic}' if external else \
         f'{fps:g} fps {width}x{height} JPEG published here on {topic}'
     print(f'ROV camera: {source}; console passes the JPEG through; one Chromium at '
-          f'{viewport}; {seconds:g} s measured')
-    print(f'ROV camera stamp -> drawn in the page: n={shown} ({shown / seconds:.1f} fps '
-          f'drawn{f", {sent} published" if sent is not None else ""}) '
+          f'{viewport}{" with " + " ".join(flags) if flags else ""}; {seconds:g} s measured')
+    print(f'page clock - wall clock: {offset * 1e3:+.2f} ms '
+          f'(+/- {max(spread, 5e-4) * 1e3:.1f} ms), '
+          f'taken out of the figures; the page decodes with {stats.get("rovDecoder", "?")}')
+    if lag is not None:
+        print(f'simulated time (/clock) behind the wall clock by {lag * 1e3:.1f} ms at least '
+              f'({len(sim_clock.lags)} messages): counted in the figures below where the '
+              'stamps are simulated time (left in: the smallest seen also holds a delivery)')
+    print(f'ROV camera stamp -> shown in the page: n={shown} ({shown / seconds:.1f} fps '
+          f'shown{f", {sent} published" if sent is not None else ""}) '
           f'p50={percentile(frames, 50) * 1e3:.1f} ms p99={percentile(frames, 99) * 1e3:.1f} '
           f'ms max={max(frames, default=float("nan")) * 1e3:.1f} ms')
-    arrived = [f['received'] / 1000.0 - f['stamp'] for f in stats['rovFrames']]
-    drawn = [(f['shown'] - f['received']) / 1000.0 for f in stats['rovFrames']]
-    print(f'  of which stamp -> WebSocket message in the page: p50='
-          f'{percentile(arrived, 50) * 1e3:.1f} ms p99={percentile(arrived, 99) * 1e3:.1f} ms; '
-          f'message -> drawn: p50={percentile(drawn, 50) * 1e3:.1f} ms '
-          f'p99={percentile(drawn, 99) * 1e3:.1f} ms')
-    print(f'console_node CPU: {(cpu1 - cpu0) / (wall1 - wall0) * 100.0:.1f} % of one core')
-    if frames and not 0.0 <= percentile(frames, 50) < 10.0:
+    print("  stage by stage (p50 / p99 ms; each frame's own times, so the rows do not add "
+          'up at p99):')
+    for name, (a, b) in STAGES.items():
+        values = [f[b] - f[a] for f in page if f.get(a) and f.get(b)]
+        print(f'  {name:<44} {percentile(values, 50) * 1e3:7.1f} / '
+              f'{percentile(values, 99) * 1e3:7.1f}')
+    wall = wall1 - wall0
+    chromium = ', '.join(f'{kind} {(browser1[kind] - browser0.get(kind, 0.0)) / wall * 100:.1f}'
+                         for kind in sorted(browser1))
+    total = (sum(browser1.values()) - sum(browser0.values())) / wall * 100.0
+    per_frame = total * 10.0 / (shown / seconds) if shown else float('nan')
+    print(f'CPU, % of one core: console_node {(cpu1 - cpu0) / wall * 100.0:.1f}; Chromium '
+          f'{total:.1f} ({chromium}); Chromium per frame shown {per_frame:.1f} ms')
+    busy = {k.replace('Duration', ''): (metrics1.get(k, 0.0) - metrics0.get(k, 0.0)) / wall * 100
+            for k in MAIN_THREAD}
+    print("the page's main thread, % of the time: " + ', '.join(f'{k} {v:.1f}'
+                                                               for k, v in busy.items()))
+    if profiled is not None:
+        print_page_profile(profiled)
+    if frames and not 0.0 <= percentile(frames, 50) < 10.0:  # s
         print('warning: the stamps are not on this clock (sim time?): the figures above '
               'do not measure latency')
 
@@ -415,6 +567,17 @@ def main() -> None:
                         help='--rov: the ROV camera topic (sensor_msgs/CompressedImage)')
     parser.add_argument('--size', default='640x480', help='--rov: frame size published')
     parser.add_argument('--viewport', default='1920x1080', help="--rov: the page's size")
+    parser.add_argument('--decoder', default='', choices=('', 'bitmap'),
+                        help='--rov: bitmap: the page decodes with createImageBitmap, as '
+                        'where ImageDecoder is missing')
+    parser.add_argument('--chromium-flag', action='append', default=[],
+                        help='--rov: one more Chromium flag (repeat it for more)')
+    parser.add_argument('--page-profile', action='store_true',
+                        help="--rov: profile the page's script (DevTools) while measuring")
+    parser.add_argument('--page-js', default='',
+                        help='--rov: a script run in the page before the warm-up (to try '
+                        "a change, e.g. \"document.getElementById('hud-canvas').style"
+                        ".display = 'none'\")")
     parser.add_argument('--profile', action='store_true',
                         help="profile the console's threads (cProfile on each thread's own "
                         'CPU time) and print where the time goes')
@@ -429,7 +592,8 @@ def main() -> None:
         bench_chain(args.order.split(','))
     elif args.rov:
         bench_rov(args.seconds, args.fps or 30.0, args.size, args.external, args.topic,
-                  args.viewport)
+                  args.viewport, args.decoder, tuple(args.chromium_flag), args.page_js,
+                  args.page_profile)
     else:
         bench_page(args.seconds, args.fps or 15.0, args.profile)
 

@@ -39,6 +39,7 @@ from rov_teleop_console.frames import (
     HEADER,
     pack,
     RawFrame,
+    stamp_sent,
     STREAM_MAGIC,
     to_jpeg,
 )
@@ -267,20 +268,24 @@ class ConsoleServer:
         kind = STREAM_KIND[stream]
         seq = 0
         # A token bucket, not a fixed period: the camera's own jitter must not make a frame
-        # wait for the next slot, yet over a second no more than max_fps go out.
+        # wait for the next slot, yet on average no more than max_fps go out. It holds a
+        # second's worth: with two, a camera at just max_fps (30 fps, the default of
+        # both) hit the empty bucket whenever its frames bunched, and waited (p50 13 ms
+        # between the callback and the clients' queues at load 20).
         allowance, last = 2.0, time.monotonic()
         while True:
             await event.wait()
             event.clear()
             rate = self._max_fps(stream)
+            depth = max(2.0, rate)
             now = time.monotonic()
-            allowance = min(2.0, allowance + (now - last) * rate)
+            allowance = min(depth, allowance + (now - last) * rate)
             last = now
             if allowance < 1.0:
                 await asyncio.sleep((1.0 - allowance) / rate)  # a newer frame may come: it wins
                 event.clear()
                 now = time.monotonic()
-                allowance = min(2.0, allowance + (now - last) * rate)
+                allowance = min(depth, allowance + (now - last) * rate)
                 last = now
             if not self.clients:
                 continue
@@ -305,7 +310,7 @@ class ConsoleServer:
             if stream == 'operator':
                 self.frames_encoded += 1
             self.frames_sent[stream] += 1
-            message = pack(seq, frame.stamp, jpeg, stream)
+            message = pack(seq, frame.stamp, jpeg, stream, frame.arrived, time.time())
             for client in list(self.clients):
                 client.queue.put(kind, message)
 
@@ -351,7 +356,9 @@ class ConsoleServer:
                     message = json.dumps({**payload, 'series': series}, separators=(',', ':'))
                     await asyncio.wait_for(client.ws.send_str(message), timeout)
                 else:
-                    await asyncio.wait_for(client.ws.send_bytes(payload), timeout)
+                    await asyncio.wait_for(client.ws.send_bytes(stamp_sent(payload,
+                                                                           time.time())),
+                                           timeout)
                     self._frame_sent(client, kind, payload)
                 client.sent[kind] += 1
             except TimeoutError:

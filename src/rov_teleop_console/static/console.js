@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 // The pilot's console page: one WebSocket brings telemetry (JSON text messages) and
-// camera frames (binary: 16-byte header, then JPEG; the header's magic says which camera:
-// ROV1 the ROV's, the main view; RVF1 the operator's, the picture in picture). The
+// camera frames (binary: 40-byte header, then JPEG; the header's magic says which camera:
+// ROV2 the ROV's, the main view; RVF2 the operator's, the picture in picture). The
 // instruments are drawn over the ROV camera (below: DOM text for the values, a canvas
 // for the heading tape, the attitude and the camera tilt). Every value shows its age,
 // counted on here between messages, and greys out when older than its group's limit, so
@@ -15,11 +15,8 @@ const state = {
   connected: false,
   lastMessage: 0,
   modes: [],
-  frameBusy: false,    // a JPEG is being decoded: newer ones wait, only the newest
-  framePending: null,
-  frameUrl: null,
-  shownTimes: [],
-  rov: { busy: false, pending: null, url: null, shownTimes: [], lastShown: 0 },
+  shownTimes: [],      // the operator camera's frames drawn in the last 2 s (ms)
+  rov: { live: false, shownTimes: [], lastShown: 0 },
   graspEventsSeen: null,   // the grasp_event group's count when last looked at
   graspToastUntil: 0,
   track: [],
@@ -181,91 +178,130 @@ function onTelemetry(msg) {
     if (state.track.length > 5000) state.track.splice(0, state.track.length - 5000);
   }
   window.consoleStats.telemetry += 1;
-  renderValues();
   state.simDirty = true;
+  // The values go into the page at the next animation frame, once for however many
+  // messages came since: a page that falls behind (a busy machine) writes the newest
+  // values once instead of every message's in turn, and the ROV camera's frames, drawn
+  // at animation frames too, do not wait behind them.
+  if (!state.valuesPending) {
+    state.valuesPending = true;
+    requestAnimationFrame(() => { state.valuesPending = false; renderValues(); });
+  }
 }
+
+// ----- the cameras: the ROV's (the main view) and the operator's (picture in picture) --
+// Each JPEG is decoded off the main thread and drawn on its canvas at the next animation
+// frame. One frame of a camera decodes at a time and only the newest one waits (a newer
+// one replaces it); a decoded frame not drawn yet is replaced by a newer one too: the
+// page never works through a backlog. WebCodecs' ImageDecoder takes the bytes as they
+// are (no Blob, whose data goes through the browser process and back); where it is
+// missing (a page not on a secure context, such as http://<vehicle-address>),
+// createImageBitmap on a Blob. `?decoder=bitmap` takes the second way anyway.
+const FRAME_HEADER = 40;
+const ROV_DECODER = typeof ImageDecoder === 'function' && !/[?&]decoder=bitmap/.test(location.search)
+  ? 'ImageDecoder' : 'createImageBitmap';
+window.consoleStats.rovDecoder = ROV_DECODER;
+
+async function decodeJpeg(bytes) {
+  if (ROV_DECODER === 'ImageDecoder') {
+    const decoder = new ImageDecoder({ data: bytes, type: 'image/jpeg' });
+    try {
+      return (await decoder.decode()).image;   // a VideoFrame
+    } finally {
+      decoder.close();
+    }
+  }
+  return createImageBitmap(new Blob([bytes], { type: 'image/jpeg' }));
+}
+
+function cameraView(canvasId, stream, drawn, shown) {
+  return { canvasId, stream, drawn, shown, decoding: false, pending: null, ready: null,
+    drawRequested: false, ctx: null, errors: 0 };
+}
+
+const views = {
+  ROV2: cameraView('rov-camera', 'rov', (times) => {
+    const rov = state.rov;
+    rov.lastShown = times.drawn;
+    rov.shownTimes.push(times.drawn);
+    if (!rov.live) updateVideoState();   // NO VIDEO goes at once; the fps text on a clock
+  }, (times) => {
+    const stats = window.consoleStats;
+    stats.lastRovSeq = times.seq;
+    stats.lastRovStamp = times.stamp;
+    stats.rovFrameCount += 1;
+    stats.rovFrames.push(times);
+    if (stats.rovFrames.length > 5000) stats.rovFrames.shift();
+  }),
+  RVF2: cameraView('camera', 'operator', (times) => {
+    state.lastFrameStamp = times.stamp;
+    state.shownTimes.push(times.drawn);
+  }, (times) => {
+    const stats = window.consoleStats;
+    stats.lastFrameSeq = times.seq;
+    stats.frames.push({ seq: times.seq, stamp: times.stamp, shown: times.shown });
+    if (stats.frames.length > 5000) stats.frames.shift();
+  }),
+};
 
 function onFrame(buffer) {
-  const magic = String.fromCharCode(...new Uint8Array(buffer, 0, 4));
-  if (magic === 'ROV1') {
-    buffer.received = now();
-    if (state.rov.busy) { state.rov.pending = buffer; return; }
-    showRovFrame(buffer);
-    return;
+  const view = views[String.fromCharCode(...new Uint8Array(buffer, 0, 4))];
+  if (!view || buffer.byteLength <= FRAME_HEADER) return;
+  const header = new DataView(buffer);
+  // The times the benchmark splits the path at (ms; stamp, arrived, queued, sent in s).
+  const times = { seq: header.getUint32(4, true), stamp: header.getFloat64(8, true),
+    arrived: header.getFloat64(16, true), queued: header.getFloat64(24, true),
+    sent: header.getFloat64(32, true), received: now() };
+  const frame = { bytes: new Uint8Array(buffer, FRAME_HEADER), times };
+  if (view.decoding) { view.pending = frame; return; }
+  decodeFrame(view, frame);
+}
+
+async function decodeFrame(view, frame) {
+  view.decoding = true;
+  let image = null;
+  try {
+    image = await decodeJpeg(frame.bytes);
+    frame.times.decoded = now();
+  } catch (err) {
+    view.errors += 1;
+    acknowledge(view.stream, frame.times.seq);   // not drawable: the next one may come
   }
-  if (state.frameBusy) { state.framePending = buffer; return; }
-  showFrame(buffer);
-}
-
-// The ROV camera: the JPEG as the camera made it. Only the newest frame waits while one
-// decodes. A frame counts as shown at the first animation frame after it decoded (the
-// picture is on the screen from that paint on); the benchmark times that moment.
-function frameOf(buffer) {
-  // The 16-byte header (magic, frame number, stamp), then the JPEG, as a blob URL.
-  const view = new DataView(buffer);
-  return { seq: view.getUint32(4, true), stamp: view.getFloat64(8, true),
-    url: URL.createObjectURL(new Blob([buffer.slice(16)], { type: 'image/jpeg' })) };
-}
-
-function showRovFrame(buffer) {
-  const { seq, stamp, url } = frameOf(buffer);
-  const img = $('rov-camera');
-  const rov = state.rov;
-  rov.busy = true;
-  const done = (ok) => {
-    requestAnimationFrame(() => {
-      const t = now();
-      if (rov.url) URL.revokeObjectURL(rov.url);
-      rov.url = url;
-      acknowledge('rov', seq);
-      if (ok) {
-        rov.lastShown = t;
-        rov.shownTimes.push(t);
-        const stats = window.consoleStats;
-        stats.lastRovSeq = seq;
-        stats.lastRovStamp = stamp;
-        stats.rovFrameCount += 1;
-        stats.rovFrames.push({ seq, stamp, received: buffer.received, shown: t });
-        if (stats.rovFrames.length > 5000) stats.rovFrames.shift();
-        updateVideoState();
-      }
-      rov.busy = false;
-      if (rov.pending) {
-        const next = rov.pending;
-        rov.pending = null;
-        showRovFrame(next);
-      }
-    });
-  };
-  img.src = url;
-  // decode(): the JPEG is decoded off the page's main thread, and the promise says when
-  // it is ready to paint (the next animation frame draws it).
-  img.decode().then(() => done(true), () => done(false));
-}
-
-function showFrame(buffer) {
-  const { seq, stamp, url } = frameOf(buffer);
-  const img = $('camera');
-  state.frameBusy = true;
-  img.onload = img.onerror = () => {
-    const t = now();
-    acknowledge('operator', seq);
-    if (state.frameUrl) URL.revokeObjectURL(state.frameUrl);
-    state.frameUrl = url;
-    state.lastFrameStamp = stamp;
-    state.shownTimes.push(t);
-    const stats = window.consoleStats;
-    stats.lastFrameSeq = seq;
-    stats.frames.push({ seq, stamp, shown: t });
-    if (stats.frames.length > 5000) stats.frames.shift();
-    state.frameBusy = false;
-    if (state.framePending) {
-      const next = state.framePending;
-      state.framePending = null;
-      showFrame(next);
+  view.decoding = false;
+  if (image) {
+    if (view.ready) view.ready.image.close();
+    view.ready = { image, times: frame.times };
+    if (!view.drawRequested) {
+      view.drawRequested = true;
+      requestAnimationFrame(() => drawFrame(view));
     }
-  };
-  img.src = url;
+  }
+  if (view.pending) {
+    const next = view.pending;
+    view.pending = null;
+    decodeFrame(view, next);
+  }
+}
+
+function drawFrame(view) {
+  view.drawRequested = false;
+  const { image, times } = view.ready;
+  view.ready = null;
+  const canvas = $(view.canvasId);
+  const w = image.displayWidth || image.width;
+  const h = image.displayHeight || image.height;
+  if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
+  if (!view.ctx) view.ctx = canvas.getContext('2d', { alpha: false });
+  view.ctx.drawImage(image, 0, 0);
+  image.close();
+  times.drawn = now();
+  acknowledge(view.stream, times.seq);
+  view.drawn(times);
+  // Shown: the next animation frame, by when the frame it was drawn in has been painted.
+  requestAnimationFrame(() => {
+    times.shown = now();
+    view.shown(times);
+  });
 }
 
 function drawSim() {
@@ -340,6 +376,7 @@ function updateVideoState() {
   rov.shownTimes = rov.shownTimes.filter((s) => t - s < 2000);
   const since = rov.lastShown ? (t - rov.lastShown) / 1000 : Infinity;
   const live = since < 1.0 && state.connected;
+  rov.live = live;
   $('no-video').classList.toggle('hidden', live);
   $('rov-camera').classList.toggle('stale', !live);
   setText($('no-video-age'), Number.isFinite(since)
