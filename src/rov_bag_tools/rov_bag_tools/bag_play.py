@@ -40,6 +40,8 @@ from rov_bag_tools.bagio import (
 
 # History depth of a replayed reliable volatile topic, at least (see BagPlayer).
 RELIABLE_BURST = 1000
+# --sim-clock: the player's progress (~/progress) goes out at most this often (clock ns).
+PROGRESS_PERIOD_NS = 20_000_000
 
 
 @dataclass
@@ -215,6 +217,13 @@ class BagPlayer(Node):
             # arrives, never behind a publishing thread).
             self._executor = SingleThreadedExecutor()
             self._executor.add_node(self)
+            # The simulator holds its clock within a lead of this (rov_sim.pacing.ClockGate):
+            # a stalled player stops simulated time instead of starving the chain.
+            from rov_common.qos import EVENTS
+            from std_msgs.msg import Header
+            self._progress_pub = self.create_publisher(Header, '~/progress', EVENTS)
+            self._progress_msg = Header()
+            self._progress_ns = 0
         if opts.rate <= 0:
             raise BagError(f'--rate must be > 0, got {opts.rate}')
         if opts.start_offset < 0:
@@ -301,6 +310,8 @@ class BagPlayer(Node):
         if self._clock_pace is not None:
             if self._stop.is_set() or not self.context.ok():
                 return True
+            # replay() waits only when everything due by the clock has gone out.
+            self._report_progress(self.get_clock().now().nanoseconds)
             self._executor.spin_once(timeout_sec=self._clock_pace.wall(seconds))
             return self._stop.is_set() or not self.context.ok()
         return self._stop.wait(min(seconds, 0.2)) or not self.context.ok()
@@ -315,6 +326,11 @@ class BagPlayer(Node):
             # alone), they were 35 ms older than the schedule at load 10, and every
             # stamp-based latency downstream was that much too long.
             self._stamp_offset_ns = self.get_clock().now().nanoseconds - self._origin_ns
+            if self._clock_pace is not None:
+                # From the schedule's start: its first messages (the first chunk read, the
+                # first of each type serialised) must not find the clock gone on.
+                self._progress_ns = 0
+                self._report_progress(self._stamp_offset_ns + self._origin_ns)
         return now
 
     def _hold(self, topic: str) -> None:
@@ -335,6 +351,25 @@ class BagPlayer(Node):
         self._held += waited
         self._holds += waited > 0.0005
         self._pace_timeouts += not answered
+
+    def _report_progress(self, stamp_ns: int | None) -> None:
+        """Say up to which clock time everything due was sent (None: the replay ended).
+
+        At most every PROGRESS_PERIOD of the clock: the simulator's lead is several times
+        that, so it never waits for a report that was only skipped.
+        """
+        msg = self._progress_msg
+        if stamp_ns is None:
+            msg.frame_id = 'end'
+        elif stamp_ns - self._progress_ns < PROGRESS_PERIOD_NS:
+            return
+        else:
+            self._progress_ns = stamp_ns
+            msg.stamp.sec, msg.stamp.nanosec = divmod(stamp_ns, 10**9)
+        try:
+            self._progress_pub.publish(msg)
+        except Exception:  # noqa: BLE001 - the context is shutting down (Ctrl-C)
+            pass
 
     def _wall_wait(self, seconds: float) -> bool:
         """Wait `seconds` of the wall clock (discovery does not run on simulated time)."""
@@ -480,6 +515,8 @@ class BagPlayer(Node):
                 if bar is not None:
                     bar.reset()
         finally:
+            if self._clock_pace is not None:
+                self._report_progress(None)  # the clock need not wait for the player now
             if bar is not None:
                 bar.n = bar.total if not summary.stopped else bar.n
                 bar.close()

@@ -26,14 +26,14 @@ from rov_common.params import (
     Param,
     ParameterError,
 )
-from rov_common.qos import LATCHED, SENSOR
+from rov_common.qos import EVENTS, LATCHED, SENSOR
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
 from std_msgs.msg import Header, String
 
 from rov_sim.camera_model import FRAME_ID
 from rov_sim.camera_stream import CameraFrame, CameraStream, RENDER_KEYS, VideoUdpSink
 from rov_sim.config import check_value, make_config, SPECS
-from rov_sim.pacing import LagPacer
+from rov_sim.pacing import ClockGate, LagPacer
 from rov_sim.sim_server import SimServer
 from rov_sim.simulator import Snapshot
 
@@ -60,6 +60,17 @@ def sim_params() -> list[Param]:
                         '0: a fixed speed', 's', 0.0, 10.0, read_only=True))
     params.append(Param('pace_topic', '/mavlink_bridge/command_latency', 'the latency '
                         '(std_msgs/Float64, s) pace_max_lag watches', read_only=True))
+    params.append(Param('gate_lead', 0.0, 'with publish_clock: simulated time never runs '
+                        'more than this ahead of what the chain has caught up with (the '
+                        "player's progress on gate_topic, the bridge's last MANUAL_CONTROL, "
+                        'the last new command latency on pace_topic; rov_sim.pacing.ClockGate)'
+                        '; 0: no gate', 's', 0.0, 0.5, read_only=True))
+    params.append(Param('gate_max_hold', 1.0, 'wall seconds a silent part of the chain may '
+                        'hold the clock before it counts as gone', 's', 0.1, 10.0,
+                        read_only=True))
+    params.append(Param('gate_topic', '/bag_play/progress', "the player's progress "
+                        '(std_msgs/Header: stamp = everything due up to it was sent; '
+                        "frame_id 'end' at its end)", read_only=True))
     params.append(Param('publish_clock', False, 'publish /clock (rosgraph_msgs/Clock) after '
                         'every physics step: the wall time at start plus the simulated '
                         'time, for use_sim_time nodes (a --rate run)', read_only=True))
@@ -104,10 +115,20 @@ class SimNode(Node):
             self.clock_pub = self.create_publisher(Clock, '/clock', SENSOR)
             self.server.on_time = self._publish_clock
             self.pacer = None
-            if self.params['pace_max_lag'] > 0:
-                from rov_common.qos import EVENTS
+            self.gate = None
+            if self.params['gate_lead'] > 0:
+                from std_msgs.msg import Header
+                # The chain's new commands count only while the player plays: between
+                # sessions (and after one) no new input means nothing to wait for.
+                self.gate = ClockGate(self.params['gate_lead'], self.params['gate_max_hold'],
+                                      follows={'chain': 'player'})
+                self.server.gate = self.gate
+                self.create_subscription(Header, self.params['gate_topic'], self._on_progress,
+                                         EVENTS)
+            if self.params['pace_max_lag'] > 0 or self.gate is not None:
                 from std_msgs.msg import Float64
-                self.pacer = LagPacer(float(config.speed), self.params['pace_max_lag'])
+                if self.params['pace_max_lag'] > 0:
+                    self.pacer = LagPacer(float(config.speed), self.params['pace_max_lag'])
                 # Never a burst to catch up: a stalled simulator holds the clock.
                 self.server.max_catch_up = 2.0 / float(config.physics_rate)
                 self.create_subscription(Float64, self.params['pace_topic'], self._on_lag,
@@ -126,9 +147,22 @@ class SimNode(Node):
         self.get_logger().info(line)
 
     def _on_lag(self, msg) -> None:
+        if self.gate is not None:
+            # A new command latency: a new input reached MAVLink at about this time.
+            self.gate.report('chain', self.server.sim_time())
+        if self.pacer is None:
+            return
         speed = self.pacer.sample(msg.data, time.monotonic())
         if speed is not None:
             self.server.set_speed(speed)
+
+    def _on_progress(self, msg) -> None:
+        """Take the player's progress (gate_topic) into the gate."""
+        if msg.frame_id == 'end':
+            self.gate.end('player')
+            return
+        stamp_ns = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
+        self.gate.report('player', (stamp_ns - self._clock_epoch_ns) * 1e-9)
 
     def _publish_clock(self, sim_time: float) -> None:
         """Publish the simulated time (called on the simulation thread after each step)."""
@@ -258,6 +292,9 @@ class SimNode(Node):
             self._last_grasped = snap.held_object
 
     def destroy_node(self) -> None:
+        gate = getattr(self, 'gate', None)
+        if gate is not None:
+            self.get_logger().info(gate.text())
         pacer = getattr(self, 'pacer', None)
         if pacer is not None:
             self.get_logger().info(

@@ -25,6 +25,7 @@ from typing import Any
 
 from rov_sim.config import check_value, load_yaml, make_config, SimConfig, SPECS
 from rov_sim.mavlink_vehicle import Link, VehicleEndpoint
+from rov_sim.pacing import ClockGate
 from rov_sim.simulator import Simulator, Snapshot
 
 LOG = logging.getLogger('rov_sim.server')
@@ -67,6 +68,9 @@ class SimServer:
         # for a --rate run a stall of the simulator then stalls the clock too, and a
         # process that stalled with it (all of a composed run) finds no time went by.
         self.max_catch_up: float | None = None
+        # A --rate run's ClockGate (rov_sim.pacing): a step waits until the chain has caught
+        # up with it; the vehicle reports its last MANUAL_CONTROL to it as 'pilot'.
+        self.gate: ClockGate | None = None
 
     # ----- setup ---------------------------------------------------------------------
     def open(self) -> tuple[int, int]:
@@ -227,6 +231,10 @@ class SimServer:
         if self.on_time is not None:
             self.on_time(now)
 
+    def sim_time(self) -> float:
+        """Return the simulated time (s) the vehicle has reached."""
+        return self.sim.time
+
     def snapshot(self) -> Snapshot:
         with self.lock:
             return self.sim.snapshot()
@@ -256,6 +264,8 @@ class SimServer:
             speed = float(self.config.speed)
             now = time.monotonic()
             if speed <= 0:
+                if self._gated(now):
+                    continue
                 self._poll(0.0)
                 self.step_once()
                 continue
@@ -272,9 +282,29 @@ class SimServer:
                 # Far behind the wall clock (a stall, or too fast a speed): re-anchor
                 # rather than burst through the backlog.
                 self._anchor = (now, self.sim.time)
+            if self._gated(now):
+                continue
             self._poll(0.0)
             self.step_once()
         self._flush()
+
+    def _gated(self, now: float) -> bool:
+        """Hold the next step while the gate says the chain is behind; True if held.
+
+        Held, the loop still serves its sockets (the bridge's MANUAL_CONTROL releases it)
+        and starts its pacing afresh from the release: no burst to catch up.
+        """
+        gate = self.gate
+        if gate is None:
+            return False
+        pilot = self.sim.last_pilot_input
+        if pilot is not None:
+            gate.report('pilot', pilot)
+        if gate.allow(self.sim.time + self.sim.dt, now):
+            return False
+        self._anchor = None
+        self._poll(0.002)
+        return True
 
 
 def build_config(args: argparse.Namespace) -> SimConfig:

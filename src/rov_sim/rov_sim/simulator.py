@@ -207,6 +207,11 @@ class Simulator:
         self.counters.manual_control += 1
         return True
 
+    @property
+    def last_pilot_input(self) -> float | None:
+        """Return the simulated time of the last MANUAL_CONTROL taken (None: never)."""
+        return self._last_pilot_input if self.counters.manual_control else None
+
     def gcs_heartbeat(self) -> None:
         """Take a HEARTBEAT (or MANUAL_CONTROL) from SYSID_MYGCS; the failsafe clears on a step."""
         self._last_gcs_heartbeat = self.time

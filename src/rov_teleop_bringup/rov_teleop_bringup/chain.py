@@ -79,6 +79,10 @@ CAMERA_VIEW_RATE = 15.0
 # command latency (input stamp to MAVLink send, simulated s) exceeds this, so a busy CPU
 # slows the run instead of changing it (rov_sim.pacing; the input timeouts are 0.5 s).
 MAX_LAG = 0.15
+# And never more than this ahead of what the chain has caught up with (the player's
+# progress, the bridge's MANUAL_CONTROL, new commands): a stall anywhere stops simulated
+# time instead of firing a 0.5 s timeout (rov_sim.pacing.ClockGate).
+GATE_LEAD = 0.15
 # Nice value of video_node (ChainConfig.rov_camera), as of the simulator's camera thread.
 VIDEO_NICE = 10
 # Frame rate of the ROV camera in the main job, the camera's own: on two cores the control
@@ -474,7 +478,7 @@ class ChainRun:
                 values['use_sim_time'] = True
             if SIM in params:
                 params[SIM].update(speed=float(self.config.rate), publish_clock=True,
-                                   pace_max_lag=MAX_LAG)
+                                   pace_max_lag=MAX_LAG, gate_lead=GATE_LEAD)
         if self.rov_camera:
             if self.config.connection is None:
                 video_port = free_port('udp')
