@@ -35,16 +35,18 @@ class ClockGate:
     Each watched part of the chain reports the simulated time it has caught up with: the
     player the time up to which it sent everything due, the bridge the time of its last
     MANUAL_CONTROL at the vehicle, the chain as a whole the arrival of a new command
-    latency (a new input reached MAVLink). The simulator may step to `t` only while `t`
+    latency (a new input reached MAVLink), the simulator's own executor the clock it has
+    heard (in a composed run, one executor for every node: what they all heard). The
+    simulator may step to `t` only while `t`
     is within `lead` of every active watch. The lead is well below the chain's smallest
     timeout (0.5 s of operator input), so however long a part stalls, its consumers see
     at most `lead` of simulated time without it: the timeout never fires on a stall.
 
     No deadlock: a watch counts from its first report (start-up, the chain before the
     session), `end()` removes it (the session's end), and one that holds the clock for
-    `max_hold` s of wall time without a report is dropped until it reports again (a part
-    that is gone, not stalled: a killed player, a bridge respawning; the timeouts then
-    fire as they would at rate 1). `follows` ties a watch to another: it counts only while
+    `max_hold` s of wall time without a report is dropped until it reports progress again
+    (a part that is gone, not stalled: a killed player, a bridge respawning; the timeouts
+    then fire as they would at rate 1). `follows` ties a watch to another: it counts only while
     that one does (the chain's new commands only while the player plays). Thread-safe:
     reports come from ROS callbacks, `allow()` from the simulation thread. ROS-free.
     """
@@ -57,6 +59,7 @@ class ClockGate:
         self.max_hold = max_hold
         self.follows = dict(follows or {})
         self._watches: dict[str, _Watch] = {}
+        self._gone: dict[str, float] = {}  # dropped watch -> its time then
         self._lock = threading.Lock()
         self._held_since: float | None = None
         self.holds = 0  # times the clock was held
@@ -71,6 +74,10 @@ class ClockGate:
             leader = self.follows.get(name)
             if leader is not None and leader not in self._watches:
                 return
+            if name in self._gone:
+                if sim_time <= self._gone[name]:
+                    return  # dropped, and still no news
+                del self._gone[name]
             watch = self._watches.get(name)
             if watch is None:
                 self._watches[name] = _Watch(sim_time)
@@ -102,6 +109,7 @@ class ClockGate:
                     self.binding[name] = self.binding.get(name, 0) + 1
                 elif wall - watch.held_since > self.max_hold:
                     del self._watches[name]  # gone, not stalled
+                    self._gone[name] = watch.time
                     self.dropped[name] = self.dropped.get(name, 0) + 1
                     for follower, leader in self.follows.items():
                         if leader == name:

@@ -63,14 +63,19 @@ def sim_params() -> list[Param]:
     params.append(Param('gate_lead', 0.0, 'with publish_clock: simulated time never runs '
                         'more than this ahead of what the chain has caught up with (the '
                         "player's progress on gate_topic, the bridge's last MANUAL_CONTROL, "
-                        'the last new command latency on pace_topic; rov_sim.pacing.ClockGate)'
-                        '; 0: no gate', 's', 0.0, 0.5, read_only=True))
+                        'the last new command latency on pace_topic, the /clock this node '
+                        'heard; rov_sim.pacing.ClockGate); 0: no gate', 's', 0.0, 0.5,
+                        read_only=True))
     params.append(Param('gate_max_hold', 1.0, 'wall seconds a silent part of the chain may '
                         'hold the clock before it counts as gone', 's', 0.1, 10.0,
                         read_only=True))
     params.append(Param('gate_topic', '/bag_play/progress', "the player's progress "
                         '(std_msgs/Header: stamp = everything due up to it was sent; '
                         "frame_id 'end' at its end)", read_only=True))
+    params.append(Param('clock_rate', 0.0, 'with publish_clock: publish /clock at most this '
+                        'often (Hz of simulated time; 0: after every physics step). Every '
+                        'node takes every /clock message: in a composed process that is most '
+                        'of its executor', 'Hz', 0.0, 1000.0, read_only=True))
     params.append(Param('publish_clock', False, 'publish /clock (rosgraph_msgs/Clock) after '
                         'every physics step: the wall time at start plus the simulated '
                         'time, for use_sim_time nodes (a --rate run)', read_only=True))
@@ -112,6 +117,9 @@ class SimNode(Node):
             # keeps pace with the wall clock.
             self._clock_epoch_ns = time.time_ns()
             self._clock_msg = Clock()
+            rate = self.params['clock_rate']
+            self._clock_period = 1.0 / rate - 1e-9 if rate > 0 else 0.0
+            self._clock_last = -1e9
             self.clock_pub = self.create_publisher(Clock, '/clock', SENSOR)
             self.server.on_time = self._publish_clock
             self.pacer = None
@@ -123,6 +131,7 @@ class SimNode(Node):
                 self.gate = ClockGate(self.params['gate_lead'], self.params['gate_max_hold'],
                                       follows={'chain': 'player'})
                 self.server.gate = self.gate
+                self.server.heard = self._heard
                 self.create_subscription(Header, self.params['gate_topic'], self._on_progress,
                                          EVENTS)
             if self.params['pace_max_lag'] > 0 or self.gate is not None:
@@ -156,6 +165,11 @@ class SimNode(Node):
         if speed is not None:
             self.server.set_speed(speed)
 
+    def _heard(self) -> float | None:
+        """Return the simulated time this node's executor has taken of /clock (None: none)."""
+        ns = self.get_clock().now().nanoseconds
+        return (ns - self._clock_epoch_ns) * 1e-9 if ns >= self._clock_epoch_ns else None
+
     def _on_progress(self, msg) -> None:
         """Take the player's progress (gate_topic) into the gate."""
         if msg.frame_id == 'end':
@@ -166,6 +180,9 @@ class SimNode(Node):
 
     def _publish_clock(self, sim_time: float) -> None:
         """Publish the simulated time (called on the simulation thread after each step)."""
+        if sim_time - self._clock_last < self._clock_period:
+            return
+        self._clock_last = sim_time
         msg = self._clock_msg
         msg.clock.sec, msg.clock.nanosec = divmod(
             self._clock_epoch_ns + round(sim_time * 1e9), 1_000_000_000)

@@ -13,6 +13,7 @@ camera streams as RTP/H.264 over UDP like a BlueROV2's (rendered on a thread of 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from dataclasses import dataclass
 import logging
 import select
@@ -71,6 +72,9 @@ class SimServer:
         # A --rate run's ClockGate (rov_sim.pacing): a step waits until the chain has caught
         # up with it; the vehicle reports its last MANUAL_CONTROL to it as 'pilot'.
         self.gate: ClockGate | None = None
+        # With the gate: the simulated time the clock's listeners have heard, reported to
+        # it as 'clock' (sim_node: its own ROS clock, i.e. what its executor took of /clock).
+        self.heard: Callable[[], float | None] | None = None
 
     # ----- setup ---------------------------------------------------------------------
     def open(self) -> tuple[int, int]:
@@ -300,6 +304,9 @@ class SimServer:
         pilot = self.sim.last_pilot_input
         if pilot is not None:
             gate.report('pilot', pilot)
+        heard = self.heard() if self.heard is not None else None
+        if heard is not None:
+            gate.report('clock', heard)
         if gate.allow(self.sim.time + self.sim.dt, now):
             return False
         self._anchor = None

@@ -80,3 +80,14 @@ def test_a_part_that_ends_or_stays_silent_for_max_hold_no_longer_holds_it():
 def test_a_gate_needs_a_lead_and_a_hold():
     with pytest.raises(ValueError):
         ClockGate(0.0)
+
+
+def test_a_dropped_part_is_watched_again_only_on_news():
+    gate = ClockGate(0.1, max_hold=0.5)
+    gate.report('pilot', 1.0)
+    assert not gate.allow(1.2, 0.0)
+    assert gate.allow(1.2, 0.6) and gate.active() == []
+    gate.report('pilot', 1.0)  # the same old time, reported again each step: still gone
+    assert gate.active() == [] and gate.allow(1.3, 0.7)
+    gate.report('pilot', 1.25)
+    assert gate.active() == ['pilot'] and not gate.allow(1.4, 0.8)

@@ -83,6 +83,9 @@ MAX_LAG = 0.15
 # progress, the bridge's MANUAL_CONTROL, new commands): a stall anywhere stops simulated
 # time instead of firing a 0.5 s timeout (rov_sim.pacing.ClockGate).
 GATE_LEAD = 0.15
+# How often the simulator publishes /clock on simulated time (Hz of it): every node takes
+# every message, so at 100 Hz (a physics step) /clock was most of a composed process's work.
+CLOCK_RATE = 50.0
 # Nice value of video_node (ChainConfig.rov_camera), as of the simulator's camera thread.
 VIDEO_NICE = 10
 # Frame rate of the ROV camera in the main job, the camera's own: on two cores the control
@@ -478,7 +481,8 @@ class ChainRun:
                 values['use_sim_time'] = True
             if SIM in params:
                 params[SIM].update(speed=float(self.config.rate), publish_clock=True,
-                                   pace_max_lag=MAX_LAG, gate_lead=GATE_LEAD)
+                                   pace_max_lag=MAX_LAG, gate_lead=GATE_LEAD,
+                                   clock_rate=CLOCK_RATE)
         if self.rov_camera:
             if self.config.connection is None:
                 video_port = free_port('udp')

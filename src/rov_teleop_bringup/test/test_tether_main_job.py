@@ -15,14 +15,14 @@ import subprocess
 import time
 
 import pytest
-from rov_common.processes import executable
 from rov_tether.main_job import loopback_reason, MainJobTether, sweep_stale
 
 from rov_tether import netns
 
 pytestmark = pytest.mark.e2e
 
-SESSION = Path(__file__).resolve().parents[3] / 'bags' / 'operator_session'
+REPO = Path(__file__).resolve().parents[3]
+SESSION = REPO / 'bags' / 'operator_session'
 # What the bridge logs when the vehicle's STATUSTEXT says the bundled session's sample has
 # landed in the drop zone (about 58 s of its 72): the checks have their data from then on.
 DELIVERED = 'vehicle: Gripper: delivered sample'
@@ -42,11 +42,12 @@ def namespaces() -> set[str]:
     return {line.split()[0] for line in listed.splitlines() if line.split()}
 
 
-def start_demo(out: Path, *args: str) -> subprocess.Popen:
+def start_demo(out: Path, env: dict[str, str], *args: str) -> subprocess.Popen:
+    """Start `./run.sh ARGS` from the repository in the user's environment (user_env)."""
     out.mkdir(parents=True, exist_ok=True)
-    return subprocess.Popen([executable('rov_teleop_bringup', 'teleop_demo'), *args,
-                             '--out', str(out)], stdout=open(out / 'stdout', 'w'),
-                            stderr=open(out / 'stderr', 'w'), stdin=subprocess.DEVNULL)
+    with open(out / 'stdout', 'w') as so, open(out / 'stderr', 'w') as se:
+        return subprocess.Popen([str(REPO / 'run.sh'), *args, '--out', str(out)], cwd=REPO,
+                                env=env, stdout=so, stderr=se, stdin=subprocess.DEVNULL)
 
 
 def wait_for_text(path: Path, pattern: re.Pattern, proc: subprocess.Popen, timeout: float):
@@ -88,10 +89,12 @@ def test_a_composed_run_keeps_the_relay_on_loopback_and_says_why(tmp_path):
 
 @pytest.mark.e2e
 @pytest.mark.timeout(120)
-def test_the_namespaces_go_after_sigterm_and_after_a_killed_runner(can_netns, tmp_path):
+def test_the_namespaces_go_after_sigterm_and_after_a_killed_runner(can_netns, tmp_path,
+                                                                   user_env):
     # A runner killed outright (SIGKILL) cannot clean up: the next run removes what it
     # left. A runner stopped with SIGTERM cleans up as on Ctrl-C.
-    killed = start_demo(tmp_path / 'killed', '--session', str(SESSION), '--tether', 'clean')
+    killed = start_demo(tmp_path / 'killed', user_env, '--session', str(SESSION),
+                        '--tether', 'clean')
     left = wait_for_text(tmp_path / 'killed' / 'stderr', NAMES, killed, 60)
     assert left, (tmp_path / 'killed' / 'stderr').read_text()
     # The runner is past the namespaces and has started its nodes (the recorder comes last).
@@ -103,7 +106,8 @@ def test_the_namespaces_go_after_sigterm_and_after_a_killed_runner(can_netns, tm
     killed.kill()
     killed.wait(10)
     assert set(left.groups()) <= namespaces()
-    stopped = start_demo(tmp_path / 'stopped', '--session', str(SESSION), '--tether', 'clean')
+    stopped = start_demo(tmp_path / 'stopped', user_env, '--session', str(SESSION),
+                         '--tether', 'clean')
     own = wait_for_text(tmp_path / 'stopped' / 'stderr', NAMES, stopped, 60)
     assert own, (tmp_path / 'stopped' / 'stderr').read_text()
     stopped.send_signal(signal.SIGTERM)
@@ -118,12 +122,13 @@ def test_the_namespaces_go_after_sigterm_and_after_a_killed_runner(can_netns, tm
 
 @pytest.mark.chain
 @pytest.mark.timeout(400)
-def test_the_main_job_runs_across_namespaces_through_a_lossy_tether(can_netns, tmp_path):
+def test_the_main_job_runs_across_namespaces_through_a_lossy_tether(can_netns, tmp_path,
+                                                                    user_env):
     # ./run.sh --tether lossy: the vehicle in rov-<tag> behind the relay, the rest of the
     # chain in topside-<tag>. A run of its own (about 95 s): beside test_whole_chain.py's
     # two golden jobs it made them fail on timing under load.
     out = tmp_path / 'lossy'
-    proc = start_demo(out, '--session', str(SESSION), '--tether', 'lossy')
+    proc = start_demo(out, user_env, '--session', str(SESSION), '--tether', 'lossy')
     bridge_log = out / 'logs' / 'mavlink_bridge.log'
     try:
         # Once the sample is delivered the rest of the session (backing off, idle) adds

@@ -27,19 +27,21 @@ from rov_teleop_bringup.golden import compare, load_series, report
 from rov_teleop_bringup.session_report import summarise, World
 
 REPO = Path(__file__).resolve().parents[3]
+RUN_SH = REPO / 'run.sh'
 SESSION = REPO / 'bags' / 'operator_session'
-DEMO = executable('rov_teleop_bringup', 'teleop_demo')
 GOLDEN = REPO / 'bags' / 'operator_session_golden'
 RUN_TIMEOUT = 400.0
 CHAIN_NODES = ('sim_node', 'mavlink_bridge', 'mapping_node', 'gesture_node')
-# Both golden jobs run at rate 1. At rate 5 on simulated time (docs/chain.md, "--rate")
-# the separate-process job matched the golden on a quiet machine, but in the parallel
-# suite one run disengaged for 0.3 s at 8.1 s (2026-12-24, ci3): at rate 5 the mapping
-# node's 0.5 s joy timeout is 0.1 s of wall time, which a 2-core machine under the suite's
-# load does not always give it. The composed job lags on simulated time in any case (each
-# node hears /clock behind every other callback of the one executor: 63-91 % of the
-# golden's depth and gripper stamps covered at rate 3-5).
-RATE = '1'
+# The separate-process job runs on simulated time (docs/chain.md, "--rate"): the
+# simulator's clock gate holds simulated time within 0.15 s of what the chain has caught
+# up with, so a process stalled on a loaded machine slows the run instead of firing a
+# timeout, and the verdict is the one of rate 1. The composed job stays at rate 1: on
+# simulated time its mapping node's steady ticks (cmd_depth, cmd_gripper) come at 9 Hz
+# instead of 25, whatever the speed (0.96x real time too: 81 % of the golden's depth
+# stamps covered, 95 % needed). A ROS-time timer re-armed from input callbacks, as the
+# mapping node re-arms its own, fires that rarely on rclpy's SingleThreadedExecutor (the
+# composed process's) and normally on the EventsExecutor (the node's own process).
+RATE = '5'
 COMPOSED_RATE = '1'
 # A whole-chain run takes 80-200 s here, and the shared fixture runs two at once.
 pytestmark = [pytest.mark.chain, pytest.mark.timeout(600)]
@@ -63,20 +65,21 @@ def session_world() -> World:
 
 
 class MainJob:
-    """One teleop_demo process, as ./run.sh starts it: its own ROS graph (no ROS_DOMAIN_ID)."""
+    """`./run.sh ARGS` from the repository in the user's environment (the user_env fixture).
 
-    def __init__(self, out: Path, *args: str) -> None:
+    Its own ROS graph (no ROS_DOMAIN_ID: the run leases one), its own session (autogroup),
+    as from a terminal: not one CPU share with the test workers beside it.
+    """
+
+    def __init__(self, out: Path, env: dict[str, str], *args: str) -> None:
         self.out = out
         out.mkdir(parents=True, exist_ok=True)
         self.stdout_path, self.stderr_path = out.parent / f'{out.name}.stdout', \
             out.parent / f'{out.name}.stderr'
-        env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
         with open(self.stdout_path, 'w') as so, open(self.stderr_path, 'w') as se:
-            # Its own session (autogroup), as ./run.sh from a terminal would be: not one
-            # CPU share with the test workers beside it.
-            self.proc = subprocess.Popen([DEMO, *args, '--out', str(out)], stdout=so,
-                                         stderr=se, stdin=subprocess.DEVNULL, env=env,
-                                         start_new_session=True)
+            self.proc = subprocess.Popen([str(RUN_SH), *args, '--out', str(out)], cwd=REPO,
+                                         stdout=so, stderr=se, stdin=subprocess.DEVNULL,
+                                         env=env, start_new_session=True)
 
     @property
     def stdout(self) -> str:
@@ -148,7 +151,7 @@ def probe_graph(domain: int, settle: float = 2.0, timeout: float = 20.0) -> dict
 
 
 @pytest.fixture(scope='module')
-def two_main_jobs(tmp_path_factory, alone):
+def two_main_jobs(tmp_path_factory, alone, user_env):
     """Start two main jobs at once on one host, and look into each one's graph.
 
     One runs every node in its own process, the other all composed in one process. Each
@@ -157,12 +160,13 @@ def two_main_jobs(tmp_path_factory, alone):
     conftest's `alone`): they are compared with the golden at 250 ms.
     """
     with alone():
-        return run_two_main_jobs(tmp_path_factory.mktemp('two_main_jobs'))
+        return run_two_main_jobs(tmp_path_factory.mktemp('two_main_jobs'), user_env)
 
 
-def run_two_main_jobs(base: Path) -> tuple[dict, dict, dict]:
-    jobs = {'separate': MainJob(base / 'separate', '--rate', RATE, '--session', str(SESSION)),
-            'composed': MainJob(base / 'composed', '--rate', COMPOSED_RATE, '--composed',
+def run_two_main_jobs(base: Path, env: dict[str, str]) -> tuple[dict, dict, dict]:
+    jobs = {'separate': MainJob(base / 'separate', env, '--rate', RATE,
+                                '--session', str(SESSION)),
+            'composed': MainJob(base / 'composed', env, '--rate', COMPOSED_RATE, '--composed',
                                 '--session', str(SESSION))}
     probes = {}
     try:
@@ -267,7 +271,7 @@ def first_seconds_of(session: Path, seconds: float, out: Path) -> Path:
 
 
 def test_main_job_against_a_vehicle_it_does_not_start_survives_a_bridge_crash(
-        tmp_path, free_port):
+        tmp_path, free_port, user_env):
     # --connection: the demo starts no simulator and talks to whatever listens there,
     # here sim_server without ROS, as ArduSub SITL would be; positions then come from
     # the vehicle's own telemetry through the bridge, and what the jaws hold is unknown.
@@ -283,7 +287,7 @@ def test_main_job_against_a_vehicle_it_does_not_start_survives_a_bridge_crash(
         # The session's first 50 s: the respawn at 25 s, then the drive on to 4.6 m (the
         # golden run's track; 2.9 m before the crash), which the checks below read.
         session = first_seconds_of(SESSION, 50.0, tmp_path / 'session_50s')
-        job = MainJob(tmp_path / 'demo', '--session', str(session),
+        job = MainJob(tmp_path / 'demo', user_env, '--session', str(session),
                       '--connection', f'tcp:127.0.0.1:{port}')
         # While the operator only tilts the camera (25-30 s), so the path hardly changes.
         assert job.wait_for(lambda: job.session_time() >= 25.0, 200), job.failure()
@@ -327,16 +331,16 @@ def gamepad_of_the_clip(video: Path, out: Path) -> Path:
     return out
 
 
-def test_main_job_on_the_real_video(tmp_path, shared_data):
+def test_main_job_on_the_real_video(tmp_path, shared_data, user_env):
     # The real hand video (a fist, then one to five fingers) read by the landmark node
     # through the whole chain, the gamepad held for the clip's length (16 s): the checks
     # below see the clip once, so a longer session would only show it again (it loops).
     video = shared_data / 'hand_videos' / 'coderenko007_hand.mp4'
     session = gamepad_of_the_clip(video, tmp_path / 'gamepad')
     out = tmp_path / 'video'
-    proc = subprocess.run([DEMO, '--session', str(session),
-                           '--video', str(video), '--out', str(out)],
-                          capture_output=True, text=True, timeout=RUN_TIMEOUT)
+    proc = subprocess.run([str(RUN_SH), '--session', str(session), '--video', str(video),
+                           '--out', str(out)], cwd=REPO, env=user_env, capture_output=True,
+                          text=True, timeout=RUN_TIMEOUT)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     # MediaPipe's and TensorFlow Lite's start-up chatter goes to the node's log, not to
     # the user's terminal.
@@ -355,7 +359,8 @@ def label_at(records: list[dict], stamp: float) -> dict:
     return min(records, key=lambda r: abs(r['stamp'] - stamp))
 
 
-def test_main_job_on_an_image_session_bag_matches_the_perception_core(tmp_path, shared_data):
+def test_main_job_on_an_image_session_bag_matches_the_perception_core(tmp_path, shared_data,
+                                                                      user_env):
     # An image-level session built at test time (the frames of the real video as JPEG on
     # /image_raw/compressed, a gamepad script beside them): the main job sees the image
     # topic and brings in the landmark node, so the chain runs from camera images to
@@ -369,8 +374,8 @@ def test_main_job_on_an_image_session_bag_matches_the_perception_core(tmp_path, 
     assert made.returncode == 0, made.stderr
     assert '/image_raw/compressed 493' in made.stdout
     out = tmp_path / 'demo'
-    proc = subprocess.run([DEMO, '--session', str(session),
-                           '--out', str(out)], capture_output=True, text=True,
+    proc = subprocess.run([str(RUN_SH), '--session', str(session), '--out', str(out)],
+                          cwd=REPO, env=user_env, capture_output=True, text=True,
                           timeout=RUN_TIMEOUT)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert (out / 'logs' / 'landmark_node.log').is_file(), 'the landmark node did not run'
