@@ -721,7 +721,10 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
                         'message or answer holds the replay that long, and is counted')
     parser.add_argument('--sim-clock', action='store_true',
                         help='pace (and --restamp) by /clock, as a use_sim_time node: the '
-                        "bag's seconds are the clock's, --rate is relative to it")
+                        "bag's seconds are the clock's, --rate is relative to it; "
+                        '~/progress (std_msgs/Header) says up to which clock time everything '
+                        "due went out, frame_id 'end' at the end (a clock source may wait "
+                        'for it)')
     parser.add_argument('--restamp', action='store_true',
                         help='shift every header stamp so the first message is stamped '
                         'with the clock at the start of playing (the spacing is kept): the '

@@ -317,3 +317,38 @@ def test_pace_refuses_a_topic_without_header(tmp_path, ros_process):
     assert wait_for(lambda: not play.alive(), 30.0), log(play)
     assert play.stop() == 2, log(play)
     assert '/chatter is not a played topic whose messages carry a std_msgs/Header' in log(play)
+
+
+def test_sim_clock_replay_says_how_far_it_got(rclpy_init, ros_process, feature_bag):
+    # --sim-clock: ~/progress says up to which clock time everything due went out (a
+    # --rate run's simulator holds its clock within a lead of it), then 'end'.
+    from std_msgs.msg import Header
+    node = rclpy.create_node('progress_probe')
+    collector = Collector(node, {'/feat/a': (String, RELIABLE)})
+    progress: list[tuple[int, str, int]] = []  # (stamp, frame_id, messages got by then)
+    node.create_subscription(Header, '/bag_play/progress', lambda m: progress.append((
+        m.stamp.sec * 10**9 + m.stamp.nanosec, m.frame_id, len(collector.of('/feat/a')))),
+        RELIABLE)
+    clock_pub = node.create_publisher(Clock, '/clock', 10)
+    play = ros_process('rov_bag_tools', 'bag_play', str(feature_bag), '--sim-clock',
+                       '--topics', '/feat/a', '--wait-subscribers', '1', '--no-progress')
+    start = 1_800_000_000 * 10**9
+    now = start
+    deadline = time.monotonic() + 60
+    while play.alive() and time.monotonic() < deadline:
+        now += 10**7  # 10 ms of the clock every 5 ms of wall time: twice real time
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(now, 10**9)
+        clock_pub.publish(msg)
+        rclpy.spin_once(node, timeout_sec=0.005)
+    wait_for(lambda: progress and progress[-1][1] == 'end', 5.0, node)
+    assert play.stop() == 0, log(play)
+    assert progress and progress[-1][1] == 'end', progress[-3:]
+    during = [(stamp, got) for stamp, frame, got in progress if frame != 'end']
+    stamps = [stamp for stamp, _ in during]
+    assert len(stamps) > 20 and stamps == sorted(stamps)
+    assert start < stamps[0] and stamps[-1] <= now
+    # Whatever the player said it sent by a time had been sent (10 Hz from the first).
+    first = stamps[0]
+    for stamp, got in during:
+        assert got >= min(20, (stamp - first) // 10**8), (stamp - first, got)
