@@ -361,8 +361,8 @@ class BagPlayer(Node):
         msg = self._progress_msg
         if stamp_ns is None:
             msg.frame_id = 'end'
-        elif stamp_ns - self._progress_ns < PROGRESS_PERIOD_NS:
-            return
+        elif stamp_ns <= 0 or stamp_ns - self._progress_ns < PROGRESS_PERIOD_NS:
+            return  # no clock yet, or said a moment ago
         else:
             self._progress_ns = stamp_ns
             msg.stamp.sec, msg.stamp.nanosec = divmod(stamp_ns, 10**9)
@@ -379,6 +379,9 @@ class BagPlayer(Node):
         while (left := end - time.monotonic()) > 0:
             if self._stop.is_set() or not self.context.ok():
                 return True
+            # Nothing is due before the schedule starts: the clock may go on, and a clock
+            # source that waits for the player knows it before the first message.
+            self._report_progress(self.get_clock().now().nanoseconds)
             self._executor.spin_once(timeout_sec=min(left, 0.05))
         return self._stop.is_set() or not self.context.ok()
 

@@ -348,7 +348,11 @@ def test_sim_clock_replay_says_how_far_it_got(rclpy_init, ros_process, feature_b
     stamps = [stamp for stamp, _ in during]
     assert len(stamps) > 20 and stamps == sorted(stamps)
     assert start < stamps[0] and stamps[-1] <= now
-    # Whatever the player said it sent by a time had been sent (10 Hz from the first).
-    first = stamps[0]
+    # Before its schedule starts (discovery, the clock's start) it reports the clock: nothing
+    # is due yet. From the start (at or before its last report with nothing received), what
+    # it said it sent by a time had been sent: 10 Hz from the start.
+    first = max(stamp for stamp, got in during if got == 0)
+    assert first > stamps[0]
     for stamp, got in during:
-        assert got >= min(20, (stamp - first) // 10**8), (stamp - first, got)
+        if stamp > first:
+            assert got >= min(20, (stamp - first) // 10**8), (stamp - first, got)
