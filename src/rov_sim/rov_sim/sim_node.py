@@ -77,8 +77,9 @@ def sim_params() -> list[Param]:
                         'node takes every /clock message: in a composed process that is most '
                         'of its executor', 'Hz', 0.0, 1000.0, read_only=True))
     params.append(Param('publish_clock', False, 'publish /clock (rosgraph_msgs/Clock) after '
-                        'every physics step: the wall time at start plus the simulated '
-                        'time, for use_sim_time nodes (a --rate run)', read_only=True))
+                        'every physics step (or at clock_rate): the wall time at start plus '
+                        'the simulated time, for use_sim_time nodes (a --rate run)',
+                        read_only=True))
     return params
 
 
@@ -125,7 +126,6 @@ class SimNode(Node):
             self.pacer = None
             self.gate = None
             if self.params['gate_lead'] > 0:
-                from std_msgs.msg import Header
                 # The chain's new commands count only while the player plays: between
                 # sessions (and after one) no new input means nothing to wait for.
                 self.gate = ClockGate(self.params['gate_lead'], self.params['gate_max_hold'],
