@@ -13,6 +13,7 @@ camera streams as RTP/H.264 over UDP like a BlueROV2's (rendered on a thread of 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from dataclasses import dataclass
 import logging
 import select
@@ -25,6 +26,7 @@ from typing import Any
 
 from rov_sim.config import check_value, load_yaml, make_config, SimConfig, SPECS
 from rov_sim.mavlink_vehicle import Link, VehicleEndpoint
+from rov_sim.pacing import ClockGate
 from rov_sim.simulator import Simulator, Snapshot
 
 LOG = logging.getLogger('rov_sim.server')
@@ -67,6 +69,12 @@ class SimServer:
         # for a --rate run a stall of the simulator then stalls the clock too, and a
         # process that stalled with it (all of a composed run) finds no time went by.
         self.max_catch_up: float | None = None
+        # A --rate run's ClockGate (rov_sim.pacing): a step waits until the chain has caught
+        # up with it; the vehicle reports its last MANUAL_CONTROL to it as 'pilot'.
+        self.gate: ClockGate | None = None
+        # With the gate: the simulated time the clock's listeners have heard, reported to
+        # it as 'clock' (sim_node: its own ROS clock, i.e. what its executor took of /clock).
+        self.heard: Callable[[], float | None] | None = None
 
     # ----- setup ---------------------------------------------------------------------
     def open(self) -> tuple[int, int]:
@@ -227,6 +235,10 @@ class SimServer:
         if self.on_time is not None:
             self.on_time(now)
 
+    def sim_time(self) -> float:
+        """Return the simulated time (s) the vehicle has reached."""
+        return self.sim.time
+
     def snapshot(self) -> Snapshot:
         with self.lock:
             return self.sim.snapshot()
@@ -256,6 +268,8 @@ class SimServer:
             speed = float(self.config.speed)
             now = time.monotonic()
             if speed <= 0:
+                if self._gated(now):
+                    continue
                 self._poll(0.0)
                 self.step_once()
                 continue
@@ -272,9 +286,32 @@ class SimServer:
                 # Far behind the wall clock (a stall, or too fast a speed): re-anchor
                 # rather than burst through the backlog.
                 self._anchor = (now, self.sim.time)
+            if self._gated(now):
+                continue
             self._poll(0.0)
             self.step_once()
         self._flush()
+
+    def _gated(self, now: float) -> bool:
+        """Hold the next step while the gate says the chain is behind; True if held.
+
+        Held, the loop still serves its sockets (the bridge's MANUAL_CONTROL releases it)
+        and starts its pacing afresh from the release: no burst to catch up.
+        """
+        gate = self.gate
+        if gate is None:
+            return False
+        pilot = self.sim.last_pilot_input
+        if pilot is not None:
+            gate.report('pilot', pilot)
+        heard = self.heard() if self.heard is not None else None
+        if heard is not None:
+            gate.report('clock', heard)
+        if gate.allow(self.sim.time + self.sim.dt, now):
+            return False
+        self._anchor = None
+        self._poll(0.002)
+        return True
 
 
 def build_config(args: argparse.Namespace) -> SimConfig:
