@@ -284,10 +284,9 @@ class MappingNode(Node):
     # Output -------------------------------------------------------------------------
 
     def _on_timer(self) -> None:
-        self._update(tick=True)
+        self._update()
 
-    def _update(self, source: str | None = None, value: object = None,
-                tick: bool = False) -> None:
+    def _update(self, source: str | None = None, value: object = None) -> None:
         """Step the core at every input (its filters see every sample); publish per schedule.
 
         Stepping at every message keeps the filters' history independent of the publish
@@ -313,8 +312,10 @@ class MappingNode(Node):
             interval = int(self.params['min_interval'] * 1e9)
             ready = {t for t in self._held if self._topic_input_ns[t] is None or
                      ns - self._topic_input_ns[t] >= interval - 500_000}
-            due = {t for t in TOPICS if ns >= self._tick_due(t) - 1_000_000} if tick \
-                else set()
+            # A tick that is due goes out with this step, whatever woke it: on simulated
+            # time an input that arrives with the clock step would otherwise re-arm the
+            # timer past its due moment at every step, and the tick never fired.
+            due = {t for t in TOPICS if ns >= self._tick_due(t) - 1_000_000}
             if ready or due:
                 self._publish(cmd, now, ready | due, by_input=ready)
         self._reschedule(ns)

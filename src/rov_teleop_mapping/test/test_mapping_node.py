@@ -407,6 +407,34 @@ def test_stream_at_the_rate_not_once_per_input(make_rig):
 
 
 @pytest.mark.node
+def test_on_simulated_time_an_input_at_every_clock_step_leaves_the_ticks_at_the_rate(
+        make_rig):
+    """A --rate run: /clock moves in steps and an input comes right after each step.
+
+    Each input once re-armed the timer just past a tick's due moment, so on simulated
+    time the ticks came at 3-11 Hz instead of the rate (the composed main job then missed
+    its golden). The count is per simulated second, so a slow machine does not change it.
+    """
+    from rosgraph_msgs.msg import Clock
+    mapping, op, ex = make_rig(use_sim_time=True)
+    rate = mapping.params['rate']
+    clock = op.node.create_publisher(Clock, '/clock', 10)
+    log = record_publishes(mapping)
+    start_ns, step_ns, steps = 1_000_000_000_000, 10_000_000, 200
+    for k in range(steps):
+        now_ns = start_ns + k * step_ns
+        clock.publish(Clock(clock=head_pose(now_ns).header.stamp))
+        op.joy.publish(joy(1, stamp_ns=now_ns))
+        wait(ex, lambda: False, timeout=0.01)
+    # The last simulated second: the node has heard /clock for a second before it.
+    window = (start_ns * 1e-9 + 1.0, (start_ns + (steps - 1) * step_ns) * 1e-9)
+    for topic in ('cmd_depth', 'cmd_gripper'):
+        ticks = [t for t in topic_times(log, topic) if window[0] <= t <= window[1]]
+        per_second = len(ticks) / (window[1] - window[0])
+        assert per_second >= 0.8 * rate, (topic, per_second, rate)
+
+
+@pytest.mark.node
 def test_head_pose_at_once_still_waits_too_soon_leaves_when_the_interval_ends(make_rig):
     mapping, op, ex = make_rig(rate=1.0, min_interval=0.4, head_timeout=2.0)
     log = record_publishes(mapping)
