@@ -32,17 +32,12 @@ SESSION = REPO / 'bags' / 'operator_session'
 GOLDEN = REPO / 'bags' / 'operator_session_golden'
 RUN_TIMEOUT = 400.0
 CHAIN_NODES = ('sim_node', 'mavlink_bridge', 'mapping_node', 'gesture_node')
-# The separate-process job runs on simulated time (docs/chain.md, "--rate"): the
-# simulator's clock gate holds simulated time within 0.15 s of what the chain has caught
-# up with, so a process stalled on a loaded machine slows the run instead of firing a
-# timeout, and the verdict is the one of rate 1. The composed job stays at rate 1: on
-# simulated time its mapping node's steady ticks (cmd_depth, cmd_gripper) come at 9 Hz
-# instead of 25, whatever the speed (0.96x real time too: 81 % of the golden's depth
-# stamps covered, 95 % needed). A ROS-time timer re-armed from input callbacks, as the
-# mapping node re-arms its own, fires that rarely on rclpy's SingleThreadedExecutor (the
-# composed process's) and normally on the EventsExecutor (the node's own process).
+# Both jobs run on simulated time at rate 5 (docs/chain.md, "--rate"): the simulator's
+# clock gate holds simulated time within 0.15 s of what the chain has caught up with, so
+# a process stalled on a loaded machine slows the run instead of firing a timeout, and
+# the verdict is the one of rate 1.
 RATE = '5'
-COMPOSED_RATE = '1'
+COMPOSED_RATE = '5'
 # A whole-chain run takes 80-200 s here, and the shared fixture runs two at once.
 pytestmark = [pytest.mark.chain, pytest.mark.timeout(600)]
 
