@@ -40,6 +40,11 @@ from rov_bag_tools.bagio import (
 
 # History depth of a replayed reliable volatile topic, at least (see BagPlayer).
 RELIABLE_BURST = 1000
+# --restamp keeps the spacing of these (a tracker's timestamps); see BagPlayer._restamp.
+SPACED_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
+# --restamp: messages with one header stamp received within this of each other in the bag
+# are one frame's outputs (hand landmarks and head pose), and keep sharing a stamp.
+FRAME_GROUP_NS = 5_000_000
 
 
 @dataclass
@@ -57,9 +62,9 @@ class PlayOptions:
     wait_for: dict[str, int] = field(default_factory=dict)
     wait_timeout: float = 30.0
     progress: bool = True
-    # Shift every header stamp by (clock at start - bag start), so a replayed session
-    # looks live to the nodes: latencies measured from stamps become meaningful, and the
-    # spacing of the stamps (what deterministic replay relies on) is kept exactly.
+    # Make a replayed session look live to the nodes (see BagPlayer._restamp): camera
+    # frames and paced topics keep their stamps' spacing, shifted by (clock at start - bag
+    # start); every other stamped input is stamped when it enters the chain.
     restamp: bool = False
     # Paced topic -> the topic whose message carrying the same header stamp says that its
     # consumer took it (e.g. /image_raw -> /hand/landmarks). See BagPlayer._hold.
@@ -235,6 +240,9 @@ class BagPlayer(Node):
         # Reliable topics: [published since all were acknowledged, history depth].
         self._unacked: dict[str, list[int]] = {}
         self._header_types = {}
+        self._spaced: set[str] = set()
+        # --restamp: recorded header stamp -> (bag receive ns, the stamp it was given).
+        self._entered: dict[int, tuple[int, int]] = {}
         self._stamp_offset_ns: int | None = 0
         self._origin_ns = 0
         self._pass_start: float | None = None
@@ -262,6 +270,8 @@ class BagPlayer(Node):
                 self._unacked[name] = [0, qos.depth]
             if cls.get_fields_and_field_types().get('header') == 'std_msgs/Header':
                 self._header_types[name] = cls
+                if info.msgtype in SPACED_TYPES or _absolute(name) in opts.pace:
+                    self._spaced.add(name)
         if not any(topics[t].count for t in self._bag_pubs) and any(
                 count for _, count, _ in self.skipped.values()):
             raise BagError('no topic can be played: ' + '; '.join(
@@ -384,11 +394,36 @@ class BagPlayer(Node):
             return
         decoded = deserialize_message(msg.data, cls)
         stamp = decoded.header.stamp
-        ns = stamp.sec * 10**9 + stamp.nanosec + self._stamp_offset_ns
+        ns = self._restamp(msg, stamp.sec * 10**9 + stamp.nanosec)
         stamp.sec, stamp.nanosec = divmod(ns, 10**9)
         if self._pacer is not None and msg.topic in self._pace:
             self._pacer.expect(msg.topic, ns)
         pub.publish(decoded)
+
+    def _restamp(self, msg: Message, recorded_ns: int) -> int:
+        """Return the header stamp a message is published with under --restamp.
+
+        Camera frames (and paced topics) keep the bag's spacing exactly, shifted to start
+        with the schedule: a tracker (MediaPipe's video mode) takes their stamps as its
+        timestamps, and a pace hold must not change them. Every other stamped input
+        (landmarks, head pose, joy) stands for a node upstream of the chain and is stamped
+        with the clock when it is published, the moment it enters the chain: a
+        landmark-level session recorded its inputs some time after their camera stamps
+        (20 ms, the perception it stood for, in the bundled session), and the player can
+        be late against its schedule (its summary says how late); neither is the chain's.
+        One frame's outputs (the same recorded stamp, received together) share a stamp.
+        """
+        if msg.topic in self._spaced:
+            return recorded_ns + self._stamp_offset_ns
+        entered = self._entered.get(recorded_ns)
+        if entered is not None and abs(msg.stamp_ns - entered[0]) <= FRAME_GROUP_NS:
+            return entered[1]
+        ns = self.get_clock().now().nanoseconds
+        if len(self._entered) > 64:  # only the last frame or two can still be shared
+            self._entered = {k: v for k, v in self._entered.items()
+                             if abs(msg.stamp_ns - v[0]) <= FRAME_GROUP_NS}
+        self._entered[recorded_ns] = (msg.stamp_ns, ns)
+        return ns
 
     def _publish_clock(self, stamp_ns: int) -> None:
         clock = self._clock_cls()
@@ -451,6 +486,7 @@ class BagPlayer(Node):
             while True:
                 progress = _Progress(bar, origin)
                 self._pass_start = None
+                self._entered.clear()   # a loop's stamps repeat the last pass's
                 stats = replay(reader.messages(self.topics, start_ns=origin), self._publish,
                                origin, opts.rate,
                                clock_period=1.0 / opts.clock_hz if opts.clock_hz > 0 else 0.0,
@@ -686,9 +722,10 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
                         help='pace (and --restamp) by /clock, as a use_sim_time node: the '
                         "bag's seconds are the clock's, --rate is relative to it")
     parser.add_argument('--restamp', action='store_true',
-                        help='shift every header stamp so the first message is stamped '
-                        'with the clock at the start of playing (the spacing is kept): the '
-                        'nodes see a live session and stamp-based latencies are real')
+                        help='make the session look live: camera frames (and --pace '
+                        'topics) are stamped from the clock at the start of playing, their '
+                        'spacing kept; other stamped messages with the clock when they are '
+                        "published, so stamp-based latencies are the chain's own")
     args = parser.parse_args(argv)
     if args.rate <= 0:
         parser.error('--rate must be > 0')

@@ -219,30 +219,56 @@ def test_killed_recorder_leaves_readable_data(rclpy_init, ros_process, tmp_path,
 
 def test_restamp_makes_a_recorded_session_look_live(rclpy_init, ros_process, tmp_path,
                                                     quick_acks):
-    # Header stamps from 2023 become stamps from now; their spacing stays exact, and
-    # messages without a header (and the bag's own data) are untouched.
-    from geometry_msgs.msg import PoseStamped
+    # Header stamps from 2023 become stamps from now. Camera frames keep their spacing
+    # exactly; landmark-level inputs, recorded 20 ms after their camera stamps, are
+    # stamped when they are published (the moment they enter the chain), one frame's
+    # landmarks and head pose with one stamp; the bag's data is otherwise untouched.
+    from geometry_msgs.msg import PoseArray, PoseStamped
+    from sensor_msgs.msg import Image
     bag = tmp_path / 'old_session'
     old = 1_700_000_000 * 10**9
+    frame = 33_000_000
     with BagWriter(bag) as writer:
+        writer.add_topic('/image_raw', 'sensor_msgs/msg/Image', [RELIABLE_QOS])
         writer.add_topic('/head/pose', 'geometry_msgs/msg/PoseStamped', [RELIABLE_QOS])
+        writer.add_topic('/hand/landmarks', 'geometry_msgs/msg/PoseArray', [RELIABLE_QOS])
         for i in range(10):
-            msg = PoseStamped()
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(old + i * 33_000_000, 10**9)
-            msg.pose.orientation.w = 1.0
-            writer.write('/head/pose', old + i * 33_000_000, serialize_message(msg))
+            stamp = divmod(old + i * frame, 10**9)
+            image = Image(height=1, width=1, encoding='mono8', step=1, data=[i])
+            image.header.stamp.sec, image.header.stamp.nanosec = stamp
+            writer.write('/image_raw', old + i * frame + 1_000_000, serialize_message(image))
+            head, hand = PoseStamped(), PoseArray()
+            for msg in (head, hand):
+                msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+            head.pose.orientation.w = float(i)
+            writer.write('/head/pose', old + i * frame + 20_000_000, serialize_message(head))
+            writer.write('/hand/landmarks', old + i * frame + 20_000_000,
+                         serialize_message(hand))
     node = rclpy.create_node('restamp')
-    collector = Collector(node, {'/head/pose': (PoseStamped, RELIABLE)})
+    collector = Collector(node, {'/head/pose': (PoseStamped, RELIABLE),
+                                 '/hand/landmarks': (PoseArray, RELIABLE),
+                                 '/image_raw': (Image, RELIABLE)})
     before = node.get_clock().now().nanoseconds
     play = ros_process('rov_bag_tools', 'bag_play', str(bag), '--restamp',
                        '--wait-subscribers', '1',
                        '--no-progress', env=quick_acks)
-    assert wait_for(lambda: len(collector.of('/head/pose')) == 10, 30.0, node), log(play)
+    assert wait_for(lambda: len(collector.got) == 30, 30.0, node), log(play)
     assert play.stop() == 0, log(play)
-    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-              for m in (deserialize_message(d, PoseStamped) for d in collector.of('/head/pose'))]
-    assert before <= stamps[0] <= node.get_clock().now().nanoseconds
-    assert [s - stamps[0] for s in stamps] == [i * 33_000_000 for i in range(10)]
+    after = node.get_clock().now().nanoseconds
+
+    def stamps(topic: str, cls: type) -> list[int]:
+        return [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                for m in (deserialize_message(d, cls) for d in collector.of(topic))]
+
+    images, heads = stamps('/image_raw', Image), stamps('/head/pose', PoseStamped)
+    assert before <= images[0] <= after
+    assert [s - images[0] for s in images] == [i * frame for i in range(10)]
+    # Published on the schedule: never before the frame was due, never in the future.
+    assert all(h >= images[0] + i * frame + 19_000_000 for i, h in enumerate(heads))
+    assert all(a < b for a, b in zip(heads, heads[1:])) and heads[-1] <= after
+    assert stamps('/hand/landmarks', PoseArray) == heads
+    assert [deserialize_message(d, PoseStamped).pose.orientation.w
+            for d in collector.of('/head/pose')] == [float(i) for i in range(10)]
 
 
 def test_pace_holds_the_replay_until_the_consumer_answered(rclpy_init, ros_process, tmp_path,
