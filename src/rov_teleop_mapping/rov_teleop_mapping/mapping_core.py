@@ -167,6 +167,10 @@ class MappingCore:
             raise ValueError(reason)
         self._build()
         self._sources = {HEAD: _Source(), JOY: _Source(), HAND: _Source()}
+        # The newest message of each input, usable or not: "no face", "no hand" and a bad
+        # message are inputs too, and the commands they turn neutral carry their stamp
+        # (not the gamepad's, which may be a period older).
+        self._heard = {HEAD: _Source(), JOY: _Source(), HAND: _Source()}
         self._odom = _Source()
         self._depth_meas = _Source()
         self._head_q: tuple[float, ...] | None = None
@@ -221,6 +225,7 @@ class MappingCore:
 
     def set_head(self, q: Sequence[float], stamp_ns: int, now: float) -> bool:
         """Head orientation (x, y, z, w). A non-unit or non-finite one means "no face"."""
+        self._heard[HEAD] = _Source(stamp_ns, now)
         unit = unit_quaternion(q, self.config.quaternion_tolerance)
         if unit is None:
             self._sources[HEAD].clear()
@@ -233,6 +238,7 @@ class MappingCore:
     def set_hand(self, names: Sequence[str], positions: Sequence[float], stamp_ns: int,
                  now: float) -> str | None:
         """Hand state named values; empty means "no hand". Returns an error or None."""
+        self._heard[HAND] = _Source(stamp_ns, now)
         values = dict(zip(names, positions, strict=False))
         openness = values.get('hand_openness')
         if openness is None or not math.isfinite(openness):
@@ -251,6 +257,7 @@ class MappingCore:
         """Decode a Joy message. Returns (error or None, events such as 'recalibrate')."""
         c = self.config
         events: list[str] = []
+        self._heard[JOY] = _Source(stamp_ns, now)
         needed_axis = max(c.axis_forward, c.axis_depth)
         if len(axes) <= needed_axis or len(buttons) <= c.enable_button:
             self._sources[JOY].clear()
@@ -393,9 +400,11 @@ class MappingCore:
         self._was_engaged = engaged
 
         stamps = {}
+        timeouts = {HEAD: c.head_timeout, JOY: c.joy_timeout, HAND: c.hand_timeout}
+        heard = {src: self._heard[src].stamp_ns for src in self._heard
+                 if self._heard[src].fresh(now, timeouts[src])}
         for topic, sources in self._topic_sources.items():
-            fed = [self._sources[src].stamp_ns for src in sources
-                   if fresh[src] and self._sources[src].stamp_ns > 0]
+            fed = [heard[src] for src in sources if heard.get(src, 0) > 0]
             stamps[topic] = max(fed) if fed else None
         return Command(engaged=engaged, camera_tilt=float(out[TILT]),
                        yaw_rate=float(out[YAW]), forward=float(out[FORWARD]),

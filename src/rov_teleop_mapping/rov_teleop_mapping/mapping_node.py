@@ -2,7 +2,7 @@
 """ROS 2 node around MappingCore: head pose, hand state and joy in; vehicle commands out.
 
 Each of the four command topics goes out at least at `rate`. A head pose or hand state
-that differs from the previous one (a new camera frame) sends at once the topics it
+(a camera frame, a new value or the same again) sends at once the topics it
 feeds under G (head: cmd_vel and cmd_camera_tilt; hand: cmd_gripper), but a topic's
 input-caused publishes stay `min_interval` apart: one that comes sooner leaves when the
 interval is over, not at the next tick. Joy is taken in at every message and goes out
@@ -190,7 +190,6 @@ class MappingNode(Node):
         self._timer = self.create_timer(1.0 / p['rate'], self._on_timer)
         self._last_engaged: bool | None = None
         self._last_face: bool | None = None
-        self._last_input: dict[str, object] = {}
         self._last_valid: tuple[bool, ...] = (False,) * DIM
         self._last_publish_ns: int | None = None
         # Per topic: last publish (any), last input-caused publish, whether the last one
@@ -246,14 +245,14 @@ class MappingNode(Node):
         if face != self._last_face:
             self.get_logger().info('face found' if face else 'no face: yaw stops, tilt holds')
             self._last_face = face
-        self._update(source=HEAD, value=q)
+        self._update(source=HEAD)
 
     def _on_hand(self, msg: JointState) -> None:
         names, positions = list(msg.name), list(msg.position)
         error = self.core.set_hand(names, positions, self._ns(msg.header), self._now())
         if error:
             self.get_logger().error(f'{error}: gripper stops', throttle_duration_sec=2.0)
-        self._update(source=HAND, value=(tuple(names), tuple(positions)))
+        self._update(source=HAND)
 
     def _on_joy(self, msg: Joy) -> None:
         error, events = self.core.set_joy(list(msg.axes), list(msg.buttons),
@@ -286,8 +285,7 @@ class MappingNode(Node):
     def _on_timer(self) -> None:
         self._update(tick=True)
 
-    def _update(self, source: str | None = None, value: object = None,
-                tick: bool = False) -> None:
+    def _update(self, source: str | None = None, tick: bool = False) -> None:
         """Step the core at every input (its filters see every sample); publish per schedule.
 
         Stepping at every message keeps the filters' history independent of the publish
@@ -303,10 +301,10 @@ class MappingNode(Node):
             was and not now_valid for was, now_valid in zip(self._last_valid, cmd.valid))
         self._last_valid = cmd.valid
         if source in CAMERA_SOURCES:
-            # The same value again (a still head, no hand) has nothing new for the vehicle.
-            if value != self._last_input.get(source, self):
-                self._held.update(self.core.topics_fed_by(source))
-            self._last_input[source] = value
+            # Every frame, a still head or no hand too: its topics' steady publish goes out
+            # with it rather than at a tick's phase, which would carry the frame's stamp
+            # up to a frame late (and once the gamepad's, up to a period late).
+            self._held.update(self.core.topics_fed_by(source))
         if went_neutral:
             self._publish(cmd, now, set(TOPICS))
         else:

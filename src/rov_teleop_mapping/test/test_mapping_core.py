@@ -198,3 +198,22 @@ def test_reconfigure_refuses_bad_values_and_keeps_old(change, reason):
     old = core.config
     assert reason in core.reconfigure(replace(old, **change))
     assert core.config is old
+
+
+def test_nothing_seen_stamps_the_commands_it_turns_neutral():
+    # "No hand" and "no face" are frames too: the neutral gripper, yaw and tilt carry
+    # their stamps, not the gamepad's (up to a period older).
+    core = MappingCore()
+    settle(core, pitch=-0.3, yaw=0.4, fwd=0.6, openness=1.0)
+    now = core._last_step + 0.04
+    core.set_joy([0.0, 0.6, 0.0, 0.0, 0.0], [0, 0, 0, 0, 1], 400, now)
+    core.set_hand([], [], 500, now)
+    core.set_head((0.0, 0.0, 0.0, 0.0), 500, now)
+    cmd = core.step(now)
+    assert cmd.gripper == 0.0 and cmd.yaw_rate == 0.0
+    assert cmd.stamps == {'cmd_vel': 500, 'cmd_depth': 400, 'cmd_camera_tilt': 500,
+                          'cmd_gripper': 500}
+    # Once older than its timeout, a frame stamps nothing: the gamepad's stamp is left.
+    later = now + max(core.config.hand_timeout, core.config.head_timeout) + 0.01
+    core.set_joy([0.0, 0.6, 0.0, 0.0, 0.0], [0, 0, 0, 0, 1], 300, later)
+    assert set(core.step(later).stamps.values()) == {300}

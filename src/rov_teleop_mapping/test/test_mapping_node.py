@@ -365,7 +365,8 @@ def test_stream_at_the_rate_not_once_per_input(make_rig):
     rate = mapping.params['rate']
     log = record_publishes(mapping)
     # A still head: head, hand and joy at 25 Hz each (75 messages a second) once drove
-    # 100 commands a second; now only the rate's ticks publish.
+    # 100 commands a second; now a topic goes out once per frame that feeds it, as its
+    # ticks would at the rate.
     drive(ex, op, 3.0, pitch=-0.1, fwd=0.5)
     for topic in ('cmd_vel', 'cmd_camera_tilt', 'cmd_gripper', 'cmd_depth'):
         times = topic_times(log, topic)
@@ -402,8 +403,10 @@ def test_stream_at_the_rate_not_once_per_input(make_rig):
     assert min(gaps) >= interval - 1e-3, min(gaps)
     # No pause, beside any time the whole process (node and test) was not running.
     assert max(b - a for a, b in zip(times, times[1:])) <= 1.5 / rate + 0.25 + stalls.worst
-    # The hand state never changed: the gripper only ticks, at the rate.
-    assert len(topic_times(log, 'cmd_gripper')) <= 2.0 * rate * 1.1 + 2
+    # The hand state never changed: still a gripper command per frame, min_interval apart.
+    grip = topic_times(log, 'cmd_gripper', by_input=True)
+    assert len(topic_times(log, 'cmd_gripper')) <= 2.0 / interval + 3
+    assert min(b - a for a, b in zip(grip, grip[1:])) >= interval - 1e-3
 
 
 @pytest.mark.node
@@ -465,21 +468,23 @@ def test_a_new_hand_state_sends_the_gripper_at_once(make_rig):
         assert wait(ex, lambda s=stamp: op.last('cmd_gripper').header.stamp.nanosec ==
                     s % 1_000_000_000, timeout=3.0)
         wait(ex, lambda: False, timeout=0.4)
-    # The same state again (a new stamp, nothing new for the vehicle) waits for a tick.
+    # The same state again (a new frame) goes out at once too, not at a tick's phase.
     op.hand.publish(hand(9_000_000_000, 0.7))
-    assert publishes_during(ex, mapping, lambda: took_hand(9_000_000_000)) == 0
+    assert publishes_during(ex, mapping, lambda: took_hand(9_000_000_000)) == 1
+    assert log[-1][2] == {'cmd_gripper'}
 
 
 @pytest.mark.node
 def test_released_deadman_and_lost_face_go_out_at_once(make_rig):
     mapping, op, ex = make_rig(rate=1.0)
-    # Engaged with a still head: nothing but the 1 Hz ticks publish.
+    # Engaged with a still head: a command per frame (every 50 ms), as the ticks would.
     end = time.monotonic() + 1.5
     while time.monotonic() < end:
         op.joy.publish(joy(1))
         op.head.publish(head_pose(5_000_000, yaw=0.4))
         wait(ex, lambda: False, timeout=0.05)
-    assert mapping.last_command.engaged and mapping.published <= 4
+    assert mapping.last_command.engaged
+    assert mapping.published <= 1.5 / mapping.params['min_interval'] + 4
     # No face (the message, not silence): yaw and tilt stop in that callback.
     op.head.publish(head_pose(6_000_000, face=False))
     assert publishes_during(ex, mapping, lambda: not mapping.last_command.valid[0]) == 1
