@@ -1,17 +1,21 @@
 # SPDX-License-Identifier: Apache-2.0
 """Where a main job's command latency goes, stage by stage, from its run bag.
 
-Run: . tools/env.sh && ./run.sh --out out/run [--composed]
+Run: . tools/env.sh && ./run.sh --out out/run [--composed] [--no-rov-camera]
      python benchmarks/run_stages.py out/run [--session bags/operator_session]
 
 Prints, per recorded topic that carries a header stamp, the recorder's arrival minus the
 stamp (p50, p99), beside the bridge's own command_latency (MAVLink send minus the stamp
 of the input that caused the command) and what bag_play said about its lag against the
-schedule (out/run/logs/bag_play.log). The session bag gives the age its inputs were
-recorded with (recorded arrival minus stamp: the bundled session stamps landmarks and
-head poses 20 ms before their arrival, the camera-to-landmarks time it stands for), so
-the chain's own share is the rest. The recorder is one more subscriber (its own delay is
-in every arrival); the bridge's figure is the one the summary gives.
+schedule (out/run/logs/bag_play.log). Then the hops, frame by frame (the messages that
+carry one frame's stamp): bag_play to the recorder, the gesture node (landmarks to hand
+state), the mapping node (head pose to cmd_vel, hand state to cmd_gripper).
+
+`bag_play --restamp` stamps landmark-level inputs (landmarks, head pose, joy) when it
+publishes them, so the age the session recorded them with (the bundled session: 20 ms
+after their camera stamps, the perception it stands for) is in none of these figures;
+it is printed for reference. The recorder is one more subscriber (its own wake-up is in
+every arrival); the bridge's figure is the one the summary gives.
 """
 import argparse
 from pathlib import Path
@@ -25,8 +29,12 @@ TOPICS = ('/joy', '/head/pose', '/hand/landmarks', '/hand/state', '/cmd_vel',
           '/cmd_camera_tilt', '/cmd_gripper')
 
 
-def ages(bag: Path) -> dict[str, list[float]]:
-    """Per topic: arrival (bag time) minus header stamp, ms; command_latency values, ms."""
+def ages(bag: Path, firsts: dict[str, dict[int, int]] | None = None
+         ) -> dict[str, list[float]]:
+    """Per topic: arrival (bag time) minus header stamp, ms; command_latency values, ms.
+
+    firsts, when given, is filled with topic -> {stamp: first arrival (ns)}.
+    """
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_typestore, Stores
     out: dict[str, list[float]] = {}
@@ -41,7 +49,27 @@ def ages(bag: Path) -> dict[str, list[float]]:
             stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
             if stamp:
                 out.setdefault(conn.topic, []).append((arrival - stamp) * 1e-6)
+                if firsts is not None:
+                    firsts.setdefault(conn.topic, {}).setdefault(stamp, arrival)
     return out
+
+
+# (hop, from topic, to topic): both carry the frame's stamp.
+HOPS = (('bag_play to the recorder (head pose)', None, '/head/pose'),
+        ('gesture_node: landmarks to hand state', '/hand/landmarks', '/hand/state'),
+        ('mapping_node: head pose to cmd_vel', '/head/pose', '/cmd_vel'),
+        ('mapping_node: head pose to cmd_camera_tilt', '/head/pose', '/cmd_camera_tilt'),
+        ('mapping_node: hand state to cmd_gripper', '/hand/state', '/cmd_gripper'))
+
+
+def hops(firsts: dict[str, dict[int, int]]) -> list[tuple[str, list[float]]]:
+    """Per hop, frame by frame: arrival of `to` minus arrival of `from` (or the stamp), ms."""
+    rows = []
+    for name, source, target in HOPS:
+        got = firsts.get(target, {})
+        start = firsts.get(source, {}) if source else {s: s for s in got}
+        rows.append((name, [(got[s] - start[s]) * 1e-6 for s in got if s in start]))
+    return rows
 
 
 def row(name: str, values: list[float], note: str = '') -> str:
@@ -55,7 +83,8 @@ def main() -> int:
     parser.add_argument('out', type=Path, help="the main job's --out folder")
     parser.add_argument('--session', type=Path, default=REPO / 'bags' / 'operator_session')
     args = parser.parse_args()
-    run = ages(args.out / 'run_bag')
+    firsts: dict[str, dict[int, int]] = {}
+    run = ages(args.out / 'run_bag', firsts)
     recorded = ages(args.session)
     print(f'run {args.out}, session {args.session}')
     print('| stage (ms) | n | p50 | p99 | |')
@@ -63,7 +92,7 @@ def main() -> int:
     for topic in TOPICS:
         if topic in recorded:
             print(row(f'session: {topic} recorded age', recorded[topic],
-                      'arrival - stamp in the session bag: part of every figure below'))
+                      'arrival - stamp in the session bag (restamped away)'))
     log = args.out / 'logs' / 'bag_play.log'
     lag = re.search(r'late against the schedule: (.*)', log.read_text(errors='replace')) \
         if log.is_file() else None
@@ -79,6 +108,12 @@ def main() -> int:
     every = [v for k, v in run.items() if 'command_latency' in k for v in v]
     if every:
         print(row('MAVLink send, all (the summary)', every))
+    print()
+    print('| hop, frame by frame (ms) | n | p50 | p99 | |')
+    print('| --- | --- | --- | --- | --- |')
+    for name, values in hops(firsts):
+        if values:
+            print(row(name, values, 'first arrival of the stamp at the recorder'))
     return 0
 
 

@@ -190,6 +190,14 @@ def header_stamp_ns(data: bytes) -> int | None:
     return sec * 10**9 + int.from_bytes(data[8:12], order)
 
 
+def with_header_stamp(data: bytes, stamp_ns: int) -> bytes:
+    """Return a serialised message that starts with std_msgs/Header, stamped stamp_ns."""
+    order = 'little' if data[1] & 1 else 'big'
+    sec, nanosec = divmod(stamp_ns, 10**9)
+    return data[:4] + sec.to_bytes(4, order, signed=True) + nanosec.to_bytes(4, order) \
+        + data[12:]
+
+
 def parse_wait_for(items: Sequence[str]) -> dict[str, int]:
     """Parse TOPIC=N items (a published topic and its subscriber count to wait for)."""
     counts = {}
@@ -241,6 +249,8 @@ class BagPlayer(Node):
         self._unacked: dict[str, list[int]] = {}
         self._header_types = {}
         self._spaced: set[str] = set()
+        # Header-stamped topics whose header is the first field: restamped in the CDR bytes.
+        self._header_first: set[str] = set()
         # --restamp: recorded header stamp -> (bag receive ns, the stamp it was given).
         self._entered: dict[int, tuple[int, int]] = {}
         self._stamp_offset_ns: int | None = 0
@@ -268,8 +278,11 @@ class BagPlayer(Node):
             self._bag_pubs[name] = self.create_publisher(cls, target, qos)
             if qos.reliability == ReliabilityPolicy.RELIABLE:
                 self._unacked[name] = [0, qos.depth]
-            if cls.get_fields_and_field_types().get('header') == 'std_msgs/Header':
+            fields = cls.get_fields_and_field_types()
+            if fields.get('header') == 'std_msgs/Header':
                 self._header_types[name] = cls
+                if next(iter(fields)) == 'header':
+                    self._header_first.add(name)
                 if info.msgtype in SPACED_TYPES or _absolute(name) in opts.pace:
                     self._spaced.add(name)
         if not any(topics[t].count for t in self._bag_pubs) and any(
@@ -392,13 +405,21 @@ class BagPlayer(Node):
                 self._pacer.expect(msg.topic, header_stamp_ns(msg.data))
             pub.publish(msg.data)
             return
-        decoded = deserialize_message(msg.data, cls)
-        stamp = decoded.header.stamp
-        ns = self._restamp(msg, stamp.sec * 10**9 + stamp.nanosec)
-        stamp.sec, stamp.nanosec = divmod(ns, 10**9)
+        recorded = header_stamp_ns(msg.data) if msg.topic in self._header_first else None
+        if recorded is not None:
+            # The stamp is written into the bytes: decoding and encoding a message (21
+            # poses, a camera frame) took longer than publishing it, and one frame's
+            # landmarks and head pose left that much apart.
+            ns = self._restamp(msg, recorded)
+            data: object = with_header_stamp(msg.data, ns)
+        else:
+            data = deserialize_message(msg.data, cls)
+            stamp = data.header.stamp
+            ns = self._restamp(msg, stamp.sec * 10**9 + stamp.nanosec)
+            stamp.sec, stamp.nanosec = divmod(ns, 10**9)
         if self._pacer is not None and msg.topic in self._pace:
             self._pacer.expect(msg.topic, ns)
-        pub.publish(decoded)
+        pub.publish(data)
 
     def _restamp(self, msg: Message, recorded_ns: int) -> int:
         """Return the header stamp a message is published with under --restamp.
