@@ -195,7 +195,7 @@ def session_position(session: Path, run_bag: Path,
     """Return (how far the run got into the session, the session's length), in s of it.
 
     How far: from the session's start to the last message of `topic` the run recorded
-    (header stamps: the player restamps them keeping their spacing, whatever its rate);
+    (header stamps: the player restamps them on its clock as it plays them);
     None where the run recorded none (stopped before the session started).
     """
     from rov_bag_tools.bagio import BagError, BagReader
