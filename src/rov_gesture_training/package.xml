@@ -9,6 +9,7 @@
 
   <!-- the programs' arguments (remove_ros_args) -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rov_common</exec_depend>
   <!-- the classifier, its features and the keypoint datasets -->
   <exec_depend>rov_teleop_perception</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -170,8 +170,8 @@ def run_loro(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     if argv is None:
-        from rclpy.utilities import remove_ros_args
-        argv = remove_ros_args(sys.argv)[1:]
+        from rov_common.entry import user_args  # rclpy: only where run as a program
+        argv = user_args(sys.argv, 'evaluate_gesture')
     args = build_parser().parse_args(argv)
     if args.loro or args.ablation:
         try:

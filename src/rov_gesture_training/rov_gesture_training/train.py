@@ -132,8 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     if argv is None:
-        from rclpy.utilities import remove_ros_args
-        argv = remove_ros_args(sys.argv)[1:]
+        from rov_common.entry import user_args  # rclpy: only where run as a program
+        argv = user_args(sys.argv, 'train_gesture')
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.convert is not None:

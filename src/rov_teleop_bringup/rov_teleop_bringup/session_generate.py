@@ -70,12 +70,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 
 
 def main(args: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if args is None else args[1:]
-    try:
-        from rclpy.utilities import remove_ros_args
-        argv = remove_ros_args(['session_generate', *argv])[1:]
-    except ImportError:
-        pass
+    from rov_common.entry import user_args  # rclpy: only where run as a program
+    argv = user_args(sys.argv if args is None else args, 'session_generate')
     cli = parse_args(argv)
     config = SessionConfig(seed=cli.seed, forward_axis=cli.forward_axis,
                            depth_axis=cli.depth_axis, enable_button=cli.enable_button,

@@ -184,8 +184,8 @@ def plot(result: SolveResult, tasks: list[Task], path: Path) -> None:
 
 
 def main(args=None) -> int:
-    from rclpy.utilities import remove_ros_args
-    argv = remove_ros_args(sys.argv if args is None else args)[1:]
+    from rov_common.entry import user_args  # rclpy: only where run as a program
+    argv = user_args(sys.argv if args is None else args, 'optimal_map')
     parser = build_parser()
     opts = parser.parse_args(argv)
     weights_ok = all(np.isfinite(w) and w >= 0.0

@@ -226,8 +226,8 @@ def main(args: list[str] | None = None) -> int:
     # FFmpeg's own messages about a file it cannot demux ("moov atom not found") carry no
     # more than the one line below says; read when the first capture opens.
     os.environ.setdefault('OPENCV_FFMPEG_LOGLEVEL', '-8')
-    from rclpy.utilities import remove_ros_args
-    argv = remove_ros_args(args if args is not None else sys.argv)[1:]
+    from rov_common.entry import user_args  # rclpy: only where run as a program
+    argv = user_args(args if args is not None else sys.argv, 'perception_offline')
     opts = build_parser().parse_args(argv)
     still = is_still(opts.source)
     static = still if opts.static_image_mode == 'auto' else opts.static_image_mode == 'on'

@@ -110,8 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(args: list[str] | None = None) -> int:
-    from rclpy.utilities import remove_ros_args
-    argv = remove_ros_args(args if args is not None else sys.argv)[1:]
+    from rov_common.entry import user_args  # rclpy: only where run as a program
+    argv = user_args(args if args is not None else sys.argv, 'record_landmarks')
     opts = build_parser().parse_args(argv)
     try:
         label = parse_label(opts.label)
