@@ -269,11 +269,19 @@ class RumblePlayer:
         return bool(self._steps)
 
     def due(self, t: float) -> float | None:
-        """Return the intensity to send now, or None where nothing changes."""
-        current = None
-        while self._steps and self._steps[0][0] <= t:
-            current = self._steps.pop(0)[1]
-        if current is None or current == self._sent:
+        """Return the intensity to send now, or None where nothing changes.
+
+        One step at a time, however late the call: a pattern is felt whole, with its
+        pulses as long as written. A step sent late moves the rest of the pattern by as
+        much (a stalled node once sent only the last of the steps it had missed, and a
+        slip's three pulses became one).
+        """
+        if not self._steps or self._steps[0][0] > t:
+            return None
+        start, current = self._steps.pop(0)
+        if t > start:
+            self._steps = [(at + t - start, intensity) for at, intensity in self._steps]
+        if current == self._sent:
             return None
         self._sent = current
         return current

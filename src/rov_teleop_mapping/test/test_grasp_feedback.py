@@ -187,6 +187,20 @@ def test_each_event_plays_its_pulse_pattern_and_ends_in_silence():
     soft.play('grasp', 0.0)
     assert soft.due(0.0) == 0.5
     soft.play('release', 0.1)
-    assert soft.due(0.1) == 0.25 and soft.due(0.35) == 0.125 and soft.due(0.5) == 0.0
+    assert soft.due(0.1) == 0.25 and soft.due(0.35) == 0.125
+    assert soft.due(0.5) is None and soft.due(0.55) == 0.0   # 0.2 s after the late step
+    # Polled late (a stalled node), every step still goes out, each as long as written.
+    late = RumblePlayer()
+    late.play('slip', 0.0)
+    sent = [(0.35, late.due(0.35))]
+    t = 0.35
+    while late.playing:
+        t += 0.01
+        value = late.due(t)
+        if value is not None:
+            sent.append((t, value))
+    assert [v for _, v in sent] == [0.9, 0.0, 0.9, 0.0, 0.9, 0.0]
+    assert [b - a for (a, _), (b, _) in zip(sent, sent[1:])] == \
+        pytest.approx([0.1] * 5, abs=0.015)
     assert set(PATTERNS) == {'grasp', 'closed', 'closed_empty', 'slip', 'release'}
     assert all(0.0 <= i <= 1.0 and s > 0 for p in PATTERNS.values() for i, s in p)
