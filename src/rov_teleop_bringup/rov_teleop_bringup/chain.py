@@ -572,7 +572,15 @@ class ChainRun:
                                  f'{proc.tail()}')
 
     def supervise(self) -> None:
-        """Respawn a dead bridge; raise ChainError for any other dead node or bad source."""
+        """Respawn a dead bridge; raise ChainError for any other dead node or bad source.
+
+        Raises ChainStoppedError for a stop that interrupt() noted but whose exception was
+        lost where the signal landed: in an at-fork hook (logging's, while a node is
+        started), a finalizer or a weakref callback, Python prints it as "Exception
+        ignored" and goes on, and the run once played its whole session after a SIGTERM.
+        """
+        if self.stopped_by is not None and not self._taking_down:
+            raise ChainStoppedError(self.stopped_by)
         respawning = {n.name: n.respawn_delay for n in self.launched() if n.respawn}
         for i, proc in enumerate(self.processes):
             if proc.alive():

@@ -15,7 +15,7 @@ import xml.etree.ElementTree as ET
 
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 import pytest
-from rov_teleop_bringup.chain import ChainConfig, ChainRun
+from rov_teleop_bringup.chain import ChainConfig, ChainRun, ChainStoppedError
 from rov_teleop_bringup.graph import launch_nodes, launch_path, LaunchError
 
 from rov_teleop_bringup import chain
@@ -145,3 +145,13 @@ def test_ros2_launch_starts_the_launch_files_graph(tmp_path):
         proc.send_signal(signal.SIGINT)
         proc.wait(30)
     assert want <= seen, (want, seen, log.read_text()[-2000:])
+
+
+def test_a_stop_whose_exception_was_swallowed_is_raised_at_the_next_supervision(tmp_path):
+    run = ChainRun(ChainConfig(session=SESSION, out_dir=tmp_path))
+    try:
+        run.interrupt('SIGTERM')
+    except ChainStoppedError:
+        pass   # as an at-fork hook or a finalizer swallows it ("Exception ignored")
+    with pytest.raises(ChainStoppedError, match='SIGTERM'):
+        run.supervise()
