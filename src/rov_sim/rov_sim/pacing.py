@@ -88,9 +88,7 @@ class ClockGate:
         """Stop watching a part (it ended: nothing to wait for), and those that follow it."""
         with self._lock:
             self._watches.pop(name, None)
-            for follower, leader in self.follows.items():
-                if leader == name:
-                    self._watches.pop(follower, None)
+            self._drop_followers(name)
 
     def active(self) -> list[str]:
         with self._lock:
@@ -111,9 +109,7 @@ class ClockGate:
                     del self._watches[name]  # gone, not stalled
                     self._gone[name] = watch.time
                     self.dropped[name] = self.dropped.get(name, 0) + 1
-                    for follower, leader in self.follows.items():
-                        if leader == name:
-                            self._watches.pop(follower, None)
+                    self._drop_followers(name)
                     continue
                 held = True
             if held and self._held_since is None:
@@ -125,6 +121,12 @@ class ClockGate:
                 self.longest_hold = max(self.longest_hold, took)
                 self._held_since = None
             return not held
+
+    def _drop_followers(self, name: str) -> None:
+        """Stop watching the parts that follow `name` (with the lock held)."""
+        for follower, leader in self.follows.items():
+            if leader == name:
+                self._watches.pop(follower, None)
 
     def text(self) -> str:
         """One line for the log: how often, how long and by which part it held the clock."""
