@@ -188,7 +188,7 @@ def bench_agreement(frames: list[np.ndarray]) -> None:
             if old and new:
                 size = np.array([image.shape[1], image.shape[0]])
                 a = np.array([(p.x, p.y) for p in old[0].landmark]) * size
-                b = np.array([(p.x, p.y) for p in new[0][0].landmark]) * size
+                b = new[0].points[:, :2] * size
                 diffs.append(float(np.abs(a - b).max()))
     tracker.close()
     d = np.asarray(diffs)

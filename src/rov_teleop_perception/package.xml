@@ -18,10 +18,10 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
-  <!-- hand_tracker reads MediaPipe's graph configs (protobuf text format) -->
+  <!-- face_tracker reads a MediaPipe graph config (protobuf text format) -->
   <exec_depend>python3-protobuf</exec_depend>
-  <!-- mediapipe 0.10.14 and rosbags come from PyPI (requirements-ros.txt): no rosdep
-       keys, declared as pip_depend below -->
+  <!-- mediapipe 0.10.14, ai-edge-litert and rosbags come from PyPI (requirements-ros.txt):
+       no rosdep keys, declared as pip_depend below -->
   <!-- gesture node and model (.npz weights run with numpy; training and torch are
        rov_gesture_training's) -->
   <exec_depend>sensor_msgs</exec_depend>
@@ -37,6 +37,7 @@
   <export>
     <build_type>ament_python</build_type>
     <pip_depend>mediapipe</pip_depend>
+    <pip_depend>ai-edge-litert</pip_depend>
     <pip_depend>rosbags</pip_depend>
   </export>
 </package>

@@ -7,7 +7,8 @@ landmark_node:
     frame_id: camera
     hand_choice: largest        # largest | most_confident | left | right
     mirror: true                # the gesture training data was mirrored (selfie view)
-    model_complexity: 1         # 0 lite, 1 full
+    model_complexity: 1         # palm detector: 0 lite, 1 full
+    landmark_complexity: 0      # hand landmark model (every frame): 0 lite, 1 full
     min_detection_confidence: 0.5
     min_tracking_confidence: 0.5
     static_image_mode: false    # true for unrelated photos, false for a video stream

@@ -11,8 +11,9 @@ of DEGRADATION, one at a time, each judged on a fresh window:
 1. Face Mesh on every 2nd frame (the head pose then lags by up to one frame more, 33 ms
    at 30 fps, 17 ms on average);
 2. Face Mesh on every 3rd frame (up to two frames, 67 ms; 33 ms on average);
-3. and the lite hand models (model_complexity 0: 7 ms of CPU for one hand's landmarks
-   here instead of 12; 20 of the 24 real photos right instead of 24).
+3. and the lite hand models: the lite palm detector (model_complexity 0; 20 of the 24
+   real photos right instead of 24) and the lite landmark model where the full one was
+   configured (landmark_complexity 0: 2 ms a hand here instead of 4).
 
 It steps back one level once the work has been under half the budget, without a drop, for
 three windows. A replay paced on the node's answers (bag_play --pace) sends a frame only
@@ -33,7 +34,8 @@ DEGRADATION = (
     ('as configured', {}),
     ('face every 2nd frame', {'face_interval': 2}),
     ('face every 3rd frame', {'face_interval': 3}),
-    ('face every 3rd frame, lite hand models', {'face_interval': 3, 'model_complexity': 0}),
+    ('face every 3rd frame, lite hand models',
+     {'face_interval': 3, 'model_complexity': 0, 'landmark_complexity': 0}),
 )
 # Over budget when the median work is longer than this share of the median spacing (a
 # little room for jitter: in a paced replay the spacing is the work plus one hop).
@@ -48,8 +50,9 @@ def degraded(config: PerceptionConfig, level: int) -> PerceptionConfig:
     out = replace(config)
     if 'face_interval' in changes:
         out.face_interval = max(config.face_interval, changes['face_interval'])
-    if 'model_complexity' in changes:
-        out.model_complexity = min(config.model_complexity, changes['model_complexity'])
+    for name in ('model_complexity', 'landmark_complexity'):
+        if name in changes:
+            setattr(out, name, min(getattr(config, name), changes[name]))
     return out
 
 

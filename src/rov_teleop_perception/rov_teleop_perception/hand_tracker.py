@@ -4,12 +4,11 @@
 MediaPipe's legacy Hands graph runs its palm detector on every frame while it tracks fewer
 hands than `max_num_hands`. The operator shows one hand and keeps the other on the
 gamepad, so with the default of two hands the detector ran on every frame and doubled the
-cost. This tracker drives MediaPipe's own subgraphs (the same models, ROI rules and
-thresholds as the legacy graph) from Python instead:
+cost. This tracker uses the same models, region rules and thresholds as the legacy graph,
+driven from Python instead:
 
 - every frame, the hand landmark model runs on the region of each tracked hand, taken
-  from that hand's landmarks in the previous frame (HandLandmarkCpu and
-  HandLandmarkLandmarksToRoi, exactly as in the legacy graph);
+  from that hand's landmarks in the previous frame;
 - when no hand is tracked, or every tracked hand was just lost, the palm detector runs
   on the frame itself before the landmarks, as the legacy graph does, so a hand is found
   in the first frame it shows (or again in the frame its track was lost);
@@ -19,10 +18,12 @@ thresholds as the legacy graph) from Python instead:
   palm, e.g. in a face, is dropped off the critical path), and a confirmed hand joins the
   tracking in the next frame. So a second hand (the one on the gamepad) is tracked, and
   `hand_choice` can choose between the two, at most `search_interval` frames plus one
-  detection later than in the legacy graph. That thread and MediaPipe's own threads of
-  the search graphs (built there, so they inherit it) run `search_niceness` steps nicer
-  than the caller: on two cores the search then takes a core only when the frame's own
-  models leave it free, instead of slowing the frame that overlaps it.
+  detection later than in the legacy graph. That thread runs `search_niceness` steps
+  nicer than the caller: on two cores the search then takes a core only when the frame's
+  own models leave it free, instead of slowing the frame that overlaps it.
+
+Both models run directly on LiteRT (landmark_models.py, palm_detection.py), one thread
+each, without MediaPipe's graph around them.
 """
 from concurrent.futures import Future, ThreadPoolExecutor
 import os
@@ -31,79 +32,8 @@ from typing import Any
 
 import numpy as np
 
-_LANDMARK_GRAPH = '''
-input_stream: "image"
-input_stream: "roi"
-output_stream: "landmarks"
-output_stream: "handedness"
-output_stream: "next_roi"
-input_side_packet: "model_complexity"
-node {
-  calculator: "HandLandmarkCpu"
-  name: "handlandmarkcpu"
-  input_stream: "IMAGE:image"
-  input_stream: "ROI:roi"
-  output_stream: "LANDMARKS:landmarks"
-  output_stream: "HANDEDNESS:handedness"
-  input_side_packet: "MODEL_COMPLEXITY:model_complexity"
-}
-node {
-  calculator: "ImagePropertiesCalculator"
-  input_stream: "IMAGE:image"
-  output_stream: "SIZE:image_size"
-}
-node {
-  calculator: "HandLandmarkLandmarksToRoi"
-  input_stream: "IMAGE_SIZE:image_size"
-  input_stream: "LANDMARKS:landmarks"
-  output_stream: "ROI:next_roi"
-}
-'''
-
-_DETECTION_GRAPH = '''
-input_stream: "image"
-output_stream: "rois"
-input_side_packet: "model_complexity"
-input_side_packet: "num_hands"
-node {
-  calculator: "PalmDetectionCpu"
-  name: "palmdetectioncpu"
-  input_stream: "IMAGE:image"
-  output_stream: "DETECTIONS:all_palms"
-  input_side_packet: "MODEL_COMPLEXITY:model_complexity"
-}
-node {
-  calculator: "ClipDetectionVectorSizeCalculator"
-  input_stream: "all_palms"
-  output_stream: "palms"
-  input_side_packet: "num_hands"
-}
-node {
-  calculator: "ImagePropertiesCalculator"
-  input_stream: "IMAGE:image"
-  output_stream: "SIZE:image_size"
-}
-node {
-  calculator: "BeginLoopDetectionCalculator"
-  input_stream: "ITERABLE:palms"
-  input_stream: "CLONE:image_size"
-  output_stream: "ITEM:palm"
-  output_stream: "CLONE:palm_image_size"
-  output_stream: "BATCH_END:palms_timestamp"
-}
-node {
-  calculator: "PalmDetectionDetectionToRoi"
-  input_stream: "DETECTION:palm"
-  input_stream: "IMAGE_SIZE:palm_image_size"
-  output_stream: "ROI:roi"
-}
-node {
-  calculator: "EndLoopNormalizedRectCalculator"
-  input_stream: "ITEM:roi"
-  input_stream: "BATCH_END:palms_timestamp"
-  output_stream: "ITERABLE:rois"
-}
-'''
+from rov_teleop_perception.landmark_models import HandLandmarkModel, Landmarks, Rect
+from rov_teleop_perception.palm_detection import PalmDetector
 
 # The legacy graph's AssociationNormRectCalculator treats rectangles that overlap this
 # much (intersection over union) as the same hand (min_similarity_threshold 0.5).
@@ -127,14 +57,6 @@ def lower_thread_priority(steps: int) -> None:
         os.setpriority(os.PRIO_PROCESS, tid, min(19, now + steps))
     except OSError:
         pass    # a platform without per-thread niceness: the search still runs
-
-
-def _graph(text: str) -> Any:
-    from google.protobuf import text_format
-    from mediapipe.framework import calculator_pb2
-    config = calculator_pb2.CalculatorGraphConfig()
-    text_format.Parse(text, config)
-    return config
 
 
 def rect_iou(a: Any, b: Any, width: int, height: int) -> float:
@@ -167,42 +89,29 @@ class HandTracker:
     """Hand landmarks per frame, palm detection only to find hands; one thread calls it."""
 
     def __init__(self, max_num_hands: int = 2, model_complexity: int = 1,
+                 landmark_complexity: int = 1,
                  min_detection_confidence: float = 0.5, min_tracking_confidence: float = 0.5,
                  static_image_mode: bool = False, search_interval: int = 5,
                  search_niceness: int = 10) -> None:
-        from mediapipe.python.solution_base import SolutionBase
         self.max_num_hands = max_num_hands
         self.static_image_mode = static_image_mode
         self.search_interval = max(1, int(search_interval))
-        def landmarks() -> Any:
-            return SolutionBase(
-                graph_config=_graph(_LANDMARK_GRAPH),
-                side_inputs={'model_complexity': model_complexity},
-                calculator_params={
-                    'handlandmarkcpu__ThresholdingCalculator.threshold':
-                        min_tracking_confidence})
-        self._landmarks = landmarks()
-
-        def detector(complexity: int) -> Any:
-            return SolutionBase(
-                graph_config=_graph(_DETECTION_GRAPH),
-                side_inputs={'model_complexity': complexity, 'num_hands': max_num_hands},
-                calculator_params={
-                    'palmdetectioncpu__TensorsToDetectionsCalculator.min_score_thresh':
-                        min_detection_confidence})
-        self._detect = detector(model_complexity)
-        self._search = self._search_landmarks = None
+        self.min_tracking_confidence = float(min_tracking_confidence)
+        self._landmarks = HandLandmarkModel(landmark_complexity)
+        self._detect = PalmDetector(model_complexity, min_detection_confidence, max_num_hands)
+        self._search: PalmDetector | None = None
+        self._search_landmarks: HandLandmarkModel | None = None
         self._pool: ThreadPoolExecutor | None = None
         if not static_image_mode and max_num_hands > 1:
-            # Its own graph, since it may run while the frame itself needs a detection
-            # (every tracked hand lost); the lite palm model (11 ms of CPU here, the full
-            # one 17 ms): it only has to find a hand, the landmark model then tracks it.
+            # Its own models, since it may run while the frame itself needs a detection
+            # (every tracked hand lost); the lite palm model: it only has to find a hand,
+            # the landmark model then tracks it.
             self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix='palm_search',
                                             initializer=lower_thread_priority,
                                             initargs=(int(search_niceness),))
-            self._search, self._search_landmarks = self._pool.submit(
-                lambda: (detector(0), landmarks())).result()
-        self._rois: list[Any] = []
+            self._search = PalmDetector(0, min_detection_confidence, max_num_hands)
+            self._search_landmarks = HandLandmarkModel(landmark_complexity)
+        self._rois: list[Rect] = []
         self._pending: Future | None = None
         self._frames_since_search = 0
         self.detections_inline = 0      # frames whose detection was on the critical path
@@ -214,20 +123,16 @@ class HandTracker:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
-        for graph in (self._landmarks, self._detect, self._search, self._search_landmarks):
-            if graph is not None:
-                graph.close()
-        self._landmarks = self._detect = self._search = self._search_landmarks = None
 
     @property
     def tracked(self) -> int:
         """Hands tracked into the next frame."""
         return len(self._rois)
 
-    def process(self, image: np.ndarray) -> list[tuple[Any, Any]]:
-        """Return (NormalizedLandmarkList, ClassificationList) per hand in an RGB frame.
+    def process(self, image: np.ndarray) -> list[Landmarks]:
+        """Return the landmarks of each hand in an RGB frame (normalised to the frame).
 
-        The landmarks are normalised to the frame, as the legacy Hands solution gives them.
+        They are normalised as the legacy Hands solution gives them, with its handedness.
         """
         size = image.shape[1], image.shape[0]
         self.detections_now = False
@@ -247,29 +152,30 @@ class HandTracker:
             self._maybe_search(image)
         return found[:self.max_num_hands]
 
-    def _track(self, image: np.ndarray, rois: list[Any]) -> tuple[list[Any], list[Any]]:
-        """Landmarks in each region: (landmarks, handedness) per hand, and next regions."""
+    def _track(self, image: np.ndarray, rois: list[Rect]
+               ) -> tuple[list[Landmarks], list[Rect]]:
+        """Landmarks in each region, and the next frame's regions."""
         size = image.shape[1], image.shape[0]
-        found: list[tuple[Any, Any]] = []
-        next_rois: list[Any] = []
+        found: list[Landmarks] = []
+        next_rois: list[Rect] = []
         for roi in rois:
-            out = self._landmarks.process({'image': image, 'roi': roi})
-            if out.landmarks is None or out.next_roi is None:
-                continue            # hand presence below min_tracking_confidence: lost
+            out = self._landmarks.process(image, roi)
+            if not out.presence >= self.min_tracking_confidence:
+                continue            # lost (a NaN from the model counts as lost too)
             # Two regions that converged on one hand: keep the first (the older track).
             if any(rect_iou(out.next_roi, r, *size) > SAME_HAND_IOU for r in next_rois):
                 continue
-            found.append((out.landmarks, out.handedness))
+            found.append(out)
             next_rois.append(out.next_roi)
         return found, next_rois
 
-    def _detect_now(self, image: np.ndarray) -> list[Any]:
+    def _detect_now(self, image: np.ndarray) -> list[Rect]:
         self.detections_now = True
         self.detections_inline += 1
         self._frames_since_search = 0
-        return list(self._detect.process({'image': image}).rois or [])
+        return self._detect.process(image)
 
-    def _joined(self, tracked: list[Any], size: tuple[int, int]) -> list[Any]:
+    def _joined(self, tracked: list[Rect], size: tuple[int, int]) -> list[Rect]:
         """Return new hands from a finished background search that no tracked one covers."""
         if self._pending is None or not self._pending.done():
             return []
@@ -293,14 +199,14 @@ class HandTracker:
         self.searches += 1
         self._pending = self._pool.submit(self._run_search, image, list(self._rois))
 
-    def _run_search(self, image: np.ndarray, tracked: list[Any]) -> list[Any]:
+    def _run_search(self, image: np.ndarray, tracked: list[Rect]) -> list[Rect]:
         """Palms not yet tracked, confirmed by the landmark model: their next regions."""
         size = image.shape[1], image.shape[0]
-        confirmed: list[Any] = []
-        for roi in self._search.process({'image': image}).rois or []:
+        confirmed: list[Rect] = []
+        for roi in self._search.process(image):
             if any(rect_cover(roi, r, *size) > SAME_HAND_COVER for r in tracked + confirmed):
                 continue
-            out = self._search_landmarks.process({'image': image, 'roi': roi})
-            if out.landmarks is not None and out.next_roi is not None:
+            out = self._search_landmarks.process(image, roi)
+            if out.presence >= self.min_tracking_confidence:
                 confirmed.append(out.next_roi)
         return confirmed

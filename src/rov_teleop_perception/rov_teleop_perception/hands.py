@@ -1,11 +1,13 @@
 # SPDX-License-Identifier: Apache-2.0
-"""MediaPipe hands and Face Mesh behind one ROS-free class: RGB frame in, pixels out.
+"""MediaPipe's hand and face models behind one ROS-free class: RGB frame in, pixels out.
 
 The models ship in the mediapipe 0.10.14 wheel, so nothing is downloaded at run time.
-Hands run through HandTracker (MediaPipe's hand subgraphs driven so that the palm
-detector stays off the critical path); Face Mesh is the legacy solution, which already
-detects only when it has lost the face.
+Hands run through HandTracker (the palm detector off the critical path), the face through
+FaceTracker (Face Mesh's rules); both run their landmark models directly on LiteRT
+(landmark_models.py); only the face detector, which runs when the face is lost, runs in
+MediaPipe's graph.
 """
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 import time
@@ -26,7 +28,10 @@ class PerceptionConfig:
 
     hand_choice: str = 'largest'
     mirror: bool = True
-    model_complexity: int = 1
+    model_complexity: int = 1       # the palm detector: 0 lite, 1 full
+    # The hand landmark model, every frame: the lite one found as many hands and states
+    # as the full one on the labelled video and the 24 photos, in half the time.
+    landmark_complexity: int = 0
     min_detection_confidence: float = 0.5
     min_tracking_confidence: float = 0.5
     static_image_mode: bool = False
@@ -46,8 +51,9 @@ class PerceptionConfig:
         if self.hand_choice not in HAND_CHOICES:
             raise ValueError(f'hand_choice must be one of {HAND_CHOICES}, '
                              f'not {self.hand_choice!r}')
-        if self.model_complexity not in (0, 1):
-            raise ValueError('model_complexity must be 0 (lite) or 1 (full)')
+        for name in ('model_complexity', 'landmark_complexity'):
+            if getattr(self, name) not in (0, 1):
+                raise ValueError(f'{name} must be 0 (lite) or 1 (full)')
         for name in ('min_detection_confidence', 'min_tracking_confidence'):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
@@ -95,6 +101,12 @@ class Perception:
     face_ran: bool = False      # Face Mesh ran on this frame (face_interval)
 
 
+def to_pixels(points: np.ndarray, geometry: tuple) -> np.ndarray:
+    """Points normalised to the padded frame -> pixels of the processed (unpadded) image."""
+    pw, ph, off_x, off_y = geometry[:4]
+    return points * (pw, ph, pw) - (off_x, off_y, 0.0)
+
+
 def choose_hand(hands: list[Hand], choice: str) -> Hand | None:
     """Pick the hand to follow; 'left'/'right' follow only that hand (never the other)."""
     if not hands:
@@ -111,8 +123,7 @@ class Perceiver:
     """Runs Hands and Face Mesh on RGB frames; not thread-safe (one thread owns it)."""
 
     def __init__(self, config: PerceptionConfig | None = None) -> None:
-        import mediapipe as mp
-
+        from rov_teleop_perception.face_tracker import FaceTracker
         from rov_teleop_perception.hand_tracker import HandTracker
         self.config = config or PerceptionConfig()
         self.config.validate()
@@ -123,20 +134,21 @@ class Perceiver:
         if c.enable_hands:
             self._hands = HandTracker(
                 max_num_hands=c.max_num_hands, model_complexity=c.model_complexity,
+                landmark_complexity=c.landmark_complexity,
                 min_detection_confidence=c.min_detection_confidence,
                 min_tracking_confidence=c.min_tracking_confidence,
                 static_image_mode=c.static_image_mode, search_interval=c.hand_search_interval,
                 search_niceness=c.hand_search_niceness)
         self._pool: ThreadPoolExecutor | None = None
         if c.enable_face:
-            self._face = mp.solutions.face_mesh.FaceMesh(
-                static_image_mode=c.static_image_mode, max_num_faces=1,
-                refine_landmarks=False,
+            self._face = FaceTracker(
                 min_detection_confidence=c.min_detection_confidence,
-                min_tracking_confidence=c.min_tracking_confidence)
+                min_tracking_confidence=c.min_tracking_confidence,
+                static_image_mode=c.static_image_mode)
         if self._hands is not None and self._face is not None:
-            # MediaPipe releases the GIL while its graph runs: Face Mesh on a second
-            # thread overlaps with Hands (measured ~25 % less wall time on 2 cores).
+            # LiteRT releases the GIL while a model runs: the face on a second thread
+            # overlaps with the hands (camera -> MAVLink p99 11.3 ms against 12.4 ms with
+            # the face after the hands on one thread, bench_chain.py, 2026-12-24).
             self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix='face_mesh')
 
     def close(self) -> None:
@@ -159,8 +171,13 @@ class Perceiver:
         # cv2.flip: numpy's reversed-stride copy took 8-12 ms per 640x480 frame here.
         return cv2.flip(rgb, 1) if self.config.mirror else rgb
 
-    def process(self, rgb: np.ndarray) -> Perception:
-        """Run the models on one RGB uint8 frame (H, W, 3) of the camera, unmirrored."""
+    def process(self, rgb: np.ndarray,
+                hands_done: Callable[[Perception], None] | None = None) -> Perception:
+        """Run the models on one RGB uint8 frame (H, W, 3) of the camera, unmirrored.
+
+        `hands_done` is called with the frame's hands as soon as they are known, before
+        the face is waited for: the gripper's path does not wait for the head's.
+        """
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise ValueError(f'expected an (H, W, 3) uint8 RGB image, got {rgb.shape} '
                              f'{rgb.dtype}')
@@ -182,16 +199,16 @@ class Perceiver:
             t0 = time.perf_counter()
             found = self._hands.process(padded)
             out.hands_ms = (time.perf_counter() - t0) * 1e3
-            for lms, handed in found:
-                pts = np.array([(lm.x * pw - off_x, lm.y * ph - off_y, lm.z * pw)
-                                for lm in lms.landmark], dtype=np.float64)
-                cls = handed.classification[0]
-                label = cls.label.lower()
+            for lms in found:
+                label = lms.handedness.lower()
                 # MediaPipe labels hands as if the input were a mirrored selfie view.
                 if not c.mirror:
                     label = 'left' if label == 'right' else 'right'
-                out.hands.append(Hand(landmarks=pts, handedness=label, score=float(cls.score)))
+                out.hands.append(Hand(landmarks=to_pixels(lms.points, geometry),
+                                      handedness=label, score=lms.handedness_score))
             out.hand = choose_hand(out.hands, c.hand_choice)
+        if hands_done is not None:
+            hands_done(out)
         if run_face:
             out.face_ran = True
             out.face, out.head, out.face_ms = face_job.result() if face_job is not None \
@@ -207,12 +224,10 @@ class Perceiver:
         """
         t0 = time.perf_counter()
         c = self.config
-        pw, ph, off_x, off_y, width, height = geometry
+        width, height = geometry[4:]
         result = self._face.process(padded)
         face = head = None
-        if result.multi_face_landmarks:
-            lms = result.multi_face_landmarks[0].landmark
-            face = np.array([(lm.x * pw - off_x, lm.y * ph - off_y, lm.z * pw)
-                             for lm in lms], dtype=np.float64)
+        if result is not None:
+            face = to_pixels(result.points, geometry)
             head = head_pose_from_face(face, width, height, c.mirror, c.focal_length_px)
         return face, head, (time.perf_counter() - t0) * 1e3

@@ -100,8 +100,11 @@ def landmark_params() -> list[Param]:
               "operator's own hand; only that hand is followed)", choices=HAND_CHOICES),
         Param('mirror', d.mirror, 'mirror each frame horizontally before MediaPipe, as the '
               'gesture training data was made (a selfie view)'),
-        Param('model_complexity', d.model_complexity, 'hand landmark and palm models: 0 lite '
-              '(faster; 20 of the 24 real photos right instead of 24), 1 full', low=0, high=1),
+        Param('model_complexity', d.model_complexity, 'palm detector: 0 lite (with it 20 of '
+              'the 24 real photos right instead of 24), 1 full', low=0, high=1),
+        Param('landmark_complexity', d.landmark_complexity, 'hand landmark model, run on '
+              'every frame: 0 lite (2 ms here; as right as the full one on the labelled '
+              'video and the photos), 1 full (4 ms)', low=0, high=1),
         Param('min_detection_confidence', d.min_detection_confidence, 'palm and face '
               'detection threshold', low=0.0, high=1.0),
         Param('min_tracking_confidence', d.min_tracking_confidence, 'landmark tracking '
@@ -116,8 +119,8 @@ def landmark_params() -> list[Param]:
               'on a background thread; with no hand tracked the palm detector runs on every '
               'frame', unit='frames', low=1, high=300),
         Param('hand_search_niceness', d.hand_search_niceness, 'how many steps nicer than '
-              'the node (Linux niceness, at most 19) the background palm search and its '
-              'MediaPipe threads run, so that the frame in the models wins a shared core; '
+              'the node (Linux niceness, at most 19) the background palm search runs, so '
+              'that the frame in the models wins a shared core; '
               '0: the same priority', low=0, high=19),
         Param('enable_hands', d.enable_hands, 'run the hand models'),
         Param('enable_face', d.enable_face, 'run Face Mesh and publish head/pose'),
@@ -446,9 +449,14 @@ class LandmarkNode(Node):
             self._bad_image(str(exc))
             return None
         t1 = time.perf_counter()
-        perception = perceiver.process(rgb)
+        hands_ms = [0.0]
+
+        def publish_hands(found: Perception) -> None:
+            t = time.perf_counter()
+            self._pub_hand.publish(hand_landmarks_bytes(found, header))
+            hands_ms[0] = (time.perf_counter() - t) * 1e3
+        perception = perceiver.process(rgb, publish_hands)
         t2 = time.perf_counter()
-        self._pub_hand.publish(hand_landmarks_bytes(perception, header))
         if perception.face_ran:
             self._pub_head.publish(head_to_pose(perception, header))
         done_ns = self.get_clock().now().nanoseconds
@@ -459,8 +467,9 @@ class LandmarkNode(Node):
         # The stamp is the camera's clock: on another machine capture/total show its offset.
         stages = {'capture': (received_ns - stamp_ns) * 1e-6,
                   'queue': (start_ns - received_ns) * 1e-6,
-                  'decode': (t1 - t0) * 1e3, 'models': (t2 - t1) * 1e3,
-                  'publish': (t3 - t2) * 1e3, 'total': (done_ns - stamp_ns) * 1e-6}
+                  'decode': (t1 - t0) * 1e3, 'models': (t2 - t1) * 1e3 - hands_ms[0],
+                  'publish': (t3 - t2) * 1e3 + hands_ms[0],
+                  'total': (done_ns - stamp_ns) * 1e-6}
         if perceiver.config.enable_hands:
             stages['hands'] = perception.hands_ms
         if perception.face_ran:

@@ -205,7 +205,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-mirror', dest='mirror', action='store_false',
                    help='do not mirror frames (the training data was mirrored)')
     p.add_argument('--hand-choice', default='largest', choices=HAND_CHOICES)
-    p.add_argument('--model-complexity', type=int, default=1, choices=(0, 1))
+    p.add_argument('--model-complexity', type=int, default=1, choices=(0, 1),
+                   help='palm detector: 0 lite, 1 full')
+    p.add_argument('--landmark-complexity', type=int, default=0, choices=(0, 1),
+                   help='hand landmark model: 0 lite, 1 full')
     p.add_argument('--min-detection-confidence', type=float, default=0.5)
     p.add_argument('--min-tracking-confidence', type=float, default=0.5)
     p.add_argument('--static-image-mode', choices=('auto', 'on', 'off'), default='auto',
@@ -233,7 +236,7 @@ def main(args: list[str] | None = None) -> int:
     static = still if opts.static_image_mode == 'auto' else opts.static_image_mode == 'on'
     config = PerceptionConfig(
         hand_choice=opts.hand_choice, mirror=opts.mirror,
-        model_complexity=opts.model_complexity,
+        model_complexity=opts.model_complexity, landmark_complexity=opts.landmark_complexity,
         min_detection_confidence=opts.min_detection_confidence,
         min_tracking_confidence=opts.min_tracking_confidence, static_image_mode=static,
         enable_face=opts.face, pad_fraction=opts.pad_fraction)

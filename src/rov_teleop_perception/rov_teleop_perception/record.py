@@ -103,7 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help='do not mirror frames before MediaPipe (training data is mirrored)')
     p.add_argument('--hand-choice', default='largest',
                    choices=('largest', 'most_confident', 'left', 'right'))
-    p.add_argument('--model-complexity', type=int, default=1, choices=(0, 1))
+    p.add_argument('--model-complexity', type=int, default=1, choices=(0, 1),
+                   help='palm detector: 0 lite, 1 full')
+    p.add_argument('--landmark-complexity', type=int, default=0, choices=(0, 1),
+                   help='hand landmark model: 0 lite, 1 full')
     p.add_argument('--pad-fraction', type=float, default=0.0,
                    help='black border per side for tight crops (fraction, 0..1)')
     return p
@@ -119,6 +122,7 @@ def main(args: list[str] | None = None) -> int:
             raise ValueError('--every must be >= 1 and --max-samples >= 0')
         config = PerceptionConfig(mirror=opts.mirror, hand_choice=opts.hand_choice,
                                   model_complexity=opts.model_complexity,
+                                  landmark_complexity=opts.landmark_complexity,
                                   pad_fraction=opts.pad_fraction, enable_face=False,
                                   static_image_mode=Path(opts.source).is_dir()
                                   and not is_bag(Path(opts.source)))

@@ -43,7 +43,7 @@ def test_both_hands_found_in_the_first_frame(halves):
     try:
         found = tracker.process(frame(one, other))
         assert len(found) == 2, 'the inline detection must find both hands at once'
-        labels = {h.classification[0].label for _, h in found}
+        labels = {h.handedness for h in found}
         assert labels == {'Left', 'Right'}
         assert tracker.tracked == 2
         for _ in range(5):      # tracked from then on, no detection needed
@@ -128,7 +128,7 @@ def _thread_niceness() -> dict[int, tuple[str, int]]:
     return out
 
 
-def test_the_search_and_its_mediapipe_threads_run_nicer(halves):
+def test_the_search_runs_nicer_than_the_frame(halves):
     """The background search yields a shared core to the frame's own models."""
     import os
     import threading
@@ -138,21 +138,17 @@ def test_the_search_and_its_mediapipe_threads_run_nicer(halves):
         pytest.skip('per-thread niceness is read from Linux /proc')
     base = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
     want = min(19, base + 7)
-    before = set(_thread_niceness())
-    tracker = HandTracker(max_num_hands=2, search_niceness=7)
+    tracker = HandTracker(max_num_hands=2, search_niceness=7, search_interval=1)
     try:
         one, other = halves
-        tracker.process(frame(one, None))
-        new = {tid: v for tid, v in _thread_niceness().items() if tid not in before}
+        for _ in range(3):
+            tracker.process(frame(one, None))
+        assert tracker.searches >= 1
         search_tid = tracker._pool.submit(threading.get_native_id).result(timeout=30)
-        assert new[search_tid][1] == want, f'search thread niceness {new[search_tid]}'
-        nicer_mediapipe = [n for name, n in new.values() if name.startswith('mediapipe')
-                           and n == want]
-        assert nicer_mediapipe, 'the search graphs must run their threads at its niceness'
-        if want > base:
-            critical = [n for name, n in new.values() if name.startswith('mediapipe')
-                        and n == base]
-            assert critical, "the frame's own graphs must keep the caller's priority"
+        niceness = _thread_niceness()
+        assert niceness[search_tid][1] == want, f'search thread niceness {niceness[search_tid]}'
+        me = threading.get_native_id()
+        assert niceness[me][1] == base, "the frame's own thread keeps the caller's priority"
     finally:
         tracker.close()
     done = []
