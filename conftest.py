@@ -393,11 +393,30 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem):
         if role is not None:
             barrier = stack.enter_context(_Barrier(item.config, role, _has_alone(item.session)))
             item.rov_beside_alone = barrier.beside_alone
+        stack.callback(_arm_hang_watchdog(item))
         # A unit-tier test runs with ROS refused, so that the tier's promise ("no ROS")
         # holds on every run, not only where the classification guessed right.
         if tier == 'unit':
             stack.callback(_refuse_ros())
         return (yield)
+
+
+# pytest-timeout's signal method cannot interrupt a thread stuck in C: a Fast DDS 2.14
+# deadlock while a DataWriter was destroyed (its issue 6193) held a worker for good (ci9).
+# Past its timeout and this grace, faulthandler's own C thread dumps every thread's stack
+# and ends the worker: xdist reports the test as failed and starts another worker.
+HANG_GRACE_S = 60.0
+
+
+def _arm_hang_watchdog(item: pytest.Item) -> Callable[[], None]:
+    import faulthandler
+    mark = item.get_closest_marker('timeout')
+    limit = float(mark.args[0]) if mark is not None and mark.args else \
+        float(item.config.getini('timeout') or 0)
+    if limit <= 0:
+        return lambda: None
+    faulthandler.dump_traceback_later(limit + HANG_GRACE_S, exit=True)
+    return faulthandler.cancel_dump_traceback_later
 
 
 def _has_alone(session: pytest.Session) -> bool:
