@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Benchmark: camera stamp -> MAVLink send, stage by stage, beside MediaPipe alone.
+"""Benchmark: camera stamp -> MAVLink send, stage by stage, beside the models alone.
 
 Run: . tools/env.sh && python benchmarks/bench_chain.py [--quick] [--wakeup both|off|held]
 
@@ -9,9 +9,9 @@ portrait shipped with matplotlib beside the real hand video of ../shared/data), 
 default: without the landmark node's CPU wake-up request (cpu_wakeup_latency=-1, as an
 operator's laptop runs it, without root) and with it (0; held only as root). Each time:
 
-1. MediaPipe alone: the perception core (hands and Face Mesh, landmark_node's defaults)
-   in this process, fed the frames at the camera rate. With --legacy also MediaPipe's
-   legacy Hands + Face Mesh solutions as the landmark node ran them before.
+1. The models alone: the perception core (MediaPipe's hand and face models on LiteRT,
+   landmark_node's defaults) in this process, fed the frames at the camera rate. With
+   --legacy also MediaPipe's legacy Hands + Face Mesh solutions on the same frames.
 2. The chain, every node in its own process: rov_sim, the bridge, the mapping node, the
    gesture node and the landmark node. This process is the camera (it publishes the
    frames, stamped when published, at --fps) and the gamepad (dead-man held, unstamped
@@ -24,7 +24,7 @@ operator's laptop runs it, without root) and with it (0; held only as root). Eac
 config/fastdds_large_images.xml in every process; `default` with Fast DDS's defaults
 (which lose large frames); `jpeg` publishes CompressedImage (JPEG encoded beforehand, as
 an MJPEG camera gives it) on image_raw/compressed with the defaults.
-Prints each phase's tables, then a summary row per phase (MediaPipe alone, the legacy
+Prints each phase's tables, then a summary row per phase (the models alone, the legacy
 solutions, the chain, their p99 ratio, the landmark node's frames and its degradation
 level at the end), with the load average; asserts nothing.
 """
@@ -452,10 +452,12 @@ def main() -> int:
     parser.add_argument('--legacy', action=argparse.BooleanOptionalAction, default=None,
                         help='also time the legacy MediaPipe solutions alone '
                              '(default: yes unless --quick)')
-    parser.add_argument('--no-alone', action='store_true', help='skip MediaPipe alone')
-    parser.add_argument('--stages', action=argparse.BooleanOptionalAction, default=True,
-                        help='subscribe to every stamped topic of the chain for the stage '
-                             'table (--no-stages: only hand/landmarks and the bridge)')
+    parser.add_argument('--no-alone', action='store_true', help='skip the models alone')
+    parser.add_argument('--stages', action=argparse.BooleanOptionalAction, default=False,
+                        help='also subscribe to every stamped topic of the chain, for the '
+                             'per-hop rows (default: only hand/landmarks and the bridge). '
+                             'The observer then wakes on every message: on 2 cores that '
+                             'added about 2 ms to the chain p99 (9.2-10.2 -> 11.3-12.4 ms)')
     parser.add_argument('--landmark-param', action='append', default=[], metavar='NAME=VALUE',
                         help='a landmark_node parameter (repeatable)')
     parser.add_argument('--composed', action='store_true',
@@ -514,7 +516,7 @@ def main() -> int:
     print()
     print(f'=== summary (camera stamp -> ms, p50 / p99; goal: chain p99 <= 33 ms and <= 0.5 x '
           f'the legacy p99, every frame processed); {load()} ===')
-    print('| CPU wake-up request | MediaPipe alone (core) | legacy Hands + Face Mesh alone | '
+    print('| CPU wake-up request | models alone (core) | legacy Hands + Face Mesh alone | '
           'chain: MAVLink on the socket | chain p99 / legacy p99 | landmark_node frames '
           'received / processed / dropped | degradation at the end |')
     print('| --- | --- | --- | --- | --- | --- | --- |')
@@ -531,17 +533,17 @@ def fmt(s: Samples) -> str:
 
 def phase(opts, landmark_params: dict, frames_rgb, frames_bgr, warmup: int
           ) -> tuple[int, dict[str, str]]:
-    """MediaPipe alone (and the legacy solutions), then the chain; print their tables."""
+    """Run the models alone (and the legacy solutions), then the chain; print the tables."""
     opts.landmark_params = landmark_params
     alone_result = {}
     if not opts.no_alone:
-        # MediaPipe alone under the same CPU wake-up request as the landmark node will make
+        # The models alone under the same CPU wake-up request as the landmark node will make
         # (its parameter), so that the ratio compares like with like.
         wakeup = cpu_wakeup_request(opts.landmark_params)
         with wakeup if wakeup is not None else contextlib.nullcontext():
             held = wakeup.status() if wakeup is not None else 'not asked'
             alone_result = alone(frames_rgb, opts.fps, warmup, opts.legacy)
-        print(f'MediaPipe alone done (CPU wake-up latency {held}); {load()}')
+        print(f'models alone done (CPU wake-up latency {held}); {load()}')
     observer, sent, measured = run_chain(opts, frames_bgr, warmup)
     print(f'chain done; {load()}')
     for name in opts.profile:
@@ -553,7 +555,7 @@ def phase(opts, landmark_params: dict, frames_rgb, frames_bgr, warmup: int
     print('| --- | --- | --- | --- | --- | --- |')
     if alone_result:
         wall, hands, face, found = alone_result['core']
-        print(row('MediaPipe alone: perception core, both models', wall,
+        print(row('models alone: perception core, hands and face', wall,
                   f'hand in {found[0]}, face in {found[1]} of {wall.n}'))
         print(row('  of it hands', hands))
         print(row('  of it face', face))
@@ -562,11 +564,12 @@ def phase(opts, landmark_params: dict, frames_rgb, frames_bgr, warmup: int
                       'Hands max 2 + Face Mesh in parallel, same frames, interleaved'))
     print(row('chain: hand/landmarks out', observer.milestone('hand/landmarks'),
               f'hand in {observer.hand_seen}'))
-    print(row('chain: head/pose out', observer.milestone('head/pose'),
-              f'face in {observer.face_seen}'))
-    print(row('chain: hand/state out', observer.milestone('hand/state')))
-    print(row('chain: cmd_vel out', observer.milestone('cmd_vel')))
-    print(row('chain: cmd_gripper out', observer.milestone('cmd_gripper')))
+    if opts.stages:
+        print(row('chain: head/pose out', observer.milestone('head/pose'),
+                  f'face in {observer.face_seen}'))
+        print(row('chain: hand/state out', observer.milestone('hand/state')))
+        print(row('chain: cmd_vel out', observer.milestone('cmd_vel')))
+        print(row('chain: cmd_gripper out', observer.milestone('cmd_gripper')))
     print(row('chain: MAVLink on the socket (goal p99 <= 33)', end_to_end,
               'bridge command_latency (velocity, tilt, gripper) of the measured frames'))
     print(row('  every bridge sample', observer.send,
@@ -615,7 +618,7 @@ def phase(opts, landmark_params: dict, frames_rgb, frames_bgr, warmup: int
                 print(f'  {name}: ' + ', '.join(f'{t} {ms:.2f}' for t, ms in threads[:5]))
     if alone_result and end_to_end.n:
         wall = alone_result['core'][0]
-        print(f'chain / MediaPipe alone: p50 {end_to_end.p(50) / wall.p(50):.2f}x, p99 '
+        print(f'chain / models alone: p50 {end_to_end.p(50) / wall.p(50):.2f}x, p99 '
               f'{end_to_end.p(99) / wall.p(99):.2f}x; overhead beyond the models: p50 '
               f'{end_to_end.p(50) - wall.p(50):+.1f} ms, p99 {end_to_end.p(99) - wall.p(99):+.1f}'
               f' ms (goal <= 3 ms)')

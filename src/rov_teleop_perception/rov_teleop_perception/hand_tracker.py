@@ -129,10 +129,12 @@ class HandTracker:
         """Hands tracked into the next frame."""
         return len(self._rois)
 
-    def process(self, image: np.ndarray) -> list[Landmarks]:
+    def process(self, image: np.ndarray, search: bool = True) -> list[Landmarks]:
         """Return the landmarks of each hand in an RGB frame (normalised to the frame).
 
         They are normalised as the legacy Hands solution gives them, with its handedness.
+        With `search` false the background search is left to the caller (`search`), to
+        start once the frame's results are out.
         """
         size = image.shape[1], image.shape[0]
         self.detections_now = False
@@ -149,7 +151,8 @@ class HandTracker:
             found, next_rois = self._track(image, self._detect_now(image))
         if not self.static_image_mode:
             self._rois = next_rois[:self.max_num_hands]
-            self._maybe_search(image)
+            if search:
+                self.search(image)
         return found[:self.max_num_hands]
 
     def _track(self, image: np.ndarray, rois: list[Rect]
@@ -189,7 +192,8 @@ class HandTracker:
         self.hands_joined += len(new)
         return new
 
-    def _maybe_search(self, image: np.ndarray) -> None:
+    def search(self, image: np.ndarray) -> None:
+        """Start a background search for more hands in this frame, when one is due."""
         self._frames_since_search += 1
         if (self._pool is None or self._pending is not None or not self._rois
                 or len(self._rois) >= self.max_num_hands

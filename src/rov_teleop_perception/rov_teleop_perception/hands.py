@@ -172,11 +172,15 @@ class Perceiver:
         return cv2.flip(rgb, 1) if self.config.mirror else rgb
 
     def process(self, rgb: np.ndarray,
-                hands_done: Callable[[Perception], None] | None = None) -> Perception:
+                hands_done: Callable[[Perception], None] | None = None,
+                face_done: Callable[[Perception], None] | None = None) -> Perception:
         """Run the models on one RGB uint8 frame (H, W, 3) of the camera, unmirrored.
 
         `hands_done` is called with the frame's hands as soon as they are known, before
         the face is waited for: the gripper's path does not wait for the head's.
+        `face_done` is called once the face has run on this frame (`face_interval`). The
+        background search for more hands starts only after both, so that it never
+        competes with this frame's results on their way out.
         """
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise ValueError(f'expected an (H, W, 3) uint8 RGB image, got {rgb.shape} '
@@ -197,7 +201,7 @@ class Perceiver:
             face_job = self._pool.submit(self._run_face, padded, geometry)
         if self._hands is not None:
             t0 = time.perf_counter()
-            found = self._hands.process(padded)
+            found = self._hands.process(padded, search=False)
             out.hands_ms = (time.perf_counter() - t0) * 1e3
             for lms in found:
                 label = lms.handedness.lower()
@@ -213,6 +217,10 @@ class Perceiver:
             out.face_ran = True
             out.face, out.head, out.face_ms = face_job.result() if face_job is not None \
                 else self._run_face(padded, geometry)
+            if face_done is not None:
+                face_done(out)
+        if self._hands is not None:
+            self._hands.search(padded)
         return out
 
     def _run_face(self, padded: np.ndarray, geometry: tuple

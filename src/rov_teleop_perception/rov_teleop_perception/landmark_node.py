@@ -449,27 +449,32 @@ class LandmarkNode(Node):
             self._bad_image(str(exc))
             return None
         t1 = time.perf_counter()
-        hands_ms = [0.0]
+        publish_ms = [0.0]
+        done_ns = [0]
+
+        def published(t: float) -> None:
+            publish_ms[0] += (time.perf_counter() - t) * 1e3
+            done_ns[0] = self.get_clock().now().nanoseconds
 
         def publish_hands(found: Perception) -> None:
             t = time.perf_counter()
             self._pub_hand.publish(hand_landmarks_bytes(found, header))
-            hands_ms[0] = (time.perf_counter() - t) * 1e3
-        perception = perceiver.process(rgb, publish_hands)
+            published(t)
+
+        def publish_head(found: Perception) -> None:
+            t = time.perf_counter()
+            self._pub_head.publish(head_to_pose(found, header))
+            published(t)
+        perception = perceiver.process(rgb, publish_hands, publish_head)
         t2 = time.perf_counter()
-        if perception.face_ran:
-            self._pub_head.publish(head_to_pose(perception, header))
-        done_ns = self.get_clock().now().nanoseconds
-        t3 = time.perf_counter()
         if self._debug:
             self._publish_debug(perceiver, rgb, perception, header)
         stamp_ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
         # The stamp is the camera's clock: on another machine capture/total show its offset.
         stages = {'capture': (received_ns - stamp_ns) * 1e-6,
                   'queue': (start_ns - received_ns) * 1e-6,
-                  'decode': (t1 - t0) * 1e3, 'models': (t2 - t1) * 1e3 - hands_ms[0],
-                  'publish': (t3 - t2) * 1e3 + hands_ms[0],
-                  'total': (done_ns - stamp_ns) * 1e-6}
+                  'decode': (t1 - t0) * 1e3, 'models': (t2 - t1) * 1e3 - publish_ms[0],
+                  'publish': publish_ms[0], 'total': (done_ns[0] - stamp_ns) * 1e-6}
         if perceiver.config.enable_hands:
             stages['hands'] = perception.hands_ms
         if perception.face_ran:
@@ -481,7 +486,7 @@ class LandmarkNode(Node):
             self._proc_ms.append((time.perf_counter() - t0) * 1e3)
             for stage, ms in stages.items():
                 self._stage_ms[stage].append(ms)
-        return (t3 - t0) * 1e3
+        return (t2 - t0) * 1e3
 
     def _publish_debug(self, perceiver: Perceiver, rgb, perception: Perception,
                        header: Header) -> None:

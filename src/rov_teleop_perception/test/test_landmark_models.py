@@ -255,3 +255,28 @@ def test_face_tracker_matches_the_legacy_face_mesh(frames):
     finally:
         tracker.close()
         legacy.close()
+
+
+@pytest.mark.shared_data
+def test_the_hands_are_handed_on_before_the_face_is_waited_for(frames):
+    """The gripper's path never waits for the head's, and the search waits for both."""
+    from rov_teleop_perception.hands import Perceiver, PerceptionConfig
+    seen = []
+    # A search is due on every frame (one hand in view, two allowed).
+    with Perceiver(PerceptionConfig(hand_search_interval=1)) as perceiver:
+        tracker = perceiver._hands
+
+        def hands(p):
+            seen.append(('hands', p.hand is not None, p.head, tracker.searches))
+
+        def face(p):
+            seen.append(('face', p.hand is not None, p.head is not None, tracker.searches))
+        for index, image in enumerate(frames[:5]):
+            rgb = np.ascontiguousarray(cv2.flip(image, 1))     # the camera's own view
+            out = perceiver.process(rgb, hands, face)
+            assert out.hand is not None and out.head is not None
+            assert tracker.searches == index + 1, 'the search starts once both are out'
+            if tracker._pending is not None:
+                tracker._pending.result(timeout=30)
+    assert seen == [item for i in range(5)
+                    for item in (('hands', True, None, i), ('face', True, True, i))]

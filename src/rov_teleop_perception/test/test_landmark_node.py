@@ -273,7 +273,7 @@ class SlowPerceiver:
         self.config = config
         self._frames = 0
 
-    def process(self, rgb: np.ndarray, hands_done=None) -> Perception:
+    def process(self, rgb: np.ndarray, hands_done=None, face_done=None) -> Perception:
         time.sleep(0.1)   # never shorter: slower than any frame rate the test sends
         with self.lock:
             self.used.append((self.config.face_interval, self.config.model_complexity))
@@ -282,6 +282,8 @@ class SlowPerceiver:
         out = Perception(width=rgb.shape[1], height=rgb.shape[0], face_ran=face)
         if hands_done is not None:
             hands_done(out)
+        if face and face_done is not None:
+            face_done(out)
         return out
 
     def prepare(self, rgb: np.ndarray) -> np.ndarray:
