@@ -14,48 +14,60 @@ import numpy as np
 
 from rov_teleop_perception.landmark_models import FaceLandmarkModel, Landmarks, Rect
 
-_DETECTION_GRAPH = '''
+
+def detection_graph(detector: str, to_roi: str, detector_side: str = '') -> str:
+    """Return a graph's text: `detector` on "image", then each detection's "rois".
+
+    At most "count" (a side packet) detections are kept, the best first; `to_roi` is the
+    subgraph that turns one detection into the region its landmark model reads, and
+    `detector_side` an optional side-packet line of the detector's node.
+    """
+    return f'''
 input_stream: "image"
 output_stream: "rois"
-input_side_packet: "num_faces"
-node {
-  calculator: "FaceDetectionShortRangeCpu"
-  name: "facedetectionshortrangecpu"
+input_side_packet: "count"
+{'input_side_packet: "' + detector_side.split(':')[1] + '"' if detector_side else ''}
+node {{
+  calculator: "{detector}"
+  name: "{detector.lower()}"
   input_stream: "IMAGE:image"
-  output_stream: "DETECTIONS:all_faces"
-}
-node {
+  output_stream: "DETECTIONS:all"
+  {'input_side_packet: "' + detector_side + '"' if detector_side else ''}
+}}
+node {{
   calculator: "ClipDetectionVectorSizeCalculator"
-  input_stream: "all_faces"
-  output_stream: "faces"
-  input_side_packet: "num_faces"
-}
-node {
+  input_stream: "all"
+  output_stream: "kept"
+  input_side_packet: "count"
+}}
+node {{
   calculator: "ImagePropertiesCalculator"
   input_stream: "IMAGE:image"
   output_stream: "SIZE:image_size"
-}
-node {
+}}
+node {{
   calculator: "BeginLoopDetectionCalculator"
-  input_stream: "ITERABLE:faces"
+  input_stream: "ITERABLE:kept"
   input_stream: "CLONE:image_size"
-  output_stream: "ITEM:face"
-  output_stream: "CLONE:face_image_size"
-  output_stream: "BATCH_END:faces_timestamp"
-}
-node {
-  calculator: "FaceDetectionFrontDetectionToRoi"
-  input_stream: "DETECTION:face"
-  input_stream: "IMAGE_SIZE:face_image_size"
+  output_stream: "ITEM:one"
+  output_stream: "CLONE:one_image_size"
+  output_stream: "BATCH_END:batch_end"
+}}
+node {{
+  calculator: "{to_roi}"
+  input_stream: "DETECTION:one"
+  input_stream: "IMAGE_SIZE:one_image_size"
   output_stream: "ROI:roi"
-}
-node {
+}}
+node {{
   calculator: "EndLoopNormalizedRectCalculator"
   input_stream: "ITEM:roi"
-  input_stream: "BATCH_END:faces_timestamp"
+  input_stream: "BATCH_END:batch_end"
   output_stream: "ITERABLE:rois"
-}
+}}
 '''
+
+
 def graph_config(text: str) -> Any:
     """Parse a MediaPipe graph config from protobuf text."""
     from google.protobuf import text_format
@@ -78,7 +90,9 @@ class FaceTracker:
         self.static_image_mode = static_image_mode
         self.min_tracking_confidence = float(min_tracking_confidence)
         self._detect: Any = SolutionBase(
-            graph_config=graph_config(_DETECTION_GRAPH), side_inputs={'num_faces': 1},
+            graph_config=graph_config(detection_graph('FaceDetectionShortRangeCpu',
+                                                      'FaceDetectionFrontDetectionToRoi')),
+            side_inputs={'count': 1},
             calculator_params={_SCORE_PARAM: min_detection_confidence})
         self._model = FaceLandmarkModel()
         self._roi: Rect | None = None

@@ -51,51 +51,6 @@ node {
   output_stream: "ROI:next_roi"
 }
 '''
-_PALM_GRAPH = '''
-input_stream: "image"
-output_stream: "rois"
-input_side_packet: "model_complexity"
-input_side_packet: "num_hands"
-node {
-  calculator: "PalmDetectionCpu"
-  input_stream: "IMAGE:image"
-  output_stream: "DETECTIONS:all_palms"
-  input_side_packet: "MODEL_COMPLEXITY:model_complexity"
-}
-node {
-  calculator: "ClipDetectionVectorSizeCalculator"
-  input_stream: "all_palms"
-  output_stream: "palms"
-  input_side_packet: "num_hands"
-}
-node {
-  calculator: "ImagePropertiesCalculator"
-  input_stream: "IMAGE:image"
-  output_stream: "SIZE:image_size"
-}
-node {
-  calculator: "BeginLoopDetectionCalculator"
-  input_stream: "ITERABLE:palms"
-  input_stream: "CLONE:image_size"
-  output_stream: "ITEM:palm"
-  output_stream: "CLONE:palm_image_size"
-  output_stream: "BATCH_END:palms_timestamp"
-}
-node {
-  calculator: "PalmDetectionDetectionToRoi"
-  input_stream: "DETECTION:palm"
-  input_stream: "IMAGE_SIZE:palm_image_size"
-  output_stream: "ROI:roi"
-}
-node {
-  calculator: "EndLoopNormalizedRectCalculator"
-  input_stream: "ITEM:roi"
-  input_stream: "BATCH_END:palms_timestamp"
-  output_stream: "ITERABLE:rois"
-}
-'''
-
-
 def solution(graph: str, **side_inputs):
     from mediapipe.python.solution_base import SolutionBase
     from rov_teleop_perception.face_tracker import graph_config
@@ -186,7 +141,10 @@ def frames(shared_data):
 @pytest.mark.shared_data
 @pytest.mark.parametrize('complexity', [0, 1])
 def test_palms_match_mediapipes_palm_detection(frames, complexity):
-    graph = solution(_PALM_GRAPH, model_complexity=complexity, num_hands=2)
+    from rov_teleop_perception.face_tracker import detection_graph
+    graph = solution(detection_graph('PalmDetectionCpu', 'PalmDetectionDetectionToRoi',
+                                     'MODEL_COMPLEXITY:model_complexity'),
+                     model_complexity=complexity, count=2)
     direct = PalmDetector(complexity, max_palms=2)
     try:
         palms = 0
