@@ -69,7 +69,14 @@ def preprocess_landmarks(pixels: np.ndarray | list, width: int | None = None,
 
 def wrist_relative(pixels: np.ndarray | list, width: int | None = None,
                    height: int | None = None) -> tuple[np.ndarray, float]:
-    """Do steps 2-3 and find the scale of step 5: (wrist-relative integer pixels, max |v|).
+    """Do steps 2-3 and find the scale of step 5: (wrist-relative integer pixels, max |v|)."""
+    out = np.empty((NUM_LANDMARKS, 2))
+    return out, wrist_relative_into(pixels, out, width, height)
+
+
+def wrist_relative_into(pixels: np.ndarray | list, out: np.ndarray, width: int | None = None,
+                        height: int | None = None) -> float:
+    """Write steps 2-3 into `out` (a float64 (21, 2) array) and return step 5's scale.
 
     The per-frame path: a handful of numpy calls on 42 values, where each call costs more
     than its arithmetic. NaN or inf anywhere reaches the scale (truncated, subtracted and
@@ -81,19 +88,19 @@ def wrist_relative(pixels: np.ndarray | list, width: int | None = None,
     if arr is None or arr.ndim != 2 or arr.shape[0] != NUM_LANDMARKS \
             or arr.shape[1] not in (2, 3):
         arr = validate_landmarks(pixels)
-    ints = np.trunc(arr[:, :2])
+    ints = np.trunc(arr[:, :2], out=out)
     if width is not None:
         np.minimum(ints[:, 0], width - 1, out=ints[:, 0])
     if height is not None:
         np.minimum(ints[:, 1], height - 1, out=ints[:, 1])
-    ints -= ints[0]
+    np.subtract(ints, ints[0], out=ints)
     scale = float(np.abs(ints).max())
     if not math.isfinite(scale):
         validate_landmarks(arr)         # raises, naming the landmarks
         raise LandmarkError('landmarks contain NaN or inf')
     if scale == 0.0:
         raise LandmarkError('all landmarks fall on the same pixel: no hand shape to classify')
-    return ints, scale
+    return scale
 
 
 def preprocess_batch(pixels: np.ndarray, width: int | None = None,

@@ -114,6 +114,18 @@ def test_predict_proba_open_on_pixels_of_real_rows(clf, real_rows):
     assert np.allclose(p_open, clf.predict_proba(features[idx])[:, 0], atol=1e-12)
 
 
+def test_predict_proba_open_from_several_threads_at_once(clf):
+    """Each thread has its own buffers: answers do not mix when callers overlap."""
+    from concurrent.futures import ThreadPoolExecutor
+    rng = np.random.default_rng(11)
+    hands = [rng.uniform(50, 450, (21, 2)) for _ in range(64)]
+    alone = [clf.predict_proba_open(h) for h in hands]
+    with ThreadPoolExecutor(4) as pool:
+        for _ in range(20):
+            together = list(pool.map(clf.predict_proba_open, hands))
+            assert together == alone
+
+
 def test_bad_landmarks_never_get_a_prediction(clf):
     pixels = np.random.default_rng(2).uniform(0, 400, (21, 2))
     pixels[3, 0] = np.nan
