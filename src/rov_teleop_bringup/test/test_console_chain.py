@@ -219,7 +219,8 @@ def test_the_console_follows_the_operator_session_and_disarms_the_simulator(
                      'the confirmation')
             pages[0].find_element(By.ID, 'confirm-yes').click()
             try:
-                wait_for(lambda: topics.latest('armed') is False, 20, 'the simulator to disarm')
+                # The console waits up to 20 s for the bridge's service (DISARM_WAIT).
+                wait_for(lambda: topics.latest('armed') is False, 30, 'the simulator to disarm')
             except AssertionError as err:
                 # What the page says tells a refused or lost action from a slow vehicle.
                 seen = sorted(n for n, _ in topics.node.get_service_names_and_types()

@@ -118,8 +118,12 @@ GRASP_EVENTS = {'grasp': 'closed on an object', 'slip': 'the held object slipped
 # The ROV camera's fps and age go to the page this often (s), not with every frame.
 ROV_REPORT_PERIOD = 0.25
 # How long an action waits for its service to be matched before it is refused (s), and
-# how often it looks.
+# how often it looks. A disarm, the safe direction, waits longer: on a slow, loaded host
+# the bridge's service was seen in the graph but not matched within 5 s, and the disarm
+# was refused (a whole-suite run, 2026-12-24). An arm or a mode change that arrives many
+# seconds after the click would surprise the pilot; a late disarm would not.
 ACTION_WAIT = 5.0
+DISARM_WAIT = 20.0
 ACTION_RETRY_PERIOD = 0.2
 # Landmarks and head pose older than this are not drawn on a frame (s).
 OVERLAY_MAX_AGE = 0.5
@@ -176,7 +180,8 @@ class ConsoleNode(Node):
         self._service_clients = {key: self.create_client(*spec)
                                  for key, spec in self._service_specs.items()}
         # Actions whose service is not matched yet: (deadline, key, request, answer).
-        self._pending: list[tuple[float, str, Any, concurrent.futures.Future]] = []
+        # (since, wait, service key, request, answer) of each action not yet sent
+        self._pending: list[tuple[float, float, str, Any, concurrent.futures.Future]] = []
         self._remade: set[str] = set()
         self.create_timer(ACTION_RETRY_PERIOD, self._retry_pending)
         self._frame_times: dict[str, list[float]] = {'camera': [], 'rov_camera': []}
@@ -549,7 +554,8 @@ class ConsoleNode(Node):
             else:
                 key, request = 'recalibrate', Trigger.Request()
             self.get_logger().info(f'console: {action} {args or ""}'.rstrip())
-            self._pending.append((time.monotonic() + ACTION_WAIT, key, request, answer))
+            wait = DISARM_WAIT if action == 'disarm' else ACTION_WAIT
+            self._pending.append((time.monotonic(), wait, key, request, answer))
         self._retry_pending()
 
     def _retry_pending(self) -> None:
@@ -560,22 +566,22 @@ class ConsoleNode(Node):
         moment sends it. A client still unmatched after half the wait is made again.
         """
         now, waiting = time.monotonic(), []
-        for deadline, key, request, answer in self._pending:
+        for since, wait, key, request, answer in self._pending:
             client = self._service_clients[key]
             if client.service_is_ready():
                 future = client.call_async(request)
                 future.add_done_callback(lambda f, a=answer: a.set_result(
                     (bool(f.result().success), f.result().message) if f.result() is not None
                     else (False, 'the service call failed')))
-            elif now > deadline:
+            elif now > since + wait:
                 answer.set_result((False, f'service {client.srv_name} is not available '
-                                          f'(waited {ACTION_WAIT:g} s)'))
+                                          f'(waited {wait:g} s)'))
             else:
-                if now > deadline - ACTION_WAIT / 2 and key not in self._remade:
+                if now > since + ACTION_WAIT / 2 and key not in self._remade:
                     self.destroy_client(client)
                     self._service_clients[key] = self.create_client(*self._service_specs[key])
                     self._remade.add(key)
-                waiting.append((deadline, key, request, answer))
+                waiting.append((since, wait, key, request, answer))
         self._pending = waiting
 
     def destroy_node(self) -> None:

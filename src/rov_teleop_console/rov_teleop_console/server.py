@@ -101,7 +101,9 @@ class ServerSettings:
     request_burst: float = 60.0
     action_rate: float = 1.0
     action_burst: float = 5.0
-    action_timeout: float = 15.0
+    # Longer than the console node's wait for a disarm's service (20 s) and the vehicle's
+    # answer, so that the page never says "no answer" for a disarm still on its way.
+    action_timeout: float = 30.0
     modes: tuple[str, ...] = ('manual', 'stabilize', 'alt_hold', 'surface')
 
 

@@ -154,11 +154,10 @@ def test_two_browsers_show_the_vehicle_and_the_camera_and_disarm_reaches_the_sim
         assert shown == pytest.approx(operator.depth, abs=0.05)
         wait_for(lambda p=page: text(p, 'engaged') == 'ENGAGED', 10, 'engaged')
         assert text(page, 'hand-open') == 'OPEN'
-    # Both get frames, and keep getting them.
+    # Both get frames, and keep getting them: ten more each, however fast this host is.
     counts = [frames_shown(p) for p in pages]
-    time.sleep(2.0)
-    later = [frames_shown(p) for p in pages]
-    assert all(b - a >= 10 for a, b in zip(counts, later)), (counts, later)
+    wait_for(lambda: all(frames_shown(p) - n >= 10 for p, n in zip(pages, counts)), 20,
+             f'ten more frames on both pages (from {counts})')
 
     confirm_action(pages[0], 'btn-arm')
     wait_for(lambda: operator.state.get('armed') == 'true', 20, 'the simulator to arm')

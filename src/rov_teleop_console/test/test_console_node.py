@@ -128,12 +128,13 @@ def test_an_action_goes_through_the_service_and_comes_back_with_its_answer(
     assert answer == {'ok': True, 'action': 'recalibrate',
                       'message': 'neutral head pose taken'}
     assert len(calls) == 1
-    # No bridge runs here: the console says so instead of waiting.
-    answer = post(console.server.port, {'action': 'disarm'})
+    # No bridge runs here: after its wait (5 s; a disarm's is longer) the console says so.
+    answer = post(console.server.port, {'action': 'arm'})
     assert not answer['ok'] and 'not available' in answer['message']
+    assert 'waited 5 s' in answer['message']
     actions = console.model.since({})['actions']['items']
     assert [(a['action'], a['ok']) for a in actions] == [('recalibrate', True),
-                                                          ('disarm', False)]
+                                                          ('arm', False)]
 
 
 def test_the_vehicle_log_comes_from_the_status_text_topic(console_and_peer):

@@ -214,7 +214,10 @@ class GraspDetector:
         # Standing still counts from when the close command began: jaws resting before it
         # have not stopped on anything yet, and jaws that never moved (a gripper that does
         # not answer) have not closed on anything either.
-        if not self.closing or self._closure_done or not self._stalled(t, opening):
+        # Judged at the newest sample's time, not now: a sensor that is merely late (a
+        # starved process, a slow link) says nothing about the jaw, and read at `t` its
+        # last reading would look like a jaw that has stopped.
+        if not self.closing or self._closure_done or not self._stalled(self._jaw_at, opening):
             return []
         if not self._closing_from - opening >= c.slip_motion and opening > c.closed_end:
             return []

@@ -80,6 +80,19 @@ def test_a_slow_close_is_not_taken_for_a_stop():
     assert kinds(run(d, jaws, 6.0, 6.0)) == ['grasp']
 
 
+def test_a_late_jaw_sensor_is_not_taken_for_a_stop():
+    # A starved process or a slow link delivers no jaw sample for half a second while the
+    # jaws close (within jaw_timeout): the silence says nothing about the jaws.
+    jaws = Jaws(stop_at=0.2)
+    d = GraspDetector()
+    assert run(d, jaws, 0.0, 0.4, command=-1.0) == []
+    assert run(d, jaws, 0.4, 0.5, measured=False) == []    # jaws move on, unseen
+    # Samples again: the jaws were moving all along, no grasp; they stop at 0.2 later.
+    events = run(d, jaws, 0.9, 2.0)
+    assert kinds(events) == ['grasp']
+    assert events[0].opening == pytest.approx(0.2, abs=0.01)
+
+
 def test_jaws_that_reach_the_closed_end_closed_on_nothing():
     jaws = Jaws()
     d = GraspDetector()
