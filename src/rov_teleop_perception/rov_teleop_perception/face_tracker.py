@@ -103,11 +103,6 @@ class FaceTracker:
             self._detect.close()
             self._detect = None
 
-    @property
-    def tracked(self) -> bool:
-        """A face is tracked into the next frame."""
-        return self._roi is not None
-
     def process(self, image: np.ndarray) -> Landmarks | None:
         """Return the face's 468 landmarks in an RGB frame (normalised to it), or None."""
         roi = None if self.static_image_mode else self._roi

@@ -83,11 +83,13 @@ def normalize_angle(angle: float) -> float:
     return angle - 2.0 * math.pi * math.floor((angle + math.pi) / (2.0 * math.pi))
 
 
-def crop(image: np.ndarray, roi: Rect, size: int, square: bool) -> tuple[np.ndarray, Rect]:
+def crop(image: np.ndarray, roi: Rect, size: int, square: bool,
+         border: int = cv2.BORDER_REPLICATE) -> tuple[np.ndarray, Rect]:
     """Cut `roi` out of an RGB uint8 frame, upright, as a (1, size, size, 3) float32 0..1.
 
     With `square` the shorter side is widened to the longer one in pixels (where MediaPipe
     pads the model input, here the frame fills it); the returned rect is the one cut.
+    Outside the frame: its edge pixels repeated, or black with cv2.BORDER_CONSTANT.
     """
     height, width = image.shape[:2]
     w, h = roi.width * width, roi.height * height
@@ -101,7 +103,7 @@ def crop(image: np.ndarray, roi: Rect, size: int, square: bool) -> tuple[np.ndar
                          [s * w / size, c * h / size, cy - (s * w + c * h) / 2.0]])
     patch = cv2.warpAffine(image, to_frame, (size, size),
                            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                           borderMode=cv2.BORDER_REPLICATE)
+                           borderMode=border)
     tensor = np.multiply(patch, 1.0 / 255.0, dtype=np.float32)
     return tensor[np.newaxis], used
 
@@ -162,12 +164,13 @@ def face_roi(points: np.ndarray, width: int, height: int) -> Rect:
 class Model:
     """One .tflite model on LiteRT's CPU interpreter (XNNPACK), one thread."""
 
-    def __init__(self, relative: str, threads: int = 1) -> None:
+    def __init__(self, relative: str) -> None:
         from ai_edge_litert.interpreter import Interpreter
         path = models_dir() / relative
         if not path.is_file():
             raise FileNotFoundError(f'{path}: the model is missing from the mediapipe wheel')
-        self._interpreter = Interpreter(model_path=str(path), num_threads=max(1, threads))
+        # One thread: two made the chain slower on 2 cores (docs/benchmarks.md).
+        self._interpreter = Interpreter(model_path=str(path), num_threads=1)
         self._interpreter.allocate_tensors()
         self._input = self._interpreter.get_input_details()[0]['index']
         self._outputs = {d['name']: d['index'] for d in self._interpreter.get_output_details()}
@@ -182,10 +185,10 @@ class Model:
 class HandLandmarkModel:
     """MediaPipe's hand landmark model (0 lite, 1 full) on a region of a frame."""
 
-    def __init__(self, model_complexity: int = 1, threads: int = 1) -> None:
+    def __init__(self, model_complexity: int = 1) -> None:
         if model_complexity not in HAND_LANDMARK_MODELS:
             raise ValueError('model_complexity must be 0 (lite) or 1 (full)')
-        self._model = Model(HAND_LANDMARK_MODELS[model_complexity], threads)
+        self._model = Model(HAND_LANDMARK_MODELS[model_complexity])
 
     def process(self, image: np.ndarray, roi: Rect) -> Landmarks:
         """Find the hand in `roi` of an RGB uint8 frame; `presence` says if there is one."""
@@ -208,8 +211,8 @@ class HandLandmarkModel:
 class FaceLandmarkModel:
     """MediaPipe's Face Mesh landmark model (468 points, no attention) on a region."""
 
-    def __init__(self, threads: int = 1) -> None:
-        self._model = Model(FACE_LANDMARK_MODEL, threads)
+    def __init__(self) -> None:
+        self._model = Model(FACE_LANDMARK_MODEL)
 
     def process(self, image: np.ndarray, roi: Rect) -> Landmarks:
         """Find the face in `roi` of an RGB uint8 frame; `presence` says if there is one."""

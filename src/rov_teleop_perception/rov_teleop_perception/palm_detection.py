@@ -25,7 +25,13 @@ import math
 import cv2
 import numpy as np
 
-from rov_teleop_perception.landmark_models import Model, normalize_angle, Rect, transformed
+from rov_teleop_perception.landmark_models import (
+    crop,
+    Model,
+    normalize_angle,
+    Rect,
+    transformed,
+)
 
 PALM_MODELS = {0: 'palm_detection/palm_detection_lite.tflite',
                1: 'palm_detection/palm_detection_full.tflite'}
@@ -102,12 +108,8 @@ class PalmDetector:
         height, width = image.shape[:2]
         side = max(width, height)
         # Letterboxed: the frame centred on a black square, then scaled to the input.
-        scale = PALM_INPUT / side
-        to_input = np.array([[scale, 0.0, (PALM_INPUT - width * scale) / 2.0],
-                             [0.0, scale, (PALM_INPUT - height * scale) / 2.0]])
-        patch = cv2.warpAffine(image, to_input, (PALM_INPUT, PALM_INPUT),
-                               flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-        tensor = np.multiply(patch, 1.0 / 255.0, dtype=np.float32)[np.newaxis]
+        tensor, _ = crop(image, Rect(0.5, 0.5, 1.0, 1.0), PALM_INPUT, square=True,
+                         border=cv2.BORDER_CONSTANT)
         out = self._model.run(tensor)
         raw = out['Identity'].reshape(-1, 18).astype(np.float64)
         logits = np.clip(out['Identity_1'].reshape(-1).astype(np.float64), -100.0, 100.0)
