@@ -179,8 +179,7 @@ class ConsoleNode(Node):
         }
         self._service_clients = {key: self.create_client(*spec)
                                  for key, spec in self._service_specs.items()}
-        # Actions whose service is not matched yet: (deadline, key, request, answer).
-        # (since, wait, service key, request, answer) of each action not yet sent
+        # Actions whose service is not matched yet: (since, wait, key, request, answer).
         self._pending: list[tuple[float, float, str, Any, concurrent.futures.Future]] = []
         self._remade: set[str] = set()
         self.create_timer(ACTION_RETRY_PERIOD, self._retry_pending)

@@ -7,6 +7,7 @@ FaceTracker (Face Mesh's rules); both run their landmark models directly on Lite
 (landmark_models.py); only the face detector, which runs when the face is lost, runs in
 MediaPipe's graph.
 """
+import argparse
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -99,6 +100,15 @@ class Perception:
     hands_ms: float = 0.0
     face_ms: float = 0.0
     face_ran: bool = False      # Face Mesh ran on this frame (face_interval)
+
+
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """Offer the two model sizes on a program's command line, PerceptionConfig's defaults."""
+    d = PerceptionConfig()
+    parser.add_argument('--model-complexity', type=int, default=d.model_complexity,
+                        choices=(0, 1), help='palm detector: 0 lite, 1 full')
+    parser.add_argument('--landmark-complexity', type=int, default=d.landmark_complexity,
+                        choices=(0, 1), help='hand landmark model: 0 lite, 1 full')
 
 
 def to_pixels(points: np.ndarray, geometry: tuple) -> np.ndarray:

@@ -23,7 +23,13 @@ from pathlib import Path
 import sys
 from typing import Any, TextIO
 
-from rov_teleop_perception.hands import HAND_CHOICES, Perceiver, Perception, PerceptionConfig
+from rov_teleop_perception.hands import (
+    add_model_arguments,
+    HAND_CHOICES,
+    Perceiver,
+    Perception,
+    PerceptionConfig,
+)
 from rov_teleop_perception.hysteresis import HandState, HandStateTracker, HysteresisConfig
 from rov_teleop_perception.sources import Frame, FrameSource, IMAGE_SUFFIXES, SourceError
 
@@ -205,10 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-mirror', dest='mirror', action='store_false',
                    help='do not mirror frames (the training data was mirrored)')
     p.add_argument('--hand-choice', default='largest', choices=HAND_CHOICES)
-    p.add_argument('--model-complexity', type=int, default=1, choices=(0, 1),
-                   help='palm detector: 0 lite, 1 full')
-    p.add_argument('--landmark-complexity', type=int, default=0, choices=(0, 1),
-                   help='hand landmark model: 0 lite, 1 full')
+    add_model_arguments(p)
     p.add_argument('--min-detection-confidence', type=float, default=0.5)
     p.add_argument('--min-tracking-confidence', type=float, default=0.5)
     p.add_argument('--static-image-mode', choices=('auto', 'on', 'off'), default='auto',

@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from rov_teleop_perception.hands import Perceiver, PerceptionConfig
+from rov_teleop_perception.hands import add_model_arguments, Perceiver, PerceptionConfig
 from rov_teleop_perception.sources import FrameSource, SourceError
 
 LABELS = {'0': 0, 'open': 0, '1': 1, 'closed': 1, 'close': 1, 'fist': 1}
@@ -103,10 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help='do not mirror frames before MediaPipe (training data is mirrored)')
     p.add_argument('--hand-choice', default='largest',
                    choices=('largest', 'most_confident', 'left', 'right'))
-    p.add_argument('--model-complexity', type=int, default=1, choices=(0, 1),
-                   help='palm detector: 0 lite, 1 full')
-    p.add_argument('--landmark-complexity', type=int, default=0, choices=(0, 1),
-                   help='hand landmark model: 0 lite, 1 full')
+    add_model_arguments(p)
     p.add_argument('--pad-fraction', type=float, default=0.0,
                    help='black border per side for tight crops (fraction, 0..1)')
     return p
