@@ -181,7 +181,7 @@ class ConsoleNode(Node):
                                  for key, spec in self._service_specs.items()}
         # Actions whose service is not matched yet: (since, wait, key, request, answer).
         self._pending: list[tuple[float, float, str, Any, concurrent.futures.Future]] = []
-        self._remade: set[str] = set()
+        self._remade: dict[str, float] = {}   # service key -> when its client was made again
         self.create_timer(ACTION_RETRY_PERIOD, self._retry_pending)
         self._frame_times: dict[str, list[float]] = {'camera': [], 'rov_camera': []}
         self._rov_reported = -math.inf
@@ -562,7 +562,8 @@ class ConsoleNode(Node):
 
         A service seen in the graph is not always matched yet (its request and reply
         topics discover separately): a disarm refused at once was lost where waiting a
-        moment sends it. A client still unmatched after half the wait is made again.
+        moment sends it. A client still unmatched after half the wait is made again, and
+        again every half wait: one remake did not always match within a disarm's 20 s.
         """
         now, waiting = time.monotonic(), []
         for since, wait, key, request, answer in self._pending:
@@ -576,10 +577,11 @@ class ConsoleNode(Node):
                 answer.set_result((False, f'service {client.srv_name} is not available '
                                           f'(waited {wait:g} s)'))
             else:
-                if now > since + ACTION_WAIT / 2 and key not in self._remade:
+                last = max(since, self._remade.get(key, since))
+                if now > last + ACTION_WAIT / 2:
                     self.destroy_client(client)
                     self._service_clients[key] = self.create_client(*self._service_specs[key])
-                    self._remade.add(key)
+                    self._remade[key] = now
                 waiting.append((since, wait, key, request, answer))
         self._pending = waiting
 
