@@ -26,14 +26,13 @@ Both models run directly on LiteRT (landmark_models.py, palm_detection.py), one 
 each, without MediaPipe's graph around them.
 """
 from concurrent.futures import Future, ThreadPoolExecutor
-import os
-import threading
 from typing import Any
 
 import numpy as np
 
 from rov_teleop_perception.landmark_models import HandLandmarkModel, Landmarks, Rect
 from rov_teleop_perception.palm_detection import PalmDetector
+from rov_teleop_perception.threads import helper_pool
 
 # The legacy graph's AssociationNormRectCalculator treats rectangles that overlap this
 # much (intersection over union) as the same hand (min_similarity_threshold 0.5).
@@ -42,21 +41,6 @@ SAME_HAND_IOU = 0.5
 # share of the smaller box: palm regions are drawn larger than landmark regions, so
 # IoU alone let about one search in fifteen add the tracked hand a second time.
 SAME_HAND_COVER = 0.5
-
-
-def lower_thread_priority(steps: int) -> None:
-    """Make the calling thread `steps` nicer (at most 19); threads it creates inherit it.
-
-    Raising niceness needs no privilege. Only this thread changes, not the process.
-    """
-    if steps <= 0:
-        return
-    tid = threading.get_native_id()
-    try:
-        now = os.getpriority(os.PRIO_PROCESS, tid)
-        os.setpriority(os.PRIO_PROCESS, tid, min(19, now + steps))
-    except OSError:
-        pass    # a platform without per-thread niceness: the search still runs
 
 
 def rect_iou(a: Any, b: Any, width: int, height: int) -> float:
@@ -106,9 +90,7 @@ class HandTracker:
             # Its own models, since it may run while the frame itself needs a detection
             # (every tracked hand lost); the lite palm model: it only has to find a hand,
             # the landmark model then tracks it.
-            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix='palm_search',
-                                            initializer=lower_thread_priority,
-                                            initargs=(int(search_niceness),))
+            self._pool = helper_pool('palm_search', search_niceness)
             self._search = PalmDetector(0, min_detection_confidence, max_num_hands)
             self._search_landmarks = HandLandmarkModel(landmark_complexity)
         self._rois: list[Rect] = []

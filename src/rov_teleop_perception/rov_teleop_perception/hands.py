@@ -18,6 +18,7 @@ import numpy as np
 
 from rov_teleop_perception.head_pose import head_pose_from_face, HeadPose
 from rov_teleop_perception.images import pad_image
+from rov_teleop_perception.threads import helper_pool
 
 HAND_CHOICES = ('largest', 'most_confident', 'left', 'right')
 NUM_HAND_LANDMARKS = 21
@@ -159,7 +160,7 @@ class Perceiver:
             # LiteRT releases the GIL while a model runs: the face on a second thread
             # overlaps with the hands (camera -> MAVLink p99 11.3 ms against 12.4 ms with
             # the face after the hands on one thread, bench_chain.py, 2026-12-24).
-            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix='face_mesh')
+            self._pool = helper_pool('face_mesh')
 
     def close(self) -> None:
         if self._pool is not None:

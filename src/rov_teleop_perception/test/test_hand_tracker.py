@@ -6,6 +6,8 @@ second hand (the one on the gamepad) is tracked too, so `hand_choice` can choose
 tracker finds it within `search_interval` frames plus one detection, and on the very
 first frame when both are there at once.
 """
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -133,7 +135,8 @@ def test_the_search_runs_nicer_than_the_frame(halves):
     import os
     import threading
 
-    from rov_teleop_perception.hand_tracker import HandTracker, lower_thread_priority
+    from rov_teleop_perception.hand_tracker import HandTracker
+    from rov_teleop_perception.threads import lower_thread_priority
     if not os.path.isdir('/proc/self/task'):
         pytest.skip('per-thread niceness is read from Linux /proc')
     base = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
@@ -147,6 +150,8 @@ def test_the_search_runs_nicer_than_the_frame(halves):
         search_tid = tracker._pool.submit(threading.get_native_id).result(timeout=30)
         niceness = _thread_niceness()
         assert niceness[search_tid][1] == want, f'search thread niceness {niceness[search_tid]}'
+        comm = Path(f'/proc/self/task/{search_tid}/comm').read_text().strip()
+        assert comm == 'palm_search', 'the OS sees which thread searches'
         me = threading.get_native_id()
         assert niceness[me][1] == base, "the frame's own thread keeps the caller's priority"
     finally:

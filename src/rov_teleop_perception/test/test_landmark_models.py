@@ -8,6 +8,8 @@ the palms against PalmDetectionCpu + PalmDetectionDetectionToRoi, and the face t
 against the legacy Face Mesh solution.
 """
 import math
+from pathlib import Path
+import threading
 
 import cv2
 import numpy as np
@@ -236,5 +238,8 @@ def test_the_hands_are_handed_on_before_the_face_is_waited_for(frames):
             assert tracker.searches == index + 1, 'the search starts once both are out'
             if tracker._pending is not None:
                 tracker._pending.result(timeout=30)
+        # Named for the OS, so that top and bench_chain.py's run-queue figures tell them apart.
+        face_tid = perceiver._pool.submit(threading.get_native_id).result(timeout=30)
+        assert Path(f'/proc/self/task/{face_tid}/comm').read_text().strip() == 'face_mesh'
     assert seen == [item for i in range(5)
                     for item in (('hands', True, None, i), ('face', True, True, i))]
