@@ -33,6 +33,7 @@ import contextlib
 import os
 from pathlib import Path
 import re
+import statistics
 import sys
 import threading
 import time
@@ -469,6 +470,10 @@ def main() -> int:
                         help="the landmark node's CPU wake-up request: both phases, off "
                              '(cpu_wakeup_latency=-1, the goal: no root) first, then held '
                              '(0; needs root, else it reports "not held"); or only one')
+    parser.add_argument('--rounds', type=int, default=1,
+                        help='repeat the phases this many times, alternating, and give the '
+                             "median ratio: a shared host's speed drifts within minutes, "
+                             'and a ratio counts only between phases next to each other')
     parser.add_argument('--profile', action='append', default=[], metavar='NODE',
                         help='run this node (e.g. mavlink_bridge) under cProfile and print '
                              "its main thread's top functions (repeatable; slows it)")
@@ -500,14 +505,17 @@ def main() -> int:
     frames_bgr = [cv2.cvtColor(f, cv2.COLOR_RGB2BGR) for f in frames_rgb]
     settings = {'both': ('off', 'held'), 'off': ('off',), 'held': ('held',)}[opts.wakeup]
     results = []
-    for setting in settings:
-        params = dict(opts.landmark_params)
+    base_params = dict(opts.landmark_params)
+    rounds = max(1, opts.rounds)
+    for index, setting in enumerate(s for _ in range(rounds) for s in settings):
+        params = dict(base_params)
         if setting == 'off':
             params['cpu_wakeup_latency'] = -1
         elif 'cpu_wakeup_latency' not in params or int(params['cpu_wakeup_latency']) < 0:
             params['cpu_wakeup_latency'] = 0
         print()
-        print(f'=== phase: CPU wake-up request {setting} (landmark_node cpu_wakeup_latency='
+        turn = f'round {index // len(settings) + 1} of {rounds}, ' if rounds > 1 else ''
+        print(f'=== phase: {turn}CPU wake-up request {setting} (landmark_node cpu_wakeup_latency='
               f'{params["cpu_wakeup_latency"]}); {load()} ===')
         code, summary = phase(opts, params, frames_rgb, frames_bgr, warmup)
         if code:
@@ -523,6 +531,12 @@ def main() -> int:
     for setting, r in results:
         print(f'| {setting} | {r["alone"]} | {r["legacy"]} | {r["chain"]} | {r["ratio"]} | '
               f'{r["frames"]} | {r["degradation"]} |')
+    for setting in settings:
+        ratios = [float(r['ratio']) for s, r in results if s == setting and r['ratio'] != '-']
+        if len(ratios) > 1:
+            print(f'wake-up request {setting}: chain p99 / legacy p99 over {len(ratios)} rounds: '
+                  f'median {statistics.median(ratios):.2f} (min {min(ratios):.2f}, max '
+                  f'{max(ratios):.2f})')
     print(f'end: {load()}')
     return 0
 
@@ -608,7 +622,9 @@ def phase(opts, landmark_params: dict, frames_rgb, frames_bgr, warmup: int
     if observer.cpu:
         print('CPU while measuring (share of one core): ' + ', '.join(
             f'{name} {share:.0%}' for name, share in observer.cpu.items())
-            + f'; sum {sum(observer.cpu.values()):.0%} of {os.cpu_count()} cores')
+            + f'; sum {sum(observer.cpu.values()):.0%} of one core '
+            f'({sum(observer.cpu.values()) / (os.cpu_count() or 1):.0%} of the '
+            f'{os.cpu_count()} cores)')
     if observer.wait:
         print('waiting for a core while measuring (run queue, ms per frame, all threads): '
               + ', '.join(f'{name} {sum(w.values()):.1f}' for name, w in observer.wait.items()))
