@@ -199,7 +199,15 @@ def test_cli_counters_trace_and_schedule_restart(echo, tmp_path):
         for i in range(40):  # 2 s of 20 Hz: before, during and after the outage
             client.sendto(b'%02d' % i, relay.listen)
             time.sleep(0.05)
-        time.sleep(0.3)
+        # The echoes on their way back: read them until none came for 1 s, not for a
+        # fixed time that a loaded machine overruns.
+        client.settimeout(1.0)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            try:
+                client.recv(100)
+            except TimeoutError:
+                break
     finally:
         final = relay.stop()
         client.close()
@@ -207,7 +215,11 @@ def test_cli_counters_trace_and_schedule_restart(echo, tmp_path):
     assert cmd['received'] == 40
     assert 14 <= cmd['dropped_outage'] <= 24  # about 1 s of 20 Hz
     assert cmd['forwarded'] == 40 - cmd['dropped_outage']
-    assert final['directions']['telemetry']['forwarded'] == cmd['forwarded']
+    # Every forwarded command came back; an echo of one sent just before the outage may
+    # meet the outage on its way back.
+    back = final['directions']['telemetry']
+    assert back['received'] == cmd['forwarded']
+    assert back['forwarded'] + back['dropped_outage'] == back['received']
     records = [r for r in relay.trace() if r.get('dir') == 'commands']
     assert {r['ev'] for r in records} == {'forward', 'drop_outage'}
     for r in records:
