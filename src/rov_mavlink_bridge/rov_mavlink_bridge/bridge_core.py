@@ -19,6 +19,8 @@ import math
 import threading
 import time
 
+from rov_common.send_limit import SendLimit
+
 from rov_mavlink_bridge.commands import (
     CommandLong,
     depth_target_fields,
@@ -35,7 +37,6 @@ from rov_mavlink_bridge.commands import (
 )
 from rov_mavlink_bridge.link_stats import LatencyStats, Samples
 from rov_mavlink_bridge.param_sync import ParamSync
-from rov_mavlink_bridge.send_limit import SendLimit
 from rov_mavlink_bridge.stream_check import StreamCheck
 from rov_mavlink_bridge.telemetry import pressure_to_depth
 from rov_mavlink_bridge.vehicle_link import VehicleLink

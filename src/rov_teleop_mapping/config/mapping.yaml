@@ -2,10 +2,10 @@
 mapping_node:
   ros__parameters:
     # Each command topic goes out at least at rate. A new head pose (cmd_vel, tilt) or
-    # hand state (gripper) goes out at once, each topic at most every min_interval: just
-    # under one frame of a 30 fps camera, so every frame's command leaves at once and a
-    # frame that came early waits only until 30 ms after the previous one (never later
-    # than that one's own latency). A neutral command never waits.
+    # hand state (gripper) goes out at once, each topic at most one per min_interval on
+    # average (a token bucket with half an interval of slack): just under one frame of a
+    # 30 fps camera, so every frame's command leaves at once, an early one after a late
+    # one too. A neutral command never waits.
     rate: 25.0
     min_interval: 0.03
     twist_stamped: true

@@ -4,10 +4,12 @@
 Each of the four command topics goes out at least at `rate`. A head pose or hand state
 (a camera frame, a new value or the same again) sends at once the topics it
 feeds under G (head: cmd_vel and cmd_camera_tilt; hand: cmd_gripper), but a topic's
-input-caused publishes stay `min_interval` apart: one that comes sooner leaves when the
-interval is over, not at the next tick. Joy is taken in at every message and goes out
-with the next command. A command that turns an output neutral (the dead-man released,
-an input lost or stale) goes out at once on every topic, whatever the schedule.
+input-caused publishes come at most one per `min_interval`, through a token bucket with
+half an interval of slack: a frame that comes early after a late one leaves at once, and
+one that would beat the rate leaves when the bucket allows, not at the next tick. Joy is
+taken in at every message and goes out with the next command. A command that turns an
+output neutral (the dead-man released, an input lost or stale) goes out at once on every
+topic, whatever the schedule.
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ from rov_common.angles import yaw_from_quaternion
 from rov_common.entry import node_main
 from rov_common.params import NodeParameters, Param, Rule
 from rov_common.qos import COMMANDS, LATCHED, QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
+from rov_common.send_limit import SendLimit
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
@@ -122,9 +125,10 @@ PARAMS: tuple[Param, ...] = (
            'this is "no face"', low=0.001, high=0.5),
     _param('max_dt', 'longest filter step', 's', low=0.001, high=1.0),
     Param('rate', 25.0, 'steady command rate', 'Hz', low=1.0, high=200.0, read_only=True),
-    Param('min_interval', 0.03, 'shortest time between two publishes of a topic caused by '
-          'new head poses or hand states; one that comes sooner leaves when it is over (a '
-          'neutral command never waits)', 's', low=0.0, high=1.0),
+    Param('min_interval', 0.03, 'publishes of a topic caused by new head poses or hand '
+          'states come at most one per this on average (a token bucket, 1.5 at most: two '
+          'at least half of it apart); 0: no limit; a neutral command never waits', 's',
+          low=0.0, high=1.0),
     Param('twist_stamped', True, 'cmd_vel as TwistStamped (true) or Twist (false)',
           read_only=True),
     Param('base_frame', 'base_link', 'frame_id of cmd_vel', read_only=True,
@@ -184,7 +188,7 @@ class MappingNode(Node):
                                  event_callbacks=QUIET_SUBSCRIPTION)
         self.create_service(Trigger, '~/recalibrate', self._on_recalibrate)
         # One timer, re-armed after every step for the earliest of: a topic's tick (no
-        # publish for a period), a held camera input's min_interval running out, and the
+        # publish for a period), the bucket letting a held camera input go, and the
         # moment the first fresh input goes stale (a lost input turns neutral then, not
         # up to a period later).
         self._timer = self.create_timer(1.0 / p['rate'], self._on_timer)
@@ -192,10 +196,11 @@ class MappingNode(Node):
         self._last_face: bool | None = None
         self._last_valid: tuple[bool, ...] = (False,) * DIM
         self._last_publish_ns: int | None = None
-        # Per topic: last publish (any), last input-caused publish, whether the last one
-        # was input-caused, and the topics whose new camera input waits for min_interval.
+        # Per topic: last publish (any), the bucket of its input-caused publishes, whether
+        # the last one was input-caused, and the topics whose new camera input waits for
+        # the bucket.
         self._topic_pub_ns: dict[str, int | None] = dict.fromkeys(TOPICS)
-        self._topic_input_ns: dict[str, int | None] = dict.fromkeys(TOPICS)
+        self._input_limits: dict[str, SendLimit | None] = dict.fromkeys(TOPICS)
         self._topic_by_input: dict[str, bool] = dict.fromkeys(TOPICS, False)
         self._held: set[str] = set()
         self.last_command: Command | None = None
@@ -203,7 +208,7 @@ class MappingNode(Node):
         self.get_logger().info(
             f'mapping ready: yaw_mode {self.core.yaw_mode}, dead-man button '
             f'{p["enable_button"]}, commands at {p["rate"]:g} Hz, a new head pose or hand '
-            f'state at once (each topic at most every {p["min_interval"] * 1e3:.0f} ms)')
+            f'state at once (each topic at most one per {p["min_interval"] * 1e3:.0f} ms)')
 
     # Parameters ---------------------------------------------------------------------
 
@@ -308,9 +313,7 @@ class MappingNode(Node):
         if went_neutral:
             self._publish(cmd, now, set(TOPICS))
         else:
-            interval = int(self.params['min_interval'] * 1e9)
-            ready = {t for t in self._held if self._topic_input_ns[t] is None or
-                     ns - self._topic_input_ns[t] >= interval - 500_000}
+            ready = {t for t in self._held if self._input_wait_ns(t, ns) <= 500_000}
             # A tick that is due goes out with this step, whatever woke it: on simulated
             # time an input that arrives with the clock step would otherwise re-arm the
             # timer past its due moment at every step, and the tick never fired.
@@ -327,10 +330,26 @@ class MappingNode(Node):
         periods = 1.0 + TICK_GRACE if self._topic_by_input[topic] else 1.0
         return last + int(periods * 1e9 / self.params['rate'])
 
+    def _input_limit(self, topic: str) -> SendLimit | None:
+        """Return the bucket of a topic's input-caused publishes (None: min_interval 0)."""
+        interval = self.params['min_interval']
+        limit = self._input_limits[topic]
+        if interval <= 0.0:
+            return None
+        if limit is None:
+            limit = self._input_limits[topic] = SendLimit(1.0 / interval)
+        elif limit.rate != 1.0 / interval:     # a live parameter change
+            limit.set_rate(1.0 / interval)
+        return limit
+
+    def _input_wait_ns(self, topic: str, ns: int) -> int:
+        """Return how long a new camera input of a topic waits for its bucket (0: none)."""
+        limit = self._input_limit(topic)
+        return 0 if limit is None else int(limit.wait(ns * 1e-9) * 1e9)
+
     def _reschedule(self, ns: int) -> None:
-        interval = int(self.params['min_interval'] * 1e9)
         moments = [self._tick_due(t) for t in TOPICS]
-        moments += [(self._topic_input_ns[t] or 0) + interval for t in self._held]
+        moments += [ns + self._input_wait_ns(t, ns) for t in self._held]
         expiry = self.core.next_expiry(ns * 1e-9)
         if expiry is not None:
             # 1 ms past the deadline: at the deadline itself the input still counts as fresh.
@@ -347,8 +366,9 @@ class MappingNode(Node):
         for topic in topics:
             self._topic_pub_ns[topic] = ns
             self._topic_by_input[topic] = topic in by_input
-            if topic in by_input:
-                self._topic_input_ns[topic] = ns
+            limit = self._input_limit(topic) if topic in by_input else None
+            if limit is not None:
+                limit.take(ns * 1e-9)
         self._held -= topics   # what they waited for goes out now
         engaged_changed = cmd.engaged != self._last_engaged
         if engaged_changed:

@@ -359,6 +359,14 @@ def topic_times(log, topic, by_input=False):
     return [t for t, topics, inputs in log if topic in (inputs if by_input else topics)]
 
 
+def assert_within_bucket(times: list[float], interval: float) -> None:
+    """One per interval over any 1 s window, 1.5 of slack; none closer than half of it."""
+    assert min(b - a for a, b in zip(times, times[1:])) >= interval / 2 - 1e-3, times
+    for i, start in enumerate(times):
+        inside = sum(1 for t in times[i:] if t - start <= 1.0)
+        assert inside <= 1.0 / interval + 1.5, (start, inside)
+
+
 @pytest.mark.node
 def test_stream_at_the_rate_not_once_per_input(make_rig):
     mapping, op, ex = make_rig()
@@ -374,8 +382,8 @@ def test_stream_at_the_rate_not_once_per_input(make_rig):
         assert len(steady) <= 2.0 * rate * 1.1 + 2, (topic, len(steady))
         assert len(steady) >= 2.0 * rate * 0.3, (topic, len(steady))  # a loaded machine
     # A moving head: each new pose goes out at once, but a topic's input-caused publishes
-    # stay min_interval apart (a tick does not hold a new pose back, so one may follow a
-    # tick closely).
+    # stay within its bucket, one per min_interval (a tick does not hold a new pose back,
+    # so one may follow a tick closely).
     log.clear()
     end = time.monotonic() + 2.0
     stamp = 2000
@@ -389,7 +397,6 @@ def test_stream_at_the_rate_not_once_per_input(make_rig):
     interval = mapping.params['min_interval']
     times = topic_times(log, 'cmd_camera_tilt')
     caused = topic_times(log, 'cmd_camera_tilt', by_input=True)
-    gaps = [b - a for a, b in zip(caused, caused[1:])]
     assert len(times) <= 2.0 / interval + 3, len(times)
     # The head drives the stream: a tick goes out only where no tilt did for a period.
     ticks = [(t, t - prev) for (prev, t) in zip(times, times[1:]) if t not in caused]
@@ -400,13 +407,13 @@ def test_stream_at_the_rate_not_once_per_input(make_rig):
     due = (1.0 + TICK_GRACE) / rate - interval
     assert len(caused) >= len(times) - 3 - stalls.count_over(due), \
         (len(caused), len(times), stalls.stalls)
-    assert min(gaps) >= interval - 1e-3, min(gaps)
+    assert_within_bucket(caused, interval)
     # No pause, beside any time the whole process (node and test) was not running.
     assert max(b - a for a, b in zip(times, times[1:])) <= 1.5 / rate + 0.25 + stalls.worst
-    # The hand state never changed: still a gripper command per frame, min_interval apart.
+    # The hand state never changed: still a gripper command per frame, within its bucket.
     grip = topic_times(log, 'cmd_gripper', by_input=True)
     assert len(topic_times(log, 'cmd_gripper')) <= 2.0 / interval + 3
-    assert min(b - a for a, b in zip(grip, grip[1:])) >= interval - 1e-3
+    assert_within_bucket(grip, interval)
 
 
 @pytest.mark.node
@@ -463,6 +470,33 @@ def test_head_pose_at_once_still_waits_too_soon_leaves_when_the_interval_ends(ma
                 op.last('cmd_camera_tilt').header.stamp.nanosec == 103_000_000, timeout=3.0)
     held = topic_times(log, 'cmd_camera_tilt')[-1]
     assert held - at_once * 1e-9 < 1.0, held - at_once * 1e-9
+
+
+@pytest.mark.node
+def test_a_frame_early_after_a_late_one_goes_at_once_a_second_one_waits(make_rig):
+    """The bucket's slack: a late frame does not hold back the next one, which is early."""
+    mapping, op, ex = make_rig(rate=1.0, min_interval=0.4, head_timeout=2.0)
+    log = record_publishes(mapping)
+    op.head.publish(head_pose(100_000_000, yaw=0.1))
+    assert publishes_during(ex, mapping, lambda: took(mapping, 100_000_000)) == 1
+    wait(ex, lambda: False, timeout=0.5)       # a late frame: more than min_interval
+    op.head.publish(head_pose(101_000_000, yaw=0.2))
+    assert publishes_during(ex, mapping, lambda: took(mapping, 101_000_000)) == 1
+    wait(ex, lambda: False, timeout=0.2)       # the next one early, within the interval
+    op.head.publish(head_pose(102_000_000, yaw=0.3))
+    assert publishes_during(ex, mapping, lambda: took(mapping, 102_000_000)) == 1, \
+        'an early frame after a late one waited'
+    caused = topic_times(log, 'cmd_camera_tilt', by_input=True)
+    early = caused[-1] - caused[-2]
+    # Early twice in a row beats the rate: that one waits for the bucket.
+    op.head.publish(head_pose(103_000_000, yaw=0.4))
+    assert publishes_during(ex, mapping, lambda: took(mapping, 103_000_000)) == 0
+    assert wait(ex, lambda: op.last('cmd_camera_tilt').header.stamp.nanosec == 103_000_000,
+                timeout=3.0)
+    caused = topic_times(log, 'cmd_camera_tilt', by_input=True)
+    print(f'gaps: early {early:.3f} s, then held {caused[-1] - caused[-2]:.3f} s')
+    assert caused[-1] - caused[-2] >= 0.4 / 2 - 1e-3
+    assert_within_bucket(caused, 0.4)
 
 
 @pytest.mark.node

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-"""How often one kind of message may go to the vehicle: a token bucket.
+"""How often one kind of message may go out: a token bucket (the bridge, the mapping).
 
 The bucket fills at `rate` tokens per second up to `burst`; a send takes one token. So over
 any window of T seconds at most `rate * T + burst` messages leave, and after a quiet spell
@@ -11,7 +11,10 @@ from __future__ import annotations
 
 
 class SendLimit:
-    """Token bucket over time.monotonic() seconds; not thread-safe (the caller locks)."""
+    """Token bucket over the caller's clock in seconds; not thread-safe (the caller locks).
+
+    A clock that steps back (simulated time started again) counts as no time passing.
+    """
 
     def __init__(self, rate: float, burst: float = 1.5) -> None:
         if not rate > 0.0 or burst < 1.0:

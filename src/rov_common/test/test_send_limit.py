@@ -3,7 +3,7 @@
 import random
 
 import pytest
-from rov_mavlink_bridge.send_limit import SendLimit
+from rov_common.send_limit import SendLimit
 
 pytestmark = pytest.mark.unit
 
