@@ -135,7 +135,7 @@ class Observer:
         self.first: dict[str, dict[int, int]] = {}
         self.counts: dict[str, int] = {}
         self.send = Samples()
-        self.sends: list[tuple[int, float]] = []
+        self.sends: list[tuple[int, float, str]] = []
         self.diags: list[dict[str, str]] = []
         self.cpu: dict[str, float] = {}
         self.wait: dict[str, dict[str, float]] = {}  # ms per measured frame, per thread
@@ -156,7 +156,8 @@ class Observer:
             self.first.setdefault(topic, {})
         for kind in ('velocity', 'tilt', 'gripper'):
             node.create_subscription(Float64, f'/{bridge}/command_latency/{kind}',
-                                     self._on_send, 100, event_callbacks=QUIET_SUBSCRIPTION)
+                                     self._on_send(kind), 100,
+                                     event_callbacks=QUIET_SUBSCRIPTION)
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50,
                                  event_callbacks=QUIET_SUBSCRIPTION)
 
@@ -180,29 +181,34 @@ class Observer:
                     self.face_seen += msg.pose.orientation.w != 0.0
         return callback
 
-    def _on_send(self, msg) -> None:
-        if self.measuring:
-            self.send.add(msg.data * 1e3)
-            self.sends.append((self.node.get_clock().now().nanoseconds, msg.data))
+    def _on_send(self, kind: str):
+        def callback(msg) -> None:
+            if self.measuring:
+                self.send.add(msg.data * 1e3)
+                self.sends.append((self.node.get_clock().now().nanoseconds, msg.data, kind))
+        return callback
 
-    def camera_sends(self) -> tuple[Samples, int]:
+    def camera_sends(self, kind: str | None = None) -> tuple[Samples, int]:
         """Bridge samples caused by a measured frame, and how many were not.
 
         A bridge sample is send time - stamp, without the stamp. The stamp it implies
         (arrival here - latency) is a frame's stamp plus this sample's delivery time:
         it is matched to the newest frame published at most 10 ms before. The mapping
         node stamps a command with its own clock while an input is stale (a loaded
-        machine); those samples match no frame and are left out.
+        machine); those samples match no frame and are left out. `kind`: only the
+        bridge's samples of that command (velocity, tilt, gripper).
         """
         import bisect
         stamps = sorted(self.published)
         matched = Samples()
-        for arrival_ns, seconds in self.sends:
+        for arrival_ns, seconds, of in self.sends:
+            if kind is not None and of != kind:
+                continue
             implied = arrival_ns - int(seconds * 1e9)
             i = bisect.bisect_right(stamps, implied + 1_000_000) - 1
             if i >= 0 and implied - stamps[i] <= 10_000_000:
                 matched.add(seconds * 1e3)
-        return matched, len(self.sends) - matched.n
+        return matched, sum(kind in (None, of) for *_, of in self.sends) - matched.n
 
     def _on_diag(self, msg) -> None:
         for status in msg.status:
@@ -586,6 +592,8 @@ def phase(opts, landmark_params: dict, frames_rgb, frames_bgr, warmup: int
         print(row('chain: cmd_gripper out', observer.milestone('cmd_gripper')))
     print(row('chain: MAVLink on the socket (goal p99 <= 33)', end_to_end,
               'bridge command_latency (velocity, tilt, gripper) of the measured frames'))
+    for kind in ('velocity', 'tilt', 'gripper'):
+        print(row(f'  of it {kind}', observer.camera_sends(kind)[0]))
     print(row('  every bridge sample', observer.send,
               f'{unmatched} stamped by the mapping node itself (stale input)'))
     print()
