@@ -54,6 +54,12 @@ AUX_MAX_BYTES = 65.0
 MANUAL_BYTES = 23.0
 
 
+
+def _direction(velocity: float) -> int:
+    """Return the binary gripper's direction for a velocity: 0 stop, 1 open, -1 close."""
+    return 0 if abs(velocity) < 1e-3 else (1 if velocity > 0 else -1)
+
+
 @dataclass
 class CoreConfig:
     """Tunable behaviour of the core; the node fills it from its parameters."""
@@ -259,9 +265,14 @@ class BridgeCore:
     def set_gripper(self, velocity: float, stamp_ns: int) -> None:
         require_finite(velocity)
         with self._lock:
-            self._grip = _Command(max(-1.0, min(1.0, velocity)), stamp_ns, self.monotonic(),
-                                  sent=False)
-            if self._may_send_now('gripper', self.monotonic()):
+            now = self.monotonic()
+            self._grip = _Command(max(-1.0, min(1.0, velocity)), stamp_ns, now, sent=False)
+            if self.link.target_system != 0 and \
+                    self._gripper_command(self._grip.value, now) is None:
+                # The vehicle holds this already: nothing waits for the send limit.
+                self._pending.discard('gripper')
+                self._record('gripper', self._grip)
+            elif self._may_send_now('gripper', now):
                 self._send_gripper(self._grip.value)
             else:
                 self._defer('gripper')
@@ -402,35 +413,40 @@ class BridgeCore:
             self._sent('tilt', self.monotonic())
             self._record('tilt', self._tilt)
 
+    def _gripper_command(self, velocity: float, now: float, force: bool = False
+                         ) -> CommandLong | None:
+        """Return the COMMAND_LONG that gives the gripper this velocity, or None.
+
+        None: the vehicle holds it already (the same direction or PWM, no refresh due).
+        """
+        if self.config.gripper_mode == 'gripper':
+            command = gripper_binary_command(velocity)
+            if command is None or (_direction(velocity) == self._grip_dir and not force):
+                return None
+            return command
+        command = gripper_servo_command(velocity, self.config.gripper_channel,
+                                        self.config.gripper)
+        pwm = int(command.params[1])
+        refresh = self.config.gripper_refresh
+        due = pwm != self.config.gripper.neutral_pwm and refresh > 0 and \
+            now - self._last_grip_send >= refresh
+        return None if pwm == self._last_pwm and not force and not due else command
+
     def _send_gripper(self, velocity: float, force: bool = False) -> None:
         link = self.link
         if link.target_system == 0:
             return
         now = self.monotonic()
-        if self.config.gripper_mode == 'gripper':
-            direction = 0 if abs(velocity) < 1e-3 else (1 if velocity > 0 else -1)
-            command = gripper_binary_command(velocity)
-            if command is None or (direction == self._grip_dir and not force):
-                self._grip_dir = direction if command is not None else self._grip_dir
-                self._record('gripper', self._grip)
-                return
-            if link.command_long(command) is not None:
-                self._grip_dir = direction
-                self._sent('gripper', now)
-                self._record('gripper', self._grip)
-            return
-        command: CommandLong = gripper_servo_command(velocity, self.config.gripper_channel,
-                                                     self.config.gripper)
-        pwm = int(command.params[1])
-        refresh = self.config.gripper_refresh
-        due = pwm != self.config.gripper.neutral_pwm and refresh > 0 and \
-            now - self._last_grip_send >= refresh
-        if pwm == self._last_pwm and not force and not due:
+        command = self._gripper_command(velocity, now, force)
+        if command is None:
             self._record('gripper', self._grip)
             return
         if link.command_long(command) is not None:
-            self._last_pwm = pwm
-            self._last_grip_send = now
+            if self.config.gripper_mode == 'gripper':
+                self._grip_dir = _direction(velocity)
+            else:
+                self._last_pwm = int(command.params[1])
+                self._last_grip_send = now
             self._sent('gripper', now)
             self._record('gripper', self._grip)
 

@@ -286,6 +286,32 @@ def test_tilt_and_binary_gripper(fake_vehicle, bridge, wait):
     assert grip == [0.0, 1.0]
 
 
+def test_a_gripper_command_the_vehicle_holds_is_not_held_by_the_send_limit(
+        fake_vehicle, bridge, wait):
+    # At 1 Hz the limit holds a changed PWM for half a second after a send; the same PWM
+    # again needs no send, so it counts as delivered at once and supersedes the one
+    # waiting. Each set_gripper sends (or not) inside the call: no waiting in between.
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port, CoreConfig(control_rate=1.0, stale_timeout=5.0))
+    assert wait(lambda: core.link.state.connected, 10)
+    t0 = time.monotonic()
+    core.set_gripper(0.5, time.time_ns())
+    sent_pwm = core._last_pwm
+    core.set_gripper(0.8, time.time_ns())        # a new PWM, too soon: it waits
+    assert 'gripper' in core._pending and core._last_pwm == sent_pwm
+    samples = core.latency.count
+    core.set_gripper(0.5, time.time_ns())        # what the vehicle holds: nothing to send
+    assert core.latency.count == samples + 1, 'its latency counted at once'
+    assert 'gripper' not in core._pending
+
+    def servo_pwms() -> list[float]:
+        return [m.param2 for m in vehicle.messages('COMMAND_LONG', t0)
+                if m.command == mavlink.MAV_CMD_DO_SET_SERVO]
+    assert wait(lambda: servo_pwms(), 5)
+    time.sleep(1.5)                              # the limit has long allowed a send
+    assert servo_pwms() == [sent_pwm], servo_pwms()
+
+
 def test_stop_sends_neutral_before_closing(fake_vehicle, free_port, wait):
     vehicle = fake_vehicle()
     link = VehicleLink(LinkSpec('tcp', '127.0.0.1', vehicle.port))
