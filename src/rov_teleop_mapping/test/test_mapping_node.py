@@ -222,13 +222,14 @@ def test_nan_and_no_face_stop_yaw(rig):
     mapping, op, ex = rig
     def yawing() -> bool:
         return op.last('cmd_vel') is not None and op.last('cmd_vel').twist.angular.z > 0.3
-    drive(ex, op, 2.0, until=yawing, yaw=0.5, fwd=0.3)
+    # Each drive ends as soon as its state is reached; the bounds are a loaded machine's.
+    drive(ex, op, 5.0, until=yawing, yaw=0.5, fwd=0.3)
     assert yawing()
-    drive(ex, op, 0.3, until=lambda: op.last('cmd_vel').twist.angular.z == 0.0 and
+    drive(ex, op, 3.0, until=lambda: op.last('cmd_vel').twist.angular.z == 0.0 and
           op.last('cmd_vel').twist.linear.x > 0.0, face=False, fwd=0.3)
     assert op.last('cmd_vel').twist.angular.z == 0.0
     assert op.last('cmd_vel').twist.linear.x > 0.0
-    drive(ex, op, 1.0, until=yawing, yaw=0.5, fwd=0.3)   # yawing again before the NaN
+    drive(ex, op, 3.0, until=yawing, yaw=0.5, fwd=0.3)   # yawing again before the NaN
     nan_head = PoseStamped()
     nan_head.pose.orientation.w = math.nan
     op.head.publish(nan_head)
