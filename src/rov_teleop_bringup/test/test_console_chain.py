@@ -125,10 +125,17 @@ def text(page, element_id: str) -> str:
     return page.find_element(By.ID, element_id).text
 
 
-def check_pages(pages, topics: Topics, samples: int) -> dict[str, int]:
-    """Compare what the pages show with the topics, `samples` times; returns the counts."""
+def check_pages(pages, topics: Topics, deadline: float) -> tuple[dict[str, int], int]:
+    """Compare what the pages show with the topics until `deadline` (time.monotonic()).
+
+    Returns the counts and the samples taken (one sample: every page once). The deadline
+    is checked at every sample: on a loaded machine one sample of two pages can take
+    seconds of WebDriver calls.
+    """
     counts = {'depth': 0, 'armed': 0, 'mode': 0, 'gripper': 0}
-    for _ in range(samples):
+    samples = 0
+    while time.monotonic() < deadline:
+        samples += 1
         for page in pages:
             depth = number(text(page, 'depth'))
             if depth is not None and topics.had('depth', lambda v, d=depth: abs(v - d) < 0.011):
@@ -143,7 +150,7 @@ def check_pages(pages, topics: Topics, samples: int) -> dict[str, int]:
             if grip is not None and topics.had('gripper', lambda v, g=grip: abs(v - g) < 0.011):
                 counts['gripper'] += 1
         time.sleep(0.3)
-    return counts
+    return counts, samples
 
 
 def command_latency(bag) -> dict[str, float]:
@@ -203,14 +210,10 @@ def test_the_console_follows_the_operator_session_and_disarms_the_simulator(
         stalled = stalled_client(port)
         try:
             wait_for(lambda: topics.latest('armed') is True, 60, 'the chain to arm')
-            # Until the operator has dived and grasped: 40 s of the session.
-            deadline = time.monotonic() + 40
-            counts = {'depth': 0, 'armed': 0, 'mode': 0, 'gripper': 0}
-            rounds = 0
-            while time.monotonic() < deadline:
-                for key, n in check_pages(pages, topics, 5).items():
-                    counts[key] += n
-                rounds += 5 * len(pages)
+            # Until the operator has dived and grasped: 40 s of the 72 s session, which
+            # leaves the disarm below its 20 s wait while the chain still runs.
+            counts, samples = check_pages(pages, topics, time.monotonic() + 40)
+            rounds = samples * len(pages)
             frames = [p.execute_script('return window.consoleStats.telemetry') for p in pages]
             pages[0].save_screenshot(str(out_dir / 'console_chain.png'))
             # Disarm from the page: the simulator disarms (the bridge reports its heartbeat).
