@@ -257,6 +257,9 @@ class ChainConfig:
     rate: float = 1.0
     # Extra seconds recorded after the session ends, so the vehicle's last reaction lands.
     tail: float = 3.0
+    # Play the session again and again until end_session(): for a caller that needs the
+    # chain up for as long as it takes, however slow the machine.
+    loop: bool = False
     arm: bool = True
     mode: str = 'alt_hold'
     video: str | None = None
@@ -713,6 +716,7 @@ class ChainRun:
                      *(['--sim-clock', '--rate', '1'] if self.sim_time
                        else ['--rate', str(cfg.rate)]),
                      '--restamp', '--wait-timeout', str(NODE_START_TIMEOUT),
+                     *(['--loop'] if cfg.loop else []),
                      *(['--wait-for', *(f'{t}={subscribers_to_wait_for(t)}'
                                         for t in self.played)] if self.played else []),
                      *(['--topics', *cfg.play_topics] if cfg.play_topics else []),

@@ -210,8 +210,9 @@ def test_the_console_follows_the_operator_session_and_disarms_the_simulator(
         stalled = stalled_client(port)
         try:
             wait_for(lambda: topics.latest('armed') is True, 60, 'the chain to arm')
-            # Until the operator has dived and grasped: 40 s of the 72 s session, which
-            # leaves the disarm below its 20 s wait while the chain still runs.
+            # Until the operator has dived and grasped: 40 s of the session (played in a
+            # loop, so that the chain is still up for the disarm however long the page
+            # takes on a loaded machine).
             counts, samples = check_pages(pages, topics, time.monotonic() + 40)
             rounds = samples * len(pages)
             frames = [p.execute_script('return window.consoleStats.telemetry') for p in pages]
@@ -245,7 +246,7 @@ def test_the_console_follows_the_operator_session_and_disarms_the_simulator(
             stalled.close()
 
     result = run_with_console(default_session(), tmp_path, browser, start_console,
-                              free_port, checks)
+                              free_port, checks, loop=True)
     rounds = result['rounds']
     for key, n in result['counts'].items():
         # Each sample shows a value the topic had in the last 1.5 s (a few samples fall
