@@ -288,11 +288,12 @@ def test_tilt_and_binary_gripper(fake_vehicle, bridge, wait):
 
 def test_a_gripper_command_the_vehicle_holds_is_not_held_by_the_send_limit(
         fake_vehicle, bridge, wait):
-    # At 1 Hz the limit holds a changed PWM for half a second after a send; the same PWM
-    # again needs no send, so it counts as delivered at once and supersedes the one
-    # waiting. Each set_gripper sends (or not) inside the call: no waiting in between.
+    # At 0.25 Hz the limit holds a changed PWM for 2 s after a send (longer than a loaded
+    # machine stalls this thread); the same PWM again needs no send, so it counts as
+    # delivered at once and supersedes the one waiting. Each set_gripper sends (or not)
+    # inside the call: no waiting in between.
     vehicle = fake_vehicle()
-    core = bridge(vehicle.port, CoreConfig(control_rate=1.0, stale_timeout=5.0))
+    core = bridge(vehicle.port, CoreConfig(control_rate=0.25, stale_timeout=30.0))
     assert wait(lambda: core.link.state.connected, 10)
     t0 = time.monotonic()
     core.set_gripper(0.5, time.time_ns())
@@ -308,7 +309,7 @@ def test_a_gripper_command_the_vehicle_holds_is_not_held_by_the_send_limit(
         return [m.param2 for m in vehicle.messages('COMMAND_LONG', t0)
                 if m.command == mavlink.MAV_CMD_DO_SET_SERVO]
     assert wait(lambda: servo_pwms(), 5)
-    time.sleep(1.5)                              # the limit has long allowed a send
+    time.sleep(2.5)                              # the limit has allowed a send
     assert servo_pwms() == [sent_pwm], servo_pwms()
 
 
