@@ -4,7 +4,7 @@
 Used by the runners in rov_teleop_bringup (the main job, the chain regression) and by
 the tests: a child process whose output goes to a file, stopped like Ctrl-C, several
 stopped at once (`stop_all`); an unused loopback port; an executable resolved the way
-`ros2 run` resolves it.
+`ros2 run` resolves it; a thread's name as the OS shows it (`name_this_thread`).
 
 A child runs in a session of its own (a Ctrl-C or SIGHUP to the starter's terminal or
 process group is the starter's to handle, and it stops its children in order), and is
@@ -39,6 +39,8 @@ def program_lines(output: str) -> list[str]:
 
 
 _PR_SET_PDEATHSIG = 1
+_PR_SET_NAME = 15
+_COMM_BYTES = 15            # the kernel keeps 16 bytes of a thread's name, with the NUL
 _prctl: Callable[..., int] | None
 try:
     _prctl = ctypes.CDLL(None, use_errno=True).prctl
@@ -50,6 +52,12 @@ def end_with_parent() -> None:
     """In a child before exec (preexec_fn): get SIGTERM when the parent's thread ends."""
     if _prctl is not None:
         _prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+
+
+def name_this_thread(name: str) -> None:
+    """Name the calling thread as the OS shows it (/proc/<pid>/task/<tid>/comm, top)."""
+    if _prctl is not None:
+        _prctl(_PR_SET_NAME, name.encode()[:_COMM_BYTES], 0, 0, 0)
 
 
 def executable(package: str, name: str) -> str:

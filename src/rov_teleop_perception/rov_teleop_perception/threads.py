@@ -6,22 +6,10 @@ run-queue figures) until Python 3.14; naming them there tells the face's thread 
 palm search apart from the frame's own.
 """
 from concurrent.futures import ThreadPoolExecutor
-import ctypes
-import ctypes.util
 import os
 import threading
 
-_PR_SET_NAME = 15           # prctl(2)
-_COMM_BYTES = 15            # the kernel keeps 16 bytes with the terminating NUL
-
-
-def name_os_thread(name: str) -> None:
-    """Name the calling thread in /proc/<pid>/task/<tid>/comm; a no-op off Linux."""
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6', use_errno=True)
-        libc.prctl(_PR_SET_NAME, name.encode()[:_COMM_BYTES], 0, 0, 0)
-    except (OSError, AttributeError):
-        pass    # no prctl here: the thread keeps the process's name
+from rov_common.processes import name_this_thread
 
 
 def lower_thread_priority(steps: int) -> None:
@@ -40,7 +28,7 @@ def lower_thread_priority(steps: int) -> None:
 
 
 def _start_helper(name: str, niceness: int) -> None:
-    name_os_thread(name)
+    name_this_thread(name)
     lower_thread_priority(niceness)
 
 
