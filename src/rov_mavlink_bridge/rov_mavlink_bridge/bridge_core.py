@@ -256,26 +256,33 @@ class BridgeCore:
     def set_tilt(self, angle: float, stamp_ns: int) -> None:
         command = tilt_command(angle, self.config.tilt_method, self.config.max_tilt)
         with self._lock:
-            self._tilt = _Command((angle, command), stamp_ns, self.monotonic(), sent=False)
-            if self._may_send_now('tilt', self.monotonic()):
-                self._send_tilt()
-            else:
-                self._defer('tilt')
+            now = self.monotonic()
+            self._tilt = _Command((angle, command), stamp_ns, now, sent=False)
+            self._take_new('tilt', self._tilt, self._tilt_held(angle), self._send_tilt, now)
 
     def set_gripper(self, velocity: float, stamp_ns: int) -> None:
         require_finite(velocity)
         with self._lock:
             now = self.monotonic()
             self._grip = _Command(max(-1.0, min(1.0, velocity)), stamp_ns, now, sent=False)
-            if self.link.target_system != 0 and \
-                    self._gripper_command(self._grip.value, now) is None:
-                # The vehicle holds this already: nothing waits for the send limit.
-                self._pending.discard('gripper')
-                self._record('gripper', self._grip)
-            elif self._may_send_now('gripper', now):
-                self._send_gripper(self._grip.value)
-            else:
-                self._defer('gripper')
+            held = self._gripper_command(self._grip.value, now) is None
+            self._take_new('gripper', self._grip, held,
+                           lambda: self._send_gripper(self._grip.value), now)
+
+    def _take_new(self, kind: str, command: _Command, held: bool,
+                  send: Callable[[], None], now: float) -> None:
+        """Send a new tilt or gripper command now, or as soon as its kind's limit allows.
+
+        One the vehicle holds already (`held`: nothing would go out) is delivered as it
+        is: it waits for no limit, its latency counts now, and it supersedes one waiting.
+        """
+        if held and self.link.target_system != 0:
+            self._pending.discard(kind)
+            self._record(kind, command)
+        elif self._may_send_now(kind, now):
+            send()
+        else:
+            self._defer(kind)
 
     def _limit(self, kind: str) -> SendLimit:
         limit = self._limits[kind]
@@ -400,12 +407,16 @@ class BridgeCore:
             self._sent('depth', now)
             self._record('depth', self._depth)
 
+    def _tilt_held(self, angle: float) -> bool:
+        """Whether the camera is at this tilt already (within tilt_min_change)."""
+        return self._last_tilt_sent is not None and \
+            abs(angle - self._last_tilt_sent) < self.config.tilt_min_change
+
     def _send_tilt(self) -> None:
         if self._tilt.value is None or self.link.target_system == 0:
             return
         angle, command = self._tilt.value
-        if self._last_tilt_sent is not None and \
-                abs(angle - self._last_tilt_sent) < self.config.tilt_min_change:
+        if self._tilt_held(angle):
             self._record('tilt', self._tilt)  # already there: counts as delivered
             return
         if self.link.command_long(command) is not None:

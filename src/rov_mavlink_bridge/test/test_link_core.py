@@ -291,9 +291,11 @@ def test_a_gripper_command_the_vehicle_holds_is_not_held_by_the_send_limit(
     # At 0.25 Hz the limit holds a changed PWM for 2 s after a send (longer than a loaded
     # machine stalls this thread); the same PWM again needs no send, so it counts as
     # delivered at once and supersedes the one waiting. Each set_gripper sends (or not)
-    # inside the call: no waiting in between.
+    # inside the call: no waiting in between. No refresh: a stall past gripper_refresh
+    # would make the same PWM due again.
     vehicle = fake_vehicle()
-    core = bridge(vehicle.port, CoreConfig(control_rate=0.25, stale_timeout=30.0))
+    core = bridge(vehicle.port, CoreConfig(control_rate=0.25, stale_timeout=30.0,
+                                           gripper_refresh=0.0))
     assert wait(lambda: core.link.state.connected, 10)
     t0 = time.monotonic()
     core.set_gripper(0.5, time.time_ns())
@@ -311,6 +313,30 @@ def test_a_gripper_command_the_vehicle_holds_is_not_held_by_the_send_limit(
     assert wait(lambda: servo_pwms(), 5)
     time.sleep(2.5)                              # the limit has allowed a send
     assert servo_pwms() == [sent_pwm], servo_pwms()
+
+
+def test_a_tilt_the_camera_holds_is_not_held_by_the_send_limit(fake_vehicle, bridge, wait):
+    # The same as for the gripper: a tilt within tilt_min_change of the one sent needs no
+    # send, so it counts as delivered at once and supersedes the one waiting.
+    vehicle = fake_vehicle()
+    core = bridge(vehicle.port, CoreConfig(control_rate=0.25, stale_timeout=30.0))
+    assert wait(lambda: core.link.state.connected, 10)
+    t0 = time.monotonic()
+    core.set_tilt(math.radians(30), time.time_ns())
+    sent_angle = core._last_tilt_sent
+    core.set_tilt(math.radians(10), time.time_ns())    # a new angle, too soon: it waits
+    assert 'tilt' in core._pending and core._last_tilt_sent == sent_angle
+    samples = core.latency.count
+    core.set_tilt(math.radians(30), time.time_ns())    # where the camera is: nothing to send
+    assert core.latency.count == samples + 1, 'its latency counted at once'
+    assert 'tilt' not in core._pending
+
+    def mounts() -> list[float]:
+        return [m.param1 for m in vehicle.messages('COMMAND_LONG', t0)
+                if m.command == mavlink.MAV_CMD_DO_MOUNT_CONTROL]
+    assert wait(lambda: mounts(), 5)
+    time.sleep(2.5)                                    # the limit has allowed a send
+    assert mounts() == [pytest.approx(30.0)], mounts()
 
 
 def test_stop_sends_neutral_before_closing(fake_vehicle, free_port, wait):
