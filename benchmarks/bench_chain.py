@@ -201,14 +201,13 @@ class Observer:
         import bisect
         stamps = sorted(self.published)
         matched = Samples()
-        for arrival_ns, seconds, of in self.sends:
-            if kind is not None and of != kind:
-                continue
+        sends = [s for s in self.sends if kind in (None, s[2])]
+        for arrival_ns, seconds, _ in sends:
             implied = arrival_ns - int(seconds * 1e9)
             i = bisect.bisect_right(stamps, implied + 1_000_000) - 1
             if i >= 0 and implied - stamps[i] <= 10_000_000:
                 matched.add(seconds * 1e3)
-        return matched, sum(kind in (None, of) for *_, of in self.sends) - matched.n
+        return matched, len(sends) - matched.n
 
     def _on_diag(self, msg) -> None:
         for status in msg.status:
