@@ -286,6 +286,15 @@ def test_tilt_and_binary_gripper(fake_vehicle, bridge, wait):
     assert grip == [0.0, 1.0]
 
 
+def settled(core: BridgeCore) -> bool:
+    """Whether the bridge has run its connect handling (which forgets tilt and gripper).
+
+    The link marks the vehicle connected before that handling runs on the link thread: a
+    command sent in between would be forgotten right after.
+    """
+    return core.link.state.connected and core.pilot_timeout.status().state != 'idle'
+
+
 def test_a_gripper_command_the_vehicle_holds_is_not_held_by_the_send_limit(
         fake_vehicle, bridge, wait):
     # At 0.25 Hz the limit holds a changed PWM for 2 s after a send (longer than a loaded
@@ -296,7 +305,11 @@ def test_a_gripper_command_the_vehicle_holds_is_not_held_by_the_send_limit(
     vehicle = fake_vehicle()
     core = bridge(vehicle.port, CoreConfig(control_rate=0.25, stale_timeout=30.0,
                                            gripper_refresh=0.0))
-    assert wait(lambda: core.link.state.connected, 10)
+    assert wait(lambda: settled(core), 10)
+    # The first tick after connect tells the vehicle its (neutral) gripper: wait for it,
+    # and for the limit to allow the next send, so the three calls below start alike.
+    assert wait(lambda: core._last_pwm is not None, 10)
+    assert wait(lambda: core._limit('gripper').wait(core.monotonic()) <= 0.0, 5)
     t0 = time.monotonic()
     core.set_gripper(0.5, time.time_ns())
     sent_pwm = core._last_pwm
@@ -320,7 +333,7 @@ def test_a_tilt_the_camera_holds_is_not_held_by_the_send_limit(fake_vehicle, bri
     # send, so it counts as delivered at once and supersedes the one waiting.
     vehicle = fake_vehicle()
     core = bridge(vehicle.port, CoreConfig(control_rate=0.25, stale_timeout=30.0))
-    assert wait(lambda: core.link.state.connected, 10)
+    assert wait(lambda: settled(core), 10)
     t0 = time.monotonic()
     core.set_tilt(math.radians(30), time.time_ns())
     sent_angle = core._last_tilt_sent
