@@ -96,12 +96,30 @@ SUPERVISE_PERIOD = 0.2
 # A bridge that keeps dying is not respawned for ever: the run then fails. (Whether a node
 # respawns, and after how long, is the launch file's respawn and respawn_delay.)
 MAX_BRIDGE_RESPAWNS = 5
-# The stop (s): the player's end, the mapping node's neutral after its input is lost (its
-# joy_timeout is 0.5 s), the nodes' own stop (2 s each, at once), the recorder's close.
-STOP_PLAYER = 1.0
+# The stop (s): the mapping node's neutral after its input is lost (its joy_timeout is
+# 0.5 s) and the player's end, both from the player's SIGINT; the nodes' own stop (2 s
+# each, at once); the recorder's close. In all 4.5 s at most: a run ends within 5 s.
 STOP_NEUTRAL = 1.0
+STOP_PLAYER = 1.0
 STOP_NODES = 2.0
 STOP_RECORDER = 1.5
+
+
+class StopPhases:
+    """How long each step of a run's stop took, for one progress line."""
+
+    def __init__(self) -> None:
+        self.start = self._last = time.monotonic()
+        self.took: dict[str, float] = {}
+
+    def done(self, step: str) -> None:
+        now = time.monotonic()
+        self.took[step] = now - self._last
+        self._last = now
+
+    def text(self) -> str:
+        steps = ', '.join(f'{step} {took:.1f}' for step, took in self.took.items())
+        return f'stopped in {self._last - self.start:.1f} s ({steps})'
 
 
 def default_session() -> Path:
@@ -749,20 +767,26 @@ class ChainRun:
                 self._client.spin(min(SUPERVISE_PERIOD, max(0.0, deadline - time.monotonic())))
         finally:
             self._taking_down = True
-            # The operator input stops first; the commands go neutral on its loss.
+            phases = StopPhases()
+            # The operator input stops first (the player publishes nothing once it has the
+            # SIGINT); the commands go neutral on its loss while the player exits.
             if player is not None and player.poll() is None:
                 player.send_signal(signal.SIGINT)
+                self.wait_neutral()
+                phases.done('neutral')
                 try:
-                    player.wait(STOP_PLAYER)
+                    player.wait(max(0.0, phases.start + STOP_PLAYER - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     player.kill()
                     player.wait()
-                self.wait_neutral()
+                phases.done('player')
             if self._client is not None:
                 self._client.close()
                 self._client = None
-            self.stop()
+                phases.done('client')
+            self.stop(phases)
             self.release_domain()
+            self.progress(phases.text())
         if self.bridge_respawns:
             self.progress(f'{BRIDGE} was respawned {self.bridge_respawns} time(s)')
         if not (self.bag_path / 'metadata.yaml').is_file():
@@ -809,14 +833,18 @@ class ChainRun:
                 time.monotonic() < deadline:
             client.spin(0.05)
 
-    def stop(self) -> None:
+    def stop(self, phases: StopPhases | None = None) -> None:
         """Stop every node at once, then the recorder, then the tether."""
         self._taking_down = True
+        phases = phases or StopPhases()
         # Recorder last, so it sees the neutral commands the nodes send as they stop.
         stop_all([p for p in self.processes if p.name != 'bag_record'], STOP_NODES)
+        phases.done('nodes')
         stop_all([p for p in self.processes if p.name == 'bag_record'], STOP_RECORDER)
+        phases.done('recorder')
         if self.tether is not None and self.tether_counters is None:
             self.tether_counters = self.tether.stop()  # leaves and removes the namespaces
+            phases.done('tether')
             for key, value in getattr(self, '_saved_env', {}).items():
                 if value is None:
                     os.environ.pop(key, None)
