@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+import faulthandler
 import logging
 import os
 import select
@@ -292,7 +293,9 @@ class StopWatch:
         cleaned = self._closed.is_set()
         print(f'{_program(sys.argv)}: still running {deadline} s after the stop '
               f'({self.stopping}), {"after" if cleaned else "before"} the clean-up: '
-              'exiting now', file=sys.stderr, flush=True)
+              'exiting now; where each thread was:', file=sys.stderr, flush=True)
+        # What held the process up, in its log: the one clue to a stop that hangs.
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
         os._exit(0 if cleaned else 1)
 
     def close(self) -> None:

@@ -152,6 +152,9 @@ def test_a_node_whose_clean_up_hangs_still_ends_within_two_seconds(probe):
     took, code = stop_time(proc.proc, signal.SIGTERM)
     assert code == 1 and took < STOP_WITHIN, (took, code, proc.output())
     assert 'before the clean-up: exiting now' in proc.output(), proc.output()
+    # Where it hung, for the log's reader: the main thread's stack, down to the clean-up.
+    dump = proc.output().split('exiting now', 1)[1]
+    assert 'Thread' in dump and 'destroy_node' in dump, proc.output()
 
 
 def test_a_node_stops_when_the_process_that_started_it_dies(tmp_path):

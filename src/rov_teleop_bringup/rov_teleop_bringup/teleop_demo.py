@@ -20,6 +20,7 @@ starts (the session read to its end, a video or camera opened); a bad one ends t
 with one line and exit code 1.
 """
 import argparse
+import faulthandler
 import json
 from pathlib import Path
 import signal
@@ -76,13 +77,30 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+# s without a progress line while the run starts after which the runner writes where each
+# of its threads is to stderr, and goes on: every wait of the start has its own deadline
+# (60 s at most), so a runner this quiet is stuck below Python, in a DDS call (seen twice
+# in CI, the cause not yet found).
+STALL_DUMP = 150.0
 
 
-def progress(text: str) -> None:
-    """Say what the run does on stderr; the console's URL goes to stdout too."""
-    if text.startswith('operator console: '):
-        print(text, flush=True)
-    stderr_progress(text)
+class Progress:
+    """Say what the run does on stderr (the console's URL on stdout too); watch the start."""
+
+    def __init__(self) -> None:
+        self.playing = False
+
+    def __call__(self, text: str) -> None:
+        if text.startswith('operator console: '):
+            print(text, flush=True)
+        stderr_progress(text)
+        if self.playing:
+            return
+        if text.startswith('playing '):
+            self.playing = True
+            faulthandler.cancel_dump_traceback_later()
+        else:
+            faulthandler.dump_traceback_later(STALL_DUMP)
 
 
 def main(args: list[str] | None = None) -> None:
@@ -102,7 +120,7 @@ def main(args: list[str] | None = None) -> None:
     if opts.tether and opts.console:
         config.tether_loopback = ("the console serves on this host's loopback, outside "
                                   'a topside namespace')
-    run = ChainRun(config, progress=progress)
+    run = ChainRun(config, progress=Progress())
     for sig in STOP_SIGNALS:
         signal.signal(sig, lambda signum, _: run.interrupt(signal.Signals(signum).name))
     signal.signal(signal.SIGUSR1, lambda *_: run.end_session())
