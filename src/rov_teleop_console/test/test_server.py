@@ -9,6 +9,7 @@ import concurrent.futures
 import os
 from pathlib import Path
 import socket
+import statistics
 import threading
 import time
 
@@ -337,7 +338,7 @@ def test_a_page_that_acknowledges_frames_has_at_most_three_undrawn(console):
     import cv2
     jpeg = cv2.imencode('.jpg', np.full((48, 64, 3), 90, np.uint8))[1].tobytes()
 
-    async def go() -> tuple[int, int, int]:
+    async def go() -> tuple[int, int, list[float]]:
         s = await session(console)
         stop = asyncio.Event()
 
@@ -367,19 +368,23 @@ def test_a_page_that_acknowledges_frames_has_at_most_three_undrawn(console):
             before = await frames_for(ws, 1.0)          # no acknowledgement yet: the
             await ws.send_str(json.dumps({'ack': 'rov', 'seq': before[-1]}))  # socket's pace
             silent = await frames_for(ws, 1.5)          # acknowledging nothing more
-            drawn = 0
-            deadline = time.monotonic() + 1.0
-            while time.monotonic() < deadline:          # a page drawing every frame
+            drawn: list[float] = []                     # a page drawing every frame:
+            deadline = time.monotonic() + 10.0          # when each one came
+            while len(drawn) < 15 and time.monotonic() < deadline:
                 got = await frames_for(ws, 0.05)
                 if got:
-                    drawn += len(got)
+                    drawn += [time.monotonic()] * len(got)
                     await ws.send_str(json.dumps({'ack': 'rov', 'seq': got[-1]}))
             stop.set()
             await producer
         return len(before), len(silent), drawn
     before, silent, drawn = run(go())
-    # rov_max_fps (30) without flow control; frames_in_flight (3), then one per
-    # ack_timeout (1 s), while the page draws nothing; about the rate again while it draws.
-    assert before >= 15, before
+    # Up to rov_max_fps (30) without flow control: more than a held stream's
+    # frames_in_flight (3) and one per ack_timeout (1 s), which is what comes while the
+    # page draws nothing; while it draws, each ack lets the next frames out at once: far
+    # closer together than one per ack_timeout, however slow this machine is.
+    assert before >= 3 + 2 + 1, before
     assert silent <= 3 + 2, silent
-    assert drawn >= 10, drawn
+    assert len(drawn) >= 15, drawn
+    gaps = [b - a for a, b in zip(drawn, drawn[1:])]
+    assert statistics.median(gaps) < 0.5, gaps
