@@ -27,7 +27,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rov_common.entry import Tool, tool_main
+from rov_common.entry import exit_now, Tool, tool_main
 
 from rov_bag_tools.bagio import (
     BagError,
@@ -823,7 +823,10 @@ def main(args: list[str] | None = None) -> int:
     for note in reader.notes:
         print(f'bag_play: note: {note}', file=sys.stderr)
     with reader:
-        return tool_main(lambda tool: play(tool, reader, options, cli.exit_on_end), ros_argv)
+        code = tool_main(lambda tool: play(tool, reader, options, cli.exit_on_end), ros_argv)
+    if args is None:  # the program itself: the bag is closed, the rest is teardown
+        exit_now(code)
+    return code
 
 
 def play(tool: Tool, reader: BagReader, options: PlayOptions, exit_on_end: bool) -> int:

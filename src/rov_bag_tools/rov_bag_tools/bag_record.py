@@ -22,7 +22,7 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
-from rov_common.entry import Tool, tool_main
+from rov_common.entry import exit_now, Tool, tool_main
 
 from rov_bag_tools.bagio import (
     BagError,
@@ -187,7 +187,10 @@ def main(args: list[str] | None = None) -> int:
     options = parse_args(argv)
     # A bag's close (the last chunk, metadata.yaml) is not cut short at node_main's 1.5 s:
     # on a loaded machine it can take longer, and the bag would be left without metadata.
-    return tool_main(lambda tool: record(tool, options), ros_argv, stop_deadline=10.0)
+    code = tool_main(lambda tool: record(tool, options), ros_argv, stop_deadline=10.0)
+    if args is None:  # the program itself: the bag is closed, the rest is teardown
+        exit_now(code)
+    return code
 
 
 def record(tool: Tool, options: argparse.Namespace) -> int:

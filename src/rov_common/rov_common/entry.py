@@ -40,7 +40,7 @@ import signal
 import sys
 import threading
 import time
-from typing import TypeVar
+from typing import NoReturn, TypeVar
 
 import rclpy
 from rclpy.context import Context
@@ -84,7 +84,29 @@ def node_main(make: Callable[..., Made], args: list[str] | None = None, *, descr
         options(parser)
     opts = parser.parse_args(user_args(argv, prog))
     kind = getattr(opts, 'executor', kind)
-    sys.exit(run(lambda: make(opts) if options is not None else make(), argv, kind, prog))
+    exit_now(run(lambda: make(opts) if options is not None else make(), argv, kind, prog))
+
+
+def exit_now(status: int | str) -> NoReturn:
+    """End the program with its status once its clean-up is done (a string: exit 1).
+
+    By then the nodes are destroyed and the context is shut down: the DDS participant and
+    its shared memory are gone, and the peers have been told. What the interpreter's own
+    exit would add is the teardown of Fast DDS's static objects: 0.2 s on an idle machine
+    and about a second on a loaded one, most of a node's stop. So stdio and logging are
+    flushed and the process ends here. Only for a program's own exit: a `main` called
+    from Python code returns instead.
+    """
+    if isinstance(status, str):
+        print(status, file=sys.stderr)
+        status = 1
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing left to say
+            pass
+    os._exit(status)
 
 
 def run(make: Callable[[], Made], argv: Sequence[str], kind: str = DEFAULT_EXECUTOR,

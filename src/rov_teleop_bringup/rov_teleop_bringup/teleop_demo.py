@@ -26,6 +26,8 @@ from pathlib import Path
 import signal
 import sys
 
+from rov_common.entry import exit_now
+
 from rov_teleop_bringup.chain import (
     ChainConfig,
     ChainError,
@@ -159,7 +161,8 @@ def stopped(run: ChainRun) -> None:
     print(f'teleop_demo: interrupted by {run.stopped_by} {where} '
           f'({run.config.session.name}); every process of the run stopped; run bag: {bag}',
           file=sys.stderr, flush=True)
-    sys.exit(128 + signal.Signals[run.stopped_by].value)
+    # Every process of the run has ended and the runner's own ROS client is closed.
+    exit_now(128 + signal.Signals[run.stopped_by].value)
 
 
 def camera_strip(bag: Path, world: World) -> list | None:
