@@ -184,7 +184,8 @@ def stop_and_check(run: RunSh, sig: signal.Signals, ports: list[int], domain: in
     left = still_running(processes)
     assert code == 128 + sig.value, run.stderr[-3000:]
     assert not left, left
-    assert took < STOP_WITHIN, f'the stop took {took:.1f} s'
+    steps = [line for line in run.stderr.splitlines() if '] stopped in ' in line]
+    assert took < STOP_WITHIN, f'the stop took {took:.1f} s: {steps}'
     lines = [line for line in run.stderr.splitlines() if 'interrupted by' in line]
     assert len(lines) == 1 and f'teleop_demo: interrupted by {sig.name} at ' in lines[0] and \
         ' s of the 72.0 s session' in lines[0], run.stderr[-2000:]
