@@ -114,9 +114,15 @@ def test_old_frames_are_dropped_and_the_newest_processed(harness):
         h.pub_raw.publish(msg)
         h.executor.spin_once(timeout_sec=0.001)
     assert h.hand_for(60, resend=msg) is not None, 'the newest frame was not processed'
+
+    def settled() -> bool:
+        stats = h.node.stats()
+        return stats['frames_processed'] + stats['frames_dropped'] == stats['frames_received']
+    # A frame resent while its answer was on the way may still be in the slot or the
+    # models (a fresh-clone run read 2 + 58 of 61): every one ends processed or dropped.
+    assert h.spin(settled, 10.0), h.node.stats()
     stats = h.node.stats()
     assert stats['frames_dropped'] > 0
-    assert stats['frames_processed'] + stats['frames_dropped'] == stats['frames_received']
     processed = {m.header.stamp.sec for m in h.hands}
     assert len(processed) < 61
     assert h.spin(lambda: int(h.latest_diag_values().get('frames_dropped', 0))
