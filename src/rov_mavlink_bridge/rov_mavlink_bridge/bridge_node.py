@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
 """ROS 2 node around BridgeCore: command topics in, vehicle state and telemetry out."""
+import collections
 import functools
 import math
 import threading
@@ -348,6 +349,12 @@ class BridgeNode(Node):
             kind: self.create_publisher(Float64, f'~/command_latency/{kind}', EVENTS,
                                         event_callbacks=QUIET_PUBLISHER)
             for kind in LATENCY_KINDS}
+        # The samples go out after the commands waiting beside them: the executor runs a
+        # guard condition after the subscriptions of its wait. Two publishes a sample,
+        # 0.1-0.2 ms each on a slow host, between a frame's velocity and its tilt and
+        # gripper commands, delayed those (py-spy: 12 % of the bridge's CPU).
+        self._latency_samples: collections.deque[tuple[str, float]] = collections.deque()
+        self._latency_ready = self.create_guard_condition(self._publish_latency)
 
         commands = MutuallyExclusiveCallbackGroup()
         # Best effort on our side: it matches the mapping node's reliable COMMANDS
@@ -556,9 +563,15 @@ class BridgeNode(Node):
             self.get_logger().warning(f'rejected ({category}): {detail}')
 
     def _on_latency(self, kind: str, seconds: float) -> None:
-        self.pub_latency.publish(Float64(data=seconds))
-        if kind in self.pub_latency_kind:
-            self.pub_latency_kind[kind].publish(Float64(data=seconds))
+        self._latency_samples.append((kind, seconds))  # any thread: deque and trigger are
+        self._latency_ready.trigger()                  # thread-safe
+
+    def _publish_latency(self) -> None:
+        while self._latency_samples:
+            kind, seconds = self._latency_samples.popleft()
+            self.pub_latency.publish(Float64(data=seconds))
+            if kind in self.pub_latency_kind:
+                self.pub_latency_kind[kind].publish(Float64(data=seconds))
 
     # ----- telemetry out (called on the link thread) -----------------------------------
     def _header(self, msg, frame: str) -> None:
