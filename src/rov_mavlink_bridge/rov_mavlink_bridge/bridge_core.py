@@ -54,7 +54,6 @@ AUX_MAX_BYTES = 65.0
 MANUAL_BYTES = 23.0
 
 
-
 def _direction(velocity: float) -> int:
     """Return the binary gripper's direction for a velocity: 0 stop, 1 open, -1 close."""
     return 0 if abs(velocity) < 1e-3 else (1 if velocity > 0 else -1)

@@ -295,13 +295,42 @@ def settled(core: BridgeCore) -> bool:
     return core.link.state.connected and core.pilot_timeout.status().state != 'idle'
 
 
+def held_is_delivered_at_once(core: BridgeCore, kind: str,
+                              command: Callable[[float, int], None], first: float,
+                              second: float, last_sent: Callable[[], object]) -> object:
+    """Send `first`, then `second` too soon (it waits), then `first` again; return what went.
+
+    The vehicle holds `first` already, so the third needs no send: its latency counts at
+    once and it supersedes the one waiting. Each call sends (or not) inside itself: no
+    waiting in between.
+    """
+    command(first, time.time_ns())
+    sent = last_sent()
+    command(second, time.time_ns())                # a new value, too soon: it waits
+    assert kind in core._pending and last_sent() == sent
+    samples = core.latency.count
+    command(first, time.time_ns())                 # what the vehicle holds: nothing to send
+    assert core.latency.count == samples + 1, 'its latency counted at once'
+    assert kind not in core._pending
+    return sent
+
+
+def only_sent(vehicle, since: float, wait, command: int, field: str) -> list[float]:
+    """Return the values of `command` the vehicle got, once the limit would have sent more."""
+    def values() -> list[float]:
+        return [getattr(m, field) for m in vehicle.messages('COMMAND_LONG', since)
+                if m.command == command]
+    assert wait(values, 5)
+    time.sleep(2.5)                                # the limit has allowed a send
+    return values()
+
+
 def test_a_gripper_command_the_vehicle_holds_is_not_held_by_the_send_limit(
         fake_vehicle, bridge, wait):
     # At 0.25 Hz the limit holds a changed PWM for 2 s after a send (longer than a loaded
     # machine stalls this thread); the same PWM again needs no send, so it counts as
-    # delivered at once and supersedes the one waiting. Each set_gripper sends (or not)
-    # inside the call: no waiting in between. No refresh: a stall past gripper_refresh
-    # would make the same PWM due again.
+    # delivered at once and supersedes the one waiting. No refresh: a stall past
+    # gripper_refresh would make the same PWM due again.
     vehicle = fake_vehicle()
     core = bridge(vehicle.port, CoreConfig(control_rate=0.25, stale_timeout=30.0,
                                            gripper_refresh=0.0))
@@ -311,21 +340,10 @@ def test_a_gripper_command_the_vehicle_holds_is_not_held_by_the_send_limit(
     assert wait(lambda: core._last_pwm is not None, 10)
     assert wait(lambda: core._limit('gripper').wait(core.monotonic()) <= 0.0, 5)
     t0 = time.monotonic()
-    core.set_gripper(0.5, time.time_ns())
-    sent_pwm = core._last_pwm
-    core.set_gripper(0.8, time.time_ns())        # a new PWM, too soon: it waits
-    assert 'gripper' in core._pending and core._last_pwm == sent_pwm
-    samples = core.latency.count
-    core.set_gripper(0.5, time.time_ns())        # what the vehicle holds: nothing to send
-    assert core.latency.count == samples + 1, 'its latency counted at once'
-    assert 'gripper' not in core._pending
-
-    def servo_pwms() -> list[float]:
-        return [m.param2 for m in vehicle.messages('COMMAND_LONG', t0)
-                if m.command == mavlink.MAV_CMD_DO_SET_SERVO]
-    assert wait(lambda: servo_pwms(), 5)
-    time.sleep(2.5)                              # the limit has allowed a send
-    assert servo_pwms() == [sent_pwm], servo_pwms()
+    sent_pwm = held_is_delivered_at_once(core, 'gripper', core.set_gripper, 0.5, 0.8,
+                                         lambda: core._last_pwm)
+    assert only_sent(vehicle, t0, wait, mavlink.MAV_CMD_DO_SET_SERVO, 'param2') == \
+        [sent_pwm]
 
 
 def test_a_tilt_the_camera_holds_is_not_held_by_the_send_limit(fake_vehicle, bridge, wait):
@@ -335,21 +353,10 @@ def test_a_tilt_the_camera_holds_is_not_held_by_the_send_limit(fake_vehicle, bri
     core = bridge(vehicle.port, CoreConfig(control_rate=0.25, stale_timeout=30.0))
     assert wait(lambda: settled(core), 10)
     t0 = time.monotonic()
-    core.set_tilt(math.radians(30), time.time_ns())
-    sent_angle = core._last_tilt_sent
-    core.set_tilt(math.radians(10), time.time_ns())    # a new angle, too soon: it waits
-    assert 'tilt' in core._pending and core._last_tilt_sent == sent_angle
-    samples = core.latency.count
-    core.set_tilt(math.radians(30), time.time_ns())    # where the camera is: nothing to send
-    assert core.latency.count == samples + 1, 'its latency counted at once'
-    assert 'tilt' not in core._pending
-
-    def mounts() -> list[float]:
-        return [m.param1 for m in vehicle.messages('COMMAND_LONG', t0)
-                if m.command == mavlink.MAV_CMD_DO_MOUNT_CONTROL]
-    assert wait(lambda: mounts(), 5)
-    time.sleep(2.5)                                    # the limit has allowed a send
-    assert mounts() == [pytest.approx(30.0)], mounts()
+    held_is_delivered_at_once(core, 'tilt', core.set_tilt, math.radians(30),
+                              math.radians(10), lambda: core._last_tilt_sent)
+    assert only_sent(vehicle, t0, wait, mavlink.MAV_CMD_DO_MOUNT_CONTROL, 'param1') == \
+        [pytest.approx(30.0)]
 
 
 def test_stop_sends_neutral_before_closing(fake_vehicle, free_port, wait):
