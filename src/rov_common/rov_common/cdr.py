@@ -1,10 +1,11 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Read fields of a serialised ROS message in place (plain CDR, ROS-free).
+"""Read and write serialised ROS messages field by field (plain CDR, ROS-free).
 
 Where a node needs a few fields of a large or frequent message (a camera frame, 21
-landmark poses), reading them from the received bytes costs microseconds, against
-rclpy building every field as a Python object in the executor's thread. The nodes
-subscribe raw (`create_subscription(..., raw=True)`) and read with `CdrReader`.
+landmark poses, a command), reading them from the received bytes costs microseconds,
+against rclpy building every field as a Python object in the executor's thread. The nodes
+subscribe raw (`create_subscription(..., raw=True)`) and read with `CdrReader`; they
+write with `CdrWriter` and publish the bytes (`publish(bytes)`).
 
 XCDR1 plain encoding, what rmw_fastrtps writes: a 4-byte encapsulation header (its
 second byte 1 for little-endian, 0 for big-endian), then the fields in order, each
@@ -13,6 +14,7 @@ length (its NUL included) and the bytes; a sequence is a uint32 count and the el
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 import struct
 
 
@@ -62,6 +64,62 @@ class CdrReader:
         start = self.take(size, 1)
         return self.view[start:start + size]
 
+    def f64s(self, count: int) -> tuple[float, ...]:
+        """Read consecutive float64 fields."""
+        return struct.unpack_from(f'{self.order}{count}d', self.view, self.take(8 * count, 8))
+
+    def f64_sequence(self) -> tuple[float, ...]:
+        count = self.u32()
+        if count > len(self.view):
+            raise CdrError(f'a sequence of {count} in {len(self.view)} bytes')
+        return self.f64s(count) if count else ()
+
     def stamp(self) -> tuple[int, int]:
         """Read a builtin_interfaces/Time as (sec, nanosec)."""
         return self.i32(), self.u32()
+
+
+ENCAPSULATION_LE = b'\x00\x01\x00\x00'    # plain CDR, little endian
+
+
+class CdrWriter:
+    """Write a message's fields one after another, in their order (little endian)."""
+
+    def __init__(self) -> None:
+        self._parts: list[bytes] = [ENCAPSULATION_LE]
+        self.pos = 0
+
+    def _put(self, data: bytes, align: int) -> None:
+        pad = -self.pos % align
+        if pad:
+            self._parts.append(b'\x00' * pad)
+        self._parts.append(data)
+        self.pos += pad + len(data)
+
+    def u32(self, value: int) -> None:
+        self._put(struct.pack('<I', value), 4)
+
+    def i32(self, value: int) -> None:
+        self._put(struct.pack('<i', value), 4)
+
+    def f64s(self, *values: float) -> None:
+        """Write consecutive float64 fields (a Vector3 or a Point is three)."""
+        self._put(struct.pack(f'<{len(values)}d', *values), 8)
+
+    def string(self, text: str) -> None:
+        raw = text.encode('utf-8') + b'\x00'
+        self.u32(len(raw))
+        self._put(raw, 1)
+
+    def f64_sequence(self, values: Sequence[float]) -> None:
+        self.u32(len(values))
+        if values:     # an empty sequence has no elements to align
+            self.f64s(*values)
+
+    def stamp(self, sec: int, nanosec: int) -> None:
+        """Write a builtin_interfaces/Time."""
+        self.i32(sec)
+        self.u32(nanosec)
+
+    def bytes(self) -> bytes:
+        return b''.join(self._parts)

@@ -217,9 +217,7 @@ class BridgeCore:
         try:
             mc = twist_to_manual_control(vx, vy, vz, wz, self.config.scaling)
         except ValueError:
-            with self._lock:
-                self._vel = _Command(NEUTRAL, received=0.0)
-                self._send_manual(NEUTRAL)  # fail safe: stop now, not a period later
+            self.drop_velocity()
             raise
         with self._lock:
             now = self.monotonic()
@@ -237,6 +235,12 @@ class BridgeCore:
             else:
                 self._pending.discard('manual')  # what waited is superseded by this
                 self._record('velocity', self._vel)  # the vehicle holds it already
+
+    def drop_velocity(self) -> None:
+        """Forget the velocity after a command that was not a velocity: sticks neutral now."""
+        with self._lock:
+            self._vel = _Command(NEUTRAL, received=0.0)
+            self._send_manual(NEUTRAL)  # fail safe: stop now, not a period later
 
     def set_depth(self, depth_z: float, stamp_ns: int) -> None:
         fields = depth_target_fields(depth_z, self.config.max_depth)

@@ -13,6 +13,13 @@ from rcl_interfaces.msg import Log
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.task import Future
+from rov_common.command_cdr import (
+    CdrError,
+    float64_bytes,
+    parse_joint_state,
+    parse_point_stamped,
+    parse_twist_stamped,
+)
 from rov_common.entry import node_main
 from rov_common.params import NodeParameters, Param
 from rov_common.qos import (
@@ -361,18 +368,24 @@ class BridgeNode(Node):
         # publishers, and across a DDS tether a lost command is replaced by the next one
         # instead of waiting for a repair (rov_common.qos, docs/tether.md).
         qos = COMMANDS_SUBSCRIBER
+        # The stamped commands arrive raw and are read in place (rov_common.command_cdr):
+        # rclpy building each one as Python objects cost 0.1-0.2 ms on the frame's path.
         if p['cmd_vel_stamped']:
             self.create_subscription(TwistStamped, 'cmd_vel', self._on_twist_stamped, qos,
-                                     callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION)
+                                     callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION,
+                                     raw=True)
         else:
             self.create_subscription(Twist, 'cmd_vel', self._on_twist, qos,
                                      callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION)
         self.create_subscription(PointStamped, 'cmd_depth', self._on_depth, qos,
-                                 callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION)
+                                 callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION,
+                                 raw=True)
         self.create_subscription(JointState, 'cmd_camera_tilt', self._on_tilt, qos,
-                                 callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION)
+                                 callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION,
+                                 raw=True)
         self.create_subscription(JointState, 'cmd_gripper', self._on_gripper, qos,
-                                 callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION)
+                                 callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION,
+                                 raw=True)
         # Services wait for the vehicle's answer in a worker thread and await it (async
         # callbacks in a reentrant group): commands keep flowing meanwhile, whatever the
         # executor.
@@ -415,54 +428,58 @@ class BridgeNode(Node):
                 sync.value = self.params['pilot_timeout']
 
     # ----- commands in -----------------------------------------------------------------
-    @staticmethod
-    def _stamp_ns(header) -> int:
-        return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
-
-    def _velocity(self, twist: Twist, stamp_ns: int) -> None:
+    def _velocity(self, linear, angular_z: float, stamp_ns: int) -> None:
         try:
-            self.core.set_velocity(twist.linear.x, twist.linear.y, twist.linear.z,
-                                   twist.angular.z, stamp_ns)
+            self.core.set_velocity(linear[0], linear[1], linear[2], angular_z, stamp_ns)
         except (CommandError, ValueError) as err:
             self._on_reject('bad command', f'cmd_vel rejected ({err}); sticks neutral')
 
-    def _on_twist_stamped(self, msg: TwistStamped) -> None:
-        self._velocity(msg.twist, self._stamp_ns(msg.header))
+    def _on_twist_stamped(self, data: bytes) -> None:
+        try:
+            cmd = parse_twist_stamped(data)
+        except CdrError as err:
+            # Unreadable is as bad as NaN: the sticks go neutral, not stay where they were.
+            self.core.drop_velocity()
+            self._on_reject('bad command', f'cmd_vel unreadable ({err}); sticks neutral')
+            return
+        self._velocity(cmd.linear, cmd.angular[2], cmd.stamp.ns)
 
     def _on_twist(self, msg: Twist) -> None:
-        self._velocity(msg, self.get_clock().now().nanoseconds)
+        self._velocity((msg.linear.x, msg.linear.y, msg.linear.z), msg.angular.z,
+                       self.get_clock().now().nanoseconds)
 
-    def _on_depth(self, msg: PointStamped) -> None:
+    def _on_depth(self, data: bytes) -> None:
         try:
-            self.core.set_depth(msg.point.z, self._stamp_ns(msg.header))
-        except (CommandError, ValueError) as err:
+            cmd = parse_point_stamped(data)
+            self.core.set_depth(cmd.point[2], cmd.stamp.ns)
+        except (CdrError, CommandError, ValueError) as err:
             self._on_reject('bad command', f'cmd_depth rejected ({err})')
 
     @staticmethod
-    def _joint(msg: JointState, name: str, field: str) -> float:
+    def _joint(data: bytes, name: str, field: str) -> tuple[float, int]:
+        """Return a JointState's value of one joint and its stamp (ns)."""
+        msg = parse_joint_state(data)
         values = getattr(msg, field)
         if name in msg.name:
-            index = list(msg.name).index(name)
+            index = msg.name.index(name)
         elif not msg.name and len(values) == 1:
             index = 0
         else:
             raise CommandError(f'no {name!r} in name {list(msg.name)}')
         if index >= len(values):
             raise CommandError(f'{name!r} has no {field}')
-        return float(values[index])
+        return float(values[index]), msg.stamp.ns
 
-    def _on_tilt(self, msg: JointState) -> None:
+    def _on_tilt(self, data: bytes) -> None:
         try:
-            self.core.set_tilt(self._joint(msg, 'camera_tilt', 'position'),
-                               self._stamp_ns(msg.header))
-        except (CommandError, ValueError) as err:
+            self.core.set_tilt(*self._joint(data, 'camera_tilt', 'position'))
+        except (CdrError, CommandError, ValueError) as err:
             self._on_reject('bad command', f'cmd_camera_tilt rejected ({err})')
 
-    def _on_gripper(self, msg: JointState) -> None:
+    def _on_gripper(self, data: bytes) -> None:
         try:
-            self.core.set_gripper(self._joint(msg, 'gripper', 'velocity'),
-                                  self._stamp_ns(msg.header))
-        except (CommandError, ValueError) as err:
+            self.core.set_gripper(*self._joint(data, 'gripper', 'velocity'))
+        except (CdrError, CommandError, ValueError) as err:
             self._on_reject('bad command', f'cmd_gripper rejected ({err}); gripper holds')
 
     # ----- services --------------------------------------------------------------------
@@ -569,9 +586,10 @@ class BridgeNode(Node):
     def _publish_latency(self) -> None:
         while self._latency_samples:
             kind, seconds = self._latency_samples.popleft()
-            self.pub_latency.publish(Float64(data=seconds))
+            data = float64_bytes(seconds)
+            self.pub_latency.publish(data)
             if kind in self.pub_latency_kind:
-                self.pub_latency_kind[kind].publish(Float64(data=seconds))
+                self.pub_latency_kind[kind].publish(data)
 
     # ----- telemetry out (called on the link thread) -----------------------------------
     def _header(self, msg, frame: str) -> None:

@@ -224,8 +224,13 @@ def test_duplicate_ack_of_a_retry_is_not_taken_for_the_next_request(fake_vehicle
     core = bridge(vehicle.port)
     assert wait(lambda: core.link.state.connected, 10)
     vehicle.duplicate_acks = True  # the vehicle answers the original and its retry
-    assert core.link.request(arm_command(True), 3.0).result == 0
-    assert wait(lambda: core.link.counts.get('ack unmatched') >= 1, 5)
+    first = core.link.request(arm_command(True), 3.0)
+    assert first.result == 0
+    # Every send is answered twice and one answer was taken. On a loaded machine the
+    # link may have re-sent once before the first answer came: all the others must have
+    # arrived (and been dropped) before the next request, or one is still on its way.
+    owed = 2 * first.attempts - 1
+    assert wait(lambda: core.link.counts.get('ack unmatched', 0) >= owed, 5)
     vehicle.duplicate_acks = False
     vehicle.ack_result = 2  # DENIED: the next arm request must see this, not a stale ACK
     assert core.link.request(arm_command(False), 3.0).result == 2

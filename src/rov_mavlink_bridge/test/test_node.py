@@ -104,6 +104,44 @@ def test_nan_and_malformed_commands_are_rejected(running, wait):
     assert bridge.link.state.connected
 
 
+
+def test_bytes_that_are_no_command_stop_the_sticks_and_move_nothing(running, wait):
+    """The commands are read raw: bytes that are not the message never become a command."""
+    vehicle, bridge, tester = running
+    pub = tester.create_publisher(TwistStamped, 'cmd_vel', 10)
+    tilt = tester.create_publisher(JointState, 'cmd_camera_tilt', 10)
+    grip = tester.create_publisher(JointState, 'cmd_gripper', 10)
+    depth = tester.create_publisher(PointStamped, 'cmd_depth', 10)
+    assert wait(lambda: bridge.link.state.connected and pub.get_subscription_count() > 0, 10)
+    forward = TwistStamped()
+    forward.header.stamp = tester.get_clock().now().to_msg()
+    forward.twist.linear.x = 0.5
+    pub.publish(forward)
+    assert wait(lambda: any(m.x > 0 for m in vehicle.messages('MANUAL_CONTROL')), 10)
+    t0 = time.monotonic()
+    garbage = b'\x00\x01\x00\x00' + b'\xff' * 9   # CDR's header, then too few bytes
+    for publisher in (pub, tilt, grip, depth):
+        publisher.publish(garbage)
+    # The sticks go neutral then, not once the command goes stale (stale_timeout 1 s).
+    def neutral_since() -> list[float]:
+        return [t for t, m in list(vehicle.received)
+                if t >= t0 and m.get_type() == 'MANUAL_CONTROL' and m.x == 0]
+    assert wait(neutral_since, 5)
+    first = neutral_since()[0]
+    assert first - t0 < 0.8, f'neutral {first - t0:.2f} s after the unreadable cmd_vel'
+    time.sleep(0.3)
+    assert all(m.x == 0 for m in vehicle.messages('MANUAL_CONTROL', first))
+    sent = vehicle.messages('COMMAND_LONG', t0)
+    tilts = [m.param1 for m in sent if m.command == mavlink.MAV_CMD_DO_MOUNT_CONTROL]
+    servos = [m.param2 for m in sent if m.command == mavlink.MAV_CMD_DO_SET_SERVO]
+    assert all(t == 0 for t in tilts) and all(pwm == 1500 for pwm in servos), (tilts, servos)
+    assert not vehicle.messages('SET_POSITION_TARGET_GLOBAL_INT', t0)
+    # And the bridge goes on: the next real command is taken.
+    tilt.publish(JointState(name=['camera_tilt'], position=[math.radians(10)]))
+    assert wait(lambda: any(m.command == mavlink.MAV_CMD_DO_MOUNT_CONTROL and
+                            m.param1 == pytest.approx(10)
+                            for m in vehicle.messages('COMMAND_LONG', t0)), 5)
+
 def test_state_telemetry_and_diagnostics(running, wait):
     vehicle, bridge, tester = running
     states = collect(tester, DiagnosticStatus, 'vehicle/state', LATCHED)

@@ -19,9 +19,9 @@ from typing import Any
 
 from geometry_msgs.msg import PointStamped, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-import rclpy
 from rclpy.node import Node
 from rov_common.angles import yaw_from_quaternion
+from rov_common.command_cdr import joint_state_bytes, point_stamped_bytes, twist_stamped_bytes
 from rov_common.entry import node_main
 from rov_common.params import NodeParameters, Param, Rule
 from rov_common.qos import COMMANDS, LATCHED, QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
@@ -374,40 +374,34 @@ class MappingNode(Node):
         if engaged_changed:
             self.get_logger().info('engaged' if cmd.engaged else 'disengaged: neutral')
 
-        def stamp(topic: str):
+        def stamp(topic: str) -> int:
             ns = cmd.stamps[topic]
-            if ns is None:
-                return now.to_msg()
-            return rclpy.time.Time(nanoseconds=ns).to_msg()
+            return now.nanoseconds if ns is None else ns
 
+        # As CDR bytes (rov_common.command_cdr): rclpy's message building and conversion
+        # cost 0.1-0.2 ms a message on the frame's path when the node wakes from idle.
         if 'cmd_vel' in topics:
-            twist = Twist()
-            twist.linear.x = cmd.forward
-            twist.angular.z = cmd.yaw_rate
             if self._stamped:
-                vel = TwistStamped(twist=twist)
-                vel.header.stamp = stamp('cmd_vel')
-                vel.header.frame_id = self._base_frame
-                self._pub_vel.publish(vel)
+                self._pub_vel.publish(twist_stamped_bytes(
+                    stamp('cmd_vel'), self._base_frame, (cmd.forward, 0.0, 0.0),
+                    (0.0, 0.0, cmd.yaw_rate)))
             else:
+                twist = Twist()
+                twist.linear.x = cmd.forward
+                twist.angular.z = cmd.yaw_rate
                 self._pub_vel.publish(twist)
         if 'cmd_depth' in topics and cmd.depth_known:
-            depth = PointStamped()
-            depth.header.stamp = stamp('cmd_depth')
-            depth.header.frame_id = self._depth_frame
-            depth.point.z = -cmd.depth
-            self._pub_depth.publish(depth)
+            self._pub_depth.publish(point_stamped_bytes(
+                stamp('cmd_depth'), self._depth_frame, (0.0, 0.0, -cmd.depth)))
         elif 'cmd_depth' in topics and cmd.engaged:
             self.get_logger().warn('no depth measurement on depth yet: cmd_depth withheld',
                                    throttle_duration_sec=5.0)
         if 'cmd_camera_tilt' in topics:
-            tilt = JointState(name=['camera_tilt'], position=[cmd.camera_tilt])
-            tilt.header.stamp = stamp('cmd_camera_tilt')
-            self._pub_tilt.publish(tilt)
+            self._pub_tilt.publish(joint_state_bytes(
+                stamp('cmd_camera_tilt'), '', ('camera_tilt',), position=(cmd.camera_tilt,)))
         if 'cmd_gripper' in topics:
-            grip = JointState(name=['gripper'], velocity=[cmd.gripper])
-            grip.header.stamp = stamp('cmd_gripper')
-            self._pub_grip.publish(grip)
+            self._pub_grip.publish(joint_state_bytes(
+                stamp('cmd_gripper'), '', ('gripper',), velocity=(cmd.gripper,)))
         if engaged_changed:
             self._pub_engaged.publish(Bool(data=cmd.engaged))
             self._last_engaged = cmd.engaged
