@@ -1,11 +1,11 @@
 # SPDX-License-Identifier: Apache-2.0
 """One way for a node's process to spin: the executor and the start-up heap.
 
-- The executor: `events` (the default of the landmark, gesture, mapping and sim nodes),
-  rclpy's EventsExecutor (`rclpy.experimental.events_executor`), a C++ executor that
-  dispatches each ready callback from an event queue instead of rebuilding a wait set
-  of every entity at each wake-up; `single`, rclpy's SingleThreadedExecutor (the
-  bridge's, whose coroutine services the EventsExecutor cannot run, and the composed
+- The executor: `events` (the default of the landmark, gesture, mapping, sim and bridge
+  nodes), rclpy's EventsExecutor (`rclpy.experimental.events_executor`), a C++ executor
+  that dispatches each ready callback from an event queue instead of rebuilding a wait
+  set of every entity at each wake-up; `single`, rclpy's SingleThreadedExecutor (the
+  console's, whose guard condition the EventsExecutor cannot take, and the composed
   process's); or `multi`, rclpy's MultiThreadedExecutor (offered by the composed
   process). A program's main (rov_common.entry) offers the choice as `--executor`;
   docs/architecture.md, "Executors", says what each supports.
@@ -13,6 +13,7 @@
   frozen out of the garbage collector's full passes before spinning: a full pass over
   35,000-200,000 start-up objects holds the interpreter for several to tens of ms, with
   a command or a frame waiting behind it (docs/benchmarks.md).
+- A side node (`SideNode`) for what the EventsExecutor cannot run, on a thread of its own.
 """
 from __future__ import annotations
 
@@ -160,3 +161,45 @@ def spinning_in_background(executor: Executor, period: float = 0.05) -> Iterator
     finally:
         running.clear()
         thread.join(5.0)
+
+
+class SideNode:
+    """A second node beside `parent`, spun by a SingleThreadedExecutor on its own thread.
+
+    For the callbacks the parent's EventsExecutor cannot run (coroutine services, guard
+    conditions): create them on `node` under the parent's resolved names
+    (`parent.resolve_service_name('~/x')`), and clients see no difference, whatever
+    executor spins the parent. The node is named `<parent><suffix>`, takes no global ROS
+    arguments (a `__node:=` remap would give it the parent's name) and serves no
+    parameters. `destroy()` ends the spin, then the node.
+    """
+
+    def __init__(self, parent: Node, suffix: str, period: float = SPIN_ONCE_TIMEOUT) -> None:
+        self.node = Node(parent.get_name() + suffix, namespace=parent.get_namespace(),
+                         context=parent.context, use_global_arguments=False,
+                         start_parameter_services=False, enable_rosout=False)
+        self.executor = _SingleThreaded(context=parent.context)
+        self.executor.add_node(self.node)
+        # Its callback ends the current spin_once at once (Executor.wake() only has the
+        # wait looked at again, until its timeout).
+        self._stop = self.node.create_guard_condition(lambda: None)
+        self._running = threading.Event()
+        self._running.set()
+        self._period = period
+        self._thread = threading.Thread(target=self._spin, daemon=True,
+                                        name=f'{self.node.get_name()}_spin')
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            while self._running.is_set() and self.node.context.ok():
+                self.executor.spin_once(timeout_sec=self._period)
+        except (ExternalShutdownException, RCLError):
+            pass    # the context went down under the spin: the process is stopping
+
+    def destroy(self) -> None:
+        self._running.clear()
+        self._stop.trigger()
+        self._thread.join(5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()

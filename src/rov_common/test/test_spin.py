@@ -27,7 +27,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rosgraph_msgs.msg import Clock as ClockMsg
 from rov_common.params import NodeParameters, Param
 from rov_common.qos import LATCHED, SENSOR
-from rov_common.spin import make_executor, spin
+from rov_common.spin import make_executor, SideNode, spin
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
@@ -201,6 +201,32 @@ def test_a_callback_caught_by_the_shutdown_ends_the_spin_as_a_shutdown(rclpy_ini
 
 
 @pytest.mark.node
+def test_a_side_node_serves_a_coroutine_beside_the_events_executor(rclpy_init, unfreeze):
+    """The bridge's services: async callbacks under the parent's names, on their thread."""
+    parent = Node('side_parent', namespace='/side_check')
+    side = SideNode(parent, '_services')
+
+    async def answer(request, response):
+        response.success, response.message = True, 'pong'
+        return response
+    name = parent.resolve_service_name('~/ping')
+    assert name == '/side_check/side_parent/ping'
+    side.node.create_service(Trigger, name, answer)
+    spun = Spun(parent, 'events')
+    client = spun.client.create_client(Trigger, '/side_check/side_parent/ping')
+    assert client.wait_for_service(10.0)
+    future = client.call_async(Trigger.Request())
+    assert spun.pump(future.done, 10.0)
+    assert future.result().message == 'pong'
+    assert ('side_parent_services', '/side_check') in \
+        spun.client.get_node_names_and_namespaces()
+    start = time.monotonic()
+    side.destroy()
+    assert time.monotonic() - start < 1.0
+    spun.finish()
+
+
+@pytest.mark.node
 def test_an_unknown_executor_is_refused():
     with pytest.raises(ValueError, match="not 'threads'"):
         make_executor('threads')
@@ -208,10 +234,13 @@ def test_an_unknown_executor_is_refused():
 
 @pytest.mark.e2e
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_nodes_on_the_events_executor_end_cleanly_on_a_signal(ros_process, signum):
-    """The mapping and sim nodes (default executor: events) answer, then stop at once."""
+def test_nodes_on_the_events_executor_end_cleanly_on_a_signal(ros_process, free_port, signum):
+    """The mapping, sim and bridge nodes (default executor: events) stop at once."""
+    nobody = free_port('tcp')   # no vehicle there: the bridge retries, as it does at sea
     procs = [ros_process('rov_teleop_mapping', 'mapping_node'),
-             ros_process('rov_sim', 'sim_node', params={'tcp_port': 0})]
+             ros_process('rov_sim', 'sim_node', params={'tcp_port': 0}),
+             ros_process('rov_mavlink_bridge', 'bridge_node',
+                         params={'connection': f'tcp:127.0.0.1:{nobody}'})]
     deadline = time.monotonic() + 60.0
     # Both log a line once their node is built; then they are spinning.
     while (not all(p.output().strip() for p in procs) or not all(p.alive() for p in procs)

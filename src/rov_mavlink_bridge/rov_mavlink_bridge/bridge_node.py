@@ -32,6 +32,7 @@ from rov_common.qos import (
     SENSOR,
 )
 from rov_common.sim_clock import ClockPace
+from rov_common.spin import SideNode
 from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
@@ -71,6 +72,8 @@ from rov_mavlink_bridge.telemetry import (
 from rov_mavlink_bridge.vehicle_link import VehicleLink
 
 SERVICE_MODES = ('manual', 'stabilize', 'alt_hold', 'surface')
+# s between two batches of latency samples
+LATENCY_PERIOD = 0.1
 DEPTH_SOURCES = ('vfr_hud', 'scaled_pressure2', 'global_position_int')
 TILT_METHODS = ('mount_control', 'gimbal_manager')
 GRIPPER_MODES = ('servo', 'gripper')
@@ -356,12 +359,11 @@ class BridgeNode(Node):
             kind: self.create_publisher(Float64, f'~/command_latency/{kind}', EVENTS,
                                         event_callbacks=QUIET_PUBLISHER)
             for kind in LATENCY_KINDS}
-        # The samples go out after the commands waiting beside them: the executor runs a
-        # guard condition after the subscriptions of its wait. Two publishes a sample,
+        # The samples go out in batches, off the commands' path: two publishes a sample,
         # 0.1-0.2 ms each on a slow host, between a frame's velocity and its tilt and
         # gripper commands, delayed those (py-spy: 12 % of the bridge's CPU).
         self._latency_samples: collections.deque[tuple[str, float]] = collections.deque()
-        self._latency_ready = self.create_guard_condition(self._publish_latency)
+        self.create_timer(LATENCY_PERIOD, self._publish_latency)
 
         commands = MutuallyExclusiveCallbackGroup()
         # Best effort on our side: it matches the mapping node's reliable COMMANDS
@@ -387,14 +389,17 @@ class BridgeNode(Node):
                                  callback_group=commands, event_callbacks=QUIET_SUBSCRIPTION,
                                  raw=True)
         # Services wait for the vehicle's answer in a worker thread and await it (async
-        # callbacks in a reentrant group): commands keep flowing meanwhile, whatever the
-        # executor.
+        # callbacks in a reentrant group): commands keep flowing meanwhile. They live on a
+        # side node with an executor of its own, under this node's names: the node itself
+        # spins on the EventsExecutor, which cannot run coroutines.
+        self._side = SideNode(self, '_services')
         services = ReentrantCallbackGroup()
-        self.create_service(SetBool, '~/arm', self._on_arm, callback_group=services)
+        self._side.node.create_service(SetBool, self.resolve_service_name('~/arm'),
+                                       self._on_arm, callback_group=services)
         for mode in SERVICE_MODES:
-            self.create_service(Trigger, f'~/set_mode/{mode}',
-                                functools.partial(self._on_set_mode, mode),
-                                callback_group=services)
+            self._side.node.create_service(
+                Trigger, self.resolve_service_name(f'~/set_mode/{mode}'),
+                functools.partial(self._on_set_mode, mode), callback_group=services)
         self.create_timer(1.0 / p['state_rate'], self._publish_diagnostics)
         self.create_timer(0.1, self._publish_state_on_change)
         self._publish_state()
@@ -489,7 +494,7 @@ class BridgeNode(Node):
         The executor keeps serving commands meanwhile (async service pattern), with a
         single-threaded executor too.
         """
-        future = Future(executor=self.executor)
+        future = Future(executor=self._side.executor)
 
         def run() -> None:
             try:
@@ -580,8 +585,7 @@ class BridgeNode(Node):
             self.get_logger().warning(f'rejected ({category}): {detail}')
 
     def _on_latency(self, kind: str, seconds: float) -> None:
-        self._latency_samples.append((kind, seconds))  # any thread: deque and trigger are
-        self._latency_ready.trigger()                  # thread-safe
+        self._latency_samples.append((kind, seconds))  # any thread: a deque is thread-safe
 
     def _publish_latency(self) -> None:
         while self._latency_samples:
@@ -810,15 +814,12 @@ class BridgeNode(Node):
 
     def destroy_node(self) -> None:
         self.core.stop()  # neutral goes out before the link closes
+        self._side.destroy()
         super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> None:
-    # SingleThreadedExecutor only, not the EventsExecutor of the other nodes: the arm and
-    # set_mode services are coroutines (they await the vehicle's answer from a worker
-    # thread), and rclpy 7.1.6's EventsExecutor raises TypeError on a coroutine service
-    # callback and stops spinning (docs/architecture.md, "Executors").
-    node_main(BridgeNode, args, executor=None, description=(
+    node_main(BridgeNode, args, description=(
         'ROS 2 <-> ArduSub MAVLink bridge. Parameters go after --ros-args, e.g. bridge_node '
         '--ros-args -p connection:=udpin:0.0.0.0:14550 --params-file bridge.yaml. See '
         'docs/rov_mavlink_bridge.md.'))

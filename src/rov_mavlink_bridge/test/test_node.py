@@ -1,19 +1,19 @@
 # SPDX-License-Identifier: Apache-2.0
 """BridgeNode in-process with real rclpy, a test node on the other side and a raw peer."""
+import contextlib
 import math
-import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, TwistStamped
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 import pytest
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rov_common.params import ParameterError
 from rov_common.qos import LATCHED
+from rov_common.spin import make_executor, spinning_in_background
 from rov_mavlink_bridge.bridge_node import BridgeNode
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64
@@ -23,8 +23,13 @@ pytestmark = pytest.mark.node
 
 
 @pytest.fixture
-def running(rclpy_init, fake_vehicle):
-    """Start a fake vehicle, a BridgeNode on it and a test node, spun by one executor."""
+def running(request, rclpy_init, fake_vehicle):
+    """Start a fake vehicle, a BridgeNode on it and a test node, spun in the background.
+
+    Both on one SingleThreadedExecutor (as in the composed process, the harder case for
+    blocking services), or (parameter 'events') the bridge on the EventsExecutor of its
+    own program and the test node on its own executor.
+    """
     vehicle = fake_vehicle()
     bridge = BridgeNode(parameter_overrides=[
         Parameter('connection', value=f'tcp:127.0.0.1:{vehicle.port}'),
@@ -32,16 +37,22 @@ def running(rclpy_init, fake_vehicle):
         Parameter('stale_timeout', value=1.0),
     ])
     tester = Node('bridge_tester')
-    executor = SingleThreadedExecutor()  # the harder case for blocking services
-    executor.add_node(bridge)
-    executor.add_node(tester)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    thread.start()
-    yield vehicle, bridge, tester
-    executor.shutdown()
+    executors = [make_executor('single')]
+    executors[0].add_node(tester)
+    if getattr(request, 'param', 'single') == 'events':
+        executors.append(make_executor('events'))
+    executors[-1].add_node(bridge)
+    with contextlib.ExitStack() as spinning:
+        for executor in executors:
+            spinning.enter_context(spinning_in_background(executor))
+        yield vehicle, bridge, tester
+    for executor in executors:
+        executor.shutdown()
     bridge.destroy_node()
     tester.destroy_node()
-    thread.join(2.0)
+
+
+BOTH_EXECUTORS = pytest.mark.parametrize('running', ['single', 'events'], indirect=True)
 
 
 def collect(tester: Node, kind, topic: str, qos=10) -> list:
@@ -50,6 +61,7 @@ def collect(tester: Node, kind, topic: str, qos=10) -> list:
     return got
 
 
+@BOTH_EXECUTORS
 def test_commands_reach_the_vehicle_with_latency_reported(running, wait):
     vehicle, bridge, tester = running
     latencies = collect(tester, Float64, '/mavlink_bridge/command_latency')
@@ -172,6 +184,7 @@ def test_state_telemetry_and_diagnostics(running, wait):
     assert float(next(v.value for v in link.values if v.key == 'bytes_per_s_out')) > 100
 
 
+@BOTH_EXECUTORS
 def test_arm_and_mode_services_answer_with_the_ack(running, wait):
     vehicle, bridge, tester = running
     arm = tester.create_client(SetBool, '/mavlink_bridge/arm')
@@ -192,6 +205,7 @@ def test_arm_and_mode_services_answer_with_the_ack(running, wait):
     assert not result.result().success and 'FAILED' in result.result().message
 
 
+@BOTH_EXECUTORS
 def test_commands_flow_while_a_service_waits(running, wait):
     vehicle, bridge, tester = running
     arm = tester.create_client(SetBool, '/mavlink_bridge/arm')

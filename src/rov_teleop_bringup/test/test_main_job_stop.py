@@ -35,6 +35,8 @@ REPO = Path(__file__).resolve().parents[3]
 # What the run's graph holds beside the launch file's nodes: the runner's client, the
 # recorder and the player.
 RUNNER_NODES = {'chain_runner', 'bag_record', 'bag_play'}
+# The bridge's arm and mode services live on a side node in its process.
+SIDE_NODES = {'mavlink_bridge_services'}
 # The stop, from the signal to the last process gone (issue 20).
 STOP_WITHIN = 5.0
 NAMES = re.compile(r'vehicle in (rov-\S+), topside in (topside-\S+)')
@@ -241,8 +243,8 @@ def test_run_sh_console_shows_the_run_live_and_sigterm_stops_all_of_it(run_sh, b
     launched = {n.name for n in launch_nodes({'use_sim': True, 'camera': False,
                                               'rov_camera': True})}
     console = {'console', 'grasp_feedback'}
-    seen = graph_nodes(domain, launched | RUNNER_NODES | console)
-    assert seen - RUNNER_NODES - console - {'stop_test_probe'} == launched, seen
+    seen = graph_nodes(domain, launched | SIDE_NODES | RUNNER_NODES | console)
+    assert seen - RUNNER_NODES - console - {'stop_test_probe'} == launched | SIDE_NODES, seen
     # Stop while the operator drives: the commands must go neutral.
     run.wait_for(lambda: re.search(r'\]: engaged$', run.log('mapping_node.log'), re.M), 120,
                  'the operator to engage')

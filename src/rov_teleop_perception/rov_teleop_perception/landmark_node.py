@@ -17,6 +17,7 @@ from rclpy.node import Node
 from rov_common.cpu_latency import CpuLatencyRequest, MAX_US
 from rov_common.entry import node_main
 from rov_common.params import NodeParameters, Param
+from rov_common.processes import name_this_thread
 from rov_common.qos import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Header
@@ -369,6 +370,7 @@ class LandmarkNode(Node):
 
     # --- processing -------------------------------------------------------------
     def _work(self) -> None:
+        name_this_thread('landmark_worker')   # apart from the executor's in top and perf
         perceiver: Perceiver | None = None
         version = -1
         try:
