@@ -72,8 +72,6 @@ from rov_mavlink_bridge.telemetry import (
 from rov_mavlink_bridge.vehicle_link import VehicleLink
 
 SERVICE_MODES = ('manual', 'stabilize', 'alt_hold', 'surface')
-# s between two batches of latency samples
-LATENCY_PERIOD = 0.1
 DEPTH_SOURCES = ('vfr_hud', 'scaled_pressure2', 'global_position_int')
 TILT_METHODS = ('mount_control', 'gimbal_manager')
 GRIPPER_MODES = ('servo', 'gripper')
@@ -359,11 +357,13 @@ class BridgeNode(Node):
             kind: self.create_publisher(Float64, f'~/command_latency/{kind}', EVENTS,
                                         event_callbacks=QUIET_PUBLISHER)
             for kind in LATENCY_KINDS}
-        # The samples go out in batches, off the commands' path: two publishes a sample,
-        # 0.1-0.2 ms each on a slow host, between a frame's velocity and its tilt and
-        # gripper commands, delayed those (py-spy: 12 % of the bridge's CPU).
+        # The samples go out after the commands waiting beside them, as a task the
+        # executor queues behind the events it has (EventsExecutor): two publishes a
+        # sample, 0.1-0.2 ms each on a slow host, between a frame's velocity and its tilt
+        # and gripper commands, delayed those (py-spy: 12 % of the bridge's CPU).
         self._latency_samples: collections.deque[tuple[str, float]] = collections.deque()
-        self.create_timer(LATENCY_PERIOD, self._publish_latency)
+        self._latency_lock = threading.Lock()
+        self._latency_queued = False
 
         commands = MutuallyExclusiveCallbackGroup()
         # Best effort on our side: it matches the mapping node's reliable COMMANDS
@@ -586,8 +586,17 @@ class BridgeNode(Node):
 
     def _on_latency(self, kind: str, seconds: float) -> None:
         self._latency_samples.append((kind, seconds))  # any thread: a deque is thread-safe
+        with self._latency_lock:
+            if self._latency_queued:
+                return      # the task queued already takes this one too
+            executor = self.executor
+            self._latency_queued = executor is not None
+        if executor is not None:
+            executor.create_task(self._publish_latency)
 
     def _publish_latency(self) -> None:
+        with self._latency_lock:
+            self._latency_queued = False
         while self._latency_samples:
             kind, seconds = self._latency_samples.popleft()
             data = float64_bytes(seconds)
