@@ -1,17 +1,19 @@
 # SPDX-License-Identifier: Apache-2.0
-"""The command messages of the mapping node -> bridge hop as CDR bytes (ROS-free).
+"""The small messages of the command path as CDR bytes (ROS-free).
 
-Every camera frame makes the mapping node publish up to four small messages and the
-bridge take them, one after another on the frame's critical path. Woken from idle at the
+Every camera frame makes the landmark and gesture nodes publish the head pose and the
+hand state, the mapping node take them and publish up to four commands, and the bridge
+take those, one after another on the frame's critical path. Woken from idle at the
 camera rate, as they are, rclpy took 0.1-0.2 ms to build and convert each one before
 Fast DDS saw it, and about as long again to build the received one in the bridge
 (docs/benchmarks.md, "Mapping"). Written and read here with `struct`, the same messages
 cost a few µs: the nodes publish the bytes (`publish(bytes)`) and subscribe raw.
 
-The layouts are those of geometry_msgs/TwistStamped, geometry_msgs/PointStamped,
-sensor_msgs/JointState and std_msgs/Float64; test_command_cdr checks both directions
-against rclpy's own serialisation. A reader raises CdrError for bytes that are not the
-message (the bridge then rejects the command, as it rejects a NaN).
+The layouts are those of geometry_msgs/TwistStamped, PointStamped and PoseStamped,
+sensor_msgs/JointState, std_msgs/Float64 and the pose of nav_msgs/Odometry;
+test_command_cdr checks both directions against rclpy's own serialisation. A reader
+raises CdrError for bytes that are not the message (the bridge then rejects the command
+as it rejects a NaN; the mapping node takes it as no face or no hand).
 """
 from __future__ import annotations
 
@@ -21,9 +23,10 @@ import struct
 
 from rov_common.cdr import CdrError, CdrReader, CdrWriter, ENCAPSULATION_LE
 
-__all__ = ['CdrError', 'JointCommand', 'PointCommand', 'TwistCommand', 'float64_bytes',
-           'joint_state_bytes', 'parse_joint_state', 'parse_point_stamped',
-           'parse_twist_stamped', 'point_stamped_bytes', 'twist_stamped_bytes']
+__all__ = ['CdrError', 'JointCommand', 'PointCommand', 'PoseCommand', 'TwistCommand',
+           'float64_bytes', 'joint_state_bytes', 'parse_joint_state', 'parse_odometry_pose',
+           'parse_point_stamped', 'parse_pose_stamped', 'parse_twist_stamped',
+           'point_stamped_bytes', 'pose_stamped_bytes', 'twist_stamped_bytes']
 
 Vector = tuple[float, float, float]
 
@@ -56,6 +59,14 @@ class PointCommand:
 
 
 @dataclass(frozen=True)
+class PoseCommand:
+    stamp: Stamp
+    frame_id: str
+    position: Vector
+    orientation: tuple[float, float, float, float]     # x, y, z, w
+
+
+@dataclass(frozen=True)
 class JointCommand:
     """A JointState's fields, named as in the message."""
 
@@ -85,6 +96,13 @@ def twist_stamped_bytes(stamp_ns: int, frame_id: str, linear: Vector,
 def point_stamped_bytes(stamp_ns: int, frame_id: str, point: Vector) -> bytes:
     writer = _header(stamp_ns, frame_id)
     writer.f64s(*point)
+    return writer.bytes()
+
+
+def pose_stamped_bytes(stamp_ns: int, frame_id: str, position: Vector,
+                       orientation: Sequence[float]) -> bytes:
+    writer = _header(stamp_ns, frame_id)
+    writer.f64s(*position, *orientation)
     return writer.bytes()
 
 
@@ -132,3 +150,21 @@ def parse_joint_state(buf: bytes | memoryview) -> JointCommand:
     name = tuple(reader.string() for _ in range(count))
     position, velocity, effort = (reader.f64_sequence() for _ in range(3))
     return JointCommand(stamp, frame_id, name, position, velocity, effort)
+
+
+def _read_pose(reader: CdrReader, stamp: Stamp, frame_id: str) -> PoseCommand:
+    px, py, pz, qx, qy, qz, qw = reader.f64s(7)
+    return PoseCommand(stamp, frame_id, (px, py, pz), (qx, qy, qz, qw))
+
+
+def parse_pose_stamped(buf: bytes | memoryview) -> PoseCommand:
+    reader = CdrReader(buf)
+    return _read_pose(reader, *_read_header(reader))
+
+
+def parse_odometry_pose(buf: bytes | memoryview) -> PoseCommand:
+    """Read a nav_msgs/Odometry's header and pose (not its covariances, nor its twist)."""
+    reader = CdrReader(buf)
+    stamp, frame_id = _read_header(reader)
+    reader.string()     # child_frame_id
+    return _read_pose(reader, stamp, frame_id)

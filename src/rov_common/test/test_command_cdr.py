@@ -4,7 +4,8 @@ import math
 import struct
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PointStamped, TwistStamped
+from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rov_common.command_cdr import (
@@ -12,9 +13,12 @@ from rov_common.command_cdr import (
     float64_bytes,
     joint_state_bytes,
     parse_joint_state,
+    parse_odometry_pose,
     parse_point_stamped,
+    parse_pose_stamped,
     parse_twist_stamped,
     point_stamped_bytes,
+    pose_stamped_bytes,
     twist_stamped_bytes,
 )
 from sensor_msgs.msg import JointState
@@ -56,6 +60,28 @@ def test_point_stamped_both_ways(frame):
     assert (msg.point.x, msg.point.y, msg.point.z) == (1.0, 2.0, -3.5)
     cmd = parse_point_stamped(serialize_message(msg))
     assert cmd.point == (1.0, 2.0, -3.5) and cmd.stamp.ns == STAMP_NS
+
+
+@pytest.mark.parametrize('frame', FRAMES)
+def test_pose_stamped_both_ways_and_the_pose_of_an_odometry(frame):
+    data = pose_stamped_bytes(STAMP_NS, frame, (1.0, -2.0, 0.5), (0.0, 0.0, 0.0, 0.0))
+    msg = deserialize_message(data, PoseStamped)
+    p, o = msg.pose.position, msg.pose.orientation
+    assert msg.header.frame_id == frame and (p.x, p.y, p.z) == (1.0, -2.0, 0.5)
+    assert (o.x, o.y, o.z, o.w) == (0.0, 0.0, 0.0, 0.0)      # "no face"
+    o.x, o.w = 0.6, 0.8
+    cmd = parse_pose_stamped(serialize_message(msg))
+    assert cmd.orientation == (0.6, 0.0, 0.0, 0.8) and cmd.stamp.ns == STAMP_NS
+    odom = Odometry()
+    odom.header.stamp = Time(sec=3, nanosec=4)
+    odom.header.frame_id, odom.child_frame_id = 'odom', frame
+    odom.pose.pose.position.z = -1.5
+    odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = 0.6, 0.8
+    odom.pose.covariance[0] = 9.0
+    odom.twist.twist.angular.z = 0.3
+    cmd = parse_odometry_pose(serialize_message(odom))
+    assert cmd.stamp.ns == 3_000_000_004 and cmd.frame_id == 'odom'
+    assert cmd.position == (0.0, 0.0, -1.5) and cmd.orientation == (0.0, 0.0, 0.6, 0.8)
 
 
 JOINTS = [
@@ -105,5 +131,6 @@ def test_a_big_endian_message_is_read_too():
 def test_bytes_that_are_not_the_message_raise_cdr_error(data):
     with pytest.raises(CdrError):
         parse_twist_stamped(data)
-    with pytest.raises(CdrError):
-        parse_joint_state(data)
+    for parse in (parse_joint_state, parse_pose_stamped, parse_odometry_pose):
+        with pytest.raises(CdrError):
+            parse(data)

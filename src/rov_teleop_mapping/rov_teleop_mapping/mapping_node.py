@@ -21,7 +21,16 @@ from geometry_msgs.msg import PointStamped, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rov_common.angles import yaw_from_quaternion
-from rov_common.command_cdr import joint_state_bytes, point_stamped_bytes, twist_stamped_bytes
+from rov_common.command_cdr import (
+    CdrError,
+    joint_state_bytes,
+    parse_joint_state,
+    parse_odometry_pose,
+    parse_point_stamped,
+    parse_pose_stamped,
+    point_stamped_bytes,
+    twist_stamped_bytes,
+)
 from rov_common.entry import node_main
 from rov_common.params import NodeParameters, Param, Rule
 from rov_common.qos import COMMANDS, LATCHED, QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
@@ -138,6 +147,8 @@ PARAMS: tuple[Param, ...] = (
 )
 _CONFIG_FIELDS = tuple(f.name for f in fields(MappingConfig))
 _FLOAT_LISTS = tuple(p.name for p in PARAMS if isinstance(p.default, list))
+# head/pose's quaternion for "no face" (docs/interfaces.md)
+NO_FACE = (0.0, 0.0, 0.0, 0.0)
 
 
 def config_of(values: dict[str, Any]) -> MappingConfig:
@@ -176,16 +187,18 @@ class MappingNode(Node):
         # Published on change only: a late subscriber gets the current value from the latch.
         self._pub_engaged = self.create_publisher(Bool, 'engaged', LATCHED,
                                                   event_callbacks=QUIET_PUBLISHER)
+        # Raw, read in place (rov_common.command_cdr): rclpy building the head pose, the
+        # hand state and the vehicle's odometry as Python objects cost more than using them.
         self.create_subscription(PoseStamped, 'head/pose', self._on_head, SENSOR,
-                                 event_callbacks=QUIET_SUBSCRIPTION)
+                                 event_callbacks=QUIET_SUBSCRIPTION, raw=True)
         self.create_subscription(JointState, 'hand/state', self._on_hand, SENSOR,
-                                 event_callbacks=QUIET_SUBSCRIPTION)
+                                 event_callbacks=QUIET_SUBSCRIPTION, raw=True)
         self.create_subscription(Joy, 'joy', self._on_joy, SENSOR,
                                  event_callbacks=QUIET_SUBSCRIPTION)
         self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR,
-                                 event_callbacks=QUIET_SUBSCRIPTION)
+                                 event_callbacks=QUIET_SUBSCRIPTION, raw=True)
         self.create_subscription(PointStamped, 'depth', self._on_depth, SENSOR,
-                                 event_callbacks=QUIET_SUBSCRIPTION)
+                                 event_callbacks=QUIET_SUBSCRIPTION, raw=True)
         self.create_service(Trigger, '~/recalibrate', self._on_recalibrate)
         # One timer, re-armed after every step for the earliest of: a topic's tick (no
         # publish for a period), the bucket letting a held camera input go, and the
@@ -240,23 +253,37 @@ class MappingNode(Node):
     def _ns(header) -> int:
         return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
-    def _on_head(self, msg: PoseStamped) -> None:
-        o = msg.pose.orientation
-        q = (o.x, o.y, o.z, o.w)
+    def _on_head(self, data: bytes) -> None:
+        try:
+            msg = parse_pose_stamped(data)
+            q, stamp_ns = msg.orientation, msg.stamp.ns
+        except CdrError as err:
+            self.get_logger().error(f'head/pose unreadable ({err}): no face',
+                                    throttle_duration_sec=2.0)
+            q, stamp_ns = NO_FACE, self.get_clock().now().nanoseconds
         if not all(map(math.isfinite, q)):
             self.get_logger().error(f'head/pose with a non-finite quaternion {q}: no face',
                                     throttle_duration_sec=2.0)
-        face = self.core.set_head(q, self._ns(msg.header), self._now())
+        face = self.core.set_head(q, stamp_ns, self._now())
         if face != self._last_face:
             self.get_logger().info('face found' if face else 'no face: yaw stops, tilt holds')
             self._last_face = face
         self._update(source=HEAD)
 
-    def _on_hand(self, msg: JointState) -> None:
-        names, positions = list(msg.name), list(msg.position)
-        error = self.core.set_hand(names, positions, self._ns(msg.header), self._now())
-        if error:
-            self.get_logger().error(f'{error}: gripper stops', throttle_duration_sec=2.0)
+    def _on_hand(self, data: bytes) -> None:
+        try:
+            msg = parse_joint_state(data)
+        except CdrError as err:
+            # As a state without a hand_open value: the gripper stops.
+            self.get_logger().error(f'hand/state unreadable ({err}): gripper stops',
+                                    throttle_duration_sec=2.0)
+            self.core.set_hand(['unreadable'], [math.nan], self.get_clock().now().nanoseconds,
+                               self._now())
+        else:
+            error = self.core.set_hand(list(msg.name), list(msg.position), msg.stamp.ns,
+                                       self._now())
+            if error:
+                self.get_logger().error(f'{error}: gripper stops', throttle_duration_sec=2.0)
         self._update(source=HAND)
 
     def _on_joy(self, msg: Joy) -> None:
@@ -272,14 +299,23 @@ class MappingNode(Node):
                 self.get_logger().info(f'yaw mode: {self.core.toggle_yaw_mode()}')
         self._update()
 
-    def _on_odom(self, msg: Odometry) -> None:
-        o = msg.pose.pose.orientation
-        q = (o.x, o.y, o.z, o.w)
+    def _on_odom(self, data: bytes) -> None:
+        try:
+            msg = parse_odometry_pose(data)
+        except CdrError as err:
+            self.get_logger().error(f'odom unreadable ({err})', throttle_duration_sec=2.0)
+            return
+        q = msg.orientation
         yaw = yaw_from_quaternion(*q) if all(map(math.isfinite, q)) else math.nan
-        self.core.set_odom_yaw(yaw, self._ns(msg.header), self._now())
+        self.core.set_odom_yaw(yaw, msg.stamp.ns, self._now())
 
-    def _on_depth(self, msg: PointStamped) -> None:
-        self.core.set_measured_depth(-msg.point.z, self._ns(msg.header), self._now())
+    def _on_depth(self, data: bytes) -> None:
+        try:
+            msg = parse_point_stamped(data)
+        except CdrError as err:
+            self.get_logger().error(f'depth unreadable ({err})', throttle_duration_sec=2.0)
+            return
+        self.core.set_measured_depth(-msg.point[2], msg.stamp.ns, self._now())
 
     def _on_recalibrate(self, _request, response):
         response.success, response.message = self.core.recalibrate()

@@ -15,6 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray
 import numpy as np
 from rclpy.node import Node
+from rov_common.command_cdr import joint_state_bytes
 from rov_common.entry import node_main
 from rov_common.params import NodeParameters, Param, ParameterError
 from rov_common.qos import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
@@ -147,10 +148,11 @@ class GestureNode(Node):
         if state is None:
             state = self.tracker.no_hand(t)
         self._last = state
-        out = JointState()
-        out.header = header
-        out.name, out.position = state.named_values()
-        self.state_pub.publish(out)
+        names, values = state.named_values()
+        # As bytes (rov_common.command_cdr): rclpy's building cost more than the rest.
+        self.state_pub.publish(joint_state_bytes(
+            header.stamp.sec * 1_000_000_000 + header.stamp.nanosec, header.frame_id, names,
+            position=values))
 
     def _invalid(self, reason: str) -> None:
         self.counts['invalid'] += 1

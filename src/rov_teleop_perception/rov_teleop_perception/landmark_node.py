@@ -12,8 +12,9 @@ import time
 
 import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, PoseArray, PoseStamped, Quaternion
+from geometry_msgs.msg import PoseArray, PoseStamped
 from rclpy.node import Node
+from rov_common.command_cdr import pose_stamped_bytes
 from rov_common.cpu_latency import CpuLatencyRequest, MAX_US
 from rov_common.entry import node_main
 from rov_common.params import NodeParameters, Param
@@ -69,18 +70,18 @@ def hand_landmarks_bytes(perception: Perception, header: Header) -> bytes:
                             None if hand is None else hand.landmarks)
 
 
-def head_to_pose(perception: Perception, header: Header) -> PoseStamped:
-    """head/pose for one frame; no face is the all-zero (invalid) quaternion."""
-    msg = PoseStamped(header=header)
+def head_pose_bytes(perception: Perception, header: Header) -> bytes:
+    """head/pose for one frame, serialised; no face is the all-zero (invalid) quaternion.
+
+    Written with struct (rov_common.command_cdr), not built by rclpy, as hand/landmarks.
+    """
+    stamp_ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
     head = perception.head
     if head is None:
-        msg.pose.orientation = Quaternion(x=0.0, y=0.0, z=0.0, w=0.0)
-        return msg
-    qx, qy, qz, qw = head.quaternion
-    msg.pose.orientation = Quaternion(x=qx, y=qy, z=qz, w=qw)
-    px, py, pz = head.position
-    msg.pose.position = Point(x=px, y=py, z=pz)
-    return msg
+        return pose_stamped_bytes(stamp_ns, header.frame_id, (0.0, 0.0, 0.0),
+                                  (0.0, 0.0, 0.0, 0.0))
+    return pose_stamped_bytes(stamp_ns, header.frame_id, tuple(map(float, head.position)),
+                              tuple(map(float, head.quaternion)))
 
 
 def landmark_params() -> list[Param]:
@@ -465,7 +466,7 @@ class LandmarkNode(Node):
 
         def publish_head(found: Perception) -> None:
             t = time.perf_counter()
-            self._pub_head.publish(head_to_pose(found, header))
+            self._pub_head.publish(head_pose_bytes(found, header))
             published(t)
         perception = perceiver.process(rgb, publish_hands, publish_head)
         t2 = time.perf_counter()
