@@ -9,6 +9,7 @@ video_node.
 from pathlib import Path
 import time
 
+from ament_index_python.packages import get_package_share_directory
 import cv2
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
@@ -24,6 +25,8 @@ FOOTAGE = Path('rov_videos') / 'kazuhito00_fish.mp4'
 # x264 ultrafast at crf 23 on this footage gives 33-36 dB against the file's frames; a
 # wrong frame (another instant, a shifted or mis-sized picture) is below 22 dB.
 MIN_PSNR_DB = 30.0
+LARGE_IMAGES = str(Path(get_package_share_directory('rov_teleop_perception')) / 'config' /
+                   'fastdds_large_images.xml')
 
 
 def psnr(a: np.ndarray, b: np.ndarray) -> float:
@@ -75,10 +78,13 @@ def viewer(rclpy_init):
 
 def start_node(ros_process, spin, viewer):
     # Port 0: the kernel picks one and the node says which (no race for a free port with
-    # the DDS sockets of every other test on the host).
+    # the DDS sockets of every other test on the host). The test reads raw pixels from
+    # another process: with the profile for large images the publisher's shared-memory
+    # segment holds a whole frame (docs/video.md, "Raw images across processes").
     node = ros_process('rov_video', 'video_node',
                        params={'port': 0, 'address': '127.0.0.1',
-                               'diagnostics_period': 0.5})
+                               'diagnostics_period': 0.5},
+                       env={'FASTRTPS_DEFAULT_PROFILES_FILE': LARGE_IMAGES})
     # Up and discovered: its diagnostics arrive.
     assert spin(viewer.node, lambda: viewer.diags or not node.alive(), 60), node.tail()
     assert node.alive(), node.tail()
@@ -104,9 +110,10 @@ def test_real_footage_sent_as_a_bluerov2_sends_it_comes_out_frame_for_frame(
     # Every frame sent was decoded and published by the node...
     assert spin(viewer.node, lambda: viewer.diags
                 and viewer.diags[-1]['frames_published'] == str(count), 20), viewer.diags[-1:]
-    # ...but a 640x360 bgr8 Image is 691 kB: between processes Fast DDS sends it as
-    # fragmented best-effort UDP (it exceeds the shared-memory segment), and a part of
-    # them is lost on a busy host (docs/video.md). The ones that arrive must be right.
+    # ...and a 640x360 bgr8 Image is 691 kB: with the default profile Fast DDS sends it
+    # as fragmented best-effort UDP and a busy host loses most (2 of 90 once in a suite
+    # run); with the large-image profile all 90 came, a CPU hog beside them too. Best
+    # effort all the same: the ones that arrive must be right.
     images = [image_array(m) for _, m in viewer.images]
     assert len(images) >= 5, f'{len(images)} of {count} frames arrived over DDS'
     # Which source frame each one is: the nearest at a quarter size, then PSNR at full.
