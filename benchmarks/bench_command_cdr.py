@@ -33,6 +33,7 @@ from rov_common.command_cdr import (
     parse_point_stamped,
     parse_twist_stamped,
     point_stamped_bytes,
+    Stamp,
     twist_stamped_bytes,
 )
 from rov_common.qos import COMMANDS, COMMANDS_SUBSCRIBER
@@ -85,11 +86,11 @@ def as_messages(node: Node, pubs: list) -> None:
 
 
 def as_bytes(node: Node, pubs: list) -> None:
-    ns = node.get_clock().now().nanoseconds
-    pubs[0].publish(twist_stamped_bytes(ns, 'base_link', (0.3, 0.0, 0.0), (0.0, 0.0, 0.1)))
-    pubs[1].publish(point_stamped_bytes(ns, 'odom', (0.0, 0.0, -1.0)))
-    pubs[2].publish(joint_state_bytes(ns, '', ('camera_tilt',), position=(0.1,)))
-    pubs[3].publish(joint_state_bytes(ns, '', ('gripper',), velocity=(0.3,)))
+    stamp = Stamp.from_ns(node.get_clock().now().nanoseconds)
+    pubs[0].publish(twist_stamped_bytes(stamp, 'base_link', (0.3, 0.0, 0.0), (0.0, 0.0, 0.1)))
+    pubs[1].publish(point_stamped_bytes(stamp, 'odom', (0.0, 0.0, -1.0)))
+    pubs[2].publish(joint_state_bytes(stamp, '', ('camera_tilt',), position=(0.1,)))
+    pubs[3].publish(joint_state_bytes(stamp, '', ('gripper',), velocity=(0.3,)))
 
 
 def cpu_of(pid: int) -> float:

@@ -69,9 +69,7 @@ class CdrReader:
         return struct.unpack_from(f'{self.order}{count}d', self.view, self.take(8 * count, 8))
 
     def f64_sequence(self) -> tuple[float, ...]:
-        count = self.u32()
-        if count > len(self.view):
-            raise CdrError(f'a sequence of {count} in {len(self.view)} bytes')
+        count = self.u32()     # one beyond the bytes: take() raises
         return self.f64s(count) if count else ()
 
     def stamp(self) -> tuple[int, int]:
@@ -89,7 +87,8 @@ class CdrWriter:
         self._parts: list[bytes] = [ENCAPSULATION_LE]
         self.pos = 0
 
-    def _put(self, data: bytes, align: int) -> None:
+    def put(self, data: bytes, align: int) -> None:
+        """Write bytes at the next multiple of `align` (a block of float64: 8)."""
         pad = -self.pos % align
         if pad:
             self._parts.append(b'\x00' * pad)
@@ -97,19 +96,19 @@ class CdrWriter:
         self.pos += pad + len(data)
 
     def u32(self, value: int) -> None:
-        self._put(struct.pack('<I', value), 4)
+        self.put(struct.pack('<I', value), 4)
 
     def i32(self, value: int) -> None:
-        self._put(struct.pack('<i', value), 4)
+        self.put(struct.pack('<i', value), 4)
 
     def f64s(self, *values: float) -> None:
         """Write consecutive float64 fields (a Vector3 or a Point is three)."""
-        self._put(struct.pack(f'<{len(values)}d', *values), 8)
+        self.put(struct.pack(f'<{len(values)}d', *values), 8)
 
     def string(self, text: str) -> None:
         raw = text.encode('utf-8') + b'\x00'
         self.u32(len(raw))
-        self._put(raw, 1)
+        self.put(raw, 1)
 
     def f64_sequence(self, values: Sequence[float]) -> None:
         self.u32(len(values))

@@ -23,7 +23,7 @@ import struct
 
 from rov_common.cdr import CdrError, CdrReader, CdrWriter, ENCAPSULATION_LE
 
-__all__ = ['CdrError', 'JointCommand', 'PointCommand', 'PoseCommand', 'TwistCommand',
+__all__ = ['CdrError', 'JointCommand', 'PointCommand', 'PoseCommand', 'Stamp', 'TwistCommand',
            'float64_bytes', 'joint_state_bytes', 'parse_joint_state', 'parse_odometry_pose',
            'parse_point_stamped', 'parse_pose_stamped', 'parse_twist_stamped',
            'point_stamped_bytes', 'pose_stamped_bytes', 'twist_stamped_bytes']
@@ -37,6 +37,10 @@ class Stamp:
 
     sec: int
     nanosec: int
+
+    @classmethod
+    def from_ns(cls, ns: int) -> Stamp:
+        return cls(*divmod(int(ns), 1_000_000_000))
 
     @property
     def ns(self) -> int:
@@ -78,38 +82,37 @@ class JointCommand:
     effort: tuple[float, ...]
 
 
-def _header(stamp_ns: int, frame_id: str) -> CdrWriter:
+def _header(stamp: Stamp, frame_id: str) -> CdrWriter:
     writer = CdrWriter()
-    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-    writer.stamp(sec, nanosec)
+    writer.stamp(stamp.sec, stamp.nanosec)
     writer.string(frame_id)
     return writer
 
 
-def twist_stamped_bytes(stamp_ns: int, frame_id: str, linear: Vector,
+def twist_stamped_bytes(stamp: Stamp, frame_id: str, linear: Vector,
                         angular: Vector) -> bytes:
-    writer = _header(stamp_ns, frame_id)
+    writer = _header(stamp, frame_id)
     writer.f64s(*linear, *angular)
     return writer.bytes()
 
 
-def point_stamped_bytes(stamp_ns: int, frame_id: str, point: Vector) -> bytes:
-    writer = _header(stamp_ns, frame_id)
+def point_stamped_bytes(stamp: Stamp, frame_id: str, point: Vector) -> bytes:
+    writer = _header(stamp, frame_id)
     writer.f64s(*point)
     return writer.bytes()
 
 
-def pose_stamped_bytes(stamp_ns: int, frame_id: str, position: Vector,
+def pose_stamped_bytes(stamp: Stamp, frame_id: str, position: Vector,
                        orientation: Sequence[float]) -> bytes:
-    writer = _header(stamp_ns, frame_id)
+    writer = _header(stamp, frame_id)
     writer.f64s(*position, *orientation)
     return writer.bytes()
 
 
-def joint_state_bytes(stamp_ns: int, frame_id: str, name: Sequence[str],
+def joint_state_bytes(stamp: Stamp, frame_id: str, name: Sequence[str],
                       position: Sequence[float] = (), velocity: Sequence[float] = (),
                       effort: Sequence[float] = ()) -> bytes:
-    writer = _header(stamp_ns, frame_id)
+    writer = _header(stamp, frame_id)
     writer.u32(len(name))
     for joint in name:
         writer.string(joint)
@@ -144,10 +147,8 @@ def parse_point_stamped(buf: bytes | memoryview) -> PointCommand:
 def parse_joint_state(buf: bytes | memoryview) -> JointCommand:
     reader = CdrReader(buf)
     stamp, frame_id = _read_header(reader)
-    count = reader.u32()
-    if count > len(reader.view):
-        raise CdrError(f'{count} joint names in {len(reader.view)} bytes')
-    name = tuple(reader.string() for _ in range(count))
+    # A count beyond the bytes fails at the first name past their end.
+    name = tuple(reader.string() for _ in range(reader.u32()))
     position, velocity, effort = (reader.f64_sequence() for _ in range(3))
     return JointCommand(stamp, frame_id, name, position, velocity, effort)
 

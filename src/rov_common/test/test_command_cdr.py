@@ -19,6 +19,7 @@ from rov_common.command_cdr import (
     parse_twist_stamped,
     point_stamped_bytes,
     pose_stamped_bytes,
+    Stamp,
     twist_stamped_bytes,
 )
 from sensor_msgs.msg import JointState
@@ -27,12 +28,13 @@ from std_msgs.msg import Float64
 pytestmark = [pytest.mark.unit, pytest.mark.timeout(30)]
 
 STAMP_NS = 1_798_155_399_238_462_123
+STAMP = Stamp.from_ns(STAMP_NS)
 FRAMES = ['', 'base_link', 'odom', 'kamera_ø']     # 0-3 bytes of padding after each
 
 
 @pytest.mark.parametrize('frame', FRAMES)
 def test_twist_stamped_written_is_what_rclpy_reads(frame):
-    data = twist_stamped_bytes(STAMP_NS, frame, (0.25, -0.5, 1e-9), (0.0, -0.0, -2.5))
+    data = twist_stamped_bytes(STAMP, frame, (0.25, -0.5, 1e-9), (0.0, -0.0, -2.5))
     msg = deserialize_message(data, TwistStamped)
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(STAMP_NS, 10**9)
     assert msg.header.frame_id == frame
@@ -54,7 +56,7 @@ def test_twist_stamped_rclpy_wrote_is_read(frame):
 
 @pytest.mark.parametrize('frame', FRAMES)
 def test_point_stamped_both_ways(frame):
-    msg = deserialize_message(point_stamped_bytes(STAMP_NS, frame, (1.0, 2.0, -3.5)),
+    msg = deserialize_message(point_stamped_bytes(STAMP, frame, (1.0, 2.0, -3.5)),
                               PointStamped)
     assert msg.header.frame_id == frame and msg.header.stamp.nanosec == STAMP_NS % 10**9
     assert (msg.point.x, msg.point.y, msg.point.z) == (1.0, 2.0, -3.5)
@@ -64,7 +66,7 @@ def test_point_stamped_both_ways(frame):
 
 @pytest.mark.parametrize('frame', FRAMES)
 def test_pose_stamped_both_ways_and_the_pose_of_an_odometry(frame):
-    data = pose_stamped_bytes(STAMP_NS, frame, (1.0, -2.0, 0.5), (0.0, 0.0, 0.0, 0.0))
+    data = pose_stamped_bytes(STAMP, frame, (1.0, -2.0, 0.5), (0.0, 0.0, 0.0, 0.0))
     msg = deserialize_message(data, PoseStamped)
     p, o = msg.pose.position, msg.pose.orientation
     assert msg.header.frame_id == frame and (p.x, p.y, p.z) == (1.0, -2.0, 0.5)
@@ -96,7 +98,7 @@ JOINTS = [
 @pytest.mark.parametrize('name, position, velocity, effort', JOINTS)
 def test_joint_state_both_ways(frame, name, position, velocity, effort):
     msg = deserialize_message(
-        joint_state_bytes(STAMP_NS, frame, name, position, velocity, effort), JointState)
+        joint_state_bytes(STAMP, frame, name, position, velocity, effort), JointState)
     assert msg.header.frame_id == frame
     assert (tuple(msg.name), tuple(msg.position), tuple(msg.velocity),
             tuple(msg.effort)) == (name, position, velocity, effort)
@@ -109,7 +111,7 @@ def test_joint_state_both_ways(frame, name, position, velocity, effort):
 def test_float64_and_nan_pass_as_they_are():
     assert deserialize_message(float64_bytes(0.0123), Float64).data == 0.0123
     assert math.isnan(parse_twist_stamped(twist_stamped_bytes(
-        0, '', (math.nan, 0.0, 0.0), (0.0, 0.0, 0.0))).linear[0])
+        Stamp(0, 0), '', (math.nan, 0.0, 0.0), (0.0, 0.0, 0.0))).linear[0])
 
 
 def test_a_big_endian_message_is_read_too():
@@ -122,8 +124,8 @@ def test_a_big_endian_message_is_read_too():
 @pytest.mark.parametrize('data', [
     b'',                                        # nothing
     b'\x00\x07\x00\x00' + bytes(60),            # not plain CDR
-    twist_stamped_bytes(STAMP_NS, 'base_link', (1.0, 0.0, 0.0), (0.0, 0.0, 0.0))[:-1],
-    joint_state_bytes(STAMP_NS, '', ('gripper',), (), (0.4,))[:30],
+    twist_stamped_bytes(STAMP, 'base_link', (1.0, 0.0, 0.0), (0.0, 0.0, 0.0))[:-1],
+    joint_state_bytes(STAMP, '', ('gripper',), (), (0.4,))[:30],
     # a name count far beyond the bytes that follow
     b'\x00\x01\x00\x00' + struct.pack('<iiI', 0, 0, 1) + b'\x00\x00\x00\x00' +
     struct.pack('<I', 0xFFFFFFFF),

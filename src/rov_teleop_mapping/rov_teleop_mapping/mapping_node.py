@@ -29,6 +29,7 @@ from rov_common.command_cdr import (
     parse_point_stamped,
     parse_pose_stamped,
     point_stamped_bytes,
+    Stamp,
     twist_stamped_bytes,
 )
 from rov_common.entry import node_main
@@ -410,9 +411,9 @@ class MappingNode(Node):
         if engaged_changed:
             self.get_logger().info('engaged' if cmd.engaged else 'disengaged: neutral')
 
-        def stamp(topic: str) -> int:
+        def stamp(topic: str) -> Stamp:
             ns = cmd.stamps[topic]
-            return now.nanoseconds if ns is None else ns
+            return Stamp.from_ns(now.nanoseconds if ns is None else ns)
 
         # As CDR bytes (rov_common.command_cdr): rclpy's message building and conversion
         # cost 0.1-0.2 ms a message on the frame's path when the node wakes from idle.

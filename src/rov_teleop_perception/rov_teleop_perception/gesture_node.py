@@ -15,7 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray
 import numpy as np
 from rclpy.node import Node
-from rov_common.command_cdr import joint_state_bytes
+from rov_common.command_cdr import joint_state_bytes, Stamp
 from rov_common.entry import node_main
 from rov_common.params import NodeParameters, Param, ParameterError
 from rov_common.qos import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, SENSOR
@@ -151,7 +151,7 @@ class GestureNode(Node):
         names, values = state.named_values()
         # As bytes (rov_common.command_cdr): rclpy's building cost more than the rest.
         self.state_pub.publish(joint_state_bytes(
-            header.stamp.sec * 1_000_000_000 + header.stamp.nanosec, header.frame_id, names,
+            Stamp(header.stamp.sec, header.stamp.nanosec), header.frame_id, names,
             position=values))
 
     def _invalid(self, reason: str) -> None:

@@ -14,7 +14,7 @@ import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray, PoseStamped
 from rclpy.node import Node
-from rov_common.command_cdr import pose_stamped_bytes
+from rov_common.command_cdr import pose_stamped_bytes, Stamp
 from rov_common.cpu_latency import CpuLatencyRequest, MAX_US
 from rov_common.entry import node_main
 from rov_common.params import NodeParameters, Param
@@ -75,12 +75,12 @@ def head_pose_bytes(perception: Perception, header: Header) -> bytes:
 
     Written with struct (rov_common.command_cdr), not built by rclpy, as hand/landmarks.
     """
-    stamp_ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+    stamp = Stamp(header.stamp.sec, header.stamp.nanosec)
     head = perception.head
     if head is None:
-        return pose_stamped_bytes(stamp_ns, header.frame_id, (0.0, 0.0, 0.0),
+        return pose_stamped_bytes(stamp, header.frame_id, (0.0, 0.0, 0.0),
                                   (0.0, 0.0, 0.0, 0.0))
-    return pose_stamped_bytes(stamp_ns, header.frame_id, tuple(map(float, head.position)),
+    return pose_stamped_bytes(stamp, header.frame_id, tuple(map(float, head.position)),
                               tuple(map(float, head.quaternion)))
 
 

@@ -13,16 +13,13 @@ XCDR1 plain little-endian, what rmw_fastrtps writes (rov_common.cdr).
 """
 from __future__ import annotations
 
-import struct
-
 from builtin_interfaces.msg import Time
 import numpy as np
-from rov_common.cdr import CdrError, CdrReader
+from rov_common.cdr import CdrError, CdrReader, CdrWriter
 from std_msgs.msg import Header
 
 __all__ = ['CdrError', 'parse_pose_array', 'pose_array_bytes']
 
-_ENCAPSULATION = b'\x00\x01\x00\x00'    # plain CDR, little endian
 POSE_FIELDS = 7
 # Identity orientation of every landmark pose (docs/interfaces.md).
 _IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
@@ -34,18 +31,17 @@ def pose_array_bytes(stamp_sec: int, stamp_nanosec: int, frame_id: str,
 
     None or an empty array gives the empty PoseArray ("no hand").
     """
-    name = frame_id.encode('utf-8') + b'\x00'
-    head = struct.pack('<iiI', stamp_sec, stamp_nanosec, len(name)) + name
-    head += b'\x00' * (-len(head) % 4)
+    writer = CdrWriter()
+    writer.stamp(stamp_sec, stamp_nanosec)
+    writer.string(frame_id)
     count = 0 if points is None else len(points)
-    head += struct.pack('<I', count)
-    if not count:
-        return _ENCAPSULATION + head
-    head += b'\x00' * (-len(head) % 8)
-    poses = np.empty((count, POSE_FIELDS), dtype='<f8')
-    poses[:, :3] = points[:, :3]
-    poses[:, 3:] = _IDENTITY
-    return _ENCAPSULATION + head + poses.tobytes()
+    writer.u32(count)
+    if count:
+        poses = np.empty((count, POSE_FIELDS), dtype='<f8')
+        poses[:, :3] = points[:, :3]
+        poses[:, 3:] = _IDENTITY
+        writer.put(poses.tobytes(), 8)
+    return writer.bytes()
 
 
 def parse_pose_array(buf: bytes | memoryview) -> tuple[Header, np.ndarray]:
