@@ -38,7 +38,7 @@ from rov_teleop_perception.preprocess import (
     NUM_FEATURES,
     validate_features,
     wrist_relative,
-    wrist_relative_into,
+    WristRelative,
 )
 
 CLASS_NAMES = ('open', 'closed')
@@ -239,29 +239,37 @@ class GestureClassifier:
         if self.features != LANDMARKS:
             relative, scale = wrist_relative(pixels, width, height)
             return self.p_open_features(relative.reshape(-1) / scale)
-        # Nine numpy calls in all, where each costs more than its arithmetic (8.7 -> 7.4 µs
-        # here): every layer writes its ReLU into the next layer's input buffer.
+        # Ten numpy calls on 42 values, where each call costs more than its arithmetic: none
+        # allocates, none broadcasts a Python scalar, none reads the array it writes (each
+        # of those costs about a call more: 15 -> 8 µs on the slow host).
         plan = getattr(self._buffers, 'plan', None)
         if plan is None:
             plan = self._buffers.plan = self._plan()
-        points, steps, last = plan
-        scale = wrist_relative_into(pixels, points, width, height)
-        for inputs, w, relu in steps:
+        to_relative, steps, last = plan
+        scale = to_relative(pixels, width, height)
+        for inputs, w, relu, zeros in steps:
             inputs[-1] = scale
-            np.maximum(inputs @ w, 0.0, out=relu)
-        diff = float(last @ self._w_diff) / scale + self._b_diff
+            np.dot(inputs, w, out=relu)
+            np.maximum(relu, zeros, out=relu)
+        diff = float(last.dot(self._w_diff)) / scale + self._b_diff
         if diff > 700.0:
             return 0.0
         return 1.0 / (1.0 + math.exp(diff))
 
-    def _plan(self) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    def _plan(self) -> tuple[WristRelative,
+                             list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
                              np.ndarray]:
-        """Return this thread's buffers: the points, (input, weights, ReLU out) per layer."""
+        """Return this thread's buffers: the preprocessing, the layers', the last ReLU out.
+
+        A layer's buffers: its input, weights, ReLU out (a view of the next input) and zeros
+        of that out's shape.
+        """
         inputs = [np.empty(w.shape[0]) for w in self._augmented]
         last = np.empty(self._w_diff.shape[0])
         outs = [i[:-1] for i in inputs[1:]] + [last]
-        steps = list(zip(inputs, self._augmented, outs, strict=True))
-        return inputs[0][:-1].reshape(-1, 2), steps, last
+        steps = [(i, w, o, np.zeros_like(o))
+                 for i, w, o in zip(inputs, self._augmented, outs, strict=True)]
+        return WristRelative(inputs[0][:-1]), steps, last
 
     def predict(self, batch: np.ndarray) -> np.ndarray:
         """(N, 42) preprocessed -> (N,) class indices (0 open, 1 closed)."""

@@ -70,37 +70,67 @@ def preprocess_landmarks(pixels: np.ndarray | list, width: int | None = None,
 def wrist_relative(pixels: np.ndarray | list, width: int | None = None,
                    height: int | None = None) -> tuple[np.ndarray, float]:
     """Do steps 2-3 and find the scale of step 5: (wrist-relative integer pixels, max |v|)."""
-    out = np.empty((NUM_LANDMARKS, 2))
-    return out, wrist_relative_into(pixels, out, width, height)
+    out = np.empty(NUM_FEATURES)
+    return out.reshape(NUM_LANDMARKS, 2), WristRelative(out)(pixels, width, height)
 
 
-def wrist_relative_into(pixels: np.ndarray | list, out: np.ndarray, width: int | None = None,
-                        height: int | None = None) -> float:
-    """Write steps 2-3 into `out` (a float64 (21, 2) array) and return step 5's scale.
+# Column j of the flattened pixels minus the wrist's x (j even) or y (j odd): step 3 as one
+# product, which costs less than a broadcast subtraction (and its coefficients are 0 and
+# +-1 on integers, so it is exact). NaN or inf still reaches its own column.
+_MINUS_WRIST = np.eye(NUM_FEATURES)
+_MINUS_WRIST[0, 0::2] -= 1.0
+_MINUS_WRIST[1, 1::2] -= 1.0
 
-    The per-frame path: a handful of numpy calls on 42 values, where each call costs more
-    than its arithmetic. NaN or inf anywhere reaches the scale (truncated, subtracted and
-    taken the maximum of), so one finiteness test of it replaces a test of every value;
-    only a bad input pays for validate_landmarks' detailed reason.
+
+class WristRelative:
+    """Steps 2-3 and step 5's scale into an array of the caller's: the per-frame path.
+
+    A handful of numpy calls on 42 values, where each call costs more than its arithmetic,
+    so none allocates or broadcasts. NaN or inf anywhere reaches the scale (truncated,
+    subtracted and taken the maximum of), so one finiteness test of it replaces a test of
+    every value; only a bad input pays for validate_landmarks' detailed reason. One
+    instance per thread: it keeps its work arrays.
     """
-    arr = pixels if isinstance(pixels, np.ndarray) and pixels.dtype == np.float64 \
-        else None
-    if arr is None or arr.ndim != 2 or arr.shape[0] != NUM_LANDMARKS \
-            or arr.shape[1] not in (2, 3):
-        arr = validate_landmarks(pixels)
-    ints = np.trunc(arr[:, :2], out=out)
-    if width is not None:
-        np.minimum(ints[:, 0], width - 1, out=ints[:, 0])
-    if height is not None:
-        np.minimum(ints[:, 1], height - 1, out=ints[:, 1])
-    np.subtract(ints, ints[0], out=ints)
-    scale = float(np.abs(ints).max())
-    if not math.isfinite(scale):
-        validate_landmarks(arr)         # raises, naming the landmarks
-        raise LandmarkError('landmarks contain NaN or inf')
-    if scale == 0.0:
-        raise LandmarkError('all landmarks fall on the same pixel: no hand shape to classify')
-    return scale
+
+    def __init__(self, out: np.ndarray) -> None:
+        """Write into `out`, a C-contiguous float64 array of 42 values (x, y per landmark)."""
+        if out.dtype != np.float64 or out.size != NUM_FEATURES \
+                or not out.flags.c_contiguous:
+            raise ValueError('out must be a C-contiguous float64 array of 42 values')
+        self.out = out.reshape(NUM_FEATURES)
+        self._ints = np.empty(NUM_FEATURES)
+        self._ints_xy = self._ints.reshape(NUM_LANDMARKS, 2)
+        self._absolute = np.empty(NUM_FEATURES)
+
+    def __call__(self, pixels: np.ndarray | list, width: int | None = None,
+                 height: int | None = None) -> float:
+        """Write the wrist-relative integer pixels of (21, 2) or (21, 3) landmarks; return scale.
+
+        ``width`` and ``height``, when given, apply the training app's ``size - 1`` clamp.
+        Raises LandmarkError for a wrong shape, NaN/inf or all points on one pixel.
+        """
+        arr = pixels if isinstance(pixels, np.ndarray) and pixels.dtype == np.float64 \
+            else None
+        if arr is None or arr.ndim != 2 or arr.shape[0] != NUM_LANDMARKS \
+                or arr.shape[1] not in (2, 3):
+            arr = validate_landmarks(pixels)
+        ints = self._ints_xy
+        np.trunc(arr if arr.shape[1] == 2 else arr[:, :2], out=ints)
+        if width is not None:
+            np.minimum(ints[:, 0], width - 1, out=ints[:, 0])
+        if height is not None:
+            np.minimum(ints[:, 1], height - 1, out=ints[:, 1])
+        np.dot(self._ints, _MINUS_WRIST, out=self.out)
+        absolute = np.abs(self.out, out=self._absolute)
+        # argmax returns the first NaN where there is one, and costs less than max().
+        scale = float(absolute[absolute.argmax()])
+        if not math.isfinite(scale):
+            validate_landmarks(arr)         # raises, naming the landmarks
+            raise LandmarkError('landmarks contain NaN or inf')
+        if scale == 0.0:
+            raise LandmarkError(
+                'all landmarks fall on the same pixel: no hand shape to classify')
+        return scale
 
 
 def preprocess_batch(pixels: np.ndarray, width: int | None = None,

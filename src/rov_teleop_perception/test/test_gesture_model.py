@@ -18,7 +18,7 @@ from rov_teleop_perception.gesture_model import (
     ModelError,
     SHIPPED_MODELS,
 )
-from rov_teleop_perception.preprocess import LandmarkError
+from rov_teleop_perception.preprocess import LandmarkError, preprocess_landmarks
 
 pytestmark = [pytest.mark.unit, pytest.mark.timeout(120)]
 
@@ -114,6 +114,18 @@ def test_predict_proba_open_on_pixels_of_real_rows(clf, real_rows):
     assert np.allclose(p_open, clf.predict_proba(features[idx])[:, 0], atol=1e-12)
 
 
+def test_predict_proba_open_matches_the_preprocessing_everywhere(clf):
+    """The per-frame path agrees with preprocess_landmarks: z given, clamped, any wrist."""
+    rng = np.random.default_rng(17)
+    for _ in range(50):
+        pixels = rng.uniform(-3.0, 643.0, (21, 3))
+        for size in ((None, None), (640, 480), (600, 400)):
+            want = clf.predict_proba(preprocess_landmarks(pixels, *size)[None])[0, 0]
+            assert clf.predict_proba_open(pixels, *size) == pytest.approx(want, abs=1e-12)
+            assert clf.predict_proba_open(np.ascontiguousarray(pixels[:, :2]), *size) \
+                == pytest.approx(want, abs=1e-12)
+
+
 def test_predict_proba_open_from_several_threads_at_once(clf):
     """Each thread has its own buffers: answers do not mix when callers overlap."""
     from concurrent.futures import ThreadPoolExecutor
@@ -128,8 +140,12 @@ def test_predict_proba_open_from_several_threads_at_once(clf):
 
 def test_bad_landmarks_never_get_a_prediction(clf):
     pixels = np.random.default_rng(2).uniform(0, 400, (21, 2))
-    pixels[3, 0] = np.nan
-    with pytest.raises(LandmarkError):
+    for bad in (np.nan, np.inf, -np.inf):
+        pixels[3, 0] = bad
+        with pytest.raises(LandmarkError, match='NaN or inf'):
+            clf.predict_proba_open(pixels)
+    pixels[:] = 7.2
+    with pytest.raises(LandmarkError, match='same pixel'):
         clf.predict_proba_open(pixels)
     with pytest.raises(LandmarkError):
         clf.predict_proba_open(np.zeros((20, 2)))
