@@ -76,7 +76,11 @@ def machine() -> str:
     except ValueError:
         pass
     virtual = 'virtual machine' if 'hypervisor' in flags else 'bare metal'
-    return (f'{info.get("model name", "unknown CPU")}, {os.cpu_count()} CPUs at {mhz}, '
+    # A hypervisor may name every EPYC alike; family and model tell them apart (25/1 is
+    # Zen 3, 26 Zen 5).
+    family = (f' (family {info["cpu family"]} model {info.get("model", "?")})'
+              if 'cpu family' in info else '')
+    return (f'{info.get("model name", "unknown CPU")}{family}, {os.cpu_count()} CPUs at {mhz}, '
             f'{" ".join(vectors) or "no AVX"}, {virtual}; {load()}')
 
 

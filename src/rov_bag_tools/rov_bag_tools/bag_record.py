@@ -23,6 +23,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 from rov_common.entry import exit_now, Tool, tool_main
+from rov_common.spin import make_executor
 
 from rov_bag_tools.bagio import (
     BagError,
@@ -196,17 +197,23 @@ def main(args: list[str] | None = None) -> int:
 def record(tool: Tool, options: argparse.Namespace) -> int:
     """Record until a stop (or --max-duration), then close the bag; return the exit code."""
     node = None
+    # The EventsExecutor: rclpy's SingleThreadedExecutor rebuilds its wait set in Python
+    # for every message, which took the recorder to half the main job's CPU (21 topics,
+    # 22 of 45 s of CPU in a 72 s run).
+    executor = make_executor('events')
     try:
         node = tool.add(BagRecorder(options.output, options.topics, options.all,
                                     options.storage, options.flush_interval,
                                     options.discovery_period, options.max_duration,
                                     options.compress))
+        executor.add_node(node)
         while rclpy.ok() and not node.done:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
     except BagError as err:
         print(f'bag_record: error: {err}', file=sys.stderr)
         return 2
     finally:
+        executor.shutdown()
         if node is not None:
             counts = node.close()
             total = sum(counts.values())
