@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from rov_teleop_bringup.golden import _stamp, _yaw, session_zero
-from rov_teleop_bringup.session_report import _raw_topic
+from rov_teleop_bringup.run_bag import RunBag
 
 STRIP_SIZE = (320, 240)
 # Beyond this the water hides a small object: "in view" means closer.
@@ -38,20 +38,21 @@ class Track:
     grasped: list[tuple[float, str]] = field(default_factory=list)
 
     @classmethod
-    def read(cls, bag: Path) -> 'Track':
+    def read(cls, bag: Path | RunBag) -> 'Track':
         track = cls()
-        refs = _raw_topic(bag, 'head/pose')
+        bag = RunBag.of(bag)
+        refs = bag.ending('head/pose')
         if refs:
             track.t0 = session_zero([(t, _stamp(m)) for t, m in refs])
-        for t, m in _raw_topic(bag, 'sim_node/odom'):
+        for t, m in bag.ending('sim_node/odom'):
             p = m.pose.pose.position
             track.odom.append((t, (p.x, p.y, -p.z, _yaw(m.pose.pose.orientation))))
-        for t, m in _raw_topic(bag, 'sim_node/joint_states'):
+        for t, m in bag.ending('sim_node/joint_states'):
             track.joints.append((t, dict(zip(m.name, m.position))))
-        for t, m in _raw_topic(bag, 'sim_node/objects'):
+        for t, m in bag.ending('sim_node/objects'):
             track.objects.append((t, [(p.position.x, p.position.y, -p.position.z)
                                       for p in m.poses]))
-        track.grasped = [(t, m.data) for t, m in _raw_topic(bag, 'sim_node/grasped')]
+        track.grasped = [(t, m.data) for t, m in bag.ending('sim_node/grasped')]
         return track
 
     def fill_objects(self, config) -> None:
@@ -144,7 +145,7 @@ def moments(track: Track, renderer, ids: list[str], zone) -> list[tuple[str, flo
     return out
 
 
-def strip_frames(bag: Path, world_params: dict[str, Any],
+def strip_frames(bag: Path | RunBag, world_params: dict[str, Any],
                  size: tuple[int, int] = STRIP_SIZE) -> list[tuple[str, np.ndarray]]:
     """Return (caption, RGB frame) at the moments that matter; [] without ground truth."""
     import cv2

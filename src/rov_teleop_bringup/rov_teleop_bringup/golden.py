@@ -29,6 +29,8 @@ from typing import Any
 from rov_bag_tools.bagio import BagReader, BagWriter
 from rov_common.angles import yaw_from_quaternion
 
+from rov_teleop_bringup.run_bag import RunBag
+
 Signals = dict[str, float]
 
 
@@ -152,7 +154,8 @@ def session_zero(receipts: list[tuple[float, float]]) -> float:
     return votes[int(ZERO_QUANTILE * (len(votes) - 1))]
 
 
-def load_series(bag: Path, reference_topic: str = 'head/pose') -> dict[str, Series]:
+def load_series(bag: Path | RunBag, reference_topic: str = 'head/pose'
+                ) -> dict[str, Series]:
     """Read the compared topics of a bag; times are relative to the session's start.
 
     The reference is an input of the session (played from the session bag), so a run and
@@ -161,32 +164,36 @@ def load_series(bag: Path, reference_topic: str = 'head/pose') -> dict[str, Seri
     (session_zero).
     """
     series: dict[str, Series] = {}
-    t0: float | None = None
-    stamp0: float | None = None
     receipts: list[tuple[float, float]] = []
-    with BagReader(bag) as reader:
-        for raw in reader.messages():
-            topic_is_reference = raw.topic.rstrip('/').endswith(reference_topic)
-            key = _topic_key(raw.topic)
-            if key is None and not topic_is_reference:
-                continue
-            msg = reader.decode(raw)
-            timestamp = raw.stamp_ns
+    read = RunBag.of(bag)
+    merged: set[str] = set()   # keys fed by more than one topic
+    for topic in read.topics:
+        topic_is_reference = topic.rstrip('/').endswith(reference_topic)
+        key = _topic_key(topic)
+        if key is None and not topic_is_reference:
+            continue
+        if key in series:
+            merged.add(key)
+        for timestamp, msg in read.decoded(topic):
             if topic_is_reference:
-                if t0 is None:
-                    t0 = timestamp * 1e-9
-                    stamp0 = _stamp(msg)
-                receipts.append((timestamp * 1e-9, _stamp(msg)))
+                receipts.append((timestamp, _stamp(msg)))
             if key is None:
                 continue
             mode, extract = EXTRACTORS[key]
             entry = series.setdefault(key, Series(mode))
-            entry.times.append(timestamp * 1e-9)
+            entry.times.append(timestamp)
             entry.stamps.append(_stamp(msg) if hasattr(msg, 'header') else None)
             entry.values.append(extract(msg))
-    if t0 is None:
-        raise ValueError(f'{bag}: no {reference_topic!r} message, so no session start to '
-                         'align on (was the session played while recording?)')
+    for key in merged:      # in receive order, as one topic's messages are
+        entry = series[key]
+        order = sorted(range(len(entry.times)), key=entry.times.__getitem__)
+        entry.times, entry.stamps, entry.values = (
+            [column[i] for i in order] for column in (entry.times, entry.stamps, entry.values))
+    if not receipts:
+        raise ValueError(f'{read.path}: no {reference_topic!r} message, so no session start '
+                         'to align on (was the session played while recording?)')
+    receipts.sort(key=lambda receipt: receipt[0])
+    stamp0 = receipts[0][1]
     t0 = session_zero(receipts)
     for entry in series.values():
         entry.times = [t - t0 for t in entry.times]

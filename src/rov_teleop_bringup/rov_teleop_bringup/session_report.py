@@ -11,9 +11,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from rov_bag_tools.bagio import BagReader
-
 from rov_teleop_bringup.golden import EXTRACTORS, load_series, Series
+from rov_teleop_bringup.run_bag import RunBag
 
 
 @dataclass
@@ -84,14 +83,12 @@ def _percentile(values: list[float], q: float) -> float:
     return ordered[index]
 
 
-def _raw_topic(bag: Path, *suffixes: str) -> list[tuple[float, Any]]:
+def _raw_topic(bag: Path | RunBag, *suffixes: str) -> list[tuple[float, Any]]:
     """Return (receive time s, message) of the topics ending in any of the suffixes."""
-    with BagReader(bag) as reader:
-        topics = [name for name in reader.topics if name.endswith(suffixes)]
-        return [(raw.stamp_ns * 1e-9, reader.decode(raw)) for raw in reader.messages(topics)]
+    return RunBag.of(bag).ending(*suffixes)
 
 
-def _vehicle_odom(bag: Path) -> Series:
+def _vehicle_odom(bag: Path | RunBag) -> Series:
     """Return the bridge's /odom on the session clock, as load_series puts ground truth."""
     extract = EXTRACTORS['sim_node/odom'][1]
     references = _raw_topic(bag, 'head/pose')
@@ -106,7 +103,7 @@ def _vehicle_odom(bag: Path) -> Series:
     return odom
 
 
-def _latencies(bag: Path) -> list[float]:
+def _latencies(bag: Path | RunBag) -> list[float]:
     # Velocity, tilt and gripper commands carry the stamp of the camera frame (or bag
     # message) that caused them; depth setpoints follow telemetry, so they are left out.
     samples = _raw_topic(bag, *(f'command_latency/{kind}' for kind in
@@ -140,9 +137,10 @@ class World:
         return cls([str(i) for i in values.get('object_ids', [])], zone, values)
 
 
-def summarise(bag: Path, world: World | None = None
+def summarise(bag: Path | RunBag, world: World | None = None
               ) -> tuple[RunSummary, dict[str, Series]]:
     world = world or World()
+    bag = RunBag.of(bag)    # one pass over the file for every question below
     series = load_series(bag)
     summary = RunSummary()
     odom = series.get('sim_node/odom')
@@ -207,18 +205,19 @@ FAILSAFE_TEXTS = ('lost manual control', 'pilot input restored', 'heartbeat lost
                   'failsafe', 'leak detected')
 
 
-def _session_start(bag: Path) -> float | None:
+def _session_start(bag: Path | RunBag) -> float | None:
     references = _raw_topic(bag, 'head/pose')
     return references[0][0] if references else None
 
 
-def vehicle_events(bag: Path) -> list[tuple[float, str]]:
+def vehicle_events(bag: Path | RunBag) -> list[tuple[float, str]]:
     """Return the vehicle's events, (s from the session's start, text), in time order.
 
     From the bridge's vehicle/state (link lost and back, armed and disarmed, mode changes)
     and vehicle/status_text (failsafes raised and cleared). Before the session, only the
     last state counts (what the vehicle was when the session started).
     """
+    bag = RunBag.of(bag)
     t0 = _session_start(bag)
     if t0 is None:
         return []

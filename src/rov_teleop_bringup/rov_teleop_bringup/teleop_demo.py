@@ -37,6 +37,7 @@ from rov_teleop_bringup.chain import (
     session_position,
     stderr_progress,
 )
+from rov_teleop_bringup.run_bag import RunBag
 from rov_teleop_bringup.session_report import plot, summarise, World
 
 
@@ -135,10 +136,11 @@ def main(args: list[str] | None = None) -> None:
     if run.stopped_by:  # a signal while the run was ending: stopped all the same
         stopped(run)
     world = World.from_params(*run.sim_param_files())
-    summary, series = summarise(bag, world)
+    recorded = RunBag(bag)   # read once for the summary, the plots and the camera strip
+    summary, series = summarise(recorded, world)
     summary.domain_id, summary.domain_source = run.domain_id, run.domain_source
     summary.bridge_respawns = run.bridge_respawns
-    strip = camera_strip(bag, world) if summary.ground_truth else None
+    strip = camera_strip(recorded, world) if summary.ground_truth else None
     png = plot(series, opts.out / 'run.png', title=f'teleoperation run: {session.name}',
                world=world, strip=strip)
     report = dict(summary.__dict__)
@@ -165,7 +167,7 @@ def stopped(run: ChainRun) -> None:
     exit_now(128 + signal.Signals[run.stopped_by].value)
 
 
-def camera_strip(bag: Path, world: World) -> list | None:
+def camera_strip(bag: Path | RunBag, world: World) -> list | None:
     """Return the ROV camera frames for run.png, or None (with a line) where they fail."""
     from rov_teleop_bringup.camera_strip import strip_frames
     try:
