@@ -54,8 +54,8 @@ class GestureMLP(nn.Module):
             if isinstance(module, nn.Dropout):
                 # trained_p: the rate it was built with (an attribute of ours on the layer)
                 if not hasattr(module, 'trained_p'):
-                    module.trained_p = module.p  # type: ignore[assignment]
-                module.p = float(module.trained_p) if enabled else 0.0  # type: ignore[arg-type]
+                    module.trained_p = module.p
+                module.p = float(module.trained_p) if enabled else 0.0
 
 
 def count_parameters(model: nn.Module) -> int:
