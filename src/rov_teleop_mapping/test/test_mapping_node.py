@@ -250,7 +250,10 @@ def test_recalibrate_service_and_button(rig):
     assert future.result().success
     drive(ex, op, 2.0, yaw=0.4, pitch=-0.2)
     assert abs(op.last('cmd_vel').twist.angular.z) < 0.01
-    # The button does the same on its rising edge.
+    # The button does the same on its rising edge: the operator faces the new centre
+    # first (pressed in the same step, the joy message may be taken before the head pose
+    # on a loaded machine, and the old pose would be the centre).
+    drive(ex, op, 0.5, yaw=0.0, pitch=0.0)
     drive(ex, op, 0.5, yaw=0.0, pitch=0.0, recal=1)
     drive(ex, op, 2.0, yaw=0.0, pitch=0.0)
     assert abs(op.last('cmd_vel').twist.angular.z) < 0.01
