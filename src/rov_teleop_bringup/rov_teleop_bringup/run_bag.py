@@ -34,12 +34,8 @@ class RunBag:
 
     @property
     def topics(self) -> list[str]:
-        """The topics that have messages, in no particular order."""
+        """The topics that have messages, in the order of their first message."""
         return list(self._raw)
-
-    def raw(self, topic: str) -> list[Message]:
-        """Return a topic's messages as stored (receive-time order)."""
-        return self._raw.get(topic, [])
 
     def decoded(self, topic: str) -> list[tuple[float, Any]]:
         """Return (receive time s, message) of one topic."""

@@ -83,30 +83,25 @@ def _percentile(values: list[float], q: float) -> float:
     return ordered[index]
 
 
-def _raw_topic(bag: Path | RunBag, *suffixes: str) -> list[tuple[float, Any]]:
-    """Return (receive time s, message) of the topics ending in any of the suffixes."""
-    return RunBag.of(bag).ending(*suffixes)
-
-
-def _vehicle_odom(bag: Path | RunBag) -> Series:
+def _vehicle_odom(bag: RunBag) -> Series:
     """Return the bridge's /odom on the session clock, as load_series puts ground truth."""
     extract = EXTRACTORS['sim_node/odom'][1]
-    references = _raw_topic(bag, 'head/pose')
+    references = bag.ending('head/pose')
     odom = Series('resampled')
     if not references:
         return odom
     t0 = references[0][0]
-    for t, msg in _raw_topic(bag, '/odom'):
+    for t, msg in bag.ending('/odom'):
         odom.times.append(t - t0)
         odom.stamps.append(None)
         odom.values.append(extract(msg))
     return odom
 
 
-def _latencies(bag: Path | RunBag) -> list[float]:
+def _latencies(bag: RunBag) -> list[float]:
     # Velocity, tilt and gripper commands carry the stamp of the camera frame (or bag
     # message) that caused them; depth setpoints follow telemetry, so they are left out.
-    samples = _raw_topic(bag, *(f'command_latency/{kind}' for kind in
+    samples = bag.ending(*(f'command_latency/{kind}' for kind in
                                 ('velocity', 'tilt', 'gripper')))
     return [msg.data for _, msg in samples if math.isfinite(msg.data)]
 
@@ -167,7 +162,7 @@ def summarise(bag: Path | RunBag, world: World | None = None
             if name and name not in seen:
                 seen.append(name)
         summary.grasped = seen
-    objects = _raw_topic(bag, 'sim_node/objects')
+    objects = bag.ending('sim_node/objects')
     held_at_end = grasped.values[-1]['grasped'] if grasped and grasped.values else ''
     if objects:
         first, last = objects[0][1].poses, objects[-1][1].poses
@@ -205,8 +200,8 @@ FAILSAFE_TEXTS = ('lost manual control', 'pilot input restored', 'heartbeat lost
                   'failsafe', 'leak detected')
 
 
-def _session_start(bag: Path | RunBag) -> float | None:
-    references = _raw_topic(bag, 'head/pose')
+def _session_start(bag: RunBag) -> float | None:
+    references = bag.ending('head/pose')
     return references[0][0] if references else None
 
 
@@ -223,7 +218,7 @@ def vehicle_events(bag: Path | RunBag) -> list[tuple[float, str]]:
         return []
     events: list[tuple[float, str]] = []
     last: dict[str, str] = {}
-    for t, msg in _raw_topic(bag, 'vehicle/state'):
+    for t, msg in bag.ending('vehicle/state'):
         values = {kv.key: kv.value for kv in msg.values}
         connected = values.get('connected')
         if connected != last.get('connected'):
@@ -238,7 +233,7 @@ def vehicle_events(bag: Path | RunBag) -> list[tuple[float, str]]:
         if values.get('mode') != last.get('mode'):
             last['mode'] = values.get('mode')
             events.append((t - t0, f'mode {str(last["mode"]).upper()}'))
-    for t, msg in _raw_topic(bag, 'vehicle/status_text'):
+    for t, msg in bag.ending('vehicle/status_text'):
         if any(key in msg.msg.lower() for key in FAILSAFE_TEXTS):
             events.append((t - t0, f'"{msg.msg}"'))
     events.sort(key=lambda e: e[0])
