@@ -226,11 +226,14 @@ def test_duplicate_ack_of_a_retry_is_not_taken_for_the_next_request(fake_vehicle
     vehicle.duplicate_acks = True  # the vehicle answers the original and its retry
     first = core.link.request(arm_command(True), 3.0)
     assert first.result == 0
-    # Every send is answered twice and one answer was taken. On a loaded machine the
-    # link may have re-sent once before the first answer came: all the others must have
-    # arrived (and been dropped) before the next request, or one is still on its way.
+    # Every send is answered twice and one answer was taken; on a loaded machine the link
+    # may also have re-sent before the first answer came. The vehicle answers in the order
+    # it reads and the link reads in order, so once a later request of another command is
+    # answered, every answer to the arm request is in (and dropped). ('ack unmatched'
+    # alone cannot tell: the link's own message-interval commands are answered twice too.)
     owed = 2 * first.attempts - 1
-    assert wait(lambda: core.link.counts.get('ack unmatched', 0) >= owed, 5)
+    assert core.link.request(set_mode_command(vehicle.custom_mode), 3.0).result == 0
+    assert core.link.counts.get('ack unmatched', 0) >= owed
     vehicle.duplicate_acks = False
     vehicle.ack_result = 2  # DENIED: the next arm request must see this, not a stale ACK
     assert core.link.request(arm_command(False), 3.0).result == 2
