@@ -113,8 +113,7 @@ UNIT_WORKERS = 2
 PARALLEL_DEFAULT = '1'
 CHAIN_GROUPS = ('chain', 'chain_b')
 SERIAL_GROUPS = {
-    'chain': ('src/rov_teleop_bringup/test/test_whole_chain.py',
-              'src/rov_teleop_bringup/test/test_rov_camera_chain.py'),
+    'chain': ('src/rov_teleop_bringup/test/test_whole_chain.py',),
     'chain_b': ('src/rov_teleop_bringup/test/test_inputs.py',
                 'src/rov_teleop_bringup/test/test_console_chain.py',
                 'src/rov_teleop_bringup/test/test_tether_main_job.py',

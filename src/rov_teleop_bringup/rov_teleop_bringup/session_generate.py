@@ -35,6 +35,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                         help='write an image-level session instead: every frame of FILE as '
                         'JPEG on /image_raw/compressed beside a /joy script (not for '
                         'committing: built at test time from ../shared/data)')
+    parser.add_argument('--gamepad-only', action='store_true',
+                        help='with --from-video: write only the /joy script, as long as the '
+                        'video, to play beside `run.sh --video FILE --session BAG`')
     parser.add_argument('--jpeg-quality', type=int, default=85,
                         help='JPEG quality of --from-video frames (1-100)')
     parser.add_argument('--max-side', type=int, default=640,
@@ -64,6 +67,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
         parser.error('forward and depth axes must differ and not be the triggers (2, 5)')
     if not 0 <= args.enable_button < defaults.num_buttons:
         parser.error(f'--enable-button must be within 0..{defaults.num_buttons - 1}')
+    if args.gamepad_only and not args.from_video:
+        parser.error('--gamepad-only needs --from-video (the video sets its length)')
     if not 1 <= args.jpeg_quality <= 100 or args.max_side < 32:
         parser.error('--jpeg-quality must be within 1..100 and --max-side at least 32')
     return args
@@ -80,7 +85,7 @@ def main(args: list[str] | None = None) -> int:
         if cli.from_video:
             counts = write_video_session(cli.from_video, cli.out, quality=cli.jpeg_quality,
                                          max_side=cli.max_side, config=config,
-                                         force=cli.force)
+                                         force=cli.force, images=not cli.gamepad_only)
         else:
             counts = write_session(cli.out, config, force=cli.force)
     except BagError as err:

@@ -33,8 +33,11 @@ IDLE_S = 0.5          # enable released at the start, as an operator settling in
 FORWARD = 0.3         # stick deflection of the gentle approach
 
 
-def _frames(video: Path, max_side: int):
-    """Yield (time s, BGR frame) of a video, scaled so its longer side is <= max_side."""
+def _frames(video: Path, max_side: int | None):
+    """Yield (time s, BGR frame) of a video, scaled so its longer side is <= max_side.
+
+    max_side None: as decoded (for the frame times alone).
+    """
     import cv2
     cap = cv2.VideoCapture(str(video))
     if not cap.isOpened():
@@ -49,7 +52,7 @@ def _frames(video: Path, max_side: int):
             ok, frame = cap.read()
             if not ok:
                 break
-            scale = max_side / max(frame.shape[:2])
+            scale = 1.0 if max_side is None else max_side / max(frame.shape[:2])
             if scale < 1.0:
                 frame = cv2.resize(frame, None, fx=scale, fy=scale,
                                    interpolation=cv2.INTER_AREA)
@@ -63,8 +66,12 @@ def _frames(video: Path, max_side: int):
 
 def write_video_session(video: str | Path, out: str | Path, *, quality: int = 85,
                         max_side: int = 640, config: SessionConfig | None = None,
-                        force: bool = False) -> dict[str, int]:
-    """Write the image-level session bag; returns the message count per topic."""
+                        force: bool = False, images: bool = True) -> dict[str, int]:
+    """Write the image-level session bag; returns the message count per topic.
+
+    images=False writes the gamepad alone, as long as the video: the session to play
+    beside a run that reads the video itself (`run.sh --video FILE --session BAG`).
+    """
     import cv2
     video, out = Path(video), Path(out)
     config = config or SessionConfig()
@@ -78,11 +85,16 @@ def write_video_session(video: str | Path, out: str | Path, *, quality: int = 85
     writer = BagWriter(out, storage='mcap', compress=False, flush_interval=3600.0)
     try:
         for name, msgtype in TOPICS.items():
-            writer.add_topic(name, msgtype, [SENSOR_QOS])
-        writer.set_custom_data('rov_sim.session', f'image-level, from {video.name}')
+            if images or name != IMAGE_TOPIC:
+                writer.add_topic(name, msgtype, [SENSOR_QOS])
+        writer.set_custom_data('rov_sim.session', f'image-level, from {video.name}' if images
+                               else f'the gamepad for {video.name}')
         messages = []   # (receive ns, topic, CDR), written in time order as recorded
         duration = 0.0
-        for t, frame in _frames(video, max_side):
+        for t, frame in _frames(video, max_side if images else None):
+            duration = t
+            if not images:
+                continue
             ok, jpeg = cv2.imencode('.jpg', frame, [cv2.IMWRITE_JPEG_QUALITY, quality])
             if not ok:
                 raise BagError(f'JPEG encoding failed at {t:.3f} s of {video}')
@@ -90,7 +102,6 @@ def write_video_session(video: str | Path, out: str | Path, *, quality: int = 85
             msg = compressed_image(header=gen.header(stamp, config.frame_id), format='jpeg',
                                    data=np.frombuffer(jpeg.tobytes(), dtype=np.uint8))
             messages.append((stamp, IMAGE_TOPIC, gen.serialize(msg)))
-            duration = t
         for k in range(int(duration * config.joy_rate) + 1):
             t = k / config.joy_rate
             topic, received, data = gen.joy_at(

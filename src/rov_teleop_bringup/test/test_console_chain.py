@@ -2,11 +2,12 @@
 """The console on the whole chain: real nodes, real MAVLink, a recorded session, Chromium.
 
 While a session replays through the chain and the simulator (the chain runner: sim,
-bridge, mapping and gesture node as processes, the landmark node too for a session of
-camera images), two headless Chromium pages show the console. The test checks that what
-the pages show is what the ROS topics say, that 'disarm' from the page disarms the
-simulator, and that a client which connects and never reads is dropped; the run's
-command latency is printed for the benchmark's comparison (bench_console.py --chain).
+bridge, mapping and gesture node as processes), two headless Chromium pages show the
+console. The test checks that what the pages show is what the ROS topics say, that
+'disarm' from the page disarms the simulator, and that a client which connects and never
+reads is dropped; the run's command latency is printed for the benchmark's comparison
+(bench_console.py --chain). The console of a live video run, and its ROV camera, are
+test_main_job_stop.py's (`./run.sh --console` as a user starts it).
 
 The browser, start_console and out_dir fixtures are the console package's own
 (console_testing.fixtures, brought in by this folder's conftest.py).
@@ -16,7 +17,6 @@ from collections import deque
 from collections.abc import Callable
 import os
 import socket
-import subprocess
 import threading
 import time
 
@@ -28,7 +28,6 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rov_common.processes import executable
 from rov_common.qos import LATCHED, SENSOR
 from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
 from selenium.webdriver.common.by import By
@@ -164,7 +163,7 @@ def run_with_console(session, tmp_path, browser, start_console, free_port, check
     """Start the console, run the chain on a session, and run `checks` beside it.
 
     When the checks are done the replay ends there: the rest of the session would show
-    nothing they look at. config: more ChainConfig fields (video, play_topics, ...).
+    nothing they look at. config: more ChainConfig fields (loop, ...).
     """
     port = free_port()
     start_console(port)
@@ -259,46 +258,3 @@ def test_the_console_follows_the_operator_session_and_disarms_the_simulator(
     assert latency and latency['n'] > 100, 'the bridge measured no command latency'
     print('command latency with the console, 2 pages and a stalled client: '
           f'n={latency["n"]:.0f} p50={latency["p50"]:.1f} ms p99={latency["p99"]:.1f} ms')
-
-
-def test_the_console_shows_the_annotated_camera_of_a_live_video_run(
-        tmp_path, browser, start_console, free_port, shared_data, out_dir):
-    # A live run, as `./run.sh --console --video FILE` makes it: the landmark node reads
-    # the video itself (no image topic in the session) and, asked by the chain, publishes
-    # its frames as image_raw/compressed for the console. The gamepad comes from a
-    # session made from the same video, so the run lasts as long as the clip.
-    video = shared_data / 'hand_videos' / 'coderenko007_hand.mp4'
-    session = tmp_path / 'video_session'
-    made = subprocess.run([executable('rov_teleop_bringup', 'session_generate'), '--from-video',
-                           str(video), '--out', str(session)],
-                          capture_output=True, text=True, timeout=180)
-    assert made.returncode == 0, made.stderr
-
-    def checks(pages, topics, port):
-        # The session's camera runs for about 16 s. Each page notes every frame it shows
-        # (number, stamp): the picture must change over seconds of the session, in both.
-        def frames(page) -> list[dict]:
-            return page.execute_script('return window.consoleStats.frames')
-
-        def updating() -> bool:
-            for page in pages:
-                shown = frames(page)
-                if len(shown) < 20 or shown[-1]['stamp'] - shown[0]['stamp'] < 3.0 or len(
-                        {f['seq'] for f in shown}) < 20:
-                    return False
-            return True
-        seen = set()
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not seen & {'OPEN', 'CLOSED'}:
-            seen.add(text(pages[0], 'hand-open'))
-            time.sleep(0.1)
-        if seen & {'OPEN', 'CLOSED'}:
-            pages[0].save_screenshot(str(out_dir / 'console_video.png'))
-        wait_for(updating, 60, 'camera frames over seconds of the session in both pages')
-        return {'seen': seen, 'frames': [len(frames(p)) for p in pages]}
-
-    result = run_with_console(session, tmp_path, browser, start_console, free_port, checks,
-                              video=str(video), play_topics=['/joy'], publish_camera=True)
-    assert {'OPEN', 'CLOSED'} & result['seen'], result['seen']
-    params = (tmp_path / 'chain' / 'logs' / 'params.yaml').read_text()
-    assert 'source_image_rate' in params and 'source:' in params, params

@@ -3,7 +3,10 @@
 
 - `./run.sh --console`: the console is in the run's graph (it listened on domain 0 while
   the chain ran on the leased domain, issue 20), seen in real Chromium with live values;
-  the run's ROS graph holds exactly the launch file's nodes (beside the runner's own).
+  the run's ROS graph holds exactly the launch file's nodes (beside the runner's own), and
+  the ROV camera's RTP stream reaches camera/* through video_node.
+- `./run.sh --console --video FILE`: the real hand video through the whole chain, its
+  annotated frames in the console, and the hand opening and closing the gripper.
 - One way to stop: SIGTERM, SIGINT and SIGHUP, each to a different shape of run
   (separate processes, composed, with a tether), end the run within 5 s with exit code
   128 + the signal, one line saying where the session stopped, the operator input
@@ -11,7 +14,7 @@
   left behind: no process, no bound port (the console's, the simulator's, the run's DDS
   domain) and no namespace.
 
-Each run ends a few seconds into the session, by the signal under test.
+The stop tests' runs end a few seconds into the session, by the signal under test.
 """
 from collections.abc import Callable
 from pathlib import Path
@@ -19,13 +22,16 @@ import re
 import signal
 import socket
 import subprocess
+import threading
 import time
 
 from console_testing.browser import wait_for
 import pytest
 from rov_bag_tools.bagio import BagReader
 from rov_common.domains import domain_in_use
+from rov_teleop_bringup.golden import load_series
 from rov_teleop_bringup.graph import launch_nodes
+from rov_teleop_bringup.video_session import write_video_session
 from selenium.webdriver.common.by import By
 
 from rov_tether import netns
@@ -39,6 +45,8 @@ RUNNER_NODES = {'chain_runner', 'bag_record', 'bag_play'}
 SIDE_NODES = {'mavlink_bridge_services'}
 # The stop, from the signal to the last process gone (issue 20).
 STOP_WITHIN = 5.0
+# A run that plays its session to the end (s).
+RUN_TIMEOUT = 240.0
 NAMES = re.compile(r'vehicle in (rov-\S+), topside in (topside-\S+)')
 
 
@@ -208,6 +216,59 @@ def stop_and_check(run: RunSh, sig: signal.Signals, ports: list[int], domain: in
     assert abs(twist.linear.x) < 1e-9 and abs(twist.angular.z) < 1e-9, twist
 
 
+class CameraTopics:
+    """The ROV camera's topics of a run, seen from outside it (in its ROS domain)."""
+
+    def __init__(self, domain: int) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rov_common.qos import SENSOR
+        from sensor_msgs.msg import CameraInfo, CompressedImage
+        self.infos: list[tuple[int, CameraInfo]] = []   # (arrival, time.time_ns())
+        self.jpegs: list[CompressedImage] = []
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = Node('camera_probe', context=self.context)
+        self.node.create_subscription(CameraInfo, 'camera/camera_info',
+                                      lambda m: self.infos.append((time.time_ns(), m)), SENSOR)
+        self.node.create_subscription(CompressedImage, 'camera/image_raw/compressed',
+                                      self.jpegs.append, SENSOR)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        while not self.stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        import rclpy
+        self.stop.set()
+        self.thread.join(5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def check_rov_camera(camera: CameraTopics) -> None:
+    """Check the ROV camera's topics: 640x480 in the optical frame, stamped at render."""
+    infos, jpegs = list(camera.infos), list(camera.jpegs)
+    arrival, info = infos[-1]
+    assert (info.width, info.height) == (640, 480)
+    assert info.header.frame_id == 'camera_optical_frame'
+    assert jpegs[-1].header.frame_id == 'camera_optical_frame'
+    # Stamped with the simulator's render time (the capture time the RTP stream carries):
+    # before it arrived here, and not long before.
+    stamp = info.header.stamp.sec * 1_000_000_000 + info.header.stamp.nanosec
+    assert 0 <= arrival - stamp < 5e9
+    stamps = [m.header.stamp.sec * 1e9 + m.header.stamp.nanosec for _, m in infos]
+    assert stamps == sorted(stamps)
+
+
 def sim_port(run: RunSh) -> int:
     return int(re.search(r'tcp_port: (\d+)', run.log('params.yaml')).group(1))
 
@@ -245,12 +306,72 @@ def test_run_sh_console_shows_the_run_live_and_sigterm_stops_all_of_it(run_sh, b
     console = {'console', 'grasp_feedback'}
     seen = graph_nodes(domain, launched | SIDE_NODES | RUNNER_NODES | console)
     assert seen - RUNNER_NODES - console - {'stop_test_probe'} == launched | SIDE_NODES, seen
+    # The ROV camera: the simulator's RTP/H.264 stream through video_node onto camera/*.
+    # (Started by run.sh, the run is a session of its own, so its niced camera threads
+    # yield to the run's control chain, not to whatever else the machine runs.)
+    camera = CameraTopics(domain)
+    try:
+        wait_for(lambda: len(camera.infos) >= 20 and len(camera.jpegs) >= 5, 60,
+                 'the ROV camera on camera/camera_info and camera/image_raw/compressed')
+        check_rov_camera(camera)
+    finally:
+        camera.close()
     # Stop while the operator drives: the commands must go neutral.
     run.wait_for(lambda: re.search(r'\]: engaged$', run.log('mapping_node.log'), re.M), 120,
                  'the operator to engage')
     port = int(url.rsplit(':', 1)[1].strip('/'))
     stop_and_check(run, signal.SIGTERM, [port, sim_port(run)], domain)
     assert 'stopping: SIGINT' in run.log('console_node.log')
+
+
+def test_run_sh_console_video_shows_the_annotated_camera_and_the_hand_drives_the_gripper(
+        run_sh, browser, shared_data, tmp_path, out_dir):
+    # The landmark node reads the real hand video (a fist, then one to five fingers)
+    # itself and publishes its annotated frames for the console. The gamepad is held for
+    # the clip's length (16 s): the checks see the clip once, and it loops, so a longer
+    # session would only show it again. The ROV camera is left out: the run above shows
+    # it, and on two cores it would cost this run most of a core.
+    video = shared_data / 'hand_videos' / 'coderenko007_hand.mp4'
+    gamepad = tmp_path / 'gamepad'
+    write_video_session(video, gamepad, images=False)
+    run = run_sh('--console', '--console-port', '0', '--no-rov-camera', '--video', str(video),
+                 '--session', str(gamepad))
+    url = run.wait_for(lambda: re.search(r'operator console: (http://\S+)', run.stdout),
+                       300, 'the console URL').group(1)
+    page = browser()
+    page.get(url)
+
+    def frames() -> list[dict]:
+        return page.execute_script('return window.consoleStats.frames')
+
+    def updating() -> bool:
+        # The picture changes over seconds of the video. (The page keeps what it showed
+        # once the run has ended.)
+        shown = frames()
+        return len(shown) >= 20 and shown[-1]['stamp'] - shown[0]['stamp'] >= 3.0 and len(
+            {f['seq'] for f in shown}) >= 20
+    seen: set[str] = set()
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not seen & {'OPEN', 'CLOSED'}:
+        seen.add(page.find_element(By.ID, 'hand-open').text)
+        time.sleep(0.1)
+    assert seen & {'OPEN', 'CLOSED'}, f'the console showed no hand state: {seen}'
+    page.save_screenshot(str(out_dir / 'console_video.png'))
+    wait_for(updating, 60, 'camera frames over seconds of the video in the console')
+    code = run.proc.wait(RUN_TIMEOUT)
+    assert code == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    # MediaPipe's and TensorFlow Lite's start-up chatter goes to the node's log, not to
+    # the user's terminal.
+    for noise in ('absl::InitializeLog', 'XNNPACK delegate', 'W0000'):
+        assert noise not in run.stderr and noise not in run.stdout, noise
+    assert 'XNNPACK' in run.log('landmark_node.log')
+    params = run.log('params.yaml')
+    assert 'source_image_rate' in params and 'source:' in params, params
+    series = load_series(run.out / 'run_bag')
+    states = {v['hand_open'] for v in series['hand/state'].values if 'hand_open' in v}
+    assert states == {0.0, 1.0}, 'the video shows a fist and an open hand'
+    speeds = [v['gripper'] for v in series['cmd_gripper'].values]
+    assert max(speeds) > 0.3 and min(speeds) < -0.3, 'the hand opened and closed the gripper'
 
 
 @pytest.mark.parametrize('sig,shape', [

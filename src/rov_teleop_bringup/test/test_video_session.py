@@ -56,6 +56,19 @@ def test_frames_become_jpeg_images_at_the_video_times_beside_a_gamepad(tmp_path)
     assert times == sorted(times)
 
 
+def test_the_gamepad_alone_is_the_full_sessions_gamepad(tmp_path):
+    # For `run.sh --video FILE --session BAG`: the landmark node reads the video itself.
+    video = make_video(tmp_path / 'clip.avi', frames=90)
+    full = write_video_session(video, tmp_path / 'full')
+    assert write_video_session(video, tmp_path / 'gamepad', images=False) == {
+        '/joy': full['/joy']}
+    with BagReader(tmp_path / 'gamepad') as reader:
+        assert set(reader.topics) == {'/joy'}
+        joys = [(m.stamp_ns, m.data) for m in reader.messages()]
+    with BagReader(tmp_path / 'full') as reader:
+        assert joys == [(m.stamp_ns, m.data) for m in reader.messages(['/joy'])]
+
+
 def test_bad_inputs_are_named(tmp_path):
     with pytest.raises(BagError, match='no video at'):
         write_video_session(tmp_path / 'absent.mp4', tmp_path / 'out')

@@ -305,50 +305,6 @@ def test_main_job_against_a_vehicle_it_does_not_start_survives_a_bridge_crash(
     assert summary['distance'] > 3.0 and summary['max_depth'] > 1.0, job.stdout
 
 
-def gamepad_of_the_clip(video: Path, out: Path) -> Path:
-    """Write a session holding only the gamepad of the video's image session (its length).
-
-    The dead-man is held and the stick pushed gently for as long as the clip lasts; the
-    operator's hand comes from the video itself (--video), not from played images.
-    """
-    from rov_bag_tools.bagio import BagReader, BagWriter, SENSOR_QOS
-    from rov_teleop_bringup.video_session import write_video_session
-    write_video_session(video, out.parent / f'{out.name}_images')
-    with BagReader(out.parent / f'{out.name}_images') as reader:
-        writer = BagWriter(out, compress=False, flush_interval=3600.0)
-        try:
-            writer.add_topic('/joy', reader.topics['/joy'].msgtype, [SENSOR_QOS])
-            for msg in reader.messages():
-                if msg.topic == '/joy':
-                    writer.write('/joy', msg.stamp_ns, msg.data)
-        finally:
-            writer.close()
-    return out
-
-
-def test_main_job_on_the_real_video(tmp_path, shared_data, user_env):
-    # The real hand video (a fist, then one to five fingers) read by the landmark node
-    # through the whole chain, the gamepad held for the clip's length (16 s): the checks
-    # below see the clip once, so a longer session would only show it again (it loops).
-    video = shared_data / 'hand_videos' / 'coderenko007_hand.mp4'
-    session = gamepad_of_the_clip(video, tmp_path / 'gamepad')
-    out = tmp_path / 'video'
-    proc = subprocess.run([str(RUN_SH), '--session', str(session), '--video', str(video),
-                           '--out', str(out)], cwd=REPO, env=user_env, capture_output=True,
-                          text=True, timeout=RUN_TIMEOUT)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    # MediaPipe's and TensorFlow Lite's start-up chatter goes to the node's log, not to
-    # the user's terminal.
-    for noise in ('absl::InitializeLog', 'XNNPACK delegate', 'W0000'):
-        assert noise not in proc.stderr and noise not in proc.stdout, noise
-    assert 'XNNPACK' in (out / 'logs' / 'landmark_node.log').read_text()
-    series = load_series(out / 'run_bag')
-    states = {v['hand_open'] for v in series['hand/state'].values if 'hand_open' in v}
-    assert states == {0.0, 1.0}, 'the video shows a fist and an open hand'
-    speeds = [v['gripper'] for v in series['cmd_gripper'].values]
-    assert max(speeds) > 0.3 and min(speeds) < -0.3, 'the hand opened and closed the gripper'
-
-
 def label_at(records: list[dict], stamp: float) -> dict:
     """Return the offline record of the frame nearest to a stamp (s from the first frame)."""
     return min(records, key=lambda r: abs(r['stamp'] - stamp))
