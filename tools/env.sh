@@ -78,6 +78,13 @@ if [ ! -x "$ROV_VENV/bin/python" ] || \
   _rov_install --no-deps -r "$ROV_ROOT/requirements-nodeps.txt" || return 1
   echo "$_rov_want" > "$ROV_VENV/.rov_stamp"
   echo "[env]     environment ready ($((SECONDS - _rov_t0)) s)"
+  # Bytecode for what the workspace imports, written once here beside the build rather
+  # than by the first processes of a run or a test suite, many at once (tools/
+  # warm_bytecode.py says why). This machine sets PYTHONDONTWRITEBYTECODE: not for this.
+  echo "[env]     compiling the modules the workspace imports (beside the build)"
+  env -u PYTHONDONTWRITEBYTECODE timeout 300 "$ROV_VENV/bin/python" \
+    "$ROV_ROOT/tools/warm_bytecode.py" > "$ROV_VENV/.rov_warm.log" 2>&1 &
+  _rov_warm_pid=$!
 else
   echo "[env] 1-3/4 the virtual environment in $ROV_VENV is up to date"
 fi
@@ -127,6 +134,7 @@ else
   _rov_t1=$SECONDS
   echo "[env] 4/4 building the workspace with colcon (log: $ROV_WS/log/colcon_build.txt)"
   if ! (cd "$ROV_ROOT" && "${_rov_colcon[@]}" > "$ROV_WS/log/colcon_build.txt" 2>&1); then
+    [ -z "${_rov_warm_pid:-}" ] || kill "$_rov_warm_pid" 2>/dev/null
     cat "$ROV_WS/log/colcon_build.txt"
     echo "[env] colcon build failed" >&2
     return 1
@@ -134,6 +142,11 @@ else
   [ -z "$_rov_built" ] || echo "$_rov_built" > "$_rov_stamp_file"
   echo "[env]     built $(grep -c '^Finished <<<' "$ROV_WS/log/colcon_build.txt") packages in" \
     "$((SECONDS - _rov_t1)) s"
+fi
+if [ -n "${_rov_warm_pid:-}" ]; then
+  wait "$_rov_warm_pid" || true   # only caches: a failure leaves them to the first run
+  echo "[env]     bytecode: $(tail -n 1 "$ROV_VENV/.rov_warm.log")"
+  unset _rov_warm_pid
 fi
 # shellcheck disable=SC1091
 . "$ROV_WS/install/setup.sh"
