@@ -3,13 +3,13 @@
 
 A new environment holds no bytecode: uv installs without compiling (12,000 modules, most
 never loaded here). Without caches, the first processes of a run or of the test suite
-compile what they import, many of them the same modules at once: a fresh clone's suite
-spent about 100 s more CPU than a warm one (docs/benchmarks.md, "Where the wall time
-went"). tools/env.sh runs this once, beside the workspace build, when it has made the
-environment: it imports every module that a source under src/ names in an import
-statement (the workspace's own packages aside), so Python writes their caches and those
-of all they import when loaded. A module that fails to import is skipped: this only
-warms caches, and the code that needs the module reports its absence itself.
+compile what they import, many of them the same modules at once (docs/benchmarks.md,
+"Test suite"). tools/env.sh runs this once, beside the workspace build, when it has made
+the environment: it imports every module that a source under src/ or test/ names in an
+import statement (the workspace's own packages aside) and pytest's plugins, so Python
+writes their caches and those of all they import when loaded. A module that fails to
+import is skipped: this only warms caches, and the code that needs the module reports
+its absence itself.
 
 Usage: python tools/warm_bytecode.py [DIR ...]   (default: src and test; one summary line)
 """
