@@ -21,13 +21,10 @@ import threading
 import time
 
 from console_testing.browser import wait_for
+from console_testing.listener import Listener
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rov_common.qos import LATCHED, SENSOR
 from rov_teleop_bringup.chain import ChainConfig, ChainRun, default_session
 from selenium.webdriver.common.by import By
@@ -36,13 +33,11 @@ from sensor_msgs.msg import JointState
 pytestmark = [pytest.mark.chain, pytest.mark.timeout(600)]
 
 
-class Topics:
+class Topics(Listener):
     """The chain's topics as the test sees them, with a short history of each value."""
 
     def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.node = Node('console_chain_test', context=self.context)
+        super().__init__('console_chain_test')
         self.history: dict[str, deque] = {k: deque(maxlen=400) for k in (
             'depth', 'armed', 'mode', 'gripper', 'jaws')}
         self.node.create_subscription(PointStamped, 'depth', lambda m: self._keep(
@@ -53,11 +48,6 @@ class Topics:
             'gripper', m), SENSOR)
         self.node.create_subscription(JointState, 'sim_node/joint_states', lambda m: self._joint(
             'jaws', m), SENSOR)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
 
     def _keep(self, key: str, value) -> None:
         self.history[key].append((time.monotonic(), value))
@@ -71,10 +61,6 @@ class Topics:
         named = dict(zip(msg.name, msg.position))
         if 'gripper' in named:
             self._keep(key, named['gripper'])
-
-    def _spin(self) -> None:
-        while not self.stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
 
     def latest(self, key: str):
         return self.history[key][-1][1] if self.history[key] else None
@@ -90,13 +76,6 @@ class Topics:
         held = [v for t, v in items if now - t <= window]
         before = [v for t, v in items if now - t > window]
         return any(match(v) for v in held + before[-1:])
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(5)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def stalled_client(port: int) -> socket.socket:

@@ -22,10 +22,10 @@ import re
 import signal
 import socket
 import subprocess
-import threading
 import time
 
 from console_testing.browser import wait_for
+from console_testing.listener import Listener
 import pytest
 from rov_bag_tools.bagio import BagReader
 from rov_common.domains import domain_in_use
@@ -216,42 +216,19 @@ def stop_and_check(run: RunSh, sig: signal.Signals, ports: list[int], domain: in
     assert abs(twist.linear.x) < 1e-9 and abs(twist.angular.z) < 1e-9, twist
 
 
-class CameraTopics:
+class CameraTopics(Listener):
     """The ROV camera's topics of a run, seen from outside it (in its ROS domain)."""
 
     def __init__(self, domain: int) -> None:
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
         from rov_common.qos import SENSOR
         from sensor_msgs.msg import CameraInfo, CompressedImage
+        super().__init__('camera_probe', domain)
         self.infos: list[tuple[int, CameraInfo]] = []   # (arrival, time.time_ns())
         self.jpegs: list[CompressedImage] = []
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = Node('camera_probe', context=self.context)
         self.node.create_subscription(CameraInfo, 'camera/camera_info',
                                       lambda m: self.infos.append((time.time_ns(), m)), SENSOR)
         self.node.create_subscription(CompressedImage, 'camera/image_raw/compressed',
                                       self.jpegs.append, SENSOR)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self) -> None:
-        while not self.stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self) -> None:
-        import rclpy
-        self.stop.set()
-        self.thread.join(5)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def check_rov_camera(camera: CameraTopics) -> None:

@@ -7,4 +7,5 @@ it (this folder's parent, rov_teleop_bringup's tests) put that folder on sys.pat
 
 `browser`: Debian's headless Chromium driven by selenium. `fixtures`: the pytest fixtures
 built on it, shared by this package's tests and rov_teleop_bringup's console chain test.
+`listener`: a test's own node in a context of its own, to watch a run's topics.
 """
