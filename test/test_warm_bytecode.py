@@ -31,7 +31,8 @@ def test_what_the_sources_import_is_compiled_and_nothing_of_their_own(tmp_path):
     (site / 'thirdparty' / 'unused.py').write_text('VALUE = 3\n')
     (site / 'lazy.py').write_text('VALUE = 4\n')
     (site / 'broken.py').write_text('raise RuntimeError("not here")\n')
-    src = tmp_path / 'src' / 'mypkg'
+    # in a folder named build, as a user's checkout may be: only what lies below counts
+    src = tmp_path / 'build' / 'src' / 'mypkg'
     (src / 'mypkg').mkdir(parents=True)
     (src / 'mypkg' / '__init__.py').write_text('')
     (src / 'mypkg' / 'node.py').write_text(
@@ -43,8 +44,8 @@ def test_what_the_sources_import_is_compiled_and_nothing_of_their_own(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != 'PYTHONDONTWRITEBYTECODE'}
     env['PYTHONPATH'] = str(site)
     done = subprocess.run([sys.executable, str(REPO / 'tools' / 'warm_bytecode.py'),
-                           str(tmp_path / 'src')], env=env, capture_output=True, text=True,
-                          timeout=30)
+                           str(tmp_path / 'build' / 'src')], env=env, capture_output=True,
+                          text=True, timeout=30)
     assert done.returncode == 0, done.stderr
     assert '(1 not importable here)' in done.stdout, done.stdout
     for module in ('thirdparty/__init__.py', 'thirdparty/sub.py', 'lazy.py'):

@@ -135,6 +135,7 @@ else
   echo "[env] 4/4 building the workspace with colcon (log: $ROV_WS/log/colcon_build.txt)"
   if ! (cd "$ROV_ROOT" && "${_rov_colcon[@]}" > "$ROV_WS/log/colcon_build.txt" 2>&1); then
     [ -z "${_rov_warm_pid:-}" ] || kill "$_rov_warm_pid" 2>/dev/null
+    unset _rov_warm_pid   # env.sh is sourced: a later source must not wait for it
     cat "$ROV_WS/log/colcon_build.txt"
     echo "[env] colcon build failed" >&2
     return 1

@@ -28,7 +28,8 @@ SKIP_DIRS = {'__pycache__', 'build', 'install', 'log', '.hypothesis'}
 
 def sources(src: Path) -> list[Path]:
     """Return the workspace's Python files (not caches or build output)."""
-    return sorted(p for p in src.rglob('*.py') if not SKIP_DIRS & set(p.parts))
+    # Below src only: the repository itself may sit in a folder named build or log.
+    return sorted(p for p in src.rglob('*.py') if not SKIP_DIRS & set(p.relative_to(src).parts))
 
 
 def own_names(files: list[Path]) -> set[str]:
