@@ -224,13 +224,13 @@ class BagPlayer(Node):
         self.options = opts
         self._clock_pace = None
         if opts.sim_clock:
-            from rclpy.experimental.events_executor import EventsExecutor
             from rov_common.sim_clock import ClockPace
+            from rov_common.spin import make_executor
             self._clock_pace = ClockPace(self.get_clock(), max_wait=0.01)
             # The player's waits spin its node (one thread: /clock is taken the moment it
             # arrives, never behind a publishing thread), on the EventsExecutor: the
             # SingleThreadedExecutor rebuilt its wait set in Python for every /clock message.
-            self._executor = EventsExecutor(context=self.context)
+            self._executor = make_executor('events', self.context)
             self._executor.add_node(self)
             # The simulator holds its clock within a lead of this (rov_sim.pacing.ClockGate):
             # a stalled player stops simulated time instead of starving the chain.
@@ -645,10 +645,10 @@ class _Pacer:
     """
 
     def __init__(self, player: BagPlayer, pace: dict[str, str], timeout: float) -> None:
-        from rclpy.experimental.events_executor import EventsExecutor
+        from rov_common.spin import make_executor
         self.pace = pace
         self.node = Node(f'{player.get_name()}_pace', context=player.context)
-        self.executor = EventsExecutor(context=player.context)
+        self.executor = make_executor('events', player.context)
         self.executor.add_node(self.node)
         self._seen: dict[str, set[int]] = {answer: set() for answer in pace.values()}
         self._expected: dict[str, int | None] = {}

@@ -65,15 +65,15 @@ def add_executor_argument(parser: argparse.ArgumentParser,
                         help=f'rclpy executor: {named}; default {default!r}')
 
 
-def make_executor(kind: str = DEFAULT_EXECUTOR) -> Executor:
-    """Return a new executor of this kind."""
+def make_executor(kind: str = DEFAULT_EXECUTOR, context: Context | None = None) -> Executor:
+    """Return a new executor of this kind, on `context` (default: rclpy's global one)."""
     if kind == 'events':
         from rclpy.experimental.events_executor import EventsExecutor
-        return EventsExecutor()
+        return EventsExecutor(context=context)
     if kind == 'single':
-        return _SingleThreaded()
+        return _SingleThreaded(context=context)
     if kind == 'multi':
-        return MultiThreadedExecutor(num_threads=MULTI_THREADS)
+        return MultiThreadedExecutor(num_threads=MULTI_THREADS, context=context)
     raise ValueError(f'executor must be one of {", ".join(EXECUTORS)}, not {kind!r}')
 
 
